@@ -1,0 +1,116 @@
+"""Saving stage outputs: dataclasses of numpy arrays as npz, dicts as json, models as pt.
+
+Every write is atomic (a temporary file in the same folder, then
+``os.replace``), so a run killed at any moment leaves either the old file or
+the new one, never half of one. A file that cannot be read back raises
+:class:`ArtifactError` naming the path.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import json
+import os
+import tempfile
+import zipfile
+from pathlib import Path
+from typing import Any, TypeVar
+
+import numpy as np
+import torch
+
+T = TypeVar("T")
+
+
+class ArtifactError(RuntimeError):
+    """A stage output or checkpoint is missing, truncated or of the wrong kind."""
+
+
+def _atomic(path: Path, write) -> Path:
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    try:
+        with os.fdopen(fd, "wb") as f:
+            write(f)
+            f.flush()
+            os.fsync(f.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
+    return path
+
+
+def save_json(path: Path, obj: Any) -> Path:
+    return _atomic(path, lambda f: f.write(json.dumps(obj, indent=2, default=_jsonable).encode()))
+
+
+def load_json(path: Path) -> Any:
+    try:
+        return json.loads(Path(path).read_text())
+    except (OSError, json.JSONDecodeError) as e:
+        raise ArtifactError(f"cannot read JSON artifact {path}: {e}") from e
+
+
+def _jsonable(x):
+    if isinstance(x, np.generic):
+        return x.item()
+    if isinstance(x, np.ndarray):
+        return x.tolist()
+    if isinstance(x, Path):
+        return str(x)
+    raise TypeError(f"not JSON serialisable: {type(x)}")
+
+
+def save_arrays(path: Path, obj) -> Path:
+    """Save a dataclass whose fields are numpy arrays, numbers or strings."""
+    fields = {f.name: np.asarray(getattr(obj, f.name)) for f in dataclasses.fields(obj)}
+    return _atomic(path, lambda f: np.savez(f, **fields))
+
+
+def load_arrays(cls: type[T], path: Path) -> T:
+    """Rebuild a dataclass saved by :func:`save_arrays`; raises ArtifactError when unreadable."""
+    try:
+        with np.load(path, allow_pickle=False) as z:
+            kwargs = {}
+            for f in dataclasses.fields(cls):
+                a = z[f.name]
+                kwargs[f.name] = a.item() if a.ndim == 0 else a
+        return cls(**kwargs)
+    except (OSError, KeyError, ValueError, zipfile.BadZipFile, EOFError) as e:
+        raise ArtifactError(f"cannot read {cls.__name__} artifact {path}: {e}") from e
+
+
+def save_checkpoint(path: Path, ckpt: dict) -> Path:
+    return _atomic(path, lambda f: torch.save(ckpt, f))
+
+
+def load_checkpoint(path: Path) -> dict:
+    """torch.load with weights_only=True; a truncated or foreign file raises ArtifactError."""
+    path = Path(path)
+    if not path.exists():
+        raise ArtifactError(f"checkpoint {path} does not exist")
+    try:
+        ckpt = torch.load(path, map_location="cpu", weights_only=True)
+    except Exception as e:  # torch raises several kinds for a damaged file
+        raise ArtifactError(f"checkpoint {path} is corrupted or truncated: {e}") from e
+    if not isinstance(ckpt, dict) or "model" not in ckpt or "config" not in ckpt:
+        raise ArtifactError(f"checkpoint {path} is not a trex checkpoint (expected keys 'model' and 'config')")
+    return ckpt
+
+
+def digest(*parts: Any) -> str:
+    """A short hash of JSON-able parts (dataclasses are converted with asdict)."""
+    norm = [dataclasses.asdict(p) if dataclasses.is_dataclass(p) else p for p in parts]
+    return hashlib.sha256(json.dumps(norm, sort_keys=True, default=_jsonable).encode()).hexdigest()[:12]
+
+
+def file_digest(path: Path) -> str:
+    h = hashlib.sha256()
+    with open(path, "rb") as f:
+        for chunk in iter(lambda: f.read(1 << 20), b""):
+            h.update(chunk)
+    return h.hexdigest()[:12]

@@ -1,0 +1,140 @@
+"""The online behaviour policy of the expert recipe: morl-baselines' CAPQL.
+
+CAPQL (Lu et al., ICLR 2023) is a preference-conditioned SAC; it is trained
+here on the PEDA-objective environment in chunks of ``chunk`` environment
+steps, and after every chunk the whole agent (networks, optimisers, replay
+buffer, step count) is saved, so a killed run resumes from its last chunk.
+The final policy is exported as a plain torch MLP (:class:`BehaviourPolicy`)
+so that using it needs only torch; training needs the ``experts`` extra
+(``pip install .[experts]``).
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+import numpy as np
+import torch
+import torch.nn as nn
+from tqdm.auto import tqdm
+
+from . import artifacts, envs
+from .seeding import seed_everything
+
+
+@dataclass
+class BehaviourConfig:
+    """CAPQL settings for one environment."""
+
+    env: str = "halfcheetah"
+    """Short name or gymnasium id."""
+    steps: int = 150_000
+    """Environment steps of online training."""
+    gamma: float = 0.99
+    """Discount (Swimmer needs a long horizon: 0.9999)."""
+    net_arch: tuple[int, ...] = (256, 256)
+    """Hidden layers of the actor and the critics."""
+    learning_starts: int = 1000
+    """Random-action steps before the first update."""
+    batch_size: int = 128
+    """Replay minibatch."""
+    chunk: int = 10_000
+    """Environment steps between checkpoints."""
+    seed: int = 0
+    """Seed of networks, environment and preference sampling."""
+
+
+#: a gamma per paper environment (SPEC / TOOLCHAIN: Swimmer stalls with 0.99)
+DEFAULT_GAMMA = {"halfcheetah": 0.99, "ant": 0.99, "swimmer": 0.9999}
+
+
+class BehaviourPolicy(nn.Module):
+    """CAPQL's actor rebuilt with torch alone: tanh(mean(obs ⊕ ω)) (deterministic) or a tanh-Gaussian sample."""
+
+    def __init__(self, obs_dim: int, n_obj: int, act_dim: int, net_arch=(256, 256)):
+        super().__init__()
+        layers, d = [], obs_dim + n_obj
+        for h in net_arch:
+            layers += [nn.Linear(d, h), nn.ReLU()]
+            d = h
+        self.latent_pi = nn.Sequential(*layers)
+        self.mean = nn.Linear(d, act_dim)
+        self.log_std_linear = nn.Linear(d, act_dim)
+        self.dims = {"obs_dim": obs_dim, "n_obj": n_obj, "act_dim": act_dim, "net_arch": list(net_arch)}
+
+    @torch.no_grad()
+    def forward(self, obs: np.ndarray, w: np.ndarray, stochastic: bool = False, generator=None) -> np.ndarray:
+        obs = torch.as_tensor(obs, dtype=torch.float32)
+        w = torch.as_tensor(w, dtype=torch.float32).expand(obs.shape[0], -1)
+        h = self.latent_pi(torch.cat([obs, w], -1))
+        mean = self.mean(h)
+        if stochastic:
+            std = self.log_std_linear(h).clamp(-20, 2).exp()
+            mean = mean + std * torch.randn(mean.shape, generator=generator)
+        return torch.tanh(mean).numpy()
+
+    def checkpoint(self) -> dict:
+        return {"model": self.state_dict(), "config": self.dims}
+
+    @classmethod
+    def from_checkpoint(cls, ckpt: dict) -> BehaviourPolicy:
+        p = cls(**ckpt["config"])
+        p.load_state_dict(ckpt["model"])
+        return p.eval()
+
+
+def _agent(cfg: BehaviourConfig):
+    try:
+        from morl_baselines.multi_policy.capql.capql import CAPQL
+    except ImportError as e:  # pragma: no cover - depends on the optional extra
+        raise ImportError("training a behaviour policy needs morl-baselines: pip install '.[experts]'") from e
+    env = envs.make(cfg.env)
+    return CAPQL(
+        env, gamma=cfg.gamma, net_arch=list(cfg.net_arch), learning_starts=cfg.learning_starts,
+        batch_size=cfg.batch_size, seed=cfg.seed, device="cpu", log=False,
+    )  # fmt: skip
+
+
+def train_behaviour(cfg: BehaviourConfig, out_dir: Path) -> BehaviourPolicy:
+    """Train (or resume) CAPQL; writes ``out_dir/capql_resume.tar`` every chunk and ``behaviour.pt`` at the end."""
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    final, resume, log_path = out_dir / "behaviour.pt", out_dir / "capql_resume.tar", out_dir / "behaviour.json"
+    meta = {"config": {**asdict(cfg), "net_arch": list(cfg.net_arch)}, "step": 0, "wall_s": 0.0, "chunks": []}
+    if final.exists():
+        return BehaviourPolicy.from_checkpoint(artifacts.load_checkpoint(final))
+    seed_everything(cfg.seed)
+    agent = _agent(cfg)
+    if resume.exists():
+        old = artifacts.load_json(log_path)
+        if old["config"] != meta["config"]:
+            raise ValueError(f"resume checkpoint {resume} was written with {old['config']}; this run asks for {meta['config']}")
+        agent.load(str(resume), load_replay_buffer=True)
+        meta = old
+        agent.global_step = meta["step"]
+        seed_everything(cfg.seed + meta["step"])
+    env_id = envs.resolve(cfg.env)
+    bar = tqdm(total=cfg.steps, initial=meta["step"], desc=f"CAPQL {env_id}", unit="step")
+    while meta["step"] < cfg.steps:
+        n = min(cfg.chunk, cfg.steps - meta["step"])
+        t0 = time.time()
+        agent.env.reset(seed=cfg.seed + meta["step"])
+        agent.env.action_space.seed(cfg.seed + meta["step"])
+        agent.train(total_timesteps=n, eval_env=None, ref_point=np.zeros(2), reset_num_timesteps=False)
+        meta["step"] += n
+        meta["wall_s"] += time.time() - t0
+        meta["chunks"].append({"step": meta["step"], "steps_per_s": n / (time.time() - t0)})
+        tmp = out_dir / ".capql_resume.tmp.tar"
+        agent.save(save_dir=str(out_dir), filename=tmp.stem, save_replay_buffer=True)
+        tmp.replace(resume)
+        artifacts.save_json(log_path, meta)
+        bar.update(n)
+    bar.close()
+    spec = envs.spec(cfg.env)
+    policy = BehaviourPolicy(spec["obs_dim"], spec["n_obj"], spec["act_dim"], cfg.net_arch)
+    sd = {k: v for k, v in agent.policy.state_dict().items() if not k.startswith("action_")}
+    policy.load_state_dict(sd)
+    artifacts.save_checkpoint(final, policy.checkpoint())
+    return policy.eval()

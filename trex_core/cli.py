@@ -1,0 +1,216 @@
+"""The ``trex`` command line: thin wrappers over :mod:`trex_core.pipeline` and :mod:`trex_core.experts`.
+
+Options are generated from the settings dataclasses, so ``--help`` shows each
+field's docstring and default; nothing is defined twice.
+"""
+
+from __future__ import annotations
+
+import argparse
+import ast
+import dataclasses
+import inspect
+import os
+import sys
+import textwrap
+from pathlib import Path
+
+os.environ.setdefault("MUJOCO_GL", "egl")
+
+
+def field_docs(cls) -> dict[str, str]:
+    """The docstring under each field of a dataclass (read from its source)."""
+    tree = ast.parse(textwrap.dedent(inspect.getsource(cls)))
+    body = tree.body[0].body
+    docs = {}
+    for a, b in zip(body, body[1:]):
+        if isinstance(a, ast.AnnAssign) and isinstance(b, ast.Expr) and isinstance(b.value, ast.Constant):
+            docs[a.target.id] = " ".join(b.value.value.split())
+    return docs
+
+
+def add_fields(parser, cls, prefix: str = "", skip=()):
+    """One ``--prefix-field`` option per scalar field of a settings dataclass."""
+    docs = field_docs(cls)
+    group = parser.add_argument_group(f"{cls.__name__} ({cls.__doc__.strip().splitlines()[0]})")
+    for f in dataclasses.fields(cls):
+        if f.name in skip or dataclasses.is_dataclass(
+            f.default_factory if f.default_factory is not dataclasses.MISSING else None
+        ):
+            continue
+        default = f.default if f.default is not dataclasses.MISSING else None
+        kind = {"int": int, "float": float, "str": str, "bool": _bool}.get(str(f.type).split(" |")[0])
+        if kind is None:
+            continue
+        group.add_argument(
+            f"--{prefix}{f.name.replace('_', '-')}", dest=f"{prefix.replace('-', '_')}{f.name}", type=kind,
+            default=default, help=f"{docs.get(f.name, '')} (default: {default})",
+        )  # fmt: skip
+
+
+def _bool(s: str) -> bool:
+    if s.lower() in ("1", "true", "yes"):
+        return True
+    if s.lower() in ("0", "false", "no"):
+        return False
+    raise argparse.ArgumentTypeError(f"expected true/false, got {s!r}")
+
+
+def collect(args, cls, prefix: str = "", **overrides):
+    names = {f.name for f in dataclasses.fields(cls)}
+    kw = {n: getattr(args, f"{prefix}{n}") for n in names if hasattr(args, f"{prefix}{n}")}
+    return cls(**{**kw, **overrides})
+
+
+def build_parser() -> argparse.ArgumentParser:
+    from .behaviour import BehaviourConfig
+    from .clustering import ClusterConfig
+    from .experts import ExpertConfig
+    from .pipeline import CellConfig
+    from .policies import TrainConfig
+    from .sampling import SampleConfig
+    from .segments import SegmentConfig
+
+    p = argparse.ArgumentParser(
+        prog="trex",
+        description="TREX: trajectory-based explanations of multi-objective RL policies (preference-level analysis).",
+    )
+    sub = p.add_subparsers(dest="command", required=True)
+
+    pla = sub.add_parser(
+        "pla", help="run the preference-level analysis of one environment at one preference",
+        description="Sample D_k from the expert, cluster its sub-trajectories, train pi_k and every pi_c, "
+        "print the attribution table and write CSV + figures. Stages are cached under --runs.",
+    )  # fmt: skip
+    add_fields(pla, CellConfig, skip=("preference", "sample", "segment", "cluster", "proxy"))
+    pla.add_argument("--preference", type=float, nargs="+", default=[0.5, 0.5], help="ω_k, e.g. 0.5 0.5 (default: 0.5 0.5)")
+    add_fields(pla, SampleConfig, skip=("seed",))
+    add_fields(pla, SegmentConfig)
+    add_fields(pla, ClusterConfig, prefix="cluster-")
+    add_fields(pla, TrainConfig, prefix="proxy-")
+    pla.add_argument("--quiet", action="store_true", help="no progress bars")
+
+    ex = sub.add_parser("expert", help="train or evaluate an expert (CAPQL -> D4MORL-style data -> MODT(P))")
+    exs = ex.add_subparsers(dest="expert_command", required=True)
+    tr = exs.add_parser("train", help="run (or resume) the expert recipe for one environment")
+    tr.add_argument("--env", default="halfcheetah", help="short name or gymnasium id (default: halfcheetah)")
+    tr.add_argument("--workdir", default=None, help="run directory (default: runs/experts/<env>)")
+    tr.add_argument("--ship", action="store_true", help="copy the result into trex_core/experts as the default expert")
+    tr.add_argument("--dataset", default=None, help="train MODT(P) on this D4MORL-layout file instead of collecting one")
+    add_fields(tr, ExpertConfig, skip=("env",))
+    add_fields(tr, BehaviourConfig, prefix="capql-", skip=("env",))
+    add_fields(tr, TrainConfig, prefix="modt-")
+    ev = exs.add_parser("eval", help="evaluate an expert across preferences: returns, Pareto-front plot, hypervolume")
+    ev.add_argument("--env", default="halfcheetah", help="short name or gymnasium id (default: halfcheetah)")
+    ev.add_argument("--expert", default=None, help="checkpoint (default: the shipped expert of --env)")
+    ev.add_argument("--out", default=None, help="output folder (default: runs/experts/<env>/eval)")
+    add_fields(ev, ExpertConfig, skip=("env", "n_trajectories", "dataset_seed"))
+    return p
+
+
+def main(argv=None) -> int:
+    args = build_parser().parse_args(argv)
+    try:
+        if args.command == "pla":
+            return _pla(args)
+        if args.command == "expert" and args.expert_command == "train":
+            return _expert_train(args)
+        return _expert_eval(args)
+    except (ValueError, FileNotFoundError) as e:
+        print(f"trex: error: {e}", file=sys.stderr)
+        return 2
+
+
+def _pla(args) -> int:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import pandas as pd
+
+    from . import plots
+    from .clustering import ClusterConfig
+    from .pipeline import CellConfig, run_cell
+    from .policies import TrainConfig
+    from .sampling import SampleConfig
+    from .segments import SegmentConfig
+
+    cfg = collect(
+        args, CellConfig, preference=tuple(args.preference), sample=collect(args, SampleConfig),
+        segment=collect(args, SegmentConfig), cluster=collect(args, ClusterConfig, "cluster_"),
+        proxy=collect(args, TrainConfig, "proxy_"),
+    )  # fmt: skip
+    cfg.validate()
+    res = run_cell(cfg, progress=not args.quiet)
+    out = res.directory / "attribution"
+    plots.pca(res.clusters).savefig(out / "pca.png", dpi=120)
+    plots.silhouette(res.clusters).savefig(out / "silhouette.png", dpi=120)
+    plots.tradeoff(res.table).savefig(out / "tradeoff.png", dpi=120)
+    with pd.option_context("display.width", 200, "display.max_columns", 30, "display.float_format", "{:.3f}".format):
+        print(res.table.drop(columns=[c for c in res.table.columns if c.endswith("std")]).to_string(index=False))
+    print(f"\nk = {res.clusters.k} (silhouette {res.clusters.silhouette.max():.3f})")
+    print(f"wrote {out}/table.csv, pca.png, silhouette.png, tradeoff.png")
+    print("stage wall times (s): " + ", ".join(f"{k} {v:.1f}" for k, v in res.timings.items()))
+    return 0
+
+
+def _expert_config(args):
+    from .behaviour import BehaviourConfig
+    from .experts import ExpertConfig, default_config
+    from .policies import TrainConfig
+
+    base = default_config(args.env)
+    capql = collect(args, BehaviourConfig, "capql_", env=args.env)
+    if capql.gamma == BehaviourConfig.gamma:  # not given: the environment's default
+        capql.gamma = base.behaviour.gamma
+    modt = collect(args, TrainConfig, "modt_") if hasattr(args, "modt_steps") else base.modt
+    return collect(args, ExpertConfig, env=args.env, behaviour=capql, modt=modt)
+
+
+def _expert_train(args) -> int:
+    from . import envs, experts
+
+    envs.resolve(args.env)
+    cfg = _expert_config(args)
+    workdir = Path(args.workdir or f"runs/experts/{envs.short_name(args.env)}")
+    if args.dataset:
+        experts.load_d4morl(args.dataset)  # fail early on a bad file
+        workdir.mkdir(parents=True, exist_ok=True)
+    model, info = experts.train_expert(cfg, workdir, dataset=args.dataset)
+    print(_format_eval(info))
+    if args.ship:
+        print(f"shipped as {experts.ship(workdir, args.env)}")
+    return 0
+
+
+def _expert_eval(args) -> int:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    from . import envs, experts, plots
+
+    envs.resolve(args.env)
+    cfg = collect(args, experts.ExpertConfig, env=args.env)
+    path = Path(args.expert) if args.expert else experts.default_path(args.env)
+    model = experts.load(path, args.env)
+    out = Path(args.out or f"runs/experts/{envs.short_name(args.env)}/eval")
+    out.mkdir(parents=True, exist_ok=True)
+    table = experts.evaluate_expert(model, cfg)
+    table.to_csv(out / "evaluation.csv", index=False)
+    hv = experts.hypervolume(table[~table.paper][["R1", "R2"]].values)
+    plots.front(
+        {"expert (MODT(P))": table[["R1", "R2"]].values}, title=f"{envs.display_name(args.env)}: hypervolume {hv:.4g}"
+    ).savefig(out / "front.png", dpi=120)
+    print(table.to_string(index=False, float_format="{:.2f}".format))
+    print(f"hypervolume (ref 0,0): {hv:.6g}; wrote {out}/evaluation.csv and front.png")
+    return 0
+
+
+def _format_eval(info: dict) -> str:
+    import pandas as pd
+
+    t = pd.DataFrame(info["evaluation"])
+    return t.to_string(index=False, float_format="{:.2f}".format) + f"\nhypervolume: {info['hypervolume']}"
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,303 @@
+"""Experts from scratch: CAPQL behaviour policy -> D4MORL-style dataset -> MODT(P).
+
+The paper's expert is PEDA's MODT(P) trained on D4MORL, which cannot be
+obtained; this recipe rebuilds one (SPEC section 4):
+
+1. a preference-conditioned behaviour policy trained online with CAPQL
+   (:mod:`trex_core.behaviour`);
+2. a dataset of trajectories collected with it at preferences drawn uniformly
+   on the simplex, written in the D4MORL layout (a pickled list of dicts of
+   numpy arrays: observations, actions, next_observations, raw_rewards,
+   preference, terminals), so PEDA's real files can be used instead;
+3. MODT(P) trained on it with the pipeline's trainer; the preference ->
+   return regression of the target returns is fitted on the dataset;
+4. an evaluation at 11 evenly spaced preferences and the paper's three.
+
+The experts shipped with the package sit beside this file as ``<env>.pt``
+(loaded with torch alone) and ``<env>.json`` (their card).
+"""
+
+from __future__ import annotations
+
+import pickle
+import time
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+from tqdm.auto import tqdm
+
+from .. import artifacts, envs
+from ..behaviour import DEFAULT_GAMMA, BehaviourConfig, BehaviourPolicy, train_behaviour
+from ..modt import MODT
+from ..policies import TrainConfig, Trajectories, evaluate, train
+from ..sampling import FunctionActor, rollout
+
+HERE = Path(__file__).parent
+PAPER_PREFERENCES = [(0.25, 0.75), (0.5, 0.5), (0.75, 0.25)]
+D4MORL_KEYS = ("observations", "actions", "next_observations", "raw_rewards", "preference", "terminals")
+
+
+def default_path(env: str) -> Path:
+    """The shipped expert of a paper environment."""
+    name = envs.short_name(env)
+    p = HERE / f"{name}.pt"
+    if not p.exists():
+        shipped = sorted(q.stem for q in HERE.glob("*.pt"))
+        raise FileNotFoundError(f"no expert is shipped for {env!r} (shipped: {shipped}); pass --expert PATH")
+    return p
+
+
+def load(path: Path, env: str | None = None) -> MODT:
+    """Load an expert checkpoint; with ``env``, check its sizes match the environment's."""
+    model = MODT.from_checkpoint(artifacts.load_checkpoint(path))
+    if env is not None:
+        s = envs.spec(env)
+        have = (model.cfg.state_dim, model.cfg.act_dim, model.cfg.n_obj)
+        want = (s["obs_dim"], s["act_dim"], s["n_obj"])
+        if have != want:
+            raise ValueError(
+                f"checkpoint {path} has (state, action, objective) sizes {have}; environment {s['env_id']} has {want}"
+            )
+    return model
+
+
+def card(env: str) -> dict:
+    return artifacts.load_json(HERE / f"{envs.short_name(env)}.json")
+
+
+# -- the recipe --------------------------------------------------------------------------------
+
+
+def _expert_train_config() -> TrainConfig:
+    return TrainConfig(n_layer=3, n_embd=128, steps=3000, eval_every=500, select_episodes=1, warmup=300, lr=3e-4)
+
+
+@dataclass
+class ExpertConfig:
+    """The whole recipe for one environment."""
+
+    env: str = "halfcheetah"
+    """Short name or gymnasium id."""
+    behaviour: BehaviourConfig = field(default_factory=BehaviourConfig)
+    """CAPQL settings (env is copied from above)."""
+    n_trajectories: int = 200
+    """Trajectories in the dataset."""
+    T: int = 500
+    """Episode length of the dataset and of evaluations."""
+    dataset_seed: int = 1
+    """Seed of the dataset's preferences, resets and action noise."""
+    modt: TrainConfig = field(default_factory=_expert_train_config)
+    """MODT(P) size and budget."""
+    eval_points: int = 11
+    """Evenly spaced preferences of the evaluation (plus the paper's three)."""
+    eval_episodes: int = 5
+    """Episodes per evaluated preference."""
+    eval_seed: int = 300_000
+    """First seed of the evaluation episodes."""
+
+    def __post_init__(self):
+        if isinstance(self.behaviour, dict):
+            self.behaviour = BehaviourConfig(**{**self.behaviour, "net_arch": tuple(self.behaviour["net_arch"])})
+        if isinstance(self.modt, dict):
+            self.modt = TrainConfig(**self.modt)
+        self.behaviour.env = self.env
+
+
+def default_config(env: str) -> ExpertConfig:
+    name = envs.short_name(env)
+    return ExpertConfig(env=env, behaviour=BehaviourConfig(env=env, gamma=DEFAULT_GAMMA.get(name, 0.99)))
+
+
+def simplex_grid(n_points: int, n_obj: int = 2) -> np.ndarray:
+    """Evenly spaced preferences (two objectives: (0,1), ..., (1,0))."""
+    if n_obj != 2:
+        raise ValueError(f"an evenly spaced grid is built for 2 objectives; got {n_obj}")
+    a = np.linspace(0, 1, n_points)
+    return np.stack([a, 1 - a], 1).astype(np.float32)
+
+
+def collect_dataset(policy: BehaviourPolicy, cfg: ExpertConfig, path: Path) -> list[dict]:
+    """Roll the (stochastic) behaviour policy out at ω ~ Uniform(simplex); write the D4MORL layout."""
+    import torch
+
+    n_obj = envs.spec(cfg.env)["n_obj"]
+    rng = np.random.default_rng(cfg.dataset_seed)
+    gen = torch.Generator().manual_seed(cfg.dataset_seed)
+    prefs = rng.dirichlet(np.ones(n_obj), size=cfg.n_trajectories).astype(np.float32)
+    prefs /= prefs.sum(1, keepdims=True)
+    actor = FunctionActor(lambda o, w: policy(o, w, stochastic=True, generator=gen))
+    data = []
+    for i, w in enumerate(tqdm(prefs, desc="collecting dataset")):
+        ep = rollout(actor, envs.resolve(cfg.env), w, [cfg.dataset_seed * 100_000 + i], T=cfg.T)
+        n = int(ep.lengths[0])
+        obs = ep.obs[0, :n]
+        # next observation of the last step is not kept by the rollout: repeat the last one (D4MORL marks it terminal)
+        data.append({
+            "observations": obs, "actions": ep.actions[0, :n], "next_observations": np.concatenate([obs[1:], obs[-1:]]),
+            "raw_rewards": ep.rewards[0, :n], "preference": np.tile(w, (n, 1)),
+            "terminals": np.arange(n) == n - 1,
+        })  # fmt: skip
+    artifacts._atomic(Path(path), lambda f: pickle.dump(data, f))
+    return data
+
+
+def load_d4morl(path_or_data) -> Trajectories:
+    """Read a D4MORL-layout dataset (file or list of dicts) into :class:`Trajectories`, checking keys and shapes."""
+    if isinstance(path_or_data, (str, Path)):
+        try:
+            with open(path_or_data, "rb") as f:
+                data = pickle.load(f)
+        except (OSError, pickle.UnpicklingError, EOFError) as e:
+            raise artifacts.ArtifactError(f"cannot read dataset {path_or_data}: {e}") from e
+    else:
+        data = path_or_data
+    if not isinstance(data, list) or not data:
+        raise ValueError(f"a D4MORL dataset is a non-empty list of trajectories; got {type(data).__name__}")
+    for i, tr in enumerate(data):
+        missing = [k for k in D4MORL_KEYS if k not in tr]
+        if missing:
+            raise ValueError(f"trajectory {i} lacks key(s) {missing}; the D4MORL layout has {list(D4MORL_KEYS)}")
+        n = len(tr["observations"])
+        for k in D4MORL_KEYS:
+            if len(tr[k]) != n:
+                raise ValueError(f"trajectory {i}: {k} has {len(tr[k])} rows, observations has {n}")
+        if np.ndim(tr["raw_rewards"]) != 2 or np.shape(tr["preference"]) != np.shape(tr["raw_rewards"]):
+            raise ValueError(
+                f"trajectory {i}: raw_rewards {np.shape(tr['raw_rewards'])} and preference {np.shape(tr['preference'])} "
+                "must both be (T, n_obj)"
+            )
+    L = max(len(tr["observations"]) for tr in data)
+    N = len(data)
+
+    def pad(key, dtype=np.float32):
+        first = np.asarray(data[0][key])
+        out = np.zeros((N, L, *first.shape[1:]), dtype)
+        for i, tr in enumerate(data):
+            out[i, : len(tr[key])] = tr[key]
+        return out
+
+    obs, act, rew = pad("observations"), pad("actions"), pad("raw_rewards")
+    w = np.stack([np.asarray(tr["preference"][0], np.float32) for tr in data])
+    suffix = np.flip(np.cumsum(np.flip(rew, 1), 1), 1)
+    lengths = np.array([len(tr["observations"]) for tr in data])
+    ts = np.broadcast_to(np.arange(L), (N, L)).copy()
+    return Trajectories(obs, act, suffix * w[:, None, :], ts, w, lengths, rew.sum(1))
+
+
+def evaluate_expert(model: MODT, cfg: ExpertConfig, progress: bool = True) -> pd.DataFrame:
+    """Returns at the evaluation grid and the paper's preferences, ``eval_episodes`` each."""
+    grid = [tuple(map(float, w)) for w in simplex_grid(cfg.eval_points)] + PAPER_PREFERENCES
+    seeds = [cfg.eval_seed + j for j in range(cfg.eval_episodes)]
+    rows = []
+    for w in tqdm(grid, desc="evaluating expert", disable=not progress):
+        r = evaluate(model, cfg.env, w, seeds, cfg.T)
+        rows.append({"w1": w[0], "w2": w[1], "R1": r.mean[0], "R2": r.mean[1], "R1 std": r.std[0], "R2 std": r.std[1],
+                     "w.R": float(r.scalarised.mean()), "paper": w in PAPER_PREFERENCES})  # fmt: skip
+    return pd.DataFrame(rows)
+
+
+def evaluate_behaviour(policy: BehaviourPolicy, cfg: ExpertConfig) -> pd.DataFrame:
+    grid = [tuple(map(float, w)) for w in simplex_grid(cfg.eval_points)] + PAPER_PREFERENCES
+    seeds = [cfg.eval_seed + j for j in range(cfg.eval_episodes)]
+    actor = FunctionActor(lambda o, w: policy(o, w))
+    rows = []
+    for w in grid:
+        ep = rollout(actor, envs.resolve(cfg.env), w, seeds, cfg.T)
+        R = ep.returns
+        rows.append({"w1": w[0], "w2": w[1], "R1": R[:, 0].mean(), "R2": R[:, 1].mean(),
+                     "w.R": float((R @ np.asarray(w)).mean()), "paper": w in PAPER_PREFERENCES})  # fmt: skip
+    return pd.DataFrame(rows)
+
+
+def hypervolume(points: np.ndarray, ref=(0.0, 0.0)) -> float:
+    """2-D hypervolume dominated by ``points`` (maximisation) above the reference point."""
+    P = np.asarray(points, float)
+    if P.ndim != 2 or P.shape[1] != 2:
+        raise ValueError(f"hypervolume is computed for 2 objectives; got points of shape {P.shape}")
+    P = P[(P > np.asarray(ref)).all(1)]
+    if len(P) == 0:
+        return 0.0
+    P = P[np.argsort(-P[:, 0])]
+    hv, best_y = 0.0, ref[1]
+    for x, y in P:
+        if y > best_y:
+            hv += (x - ref[0]) * (y - best_y)
+            best_y = y
+    return float(hv)
+
+
+def train_expert(cfg: ExpertConfig, workdir: Path, progress: bool = True, dataset: str | None = None) -> tuple[MODT, dict]:
+    """Run (or resume) the whole recipe in ``workdir``; returns the expert and its card.
+
+    With ``dataset`` (a D4MORL-layout file, e.g. PEDA's own) steps 1-2 are skipped.
+    """
+    workdir = Path(workdir)
+    wall, behaviour = {}, None
+    if dataset is None:
+        behaviour = train_behaviour(cfg.behaviour, workdir / "behaviour")
+        wall["behaviour_s"] = artifacts.load_json(workdir / "behaviour" / "behaviour.json")["wall_s"]
+        ds_path = workdir / "dataset.pkl"
+        ds_key = artifacts.digest(cfg.behaviour, cfg.n_trajectories, cfg.T, cfg.dataset_seed)
+        key_file = workdir / "dataset.key.json"
+        if ds_path.exists() and key_file.exists() and artifacts.load_json(key_file).get("key") == ds_key:
+            data = load_d4morl(ds_path)
+        else:
+            t0 = time.time()
+            data = load_d4morl(collect_dataset(behaviour, cfg, ds_path))
+            artifacts.save_json(key_file, {"key": ds_key, "wall_s": time.time() - t0})
+        wall["dataset_s"] = artifacts.load_json(key_file)["wall_s"]
+    else:
+        data, ds_key = load_d4morl(dataset), artifacts.file_digest(dataset)
+    model_path = workdir / "expert.pt"
+    modt_key = artifacts.digest(ds_key, cfg.modt)
+    ckpt = artifacts.load_checkpoint(model_path) if model_path.exists() else {}
+    if ckpt.get("recipe_key") == modt_key:
+        model, log = MODT.from_checkpoint(ckpt), ckpt["train_log"]
+    else:
+        model, log = train(data, cfg.env, cfg.modt, PAPER_PREFERENCES, cfg.T, workdir / "modt_resume.pt", desc="training MODT(P)")
+        log = {k: log[k] for k in ("best_step", "best_score", "wall_s", "evals")}
+        artifacts.save_checkpoint(model_path, model.checkpoint(recipe_key=modt_key, train_log=log))
+    wall["modt_s"] = log["wall_s"]
+    table = evaluate_expert(model, cfg, progress)
+    table.to_csv(workdir / "evaluation.csv", index=False)
+    info = {
+        "env": envs.resolve(cfg.env),
+        "recipe": {**asdict(cfg), "behaviour": {**asdict(cfg.behaviour), "net_arch": list(cfg.behaviour.net_arch)}},
+        "dataset_file": str(dataset) if dataset else "collected by the recipe",
+        "model": asdict(model.cfg),
+        "n_params": model.n_params(),
+        "dataset": {
+            "trajectories": int(len(data.lengths)),
+            "transitions": int(data.lengths.sum()),
+            "returns": data.returns.tolist(),
+            "preferences": data.preference.tolist(),
+        },  # fmt: skip
+        "training": {
+            "behaviour_steps": cfg.behaviour.steps if dataset is None else None,
+            "modt_steps": cfg.modt.steps,
+            "modt_best_step": log["best_step"],
+            "modt_evals": log["evals"],
+            "wall_s": wall,
+        },  # fmt: skip
+        "hypervolume": {"expert": hypervolume(table[~table.paper][["R1", "R2"]].values)},
+        "evaluation": table.to_dict(orient="records"),
+    }
+    if behaviour is not None:
+        btable = evaluate_behaviour(behaviour, cfg)
+        btable.to_csv(workdir / "behaviour_evaluation.csv", index=False)
+        info["hypervolume"]["behaviour"] = hypervolume(btable[~btable.paper][["R1", "R2"]].values)
+        info["behaviour_evaluation"] = btable.to_dict(orient="records")
+    artifacts.save_json(workdir / "card.json", info)
+    return model, info
+
+
+def ship(workdir: Path, env: str) -> Path:
+    """Copy a trained expert and its card next to this file, making it the default for env."""
+    name = envs.short_name(env)
+    ckpt = artifacts.load_checkpoint(Path(workdir) / "expert.pt")
+    ckpt = {"model": ckpt["model"], "config": ckpt["config"]}
+    artifacts.save_checkpoint(HERE / f"{name}.pt", ckpt)
+    artifacts.save_json(HERE / f"{name}.json", artifacts.load_json(Path(workdir) / "card.json"))
+    return HERE / f"{name}.pt"

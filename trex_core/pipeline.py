@@ -1,0 +1,257 @@
+"""One PLA cell (one environment, one preference, one seed), stage by stage, cached on disk.
+
+Each stage writes under ``runs/<env>/<preference>/seed<n>/<stage>/`` together
+with ``key.json``, a hash of everything its output depends on. A stage whose
+key matches is loaded instead of recomputed, and every write is atomic, so a
+cell killed at any moment resumes where it stopped. The complementary
+policies are cached one by one.
+"""
+
+from __future__ import annotations
+
+import time
+import warnings
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+from tqdm.auto import tqdm
+
+from . import artifacts, attribution, clustering, encoding, envs, experts, policies, sampling, segments
+from .clustering import ClusterConfig, Clusters
+from .encoding import Embeddings
+from .modt import MODT, MODTActor
+from .policies import Returns, TrainConfig
+from .sampling import Episodes, SampleConfig
+from .seeding import seed_everything
+from .segments import SegmentConfig, Segments
+
+
+@dataclass
+class CellConfig:
+    """Everything one PLA cell depends on (the notebook's parameters cell lists the same fields)."""
+
+    env: str = "halfcheetah"
+    """Short name (halfcheetah, ant, swimmer) or a gymnasium / MO-Gymnasium id."""
+    preference: tuple[float, ...] = (0.5, 0.5)
+    """ω_k: non-negative, one entry per objective, summing to 1."""
+    seed: int = 0
+    """Replication seed: seeds sampling, clustering and every proxy training."""
+    expert: str | None = None
+    """Path of an expert checkpoint; None: the expert shipped for env."""
+    sample: SampleConfig = field(default_factory=SampleConfig)
+    """m, ε, T of D_k."""
+    segment: SegmentConfig = field(default_factory=SegmentConfig)
+    """l and α of the sub-trajectories."""
+    encoder: str = "transformer"
+    """'transformer' (the expert's own embedding, the paper's) or 'features' (model-free)."""
+    cluster: ClusterConfig = field(default_factory=ClusterConfig)
+    """k range and K-means settings."""
+    proxy: TrainConfig = field(default_factory=TrainConfig)
+    """Size and budget of pi_k and every pi_c (identical for all)."""
+    report_episodes: int = 10
+    """Evaluation episodes per policy for the reported returns."""
+    report_seed: int = 200_000
+    """First seed of the report episodes (disjoint from the selection seeds)."""
+    min_train_segments: int = 10
+    """A pi_c whose training set would be smaller than this is reported as not trainable."""
+    runs: str = "runs"
+    """Root of the run directories."""
+
+    def __post_init__(self):
+        for name, cls in (
+            ("sample", SampleConfig),
+            ("segment", SegmentConfig),
+            ("cluster", ClusterConfig),
+            ("proxy", TrainConfig),
+        ):
+            v = getattr(self, name)
+            if isinstance(v, dict):
+                setattr(self, name, cls(**v))
+        self.preference = tuple(float(x) for x in self.preference)
+
+    @property
+    def directory(self) -> Path:
+        pref = "-".join(f"{x:g}" for x in self.preference)
+        return Path(self.runs) / envs.short_name(self.env) / pref / f"seed{self.seed}"
+
+    def validate(self) -> dict:
+        """Check every setting before any work starts; returns the environment's sizes."""
+        spec = envs.spec(self.env)
+        sampling.check_preference(self.preference, spec["n_obj"])
+        segments.check_config(self.segment, self.sample.T)
+        if self.encoder not in ENCODERS:
+            raise ValueError(f"unknown encoder {self.encoder!r}; expected one of {sorted(ENCODERS)}")
+        n_max = self.sample.m * ((self.sample.T - self.segment.l) // (self.segment.l - self.segment.alpha) + 1)
+        clustering.check_config(self.cluster, n_max)
+        if self.report_episodes < 1:
+            raise ValueError(f"report_episodes={self.report_episodes}; expected at least 1")
+        return spec
+
+
+ENCODERS = {"transformer", "features"}
+
+
+@dataclass
+class CellResult:
+    config: CellConfig
+    episodes: Episodes
+    segments: Segments
+    embeddings: Embeddings
+    clusters: Clusters
+    returns: dict[str, Returns]
+    table: pd.DataFrame
+    timings: dict[str, float]
+    skipped: dict[int, str]
+    directory: Path
+
+
+class _Stage:
+    """A cached stage: ``fresh`` tells whether its key changed; ``done()`` records the key."""
+
+    def __init__(self, root: Path, name: str, *key_parts):
+        self.dir = root / name
+        self.key = artifacts.digest(*key_parts)
+        kf = self.dir / "key.json"
+        try:
+            old = artifacts.load_json(kf)["key"] if kf.exists() else None
+        except artifacts.ArtifactError:
+            old = None
+        self.fresh = old != self.key
+
+    def path(self, name: str) -> Path:
+        return self.dir / name
+
+    def done(self) -> None:
+        artifacts.save_json(self.dir / "key.json", {"key": self.key})
+
+
+def _cached_arrays(stage: _Stage, name: str, cls, compute):
+    p = stage.path(name)
+    if not stage.fresh and p.exists():
+        try:
+            return artifacts.load_arrays(cls, p)
+        except artifacts.ArtifactError as e:
+            warnings.warn(f"{e}; recomputing", stacklevel=2)
+    obj = compute()
+    artifacts.save_arrays(p, obj)
+    return obj
+
+
+def _cached_returns(path: Path, compute) -> Returns:
+    if path.exists():
+        try:
+            return artifacts.load_arrays(Returns, path)
+        except artifacts.ArtifactError as e:
+            warnings.warn(f"{e}; recomputing", stacklevel=2)
+    r = compute()
+    artifacts.save_arrays(path, r)
+    return r
+
+
+def run_cell(cfg: CellConfig, progress: bool = True) -> CellResult:
+    """PLA at one preference: sample D_k, split, encode, cluster, train pi_k and every pi_c, attribute."""
+    spec = cfg.validate()
+    expert_path = Path(cfg.expert) if cfg.expert else experts.default_path(cfg.env)
+    expert = experts.load(expert_path, cfg.env)
+    w = np.asarray(cfg.preference, np.float32)
+    root = cfg.directory
+    root.mkdir(parents=True, exist_ok=True)
+    artifacts.save_json(root / "config.json", {**asdict(cfg), "expert_path": str(expert_path)})
+    timings: dict[str, float] = {}
+    seed_everything(cfg.seed)
+    expert_id = artifacts.file_digest(expert_path)
+
+    def timed(name, fn):
+        t0 = time.time()
+        out = fn()
+        timings[name] = time.time() - t0
+        return out
+
+    # 1. sampling
+    s_cfg = SampleConfig(**{**asdict(cfg.sample), "seed": cfg.sample.seed + 1000 * cfg.seed})
+    st = _Stage(root, "sampling", expert_id, spec["env_id"], cfg.preference, s_cfg)
+    episodes = timed("sampling", lambda: _cached_arrays(st, "episodes.npz", Episodes,
+                     lambda: sampling.sample(MODTActor(expert), cfg.env, w, s_cfg, progress=progress)))  # fmt: skip
+    st.done()
+    # 2. segmentation
+    sg = _Stage(root, "segments", st.key, cfg.segment)
+    seg = timed("segments", lambda: _cached_arrays(sg, "segments.npz", Segments, lambda: segments.split(episodes, cfg.segment)))
+    sg.done()
+    # 3. encoding
+    en = _Stage(root, "encoding", sg.key, cfg.encoder, expert_id if cfg.encoder == "transformer" else None)
+    enc = encoding.TransformerEncoder(expert) if cfg.encoder == "transformer" else encoding.FeatureEncoder()
+    emb = timed("encoding", lambda: _cached_arrays(en, "embeddings.npz", Embeddings, lambda: encoding.encode(seg, enc)))
+    en.done()
+    # 4. clustering
+    c_cfg = ClusterConfig(**{**asdict(cfg.cluster), "random_state": cfg.cluster.random_state + cfg.seed})
+    cs = _Stage(root, "clustering", en.key, c_cfg)
+    cl = timed("clustering", lambda: _cached_arrays(cs, "clusters.npz", Clusters, lambda: clustering.cluster(emb.vectors, c_cfg)))
+    cs.done()
+    # 5. the expert, pi_k and every pi_c, evaluated on the report seeds
+    report = [cfg.report_seed + j for j in range(cfg.report_episodes)]
+    ev = _Stage(root, "evaluation", expert_id, spec["env_id"], cfg.preference, report, cfg.sample.T)
+    if ev.fresh:
+        ev.path("expert.npz").unlink(missing_ok=True)
+    returns = {"expert": timed("expert evaluation", lambda: _cached_returns(
+        ev.path("expert.npz"), lambda: policies.evaluate(expert, cfg.env, w, report, cfg.sample.T)))}  # fmt: skip
+    ev.done()
+    p_cfg = TrainConfig(**{**asdict(cfg.proxy), "seed": cfg.proxy.seed + cfg.seed})
+    po = _Stage(root, "policies", cs.key, p_cfg, report, cfg.min_train_segments)
+    if po.fresh:
+        for f in po.dir.glob("*") if po.dir.exists() else []:
+            f.unlink()
+    masks = {"original": np.ones(len(seg), bool)} | {f"c{c}": cl.labels != c for c in range(cl.k)}
+    skipped, models = {}, {}
+    t0 = time.time()
+    for name, keep in tqdm(masks.items(), desc="pi_k and pi_c", disable=not progress):
+        if keep.sum() < cfg.min_train_segments:
+            skipped[int(name[1:])] = f"only {int(keep.sum())} sub-trajectories left without it (< {cfg.min_train_segments})"
+            warnings.warn(f"cluster {name}: {skipped[int(name[1:])]}; not trained", stacklevel=2)
+            continue
+        models[name] = _proxy(po, name, seg.subset(keep), cfg.env, w, p_cfg, cfg.sample.T, progress)
+        returns[name] = _cached_returns(
+            po.path(f"{name}_returns.npz"), lambda m=models[name]: policies.evaluate(m, cfg.env, w, report, cfg.sample.T)
+        )
+    po.done()
+    timings["policies"] = time.time() - t0
+    # 6. attribution
+    t0 = time.time()
+    a_k = attribution.predict_actions(models["original"], seg)
+    actions = {
+        c: attribution.action_deviation(a_k, attribution.predict_actions(models[f"c{c}"], seg), cl.labels, c)
+        for c in range(cl.k) if f"c{c}" in models
+    }  # fmt: skip
+    comp = {c: returns[f"c{c}"].mean for c in range(cl.k) if f"c{c}" in returns}
+    stds = {k: r.std for k, r in returns.items()}
+    df = attribution.table(w, returns["expert"].mean, returns["original"].mean, comp, actions, stds)
+    df.insert(2, "size", [np.nan, len(seg)] + [int(cl.sizes[c]) for c in comp])
+    for c, why in skipped.items():
+        df.loc[len(df)] = {"preference": df.preference[0], "policy": f"c{c}", "size": int(cl.sizes[c]), "note": why}
+    _csv(df, root / "attribution" / "table.csv")
+    timings["attribution"] = time.time() - t0
+    artifacts.save_json(root / "timings.json", timings)
+    return CellResult(cfg, episodes, seg, emb, cl, returns, df, timings, skipped, root)
+
+
+def _proxy(stage: _Stage, name: str, seg: Segments, env, w, p_cfg: TrainConfig, T: int, progress: bool) -> MODT:
+    path = stage.path(f"{name}.pt")
+    if path.exists():
+        try:
+            return MODT.from_checkpoint(artifacts.load_checkpoint(path))
+        except (artifacts.ArtifactError, RuntimeError, KeyError) as e:
+            warnings.warn(f"{e}; retraining {name}", stacklevel=2)
+    model, log = policies.train(
+        policies.Trajectories.from_segments(seg), env, p_cfg, [w], T, resume_path=stage.path(f"{name}.resume.pt"),
+        desc=f"training {name}", progress=progress,
+    )  # fmt: skip
+    artifacts.save_json(stage.path(f"{name}.json"), log)
+    artifacts.save_checkpoint(path, model.checkpoint(train_log_best_step=log["best_step"]))
+    stage.path(f"{name}.resume.pt").unlink(missing_ok=True)
+    stage.path(f"{name}.resume.json").unlink(missing_ok=True)
+    return model
+
+
+def _csv(df: pd.DataFrame, path: Path) -> None:
+    artifacts._atomic(path, lambda f: f.write(df.to_csv(index=False).encode()))

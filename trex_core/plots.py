@@ -1,0 +1,65 @@
+"""Figures of the book and of ``trex pla``; every function returns a matplotlib Figure."""
+
+from __future__ import annotations
+
+import matplotlib.pyplot as plt
+import numpy as np
+import pandas as pd
+
+from .clustering import Clusters
+
+
+def silhouette(cl: Clusters, ax=None, title: str = ""):
+    """Mean silhouette score against k, the chosen k marked."""
+    fig, ax = _fig(ax, (4, 3))
+    ax.plot(cl.ks, cl.silhouette, "o-")
+    ax.axvline(cl.k, color="C3", ls="--", label=f"chosen k = {cl.k}")
+    ax.set(xlabel="k", ylabel="mean silhouette", title=title or "Silhouette analysis")
+    ax.legend()
+    return fig
+
+
+def pca(cl: Clusters, ax=None, title: str = ""):
+    """2-D PCA of the sub-trajectory embeddings, coloured by cluster; stars: representatives."""
+    fig, ax = _fig(ax, (4.5, 4))
+    for c in range(cl.k):
+        m = cl.labels == c
+        ax.scatter(*cl.pca[m].T, s=6, alpha=0.6, color=f"C{c}", label=f"c{c} ({m.sum()})")
+        ax.scatter(*cl.pca[cl.representative[c]], marker="*", s=160, color=f"C{c}", edgecolor="k", zorder=3)
+    ax.set(xlabel="PC 1", ylabel="PC 2", title=title or "Sub-trajectory embeddings")
+    ax.legend(fontsize=7, markerscale=2)
+    return fig
+
+
+def tradeoff(df: pd.DataFrame, ax=None, title: str = ""):
+    """Every policy at its mean (R^1, R^2) with the spread (±1 std) over the report episodes."""
+    fig, ax = _fig(ax, (5, 4))
+    for _, r in df.iterrows():
+        style = {"expert": ("k", "s"), "original": ("C7", "D")}.get(r["policy"], (f"C{int(r['policy'][1:])}", "o"))
+        xerr, yerr = r.get("R1 std", np.nan), r.get("R2 std", np.nan)
+        ax.errorbar(r["R1"], r["R2"], xerr=xerr, yerr=yerr, fmt=style[1], color=style[0], capsize=3, label=r["policy"])
+    orig = df[df.policy == "original"].iloc[0]
+    ax.axvline(orig.R1, color="C7", lw=0.6, ls=":")
+    ax.axhline(orig.R2, color="C7", lw=0.6, ls=":")
+    ax.set(xlabel="$R^1$", ylabel="$R^2$", title=title or "Trade-off plane")
+    ax.legend(fontsize=7)
+    return fig
+
+
+def front(points: dict[str, np.ndarray], ax=None, title: str = ""):
+    """Pareto fronts: {label: (N, 2) returns}."""
+    fig, ax = _fig(ax, (5, 4))
+    for j, (label, P) in enumerate(points.items()):
+        P = np.asarray(P)
+        kw = {"s": 4, "alpha": 0.3} if label.startswith("dataset") else {"s": 30}
+        ax.scatter(P[:, 0], P[:, 1], color=f"C{j}", label=label, **kw)
+    ax.set(xlabel="$R^1$", ylabel="$R^2$", title=title or "Returns across preferences")
+    ax.legend(fontsize=8)
+    return fig
+
+
+def _fig(ax, size):
+    if ax is None:
+        fig, ax = plt.subplots(figsize=size, layout="constrained")
+        return fig, ax
+    return ax.figure, ax

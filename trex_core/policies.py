@@ -1,0 +1,249 @@
+"""Behaviour cloning of MODT(P), evaluation, and the policies of PLA step 4.
+
+One trainer serves the expert (trajectories across preferences) and the
+proxies of PLA: the original policy pi_k trained on all sub-trajectories of
+D_k and the complementary policies pi_c trained on D_k without cluster c.
+Windows of min(K, l) steps are drawn uniformly from the training data; the
+loss is the mean squared error of the predicted actions; AdamW with a linear
+warm-up. Every ``eval_every`` steps the policy is rolled out at ω on the
+*selection* seeds and the weights with the best scalarised return ω·R are
+kept; returns are then reported on separate *report* seeds (the paper
+selects and reports on the same single episode, which is optimistic).
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+import numpy as np
+import torch
+from tqdm.auto import tqdm
+
+from . import artifacts, envs
+from .modt import MODT, ModelConfig, MODTActor, safe_std
+from .sampling import Episodes, rollout
+from .seeding import seed_everything
+from .segments import Segments
+
+
+@dataclass
+class TrainConfig:
+    """Model size and budget of one MODT(P) training (expert or proxy)."""
+
+    n_layer: int = 2
+    """Transformer blocks."""
+    n_embd: int = 64
+    """Token width."""
+    n_head: int = 1
+    """Attention heads."""
+    context: int = 20
+    """K: timesteps of context."""
+    dropout: float = 0.1
+    """Dropout rate."""
+    lr: float = 3e-4
+    """AdamW peak learning rate."""
+    weight_decay: float = 1e-3
+    """AdamW weight decay."""
+    warmup: int = 200
+    """Steps of linear learning-rate warm-up."""
+    batch: int = 64
+    """Windows per gradient step."""
+    steps: int = 2000
+    """Gradient steps."""
+    eval_every: int = 500
+    """Steps between evaluations for checkpoint selection (0: keep the last weights)."""
+    select_episodes: int = 3
+    """Episodes per selection evaluation (seeds select_seed, select_seed+1, ...)."""
+    select_seed: int = 100_000
+    """First seed of the selection episodes; keep it apart from the report seeds."""
+    seed: int = 0
+    """Seed of initialisation, window sampling and dropout."""
+
+
+@dataclass
+class Trajectories:
+    """Training data for behaviour cloning, padded to a common length L."""
+
+    obs: np.ndarray  # (N, L, obs_dim)
+    actions: np.ndarray  # (N, L, act_dim)
+    rtg: np.ndarray  # (N, L, n_obj) weighted returns-to-go
+    timesteps: np.ndarray  # (N, L)
+    preference: np.ndarray  # (N, n_obj)
+    lengths: np.ndarray  # (N,)
+    returns: np.ndarray  # (N, n_obj) cumulative return R of the episode each row comes from
+
+    @classmethod
+    def from_segments(cls, seg: Segments) -> Trajectories:
+        n, L = len(seg), seg.obs.shape[1]
+        w = np.tile(seg.preference, (n, 1))
+        return cls(seg.obs, seg.actions, seg.rtg, seg.timesteps, w, np.full(n, L), seg.episode_return)
+
+    @classmethod
+    def from_episodes(cls, ep: Episodes) -> Trajectories:
+        n = len(ep.lengths)
+        return cls(ep.obs, ep.actions, ep.rtg(), np.array(ep.timesteps), np.tile(ep.preference, (n, 1)), ep.lengths, ep.returns)
+
+
+@dataclass
+class Returns:
+    """Returns of a policy at ω on a list of seeds."""
+
+    per_episode: np.ndarray  # (N, n_obj)
+    seeds: np.ndarray  # (N,)
+    preference: np.ndarray  # (n_obj,)
+
+    @property
+    def mean(self) -> np.ndarray:
+        return self.per_episode.mean(0)
+
+    @property
+    def std(self) -> np.ndarray:
+        return self.per_episode.std(0)
+
+    @property
+    def scalarised(self) -> np.ndarray:
+        """ω·R of every episode."""
+        return self.per_episode @ self.preference
+
+
+def build_model(cfg: TrainConfig, data: Trajectories, env_spec: dict) -> MODT:
+    """A fresh MODT(P) sized for the environment, with normalisation and return regression fitted on data."""
+    sizes = (data.obs.shape[-1], data.actions.shape[-1], data.rtg.shape[-1])
+    want = (env_spec["obs_dim"], env_spec["act_dim"], env_spec["n_obj"])
+    if sizes != want:
+        raise ValueError(f"training data has (obs, act, obj) sizes {sizes}; environment {env_spec['env_id']} has {want}")
+    mcfg = ModelConfig(
+        state_dim=sizes[0], act_dim=sizes[1], n_obj=sizes[2], context=cfg.context, n_layer=cfg.n_layer,
+        n_embd=cfg.n_embd, n_head=cfg.n_head, dropout=cfg.dropout, max_ep_len=max(env_spec["max_steps"], 1),
+    )  # fmt: skip
+    model = MODT(mcfg)
+    valid = np.arange(data.obs.shape[1])[None] < data.lengths[:, None]
+    states = data.obs[valid]
+    model.state_mean.copy_(torch.as_tensor(states.mean(0)))
+    model.state_std.copy_(torch.as_tensor(safe_std(states)))
+    coef, intercept = fit_return_regression(data.preference, data.returns)
+    model.return_coef.copy_(torch.as_tensor(coef))
+    model.return_intercept.copy_(torch.as_tensor(intercept))
+    return model
+
+
+def fit_return_regression(prefs: np.ndarray, returns: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Linear regression ω -> R (per objective). With a single preference it is the mean return."""
+    if np.ptp(prefs, axis=0).max() < 1e-8:
+        return np.zeros((returns.shape[1], prefs.shape[1]), np.float32), returns.mean(0).astype(np.float32)
+    from sklearn.linear_model import LinearRegression
+
+    reg = LinearRegression().fit(prefs, returns)
+    return reg.coef_.astype(np.float32), reg.intercept_.astype(np.float32)
+
+
+def _windows(data: Trajectories, W: int, rng: np.random.Generator, batch: int):
+    weights = np.maximum(data.lengths - W + 1, 0).astype(np.float64)
+    p = weights / weights.sum()
+    i = rng.choice(len(p), size=batch, p=p)
+    s = (rng.random(batch) * weights[i]).astype(np.int64)
+    idx = s[:, None] + np.arange(W)
+    t = lambda a: torch.as_tensor(a[i[:, None], idx])  # noqa: E731
+    return t(data.obs), t(data.actions), t(data.rtg), t(data.timesteps).long(), torch.as_tensor(data.preference[i])
+
+
+def evaluate(model: MODT, env: str, preference, seeds, T: int = 500, target=None, progress=False) -> Returns:
+    """Roll the policy out greedily at ω, all seeds in lockstep."""
+    ep = rollout(MODTActor(model, target), envs.resolve(env), preference, list(seeds), T=T, progress=progress)
+    return Returns(ep.returns, np.asarray(seeds), ep.preference)
+
+
+def train(
+    data: Trajectories,
+    env: str,
+    cfg: TrainConfig,
+    eval_preferences=None,
+    T: int = 500,
+    resume_path: Path | None = None,
+    desc: str = "training",
+    save_every_s: float = 300.0,
+    progress: bool = True,
+) -> tuple[MODT, dict]:
+    """Behaviour-clone MODT(P) on ``data``; returns the selected model and a training log.
+
+    ``eval_preferences`` (list of ω) are the preferences of the selection
+    evaluations; the score is the mean over them of ω·R. With
+    ``resume_path`` the optimiser, step and best weights are saved there every
+    ``save_every_s`` seconds and a run with the same configuration continues
+    from it (another configuration is an error).
+    """
+    spec = envs.spec(env)
+    W = min(cfg.context, int(data.lengths.max()))
+    if (data.lengths >= W).sum() == 0 or len(data.lengths) == 0:
+        raise ValueError(f"no training trajectory is at least {W} steps long ({len(data.lengths)} given)")
+    seed_everything(cfg.seed)
+    model = build_model(cfg, data, spec)
+    opt = torch.optim.AdamW(model.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
+    sched = torch.optim.lr_scheduler.LambdaLR(opt, lambda s: min(1.0, (s + 1) / max(cfg.warmup, 1)))
+    rng = np.random.default_rng(cfg.seed)
+    log = {"config": asdict(cfg), "loss": [], "evals": [], "best_step": None, "best_score": -np.inf, "wall_s": 0.0}
+    best_state, step = None, 0
+    if resume_path is not None and Path(resume_path).exists():
+        state = artifacts.load_checkpoint(resume_path)
+        if state["train_config"] != asdict(cfg):
+            raise ValueError(
+                f"resume checkpoint {resume_path} was written with {state['train_config']}; this run asks for {asdict(cfg)}"
+            )
+        model.load_state_dict(state["model"])
+        opt.load_state_dict(state["optimizer"])
+        sched.load_state_dict(state["scheduler"])
+        step, best_state = state["step"], state["best_model"]
+        log = {**log, **artifacts.load_json(Path(resume_path).with_suffix(".json"))}
+        rng = np.random.default_rng([cfg.seed, step])
+        torch.manual_seed(cfg.seed + step)
+    prefs = [np.asarray(w, np.float32) for w in (eval_preferences or [data.preference[0]])]
+    sel_seeds = [cfg.select_seed + j for j in range(cfg.select_episodes)]
+
+    def save():
+        if resume_path is None:
+            return
+        artifacts.save_json(Path(resume_path).with_suffix(".json"), log)
+        artifacts.save_checkpoint(
+            resume_path,
+            {"model": model.state_dict(), "config": asdict(model.cfg), "optimizer": opt.state_dict(),
+             "scheduler": sched.state_dict(), "step": step, "best_model": best_state, "train_config": asdict(cfg)},
+        )  # fmt: skip
+
+    t0, last_save = time.time() - log["wall_s"], time.time()
+    bar = tqdm(total=cfg.steps, initial=step, desc=desc, leave=False, disable=not progress)
+    while step < cfg.steps:
+        model.train()
+        s, a, g, ts, w = _windows(data, W, rng, cfg.batch)
+        loss = torch.mean((model(s, a, g, ts, w) - a) ** 2)
+        opt.zero_grad(set_to_none=True)
+        loss.backward()
+        torch.nn.utils.clip_grad_norm_(model.parameters(), 0.25)
+        opt.step()
+        sched.step()
+        step += 1
+        bar.update(1)
+        if step % 50 == 0 or step == cfg.steps:
+            log["loss"].append([step, loss.item()])
+            bar.set_postfix(loss=f"{loss.item():.4f}")
+        if cfg.eval_every and (step % cfg.eval_every == 0 or step == cfg.steps):
+            model.eval()
+            rets = [evaluate(model, env, w_, sel_seeds, T) for w_ in prefs]
+            score = float(np.mean([r.scalarised.mean() for r in rets]))
+            log["evals"].append({"step": step, "score": score, "returns": [r.mean.tolist() for r in rets]})
+            if score > log["best_score"]:
+                log["best_score"], log["best_step"] = score, step
+                best_state = {k: v.clone() for k, v in model.state_dict().items()}
+        log["wall_s"] = time.time() - t0
+        if time.time() - last_save > save_every_s:
+            save()
+            last_save = time.time()
+    bar.close()
+    if best_state is not None:
+        model.load_state_dict(best_state)
+    else:
+        log["best_step"] = step
+    log["wall_s"] = time.time() - t0
+    save()
+    return model.eval(), log

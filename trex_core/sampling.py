@@ -1,0 +1,171 @@
+"""Step 1 of PLA: sample the dataset D_k of an expert pi_E at preference ω_k.
+
+m episodes of at most T steps are stepped together: at every step one batched
+call of the actor gives all m actions, and with probability ε each is
+replaced by a uniformly random action. What was executed is what is recorded
+(and what the actor is told, so a Decision Transformer's context stays true).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Protocol
+
+import numpy as np
+from tqdm.auto import tqdm
+
+from . import envs
+
+
+@dataclass
+class SampleConfig:
+    """Settings of the ε-greedy sampling of D_k."""
+
+    m: int = 25
+    """Episodes in D_k."""
+    epsilon: float = 0.05
+    """Probability of a uniformly random action at each step."""
+    T: int = 500
+    """Maximum episode length."""
+    seed: int = 0
+    """Episode j is reset with seed + j; the ε draws use seed as well."""
+
+
+@dataclass
+class Episodes:
+    """D_k: m episodes at one preference, padded to T steps (entries past ``lengths`` are zero)."""
+
+    obs: np.ndarray  # (E, T, obs_dim)
+    actions: np.ndarray  # (E, T, act_dim) executed actions
+    rewards: np.ndarray  # (E, T, n_obj) vector rewards r_t
+    random: np.ndarray  # (E, T) bool: the action was the ε-random one
+    lengths: np.ndarray  # (E,)
+    preference: np.ndarray  # (n_obj,)
+    seeds: np.ndarray  # (E,) reset seed of each episode
+    env_id: str
+
+    @property
+    def returns(self) -> np.ndarray:
+        """Cumulative vector return of every episode, (E, n_obj)."""
+        return self.rewards.sum(axis=1)
+
+    @property
+    def timesteps(self) -> np.ndarray:
+        return np.broadcast_to(np.arange(self.obs.shape[1]), self.obs.shape[:2])
+
+    def rtg(self) -> np.ndarray:
+        """Weighted returns-to-go g_t = ω ⊙ sum_{t'>=t} r_t', (E, T, n_obj)."""
+        suffix = np.flip(np.cumsum(np.flip(self.rewards, 1), 1), 1)
+        return suffix * self.preference
+
+
+class Actor(Protocol):
+    """What the sampler needs from a policy acting in n environments at once."""
+
+    def reset(self, n: int, preference: np.ndarray) -> None: ...
+
+    def act(self, obs: np.ndarray) -> np.ndarray: ...
+
+    def update(self, actions: np.ndarray, rewards: np.ndarray) -> None: ...
+
+
+class FunctionActor:
+    """Wraps any memoryless ``act(obs_batch, preference) -> actions`` as an :class:`Actor`."""
+
+    def __init__(self, fn):
+        self.fn = fn
+
+    def reset(self, n, preference):
+        self.w = np.asarray(preference, dtype=np.float32)
+
+    def act(self, obs):
+        return np.asarray(self.fn(obs, self.w))
+
+    def update(self, actions, rewards):
+        pass
+
+
+def check_preference(w, n_obj: int) -> np.ndarray:
+    """A preference must have n_obj non-negative entries summing to 1; returns it as float32."""
+    w = np.asarray(w, dtype=np.float64).ravel()
+    if w.shape != (n_obj,):
+        raise ValueError(f"preference {w.tolist()} has {w.size} entries; expected {n_obj} (one per objective)")
+    if (w < 0).any():
+        raise ValueError(f"preference {w.tolist()} has negative entries; expected entries >= 0")
+    if abs(w.sum() - 1) > 1e-6:
+        raise ValueError(f"preference {w.tolist()} sums to {w.sum():.6g}; expected entries summing to 1")
+    return w.astype(np.float32)
+
+
+def rollout(
+    actor: Actor,
+    env_id: str,
+    preference,
+    seeds,
+    T: int = 500,
+    epsilon: float = 0.0,
+    rng_seed: int = 0,
+    progress: bool | str = False,
+) -> Episodes:
+    """Run len(seeds) episodes in lockstep, one batched ``actor.act`` per step."""
+    n = len(seeds)
+    venv = [envs.make(env_id) for _ in range(n)]
+    n_obj = venv[0].unwrapped.reward_space.shape[0]
+    w = check_preference(preference, n_obj)
+    space = venv[0].action_space
+    rng = np.random.default_rng(rng_seed)
+    obs_dim, act_dim = venv[0].observation_space.shape[0], space.shape[0]
+    O, A = np.zeros((n, T, obs_dim), np.float32), np.zeros((n, T, act_dim), np.float32)
+    R, rand = np.zeros((n, T, n_obj), np.float32), np.zeros((n, T), bool)
+    lengths = np.full(n, T)
+    obs = np.stack([e.reset(seed=int(s))[0] for e, s in zip(venv, seeds)]).astype(np.float32)
+    for e, s in zip(venv, seeds):
+        e.action_space.seed(int(s))
+    alive = np.ones(n, bool)
+    actor.reset(n, w)
+    bar = tqdm(range(T), desc=progress if isinstance(progress, str) else "rollout", disable=not progress, leave=False)
+    for t in bar:
+        act = np.clip(actor.act(obs), space.low, space.high).astype(np.float32)
+        explore = rng.random(n) < epsilon
+        for j in np.flatnonzero(explore):
+            act[j] = venv[j].action_space.sample()
+        rew = np.zeros((n, n_obj), np.float32)
+        for j in np.flatnonzero(alive):
+            O[j, t], A[j, t], rand[j, t] = obs[j], act[j], explore[j]
+            o, r, term, trunc, _ = venv[j].step(act[j])
+            R[j, t] = rew[j] = r
+            obs[j] = o
+            if term or trunc:
+                alive[j], lengths[j] = False, t + 1
+        actor.update(act, rew)
+        if not alive.any():
+            break
+    for e in venv:
+        e.close()
+    return Episodes(O, A, R, rand, lengths, w, np.asarray(seeds), env_id)
+
+
+def sample(actor: Actor, env: str, preference, cfg: SampleConfig, batched: bool = True, progress=True) -> Episodes:
+    """D_k: cfg.m ε-greedy episodes of the expert at ω_k.
+
+    ``batched=False`` runs one episode at a time as the paper's code does
+    (same seeds, so the same data up to floating-point noise); it exists for
+    the benchmark.
+    """
+    env_id = envs.resolve(env)
+    if cfg.m < 1 or cfg.T < 1 or not 0 <= cfg.epsilon <= 1:
+        raise ValueError(f"SampleConfig m={cfg.m}, T={cfg.T}, epsilon={cfg.epsilon}: expected m>=1, T>=1, 0<=epsilon<=1")
+    seeds = cfg.seed + np.arange(cfg.m)
+    label = "sampling D_k" if progress else False
+    if batched:
+        return rollout(actor, env_id, preference, seeds, cfg.T, cfg.epsilon, cfg.seed, progress=label)
+    parts = [
+        rollout(actor, env_id, preference, [s], cfg.T, cfg.epsilon, cfg.seed * 100003 + int(s))
+        for s in tqdm(seeds, desc="sampling one at a time", disable=not progress, leave=False)
+    ]
+    return Episodes(
+        *(np.concatenate([getattr(p, f) for p in parts]) for f in ("obs", "actions", "rewards", "random", "lengths")),
+        parts[0].preference,
+        seeds,
+        env_id,
+    )
