@@ -1,0 +1,32 @@
+"""Shared fixtures: a tiny MODT(P) expert trained in the test session (seconds, not minutes)."""
+
+import os
+
+os.environ.setdefault("MUJOCO_GL", "egl")
+
+import numpy as np
+import pytest
+import torch
+
+from trex_core import artifacts, policies, sampling
+from trex_core.policies import TrainConfig, Trajectories
+
+torch.set_num_threads(1)
+
+TINY = TrainConfig(n_layer=1, n_embd=32, context=10, steps=20, eval_every=10, select_episodes=1, warmup=5)
+
+
+@pytest.fixture(scope="session")
+def random_episodes():
+    rng = np.random.default_rng(0)
+    actor = sampling.FunctionActor(lambda o, w: rng.uniform(-1, 1, (o.shape[0], 6)))
+    return sampling.sample(actor, "halfcheetah", [0.5, 0.5], sampling.SampleConfig(m=4, T=60), progress=False)
+
+
+@pytest.fixture(scope="session")
+def tiny_expert(tmp_path_factory, random_episodes):
+    """Path of a tiny HalfCheetah MODT(P) checkpoint."""
+    model, _ = policies.train(Trajectories.from_episodes(random_episodes), "halfcheetah", TINY, T=60, progress=False)
+    path = tmp_path_factory.mktemp("expert") / "tiny.pt"
+    artifacts.save_checkpoint(path, model.checkpoint())
+    return path

@@ -1,0 +1,53 @@
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from trex_core import attribution
+
+PAPER = Path(__file__).parents[1] / "book" / "data" / "paper_tables.csv"
+
+
+def test_formulas_two_objectives():
+    dR = attribution.delta_r([100.0, 200.0], [80.0, 220.0])
+    np.testing.assert_allclose(dR, [0.2, -0.1])
+    assert attribution.delta_r_norm(dR) == pytest.approx(np.sqrt(0.05))
+    # Eq. 3 with the typo fixed: |w1 dR1 - w2 dR2|, not |w1 dR1 - w2 dR1|
+    assert attribution.ras([0.25, 0.75], dR) == pytest.approx(abs(0.25 * 0.2 + 0.75 * 0.1))
+
+
+def test_negative_return_keeps_sign_meaning():
+    # energy as -control cost: pi_c spends more energy (-60 < -50): it lost return, so dR must be positive
+    assert attribution.delta_r([-50.0], [-60.0])[0] == pytest.approx(0.2)
+
+
+def test_pairwise_ras_for_three_objectives():
+    w, dR = np.array([0.2, 0.3, 0.5]), np.array([0.1, -0.2, 0.3])
+    wd = w * dR
+    want = abs(wd[0] - wd[1]) + abs(wd[0] - wd[2]) + abs(wd[1] - wd[2])
+    assert attribution.ras(w, dR) == pytest.approx(want)
+
+
+def test_matches_the_paper_halfcheetah_row():
+    """HalfCheetah (0.5,0.5) c0 of Table 1: dR1=-0.340, dR2=0.148, dR=0.371 from the printed R columns."""
+    t = pd.read_csv(PAPER)
+    cell = t[(t.env == "MO-HalfCheetah") & (t.preference == "0.5;0.5")].set_index("policy")
+    dR = attribution.delta_r(cell.loc["original", ["R1", "R2"]].values, cell.loc["c0", ["R1", "R2"]].values)
+    np.testing.assert_allclose(dR, cell.loc["c0", ["dR1", "dR2"]].values.astype(float), atol=1e-3)
+    assert attribution.delta_r_norm(dR) == pytest.approx(cell.loc["c0", "dR"], abs=1e-3)
+
+
+def test_action_deviation_in_and_out_of_cluster():
+    a_k = np.zeros((4, 3, 2))
+    a_c = a_k.copy()
+    a_c[:2] = 1.0  # differs on the first two segments (cluster 0)
+    d = attribution.action_deviation(a_k, a_c, np.array([0, 0, 1, 1]), 0)
+    assert d["ΔA(in c)"] == pytest.approx(np.sqrt(2)) and d["ΔA(rest)"] == 0 and d["ΔA"] == pytest.approx(np.sqrt(2) / 2)
+
+
+def test_table_columns():
+    df = attribution.table([0.5, 0.5], np.array([10, 10]), np.array([9, 11]), {0: np.array([8, 12]), 1: np.array([9, 11])})
+    assert list(df.policy) == ["expert", "original", "c0", "c1"]
+    assert {"R1", "R2", "dR1", "dR2", "dR", "RAS"} <= set(df.columns)
+    assert df.loc[3, "dR"] == 0

@@ -1,0 +1,113 @@
+import json
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from trex_core import artifacts, experts, pipeline
+from trex_core.clustering import ClusterConfig
+from trex_core.pipeline import CellConfig
+from trex_core.policies import TrainConfig
+from trex_core.sampling import SampleConfig
+from trex_core.segments import SegmentConfig
+
+PROXY = TrainConfig(n_layer=1, n_embd=16, context=10, steps=10, eval_every=5, select_episodes=1, warmup=2)
+
+
+def _cfg(tmp_path, expert, **kw):
+    base = dict(env="halfcheetah", preference=(0.5, 0.5), expert=str(expert), runs=str(tmp_path / "runs"),
+                sample=SampleConfig(m=3, T=40), segment=SegmentConfig(l=10, alpha=2),
+                cluster=ClusterConfig(k_min=2, k_max=3, n_init=2), proxy=PROXY, report_episodes=2,
+                min_train_segments=2)  # fmt: skip
+    return CellConfig(**{**base, **kw})
+
+
+def test_cell_end_to_end_and_resume(tmp_path, tiny_expert):
+    cfg = _cfg(tmp_path, tiny_expert)
+    res = pipeline.run_cell(cfg, progress=False)
+    k = res.clusters.k
+    assert list(res.table.policy) == ["expert", "original"] + [f"c{c}" for c in range(k)]
+    table = pd.read_csv(res.directory / "attribution" / "table.csv")
+    np.testing.assert_allclose(table.dR.values[2:], np.hypot(table.dR1, table.dR2).values[2:], rtol=1e-6)
+    assert res.directory == tmp_path / "runs" / "halfcheetah" / "0.5-0.5" / "seed0"
+    assert len(res.segments) == 3 * ((40 - 10) // 8 + 1)
+    # the reported returns come from the report seeds, distinct from the selection seeds
+    assert set(res.returns["original"].seeds) == {200_000, 200_001}
+    # a rerun loads every stage: nothing is retrained (the checkpoint files are untouched)
+    stamps = {p: p.stat().st_mtime_ns for p in res.directory.rglob("*.pt")}
+    again = pipeline.run_cell(cfg, progress=False)
+    assert {p: p.stat().st_mtime_ns for p in res.directory.rglob("*.pt")} == stamps
+    pd.testing.assert_frame_equal(again.table, res.table)
+
+
+def test_interrupted_cell_resumes(tmp_path, tiny_expert):
+    cfg = _cfg(tmp_path, tiny_expert)
+    res = pipeline.run_cell(cfg, progress=False)
+    pol = res.directory / "policies"
+    # simulate a kill during the last complementary policy: its files are gone, and a stage output is truncated
+    last = f"c{res.clusters.k - 1}"
+    (pol / f"{last}.pt").unlink()
+    (pol / f"{last}_returns.npz").unlink()
+    keep = {p: p.stat().st_mtime_ns for p in pol.glob("*.pt")}
+    seg = res.directory / "segments" / "segments.npz"
+    seg.write_bytes(seg.read_bytes()[:100])
+    with pytest.warns(UserWarning, match="cannot read Segments"):
+        again = pipeline.run_cell(cfg, progress=False)
+    assert (pol / f"{last}.pt").exists()
+    assert all(p.stat().st_mtime_ns == t for p, t in keep.items())
+    pd.testing.assert_frame_equal(again.table, res.table)
+
+
+def test_changed_setting_recomputes_downstream_only(tmp_path, tiny_expert):
+    res = pipeline.run_cell(_cfg(tmp_path, tiny_expert), progress=False)
+    sampled = (res.directory / "sampling" / "episodes.npz").stat().st_mtime_ns
+    res2 = pipeline.run_cell(_cfg(tmp_path, tiny_expert, segment=SegmentConfig(l=8, alpha=2)), progress=False)
+    assert (res2.directory / "sampling" / "episodes.npz").stat().st_mtime_ns == sampled
+    assert len(res2.segments) != len(res.segments)
+
+
+def test_feature_encoder_and_seed_directory(tmp_path, tiny_expert):
+    res = pipeline.run_cell(_cfg(tmp_path, tiny_expert, encoder="features", seed=3), progress=False)
+    assert res.embeddings.encoder == "features" and res.directory.name == "seed3"
+
+
+def test_small_cluster_is_reported(tmp_path, tiny_expert):
+    res = pipeline.run_cell(_cfg(tmp_path, tiny_expert, min_train_segments=12), progress=False)
+    notes = res.table[res.table.note.fillna("") != ""]
+    assert len(notes) == res.clusters.k and notes.note.str.contains("sub-trajectories left").all()
+
+
+@pytest.mark.parametrize(
+    "kw,msg",
+    [
+        ({"preference": (0.5, 0.6)}, "sums to"),
+        ({"env": "walker"}, "unknown environment 'walker'"),
+        ({"segment": SegmentConfig(l=5, alpha=5)}, "l=5 <= overlap"),
+        ({"segment": SegmentConfig(l=50, alpha=5)}, "l=50 > episode length T=40"),
+        ({"cluster": ClusterConfig(k_min=5, k_max=3)}, "empty"),
+        ({"cluster": ClusterConfig(k_min=2, k_max=40)}, "only 12 sub-trajectories"),
+        ({"encoder": "lstm"}, "unknown encoder"),
+    ],
+)
+def test_bad_input_fails_before_work(tmp_path, tiny_expert, kw, msg):
+    with pytest.raises(ValueError, match=msg):
+        pipeline.run_cell(_cfg(tmp_path, tiny_expert, **kw), progress=False)
+    assert not (tmp_path / "runs").exists()
+
+
+def test_expert_of_another_env_is_rejected(tmp_path, tiny_expert):
+    with pytest.raises(ValueError, match=r"sizes \(17, 6, 2\); environment trex/MO-Swimmer-v0 has \(8, 2, 2\)"):
+        experts.load(tiny_expert, "swimmer")
+
+
+def test_corrupted_expert(tmp_path):
+    p = tmp_path / "bad.pt"
+    p.write_bytes(b"not a checkpoint")
+    with pytest.raises(artifacts.ArtifactError, match="corrupted or truncated"):
+        experts.load(p, "halfcheetah")
+
+
+def test_config_json_written(tmp_path, tiny_expert):
+    res = pipeline.run_cell(_cfg(tmp_path, tiny_expert), progress=False)
+    cfg = json.loads((res.directory / "config.json").read_text())
+    assert cfg["sample"]["m"] == 3 and cfg["preference"] == [0.5, 0.5]

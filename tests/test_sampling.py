@@ -1,0 +1,41 @@
+import numpy as np
+import pytest
+
+from trex_core import experts, sampling
+from trex_core.modt import MODTActor
+from trex_core.sampling import SampleConfig
+
+
+def test_records_and_lengths(random_episodes):
+    ep = random_episodes
+    assert ep.obs.shape == (4, 60, 17) and ep.rewards.shape == (4, 60, 2)
+    assert (ep.lengths == 60).all() and list(ep.seeds) == [0, 1, 2, 3]
+    np.testing.assert_allclose(ep.returns, ep.rewards.sum(1))
+
+
+def test_batched_equals_one_at_a_time(tiny_expert):
+    """Lockstep sampling with one batched forward pass gives the episodes of the one-at-a-time loop (epsilon=0)."""
+    model = experts.load(tiny_expert, "halfcheetah")
+    cfg = SampleConfig(m=3, T=30, epsilon=0.0)
+    a = sampling.sample(MODTActor(model), "halfcheetah", [0.5, 0.5], cfg, progress=False)
+    b = sampling.sample(MODTActor(model), "halfcheetah", [0.5, 0.5], cfg, batched=False, progress=False)
+    np.testing.assert_allclose(a.obs, b.obs, atol=1e-4)
+    np.testing.assert_allclose(a.returns, b.returns, rtol=1e-4)
+
+
+def test_epsilon_fraction_and_seeding(tiny_expert):
+    model = experts.load(tiny_expert, "halfcheetah")
+    cfg = SampleConfig(m=4, T=50, epsilon=0.3, seed=7)
+    a = sampling.sample(MODTActor(model), "halfcheetah", [0.25, 0.75], cfg, progress=False)
+    b = sampling.sample(MODTActor(model), "halfcheetah", [0.25, 0.75], cfg, progress=False)
+    assert 0.15 < a.random.mean() < 0.45
+    np.testing.assert_array_equal(a.actions, b.actions)
+
+
+@pytest.mark.parametrize(
+    "w,msg",
+    [([0.5, 0.3, 0.2], "3 entries; expected 2"), ([1.2, -0.2], "negative"), ([0.5, 0.6], "sums to 1.1")],
+)
+def test_bad_preference(w, msg):
+    with pytest.raises(ValueError, match=msg):
+        sampling.check_preference(w, 2)
