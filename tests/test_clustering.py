@@ -23,7 +23,9 @@ def test_seeded():
     assert (a.labels == b.labels).all()
 
 
-@pytest.mark.parametrize("kmin,kmax,n,msg", [(4, 3, 50, "empty"), (1, 3, 50, "starts below 2"), (2, 10, 8, "only 8 sub-trajectories")])
+@pytest.mark.parametrize(
+    "kmin,kmax,n,msg", [(4, 3, 50, "empty"), (1, 3, 50, "starts below 2"), (2, 10, 8, "only 8 sub-trajectories")]
+)
 def test_bad_k_range(kmin, kmax, n, msg):
     with pytest.raises(ValueError, match=msg):
         cluster(np.random.default_rng(0).normal(size=(n, 3)), ClusterConfig(k_min=kmin, k_max=kmax))

@@ -208,7 +208,9 @@ def run_cell(cfg: CellConfig, progress: bool = True) -> CellResult:
     for name, keep in tqdm(masks.items(), desc="pi_k and pi_c", disable=not progress):
         if keep.sum() < cfg.min_train_segments:
             if name == "original":
-                raise ValueError(f"D_k has {len(seg)} sub-trajectories; pi_k needs at least min_train_segments={cfg.min_train_segments}")
+                raise ValueError(
+                    f"D_k has {len(seg)} sub-trajectories; pi_k needs at least min_train_segments={cfg.min_train_segments}"
+                )
             skipped[int(name[1:])] = f"only {int(keep.sum())} sub-trajectories left without it (< {cfg.min_train_segments})"
             warnings.warn(f"cluster {name}: {skipped[int(name[1:])]}; not trained", stacklevel=2)
             continue
@@ -230,7 +232,9 @@ def run_cell(cfg: CellConfig, progress: bool = True) -> CellResult:
     df = attribution.table(w, returns["expert"].mean, returns["original"].mean, comp, actions, stds)
     df.insert(2, "size", [np.nan, len(seg)] + [int(cl.sizes[c]) for c in comp])
     df["note"] = ""
-    skipped_rows = [{"preference": df.preference[0], "policy": f"c{c}", "size": int(cl.sizes[c]), "note": why} for c, why in skipped.items()]
+    skipped_rows = [
+        {"preference": df.preference[0], "policy": f"c{c}", "size": int(cl.sizes[c]), "note": why} for c, why in skipped.items()
+    ]
     df = pd.concat([df, pd.DataFrame(skipped_rows)], ignore_index=True) if skipped_rows else df
     _csv(df, root / "attribution" / "table.csv")
     timings["attribution"] = time.time() - t0
