@@ -1,0 +1,63 @@
+"""Benchmark one PLA cell at the paper's parameters (run by hand, not in CI).
+
+    python benchmarks/pla.py [--env halfcheetah] [--preference 0.5 0.5] [--expert PATH]
+
+Prints the wall time of every stage, the peak memory of the process, and the
+speed-up of the batched sampler over sampling the same m x T dataset one
+episode at a time (as the paper's code does), both measured in this run.
+Targets on a 2-core machine: sampler >= 5x, whole cell <= 10 min, peak <= 4 GB.
+"""
+
+from __future__ import annotations
+
+import argparse
+import resource
+import tempfile
+import time
+
+import numpy as np
+import torch
+
+from trex_core import experts, sampling
+from trex_core.modt import MODTActor
+from trex_core.pipeline import CellConfig, run_cell
+
+
+def main() -> None:
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--env", default="halfcheetah")
+    p.add_argument("--preference", type=float, nargs="+", default=[0.5, 0.5])
+    p.add_argument("--expert", default=None)
+    args = p.parse_args()
+    torch.set_num_threads(2)
+    expert_path = args.expert or str(experts.default_path(args.env))
+    model = experts.load(expert_path, args.env)
+    cfg = CellConfig(
+        env=args.env, preference=tuple(args.preference), expert=expert_path, runs=tempfile.mkdtemp(prefix="trex-bench-")
+    )
+
+    t0 = time.perf_counter()
+    batched = sampling.sample(MODTActor(model), args.env, cfg.preference, cfg.sample, progress=False)
+    t_batched = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    single = sampling.sample(MODTActor(model), args.env, cfg.preference, cfg.sample, batched=False, progress=False)
+    t_single = time.perf_counter() - t0
+    print(
+        f"sampling m={cfg.sample.m} x T={cfg.sample.T}: batched {t_batched:.1f} s, one at a time {t_single:.1f} s, "
+        f"ratio {t_single / t_batched:.1f}x (returns {batched.returns.mean(0).round(1)} vs {single.returns.mean(0).round(1)})"
+    )
+
+    t0 = time.perf_counter()
+    res = run_cell(cfg, progress=False)
+    total = time.perf_counter() - t0
+    peak_gb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 2**20
+    print(f"cell {args.env} {cfg.preference}: k={res.clusters.k}, {len(res.segments)} sub-trajectories")
+    for stage, s in res.timings.items():
+        print(f"  {stage:<18} {s:8.1f} s")
+    print(f"  {'total':<18} {total:8.1f} s  ({total / 60:.1f} min)")
+    print(f"peak memory {peak_gb:.2f} GB")
+    print(np.round(res.table[["policy", "R1", "R2", "dR", "RAS"]].set_index("policy"), 3).to_string())
+
+
+if __name__ == "__main__":
+    main()

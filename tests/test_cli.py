@@ -1,0 +1,52 @@
+import pandas as pd
+import pytest
+
+from trex_core import cli
+
+SMALL = ["--m", "3", "--T", "40", "--l", "10", "--alpha", "2", "--cluster-k-max", "3", "--cluster-n-init", "2",
+         "--proxy-n-layer", "1", "--proxy-n-embd", "16", "--proxy-context", "10", "--proxy-steps", "6",
+         "--proxy-eval-every", "3", "--proxy-select-episodes", "1", "--report-episodes", "2",
+         "--min-train-segments", "2", "--quiet"]  # fmt: skip
+
+
+def test_help_documents_every_option(capsys):
+    with pytest.raises(SystemExit):
+        cli.main(["pla", "--help"])
+    out = capsys.readouterr().out
+    for opt in ("--preference", "--m", "--epsilon", "--T", "--l", "--alpha", "--cluster-k-min", "--proxy-steps", "--seed"):
+        assert opt in out
+    assert "Probability of a uniformly random action" in out and "(default: 0.05)" in out
+
+
+def test_pla_writes_table_and_figures(tmp_path, tiny_expert, capsys):
+    rc = cli.main(["pla", "--env", "halfcheetah", "--preference", "0.25", "0.75", "--expert", str(tiny_expert),
+                   "--runs", str(tmp_path), *SMALL])  # fmt: skip
+    assert rc == 0
+    out = tmp_path / "halfcheetah" / "0.25-0.75" / "seed0" / "attribution"
+    for f in ("table.csv", "pca.png", "silhouette.png", "tradeoff.png"):
+        assert (out / f).stat().st_size > 0
+    assert "RAS" in capsys.readouterr().out
+    assert set(pd.read_csv(out / "table.csv").policy) >= {"expert", "original", "c0", "c1"}
+
+
+@pytest.mark.parametrize(
+    "args,msg",
+    [
+        (["--preference", "0.7", "0.7"], "sums to 1.4"),
+        (["--preference", "1"], "has 1 entries; expected 2"),
+        (["--env", "hopper"], "unknown environment 'hopper'"),
+        (["--l", "5", "--alpha", "6"], "l=5 <= overlap alpha=6"),
+    ],
+)
+def test_bad_input_is_a_clear_error(tmp_path, tiny_expert, capsys, args, msg):
+    rc = cli.main(["pla", "--expert", str(tiny_expert), "--runs", str(tmp_path), *SMALL, *args])
+    assert rc == 2 and msg in capsys.readouterr().err
+    assert not any(tmp_path.iterdir())
+
+
+def test_expert_eval(tmp_path, tiny_expert, capsys):
+    rc = cli.main(["expert", "eval", "--env", "halfcheetah", "--expert", str(tiny_expert), "--out", str(tmp_path),
+                   "--eval-points", "3", "--eval-episodes", "1", "--T", "20"])  # fmt: skip
+    assert rc == 0 and (tmp_path / "front.png").exists()
+    assert len(pd.read_csv(tmp_path / "evaluation.csv")) == 6
+    assert "hypervolume" in capsys.readouterr().out

@@ -1,0 +1,85 @@
+import pickle
+
+import numpy as np
+import pytest
+
+from trex_core import experts
+from trex_core.behaviour import BehaviourConfig
+from trex_core.experts import ExpertConfig
+from trex_core.policies import TrainConfig
+
+TINY_RECIPE = ExpertConfig(
+    env="halfcheetah",
+    behaviour=BehaviourConfig(env="halfcheetah", steps=300, learning_starts=100, chunk=150, batch_size=32, net_arch=(32, 32)),
+    n_trajectories=3, T=30,
+    modt=TrainConfig(n_layer=1, n_embd=16, context=10, steps=10, eval_every=5, select_episodes=1, warmup=2),
+    eval_points=3, eval_episodes=1,
+)  # fmt: skip
+
+
+def _d4morl(n=3, T=25, obs=17, act=6):
+    rng = np.random.default_rng(0)
+    out = []
+    for _ in range(n):
+        w = rng.dirichlet([1, 1])
+        out.append({"observations": rng.normal(size=(T, obs)), "actions": rng.uniform(-1, 1, (T, act)),
+                    "next_observations": rng.normal(size=(T, obs)), "raw_rewards": rng.uniform(0, 1, (T, 2)),
+                    "preference": np.tile(w, (T, 1)), "terminals": np.arange(T) == T - 1})  # fmt: skip
+    return out
+
+
+def test_d4morl_loader_reads_the_layout(tmp_path):
+    data = _d4morl()
+    p = tmp_path / "halfcheetah_expert_uniform.pkl"
+    p.write_bytes(pickle.dumps(data))
+    tr = experts.load_d4morl(p)
+    assert tr.obs.shape == (3, 25, 17) and tr.rtg.shape == (3, 25, 2)
+    np.testing.assert_allclose(tr.returns, [d["raw_rewards"].sum(0) for d in data], rtol=1e-5)
+    np.testing.assert_allclose(tr.rtg[:, 0], tr.returns * tr.preference, rtol=1e-5)
+
+
+def test_d4morl_loader_names_what_is_wrong():
+    data = _d4morl()
+    del data[1]["raw_rewards"]
+    with pytest.raises(ValueError, match=r"trajectory 1 lacks key\(s\) \['raw_rewards'\]"):
+        experts.load_d4morl(data)
+    data = _d4morl()
+    data[0]["actions"] = data[0]["actions"][:-3]
+    with pytest.raises(ValueError, match="trajectory 0: actions has 22 rows, observations has 25"):
+        experts.load_d4morl(data)
+
+
+def test_hypervolume_2d():
+    assert experts.hypervolume([[1, 3], [2, 2], [3, 1]]) == pytest.approx(6.0)
+    assert experts.hypervolume([[1, 1], [2, 2]]) == pytest.approx(4.0)  # dominated point adds nothing
+    with pytest.raises(ValueError, match="2 objectives"):
+        experts.hypervolume(np.ones((3, 3)))
+
+
+def test_tiny_recipe_end_to_end_and_resume(tmp_path):
+    """CAPQL -> dataset in the D4MORL layout -> MODT(P) -> evaluation, then a rerun that redoes nothing."""
+    model, info = experts.train_expert(TINY_RECIPE, tmp_path, progress=False)
+    assert (tmp_path / "behaviour" / "behaviour.pt").exists()
+    tr = experts.load_d4morl(tmp_path / "dataset.pkl")
+    assert tr.obs.shape[0] == 3 and info["dataset"]["trajectories"] == 3
+    assert len(info["evaluation"]) == 3 + 3 and "expert" in info["hypervolume"]
+    # the preference -> return regression of the target returns was fitted on the dataset
+    assert model.return_intercept.abs().sum() > 0
+    stamp = (tmp_path / "expert.pt").stat().st_mtime_ns
+    experts.train_expert(TINY_RECIPE, tmp_path, progress=False)
+    assert (tmp_path / "expert.pt").stat().st_mtime_ns == stamp
+    # a resume checkpoint written with another configuration is refused
+    (tmp_path / "behaviour" / "behaviour.pt").unlink()
+    other = ExpertConfig(**{**TINY_RECIPE.__dict__, "behaviour": BehaviourConfig(env="halfcheetah", steps=600, chunk=150)})
+    with pytest.raises(ValueError, match="resume checkpoint .* was written with"):
+        experts.train_expert(other, tmp_path, progress=False)
+
+
+@pytest.mark.parametrize("env", ["halfcheetah", "ant", "swimmer"])
+def test_shipped_experts_load(env):
+    try:
+        path = experts.default_path(env)
+    except FileNotFoundError:
+        pytest.skip(f"no expert shipped for {env} yet")
+    model = experts.load(path, env)
+    assert experts.card(env)["model"]["state_dim"] == model.cfg.state_dim
