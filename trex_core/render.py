@@ -41,3 +41,23 @@ def segment_frames(episodes: Episodes, episode: int, start: int, length: int, si
         obs, *_ = env.step(episodes.actions[episode, t])
     env.close()
     return np.stack(frames)
+
+
+def gif_bytes(frames: np.ndarray, fps: int = 10) -> bytes:
+    """A looping GIF of the frames (Pillow, no ffmpeg needed)."""
+    import io
+
+    from PIL import Image
+
+    buf = io.BytesIO()
+    imgs = [Image.fromarray(f) for f in frames]
+    imgs[0].save(buf, format="GIF", save_all=True, append_images=imgs[1:], duration=int(1000 / fps), loop=0)
+    return buf.getvalue()
+
+
+def gif_html(frames: np.ndarray, width: int = 320, fps: int = 10) -> str:
+    """An inline ``<img>`` of :func:`gif_bytes`, for notebooks and the HTML book."""
+    import base64
+
+    data = base64.b64encode(gif_bytes(frames, fps)).decode()
+    return f'<img src="data:image/gif;base64,{data}" width="{width}" alt="looping GIF of the sub-trajectory"/>'

@@ -1,0 +1,17 @@
+title: "TREX, reproduced"
+author: the trex developers
+copyright: "2026"
+only_build_toc_files: true
+exclude_patterns: [".venv", "venv", ".pytest_cache", "notebooks", "runs", "tests", "README.md", "**/.*.running.ipynb", "_build"]
+execute:
+  execute_notebooks: "off"
+html:
+  use_repository_button: false
+  use_issues_button: false
+sphinx:
+  config:
+    suppress_warnings: ["mystnb.unknown_mime_type"]
+    html_show_copyright: false
+    nb_merge_streams: true
+parse:
+  myst_enable_extensions: ["dollarmath", "amsmath"]

@@ -1,0 +1,154 @@
+"""The book's batch: papermill runs every notebook of ``notebooks/`` into ``book/``.
+
+Profiles fix the budget of every cell:
+
+* ``full``: the paper's parameters (m=25, ε=0.05, T=500, l=20, α=5, k in 2..10)
+  and the default proxy budget; the committed book is built with it;
+* ``quick``: the same pipeline at a small budget (minutes);
+* ``smoke``: tiny budgets for CI (seconds per cell).
+
+The batch is resumable: an executed notebook records the hash of its
+parameters and the profile, and is skipped when both are unchanged. Papermill
+writes to a temporary file that replaces the book's copy only on success.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import time
+from dataclasses import replace
+from pathlib import Path
+
+from . import artifacts
+from .clustering import ClusterConfig
+from .experts import PAPER_PREFERENCES
+from .pipeline import CellConfig
+from .policies import TrainConfig
+from .sampling import SampleConfig
+from .segments import SegmentConfig
+
+ROOT = Path(__file__).resolve().parents[1]
+PAPER_ENVS = ["halfcheetah", "ant", "swimmer"]
+
+PROFILES: dict[str, dict] = {
+    "full": {},
+    "quick": {
+        "sample": SampleConfig(m=8, T=300),
+        "cluster": ClusterConfig(k_min=2, k_max=6, n_init=4),
+        "proxy": TrainConfig(steps=600, eval_every=200, select_episodes=2),
+        "report_episodes": 4,
+    },
+    "smoke": {
+        "sample": SampleConfig(m=3, T=60),
+        "segment": SegmentConfig(l=10, alpha=2),
+        "cluster": ClusterConfig(k_min=2, k_max=3, n_init=2),
+        "proxy": TrainConfig(n_layer=1, n_embd=16, context=10, steps=10, eval_every=5, select_episodes=1, warmup=2),
+        "report_episodes": 2,
+        "min_train_segments": 2,
+    },
+}
+
+
+def profile_name(name: str | None = None) -> str:
+    """The profile: the argument, else $TREX_PROFILE, else 'smoke' (what nbval runs)."""
+    name = name or os.environ.get("TREX_PROFILE", "smoke")
+    if name not in PROFILES:
+        raise ValueError(f"unknown profile {name!r}; expected one of {sorted(PROFILES)}")
+    return name
+
+
+def cell_config(env: str, preference, profile: str | None = None, seed: int = 0, **overrides) -> CellConfig:
+    """The CellConfig of one book cell under a profile; ``overrides`` (not None) replace single fields.
+
+    Keys of the nested settings are given flat: m, epsilon, T, l, alpha, k_min, k_max, proxy_steps, ...
+    """
+    base = CellConfig(env=env, preference=tuple(preference), seed=seed, runs=str(ROOT / "runs" / profile_name(profile)))
+    cfg = replace(base, **PROFILES[profile_name(profile)])
+    nested = {"sample": ("m", "epsilon", "T"), "segment": ("l", "alpha"), "cluster": ("k_min", "k_max", "n_init")}
+    for key, value in overrides.items():
+        if value is None:
+            continue
+        for part, names in nested.items():
+            if key in names:
+                setattr(cfg, part, replace(getattr(cfg, part), **{key: value}))
+                break
+        else:
+            if key.startswith("proxy_"):
+                cfg.proxy = replace(cfg.proxy, **{key.removeprefix("proxy_"): value})
+            elif hasattr(cfg, key):
+                setattr(cfg, key, value)
+            else:
+                raise ValueError(f"unknown cell setting {key!r}")
+    return cfg
+
+
+def pref_tag(w) -> str:
+    return "-".join(f"{x:g}" for x in w)
+
+
+def jobs() -> list[tuple[str, Path, dict]]:
+    """(template, output, parameters) of every notebook of the book, in the order they must run."""
+    out = []
+    for env in PAPER_ENVS:
+        for w in PAPER_PREFERENCES:
+            out.append(("pla.ipynb", Path(f"cells/{env}_{pref_tag(w)}.ipynb"), {"env": env, "preference": list(w)}))
+    for nb in ("experts.ipynb", "tables.ipynb", "clusters.ipynb", "paper_audit.ipynb", "claims.ipynb"):
+        out.append((nb, Path(nb), {}))
+    return out
+
+
+def run(profile: str | None = None, only: list[str] | None = None, force: bool = False, book_dir: Path | None = None) -> None:
+    """Execute the notebooks with papermill into book/ (skipping the ones already done with these parameters)."""
+    import papermill
+
+    profile = profile_name(profile)
+    book_dir = Path(book_dir or ROOT / "book")
+    os.environ["TREX_PROFILE"] = profile
+    os.environ.setdefault("MUJOCO_GL", "egl")
+    for template, rel, params in jobs():
+        if only and not any(o in str(rel) for o in only):
+            continue
+        params = {**params, "profile": profile}
+        target = book_dir / rel
+        key = artifacts.digest(params, artifacts.file_digest(ROOT / "notebooks" / template))
+        if not force and target.exists() and _recorded_key(target) == key:
+            print(f"[book] {rel}: up to date, skipped")
+            continue
+        target.parent.mkdir(parents=True, exist_ok=True)
+        tmp = target.with_name(f".{target.stem}.running.ipynb")
+        t0 = time.time()
+        print(f"[book] {rel}: running {template} with {params}", flush=True)
+        papermill.execute_notebook(
+            str(ROOT / "notebooks" / template), str(tmp), parameters=params, kernel_name="python3", cwd=str(ROOT / "notebooks"),
+            progress_bar=False,
+        )  # fmt: skip
+        nb = json.loads(tmp.read_text())
+        nb["metadata"]["trex"] = {"key": key, "profile": profile, "wall_s": round(time.time() - t0, 1)}
+        tmp.write_text(json.dumps(nb, indent=1))
+        os.replace(tmp, target)
+        print(f"[book] {rel}: done in {time.time() - t0:.0f} s", flush=True)
+
+
+def _recorded_key(path: Path) -> str | None:
+    try:
+        return json.loads(path.read_text())["metadata"].get("trex", {}).get("key")
+    except (OSError, json.JSONDecodeError, KeyError):
+        return None
+
+
+def main(argv=None) -> int:
+    import argparse
+
+    p = argparse.ArgumentParser(prog="python -m trex_core.book", description=__doc__.splitlines()[0])
+    p.add_argument("--profile", default=None, help="full, quick or smoke (default: $TREX_PROFILE or smoke)")
+    p.add_argument("--only", nargs="*", help="run only the notebooks whose output path contains one of these")
+    p.add_argument("--force", action="store_true", help="re-run even when up to date")
+    p.add_argument("--book-dir", default=None, help="where executed notebooks go (default: book/)")
+    a = p.parse_args(argv)
+    run(a.profile, a.only, a.force, a.book_dir)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

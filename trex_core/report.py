@@ -1,0 +1,192 @@
+"""What the book shows, computed from the runs and the paper's table: no number is typed by hand.
+
+* :func:`paper_table` reads the paper's Tables 1-3 (``book/data/paper_tables.csv``,
+  a copy of the published numbers);
+* :func:`audit` recomputes ΔR^i, ΔR(c) and RAS(c) from the paper's own R columns;
+* :func:`significance` marks which of our deviations exceed the evaluation noise;
+* :func:`claims` checks the paper's qualitative claims as patterns that do not
+  depend on how clusters are numbered, and gives a verdict for each.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from . import attribution
+
+ROOT = Path(__file__).resolve().parents[1]
+PAPER_CSV = ROOT / "book" / "data" / "paper_tables.csv"
+ENV_NAMES = {"halfcheetah": "MO-HalfCheetah", "ant": "MO-Ant", "swimmer": "MO-Swimmer"}
+
+
+def paper_table(env: str | None = None) -> pd.DataFrame:
+    t = pd.read_csv(PAPER_CSV)
+    return t if env is None else t[t.env == ENV_NAMES.get(env, env)].reset_index(drop=True)
+
+
+def _w(pref: str) -> np.ndarray:
+    return np.array([float(x) for x in pref.split(";")])
+
+
+def audit(t: pd.DataFrame | None = None, tol: float = 0.0015) -> pd.DataFrame:
+    """Row by row: the published ΔR^1, ΔR^2, ΔR(c), RAS(c) against the formulas applied to the published R columns.
+
+    Also tries the variants a reader may suspect: RAS with Eq. 3's typo (|w1ΔR^1 - w2ΔR^1|) and
+    RAS computed from the *printed* (rounded) ΔR columns. ``tol`` allows for 3-decimal rounding.
+    """
+    t = paper_table() if t is None else t
+    rows = []
+    for (env, pref), cell in t.groupby(["env", "preference"], sort=False):
+        w = _w(pref)
+        orig = cell[cell.policy == "original"][["R1", "R2"]].values[0]
+        for _, r in cell[cell.policy.str.match(r"c\d")].iterrows():
+            dR = attribution.delta_r(orig, r[["R1", "R2"]].values.astype(float))
+            printed = r[["dR1", "dR2"]].values.astype(float)
+            ras = float(attribution.ras(w, dR))
+            row = {
+                "env": env, "preference": pref, "policy": r.policy,
+                "dR1 printed": r.dR1, "dR1 formula": dR[0], "dR2 printed": r.dR2, "dR2 formula": dR[1],
+                "dR printed": r.dR, "dR formula": float(attribution.delta_r_norm(dR)),
+                "RAS printed": r.RAS, "RAS formula": ras,
+                "RAS typo (w1ΔR1-w2ΔR1)": abs(w[0] * dR[0] - w[1] * dR[0]),
+                "RAS from printed ΔR": float(attribution.ras(w, printed)),
+            }  # fmt: skip
+            row["dR1 ok"] = abs(row["dR1 printed"] - row["dR1 formula"]) <= tol
+            row["dR2 ok"] = abs(row["dR2 printed"] - row["dR2 formula"]) <= tol
+            row["dR ok"] = abs(row["dR printed"] - row["dR formula"]) <= tol
+            row["RAS ok"] = abs(row["RAS printed"] - ras) <= tol
+            row["RAS matches"] = ", ".join(
+                name
+                for name, v in (
+                    ("formula", ras), ("typo", row["RAS typo (w1ΔR1-w2ΔR1)"]),
+                    ("unweighted |ΔR1-ΔR2|", abs(dR[0] - dR[1])), ("sum |w_i ΔR^i|", float(np.abs(w * dR).sum())),
+                )
+                if abs(r.RAS - v) <= tol
+            ) or "none"  # fmt: skip
+            rows.append(row)
+    return pd.DataFrame(rows)
+
+
+def significance(table: pd.DataFrame, n_episodes: int, z: float = 2.0) -> pd.DataFrame:
+    """For every pi_c row: is |R^i_k - R^i_c| larger than z standard errors of the difference (per objective)?"""
+    orig = table[table.policy == "original"].iloc[0]
+    out = table[table.policy.str.match(r"c\d") & table.R1.notna()].copy()
+    for i in (1, 2):
+        se = np.sqrt((orig[f"R{i} std"] ** 2 + out[f"R{i} std"] ** 2) / n_episodes)
+        out[f"sig{i}"] = (orig[f"R{i}"] - out[f"R{i}"]).abs() > z * np.maximum(se, 1e-9)
+    return out
+
+
+@dataclass
+class Claim:
+    text: str
+    verdict: str
+    why: str
+
+
+def _cells(results: dict, env: str, pref: str):
+    return results.get((env, pref))
+
+
+def claims(results: dict[tuple[str, str], pd.DataFrame], n_episodes: int, gap_limit: float = 0.2) -> list[Claim]:
+    """Check the paper's qualitative claims against our tables.
+
+    ``results``: {(env short name, "0.5;0.5"): attribution table}. A claim whose cells are missing,
+    or whose proxy gap (|w·R_k - w·R_E| / |w·R_E|) exceeds ``gap_limit``, is inconclusive.
+    """
+    out = []
+
+    def gap(df):
+        w = _w(df.preference.iloc[0])
+        e, o = (df[df.policy == p][["R1", "R2"]].values[0] @ w for p in ("expert", "original"))
+        return abs(o - e) / abs(e)
+
+    def check(text, cells, test):
+        have = [(k, results[k]) for k in cells if k in results]
+        if len(have) < len(cells):
+            missing = [f"{e} {p}" for e, p in cells if (e, p) not in results]
+            out.append(Claim(text, "inconclusive", f"cells not run: {', '.join(missing)}"))
+            return
+        bad = [f"{e} {p} ({gap(df):.0%})" for (e, p), df in have if gap(df) > gap_limit]
+        verdict, why = test({k: significance(df, n_episodes) for k, df in have})
+        if bad and verdict != "reproduced":
+            verdict, why = "inconclusive", why + f"; the proxy pi_k is far from the expert in {', '.join(bad)}"
+        out.append(Claim(text, verdict, why))
+
+    def contrary(sig):
+        df = sig[("halfcheetah", "0.5;0.5")]
+        hit = df[df.sig1 & df.sig2 & (np.sign(df.dR1) != np.sign(df.dR2))]
+        if len(hit):
+            names = ", ".join(f"{r.policy} (ΔR1={r.dR1:+.3f}, ΔR2={r.dR2:+.3f})" for _, r in hit.iterrows())
+            return "reproduced", f"clusters whose removal moves the objectives in opposite directions, both beyond noise: {names}"
+        return "not reproduced", f"no cluster moves R1 and R2 significantly in opposite directions (max ΔR(c) {df.dR.max():.3f})"
+
+    check("HalfCheetah at (0.5,0.5): some clusters cause contrary deviations (one objective up, the other down).",
+          [("halfcheetah", "0.5;0.5")], contrary)  # fmt: skip
+
+    def flat(sig):
+        parts, sig_any = [], False
+        for (e, p), df in sig.items():
+            s = df[df.sig1 | df.sig2]
+            sig_any |= bool(len(s) and s.dR.max() > 0.05)
+            parts.append(f"{e} {p}: max ΔR(c) {df.dR.max():.3f}, {len(s)} of {len(df)} clusters beyond noise")
+        return ("not reproduced" if sig_any else "reproduced"), "; ".join(parts)
+
+    check("At (0.75,0.25) no cluster deviates significantly in HalfCheetah and Swimmer.",
+          [("halfcheetah", "0.75;0.25"), ("swimmer", "0.75;0.25")], flat)  # fmt: skip
+
+    def insensitive(sig):
+        m = max(float(df.dR2.abs().max()) for df in sig.values())
+        return ("reproduced" if m <= 0.05 else "not reproduced"), f"largest |ΔR^2| over Swimmer's clusters: {m:.3f} (threshold 0.05)"
+
+    check("Swimmer's second objective (energy) is insensitive to removing any cluster.",
+          [("swimmer", p) for p in ("0.25;0.75", "0.5;0.5", "0.75;0.25")], insensitive)  # fmt: skip
+
+    def both_down(sig):
+        hits = [
+            f"{p} {r.policy} (ΔR1={r.dR1:+.3f}, ΔR2={r.dR2:+.3f})"
+            for (_, p), df in sig.items() for _, r in df.iterrows() if r.sig1 and r.sig2 and r.dR1 > 0 and r.dR2 > 0
+        ]  # fmt: skip
+        if hits:
+            return "reproduced", "clusters whose removal lowers both objectives beyond noise: " + "; ".join(hits)
+        return "not reproduced", "no Ant cluster lowers both objectives beyond noise"
+
+    check("Ant: there are clusters whose removal lowers both objectives (a sign of data quality, not trade-off).",
+          [("ant", p) for p in ("0.25;0.75", "0.5;0.5", "0.75;0.25")], both_down)  # fmt: skip
+    return out
+
+
+def describe(table: pd.DataFrame) -> str:
+    """Plain sentences on one cell's table: which removal moves the trade-off most, and how."""
+    comp = table[table.policy.str.match(r"c\d") & table.R1.notna()]
+    if comp.empty:
+        return "No complementary policy could be trained."
+    top = comp.loc[comp.RAS.idxmax()]
+    far = comp.loc[comp.dR.idxmax()]
+
+    def move(r):
+        return ", ".join(f"R^{i} {'down' if r[f'dR{i}'] > 0 else 'up'} {abs(r[f'dR{i}']):.1%}" for i in (1, 2))
+
+    s = f"The largest trade-off shift (RAS) comes from removing {top.policy}: {move(top)} (RAS {top.RAS:.3f})."
+    if far.policy != top.policy:
+        s += f" The largest total deviation ΔR(c) is {far.policy}'s ({far.dR:.3f}: {move(far)})."
+    return s
+
+
+def bold_max(df: pd.DataFrame, cols=("dR", "RAS")):
+    """A Styler with the largest ΔR(c) and RAS(c) of each preference in bold (as in the paper)."""
+
+    def per_pref(col):
+        styles = pd.Series("", index=df.index)
+        groups = df.groupby("preference").groups.values() if "preference" in df else [df.index]
+        for idx in groups:
+            vals = df.loc[idx, col.name]
+            if vals.notna().any():
+                styles[vals.idxmax()] = "font-weight: bold"
+        return styles
+
+    return df.style.apply(per_pref, subset=list(cols)).format(precision=3, na_rep="")
