@@ -18,7 +18,7 @@ from pathlib import Path
 import numpy as np
 import torch
 import torch.nn as nn
-from tqdm.auto import tqdm
+from tqdm import tqdm
 
 from . import artifacts, envs
 from .seeding import seed_everything
@@ -98,19 +98,31 @@ def _agent(cfg: BehaviourConfig):
 
 
 def train_behaviour(cfg: BehaviourConfig, out_dir: Path) -> BehaviourPolicy:
-    """Train (or resume) CAPQL; writes ``out_dir/capql_resume.tar`` every chunk and ``behaviour.pt`` at the end."""
+    """Train (or resume) CAPQL; writes ``out_dir/capql_resume.tar`` every chunk and ``behaviour.pt`` at the end.
+
+    A resumed run must have the same settings, except that its budget ``steps`` may be larger (train on)
+    or smaller down to the step already reached (stop there and export).
+    """
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     final, resume, log_path = out_dir / "behaviour.pt", out_dir / "capql_resume.tar", out_dir / "behaviour.json"
     meta = {"config": {**asdict(cfg), "net_arch": list(cfg.net_arch)}, "step": 0, "wall_s": 0.0, "chunks": []}
-    if final.exists():
-        return BehaviourPolicy.from_checkpoint(artifacts.load_checkpoint(final))
+    if final.exists() and log_path.exists():
+        done = artifacts.load_json(log_path)
+        if done["config"] == meta["config"] and done["step"] == cfg.steps:
+            return BehaviourPolicy.from_checkpoint(artifacts.load_checkpoint(final))
     seed_everything(cfg.seed)
     agent = _agent(cfg)
     if resume.exists():
         old = artifacts.load_json(log_path)
-        if old["config"] != meta["config"]:
-            raise ValueError(f"resume checkpoint {resume} was written with {old['config']}; this run asks for {meta['config']}")
+        budget_free = [{k: v for k, v in c.items() if k != "steps"} for c in (old["config"], meta["config"])]
+        same = budget_free[0] == budget_free[1]
+        if not same or old["step"] > cfg.steps:
+            raise ValueError(
+                f"resume checkpoint {resume} was written with {old['config']} (at step {old['step']}); this run asks for "
+                f"{meta['config']} (only a budget 'steps' >= the step reached may differ)"
+            )
+        old["config"] = meta["config"]
         agent.load(str(resume), load_replay_buffer=True)
         meta = old
         agent.global_step = meta["step"]

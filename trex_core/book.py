@@ -16,6 +16,8 @@ from __future__ import annotations
 
 import json
 import os
+import subprocess
+import sys
 import time
 from dataclasses import replace
 from pathlib import Path
@@ -98,36 +100,74 @@ def jobs() -> list[tuple[str, Path, dict]]:
     return out
 
 
-def run(profile: str | None = None, only: list[str] | None = None, force: bool = False, book_dir: Path | None = None) -> None:
-    """Execute the notebooks with papermill into book/ (skipping the ones already done with these parameters)."""
-    import papermill
+def stage_tree(dest: Path) -> Path:
+    """Copy the book's static part (config, toc, markdown pages, data) to ``dest``: a book that builds on its own.
+
+    Used to build a smoke-profile book without touching the committed one; returns ``dest/book``.
+    """
+    import shutil
+
+    dest = Path(dest)
+    (dest / "book").mkdir(parents=True, exist_ok=True)
+    for f in ("_config.yml", "_toc.yml"):
+        shutil.copy(ROOT / f, dest / f)
+    for f in (ROOT / "book").glob("*.md"):
+        shutil.copy(f, dest / "book" / f.name)
+    shutil.copytree(ROOT / "book" / "data", dest / "book" / "data", dirs_exist_ok=True)
+    return dest / "book"
+
+
+def run(
+    profile: str | None = None, only: list[str] | None = None, force: bool = False, book_dir: Path | None = None, workers: int = 1
+) -> None:
+    """Execute the notebooks with papermill into book/, skipping those already done with the same inputs.
+
+    A notebook's key covers its parameters, its template and the shipped experts. With ``workers`` > 1 the
+    nine cells run in parallel, one torch thread each; the summary notebooks run after them.
+    """
+    from concurrent.futures import ThreadPoolExecutor
 
     profile = profile_name(profile)
     book_dir = Path(book_dir or ROOT / "book")
-    os.environ["TREX_PROFILE"] = profile
-    os.environ.setdefault("MUJOCO_GL", "egl")
+    experts_id = [artifacts.file_digest(p) for p in sorted((ROOT / "trex_core" / "experts").glob("*.pt"))]
+    todo = []
     for template, rel, params in jobs():
         if only and not any(o in str(rel) for o in only):
             continue
         params = {**params, "profile": profile}
-        target = book_dir / rel
-        key = artifacts.digest(params, artifacts.file_digest(ROOT / "notebooks" / template))
-        if not force and target.exists() and _recorded_key(target) == key:
+        key = artifacts.digest(params, artifacts.file_digest(ROOT / "notebooks" / template), experts_id)
+        if not force and (book_dir / rel).exists() and _recorded_key(book_dir / rel) == key:
             print(f"[book] {rel}: up to date, skipped")
             continue
-        target.parent.mkdir(parents=True, exist_ok=True)
-        tmp = target.with_name(f".{target.stem}.running.ipynb")
-        t0 = time.time()
-        print(f"[book] {rel}: running {template} with {params}", flush=True)
-        papermill.execute_notebook(
-            str(ROOT / "notebooks" / template), str(tmp), parameters=params, kernel_name="python3", cwd=str(ROOT / "notebooks"),
-            progress_bar=False,
-        )  # fmt: skip
-        nb = json.loads(tmp.read_text())
-        nb["metadata"]["trex"] = {"key": key, "profile": profile, "wall_s": round(time.time() - t0, 1)}
-        tmp.write_text(json.dumps(nb, indent=1))
-        os.replace(tmp, target)
-        print(f"[book] {rel}: done in {time.time() - t0:.0f} s", flush=True)
+        todo.append((template, book_dir / rel, params, key))
+    env = {**os.environ, "TREX_PROFILE": profile, "MUJOCO_GL": os.environ.get("MUJOCO_GL", "egl")}
+    if workers > 1:
+        env["OMP_NUM_THREADS"] = "1"
+    cells = [t for t in todo if t[0] == "pla.ipynb"]
+    with ThreadPoolExecutor(max_workers=max(1, workers)) as pool:
+        for f in [pool.submit(_execute, *t, env) for t in cells]:
+            f.result()
+    for t in todo:
+        if t[0] != "pla.ipynb":
+            _execute(*t, env)
+
+
+def _execute(template: str, target: Path, params: dict, key: str, env: dict) -> None:
+    """papermill template -> hidden temporary notebook -> target (only when every cell succeeded)."""
+    target.parent.mkdir(parents=True, exist_ok=True)
+    tmp = target.with_name(f".{target.stem}.running.ipynb")
+    t0 = time.time()
+    print(f"[book] {target.name}: running {template} with {params}", flush=True)
+    cmd = [sys.executable, "-m", "papermill", str(ROOT / "notebooks" / template), str(tmp), "-y", json.dumps(params),
+           "-k", "python3", "--cwd", str(ROOT / "notebooks"), "--no-progress-bar", "--log-level", "ERROR"]  # fmt: skip
+    out = subprocess.run(cmd, env=env, capture_output=True, text=True)
+    if out.returncode != 0:
+        raise RuntimeError(f"[book] {target.name} FAILED (partial notebook: {tmp}):\n{out.stderr[-3000:]}")
+    nb = json.loads(tmp.read_text())
+    nb["metadata"]["trex"] = {"key": key, "profile": params["profile"], "wall_s": round(time.time() - t0, 1)}
+    tmp.write_text(json.dumps(nb, indent=1))
+    os.replace(tmp, target)
+    print(f"[book] {target.name}: done in {time.time() - t0:.0f} s", flush=True)
 
 
 def _recorded_key(path: Path) -> str | None:
@@ -145,8 +185,13 @@ def main(argv=None) -> int:
     p.add_argument("--only", nargs="*", help="run only the notebooks whose output path contains one of these")
     p.add_argument("--force", action="store_true", help="re-run even when up to date")
     p.add_argument("--book-dir", default=None, help="where executed notebooks go (default: book/)")
+    p.add_argument(
+        "--tree", default=None, help="build a separate book tree here (config, pages and notebooks); implies --book-dir"
+    )
+    p.add_argument("--workers", type=int, default=1, help="cells run in parallel (default: 1)")
     a = p.parse_args(argv)
-    run(a.profile, a.only, a.force, a.book_dir)
+    book_dir = stage_tree(a.tree) if a.tree else a.book_dir
+    run(a.profile, a.only, a.force, book_dir, a.workers)
     return 0
 
 

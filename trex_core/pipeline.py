@@ -16,7 +16,7 @@ from pathlib import Path
 
 import numpy as np
 import pandas as pd
-from tqdm.auto import tqdm
+from tqdm import tqdm
 
 from . import artifacts, attribution, clustering, encoding, envs, experts, policies, sampling, segments
 from .clustering import ClusterConfig, Clusters

@@ -141,7 +141,9 @@ def claims(results: dict[tuple[str, str], pd.DataFrame], n_episodes: int, gap_li
 
     def insensitive(sig):
         m = max(float(df.dR2.abs().max()) for df in sig.values())
-        return ("reproduced" if m <= 0.05 else "not reproduced"), f"largest |ΔR^2| over Swimmer's clusters: {m:.3f} (threshold 0.05)"
+        return (
+            "reproduced" if m <= 0.05 else "not reproduced"
+        ), f"largest |ΔR^2| over Swimmer's clusters: {m:.3f} (threshold 0.05)"
 
     check("Swimmer's second objective (energy) is insensitive to removing any cluster.",
           [("swimmer", p) for p in ("0.25;0.75", "0.5;0.5", "0.75;0.25")], insensitive)  # fmt: skip
@@ -189,4 +191,4 @@ def bold_max(df: pd.DataFrame, cols=("dR", "RAS")):
                 styles[vals.idxmax()] = "font-weight: bold"
         return styles
 
-    return df.style.apply(per_pref, subset=list(cols)).format(precision=3, na_rep="")
+    return df.style.apply(per_pref, subset=list(cols)).format(precision=3, na_rep="").hide(axis="index")

@@ -26,7 +26,7 @@ from pathlib import Path
 
 import numpy as np
 import pandas as pd
-from tqdm.auto import tqdm
+from tqdm import tqdm
 
 from .. import artifacts, envs
 from ..behaviour import DEFAULT_GAMMA, BehaviourConfig, BehaviourPolicy, train_behaviour

@@ -1,0 +1,38 @@
+# trex: two commands on a fresh machine
+#   make book   set up, run every notebook with papermill (PROFILE=full|quick), build the Jupyter Book
+#   make test   set up, then ruff + pytest (unit, pipeline, smoke book: papermill + jupyter-book + chromium) + nbval
+PY      ?= python3
+VENV    ?= .venv
+BIN     := $(VENV)/bin
+PROFILE ?= full
+export MUJOCO_GL ?= egl
+
+.PHONY: setup pla book test lint clean-book
+
+$(VENV)/.installed: pyproject.toml
+	$(PY) -m venv $(VENV)
+	$(BIN)/pip install -q torch==2.13.0
+	$(BIN)/pip install -q -e '.[book,test,experts]'
+	@command -v chromium >/dev/null || (apt-get update -qq && apt-get install -y -qq chromium >/dev/null) \
+	  || echo "could not install chromium: the book check in the tests will fail"
+	touch $@
+
+setup: $(VENV)/.installed
+
+pla: setup                      ## the default cell: the shipped HalfCheetah expert at (0.5, 0.5), paper parameters
+	$(BIN)/trex pla --env halfcheetah --preference 0.5 0.5
+
+book: setup                     ## papermill batch (resumable) then jupyter-book
+	$(BIN)/python -m trex_core.book --profile $(PROFILE)
+	$(BIN)/jupyter-book build . -W -n --keep-going
+
+lint: setup
+	$(BIN)/ruff check .
+	$(BIN)/ruff format --check .
+
+test: lint                      ## what CI runs (.ci/run)
+	$(BIN)/pytest -q tests
+	TREX_PROFILE=smoke $(BIN)/pytest -q --nbval-lax notebooks
+
+clean-book:
+	rm -rf _build

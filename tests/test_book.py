@@ -1,0 +1,65 @@
+"""The book end to end at the smoke profile: papermill batch -> recorded results -> Jupyter Book -> headless Chromium."""
+
+import json
+import subprocess
+import sys
+
+import pandas as pd
+import pytest
+
+from trex_core import book, checkbook
+
+
+@pytest.fixture(scope="module")
+def tree(tmp_path_factory):
+    root = tmp_path_factory.mktemp("smoke_book")
+    book.run("smoke", book_dir=book.stage_tree(root))
+    return root
+
+
+@pytest.fixture(scope="module")
+def html(tree):
+    out = subprocess.run([sys.executable, "-m", "jupyter_book", "build", str(tree), "-W", "-n", "--keep-going"],
+                         capture_output=True, text=True)  # fmt: skip
+    assert out.returncode == 0, out.stdout[-3000:] + out.stderr[-3000:]
+    return tree / "_build" / "html"
+
+
+def test_every_notebook_ran_without_error(tree):
+    for _, rel, _ in book.jobs():
+        nb = json.loads((tree / "book" / rel).read_text())
+        assert nb["metadata"]["trex"]["profile"] == "smoke"
+        errors = [o for c in nb["cells"] for o in c.get("outputs", []) if o.get("output_type") == "error"]
+        assert not errors, f"{rel}: {errors[:1]}"
+
+
+def test_cells_recorded_their_tables():
+    for env in book.PAPER_ENVS:
+        for w in ((0.25, 0.75), (0.5, 0.5), (0.75, 0.25)):
+            cfg = book.cell_config(env, w, "smoke")
+            t = pd.read_csv(cfg.directory / "attribution" / "table.csv")
+            assert list(t.policy[:2]) == ["expert", "original"] and t.policy.str.match(r"c\d").sum() >= 2
+            assert t.RAS.notna().any()
+
+
+def test_rerun_skips_finished_notebooks(tree, capsys):
+    book.run("smoke", book_dir=tree / "book", only=["cells/halfcheetah_0.5-0.5"])
+    assert "up to date, skipped" in capsys.readouterr().out
+
+
+def test_pages_and_images_load(html):
+    pages = [str(p.relative_to(html)) for p in sorted((html / "book").rglob("*.html"))]
+    assert len(pages) >= 9 + 5
+    res = checkbook.check_pages(html, pages)
+    for page, r in res.items():
+        assert "error" not in r, (page, r)
+        assert r["broken"] == [], (page, r)
+        if page.startswith("book/cells/"):
+            assert r["images"] >= 4, (page, r)  # figures + a strip and a GIF per cluster
+
+
+def test_checker_sees_a_broken_image(tmp_path):
+    (tmp_path / "book").mkdir()
+    (tmp_path / "book" / "p.html").write_text('<html><title>t</title><img src="missing.png"></html>')
+    r = checkbook.check_pages(tmp_path, ["book/p.html"])["book/p.html"]
+    assert r["images"] == 1 and len(r["broken"]) == 1

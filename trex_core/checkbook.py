@@ -1,0 +1,102 @@
+"""Open a built book in headless Chromium and check that its pages load and every image loads.
+
+    python -m trex_core.checkbook _build/html [--pages book/tables.html ...]
+
+A small local HTTP server serves the HTML; for every page, a probe page in
+the same origin loads it in an iframe, waits, and writes into its own DOM
+how many ``<img>`` the page has and which ones have ``naturalWidth == 0``.
+Chromium's ``--dump-dom`` prints that DOM, which is parsed here.
+"""
+
+from __future__ import annotations
+
+import argparse
+import functools
+import http.server
+import json
+import re
+import shutil
+import subprocess
+import tempfile
+import threading
+from pathlib import Path
+
+PROBE = """<!doctype html><html><body><pre id="out">pending</pre>
+<iframe id="f" src="{page}" width="1200" height="900"></iframe>
+<script>
+document.getElementById("f").onload = function () {{
+  setTimeout(function () {{
+    var d = document.getElementById("f").contentDocument;
+    var imgs = Array.from(d.images);
+    var bad = imgs.filter(function (i) {{ return !(i.complete && i.naturalWidth > 0); }})
+                  .map(function (i) {{ return i.src.slice(0, 80); }});
+    var res = {{title: d.title, images: imgs.length, broken: bad}};
+    document.getElementById("out").textContent = "RESULT" + JSON.stringify(res) + "END";
+  }}, 1500);
+}};
+</script></body></html>"""
+
+CHROMIUM_FLAGS = [
+    "--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--disable-background-networking",
+    "--disable-component-update", "--disable-sync", "--no-first-run", "--virtual-time-budget=8000",
+]  # fmt: skip
+
+
+def chromium() -> str:
+    for name in ("chromium", "chromium-browser", "google-chrome"):
+        if path := shutil.which(name):
+            return path
+    raise FileNotFoundError("no chromium binary found (Debian: apt-get install chromium)")
+
+
+def check_pages(html_dir: Path, pages: list[str]) -> dict[str, dict]:
+    html_dir = Path(html_dir)
+    handler = functools.partial(_QuietHandler, directory=str(html_dir))
+    server = http.server.ThreadingHTTPServer(("127.0.0.1", 0), handler)
+    threading.Thread(target=server.serve_forever, daemon=True).start()
+    port = server.server_address[1]
+    results = {}
+    try:
+        for page in pages:
+            if not (html_dir / page).exists():
+                results[page] = {"error": "page missing"}
+                continue
+            probe = html_dir / f"_probe_{abs(hash(page))}.html"
+            probe.write_text(PROBE.format(page="/" + page))
+            with tempfile.TemporaryDirectory() as profile:
+                out = subprocess.run(
+                    [chromium(), *CHROMIUM_FLAGS, f"--user-data-dir={profile}", "--dump-dom", f"http://127.0.0.1:{port}/{probe.name}"],
+                    capture_output=True, text=True, timeout=90,
+                )  # fmt: skip
+            probe.unlink()
+            m = re.search(r"RESULT(.*?)END", out.stdout, re.S)
+            results[page] = json.loads(m.group(1)) if m else {"error": "page did not load", "stderr": out.stderr[-500:]}
+    finally:
+        server.shutdown()
+    return results
+
+
+class _QuietHandler(http.server.SimpleHTTPRequestHandler):
+    def log_message(self, *args):
+        pass
+
+
+def main(argv=None) -> int:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("html_dir")
+    p.add_argument("--pages", nargs="*", default=None, help="pages relative to html_dir (default: every book/**/*.html)")
+    p.add_argument("--min-images", type=int, default=0, help="fail a page under book/cells/ with fewer images than this")
+    a = p.parse_args(argv)
+    root = Path(a.html_dir)
+    pages = a.pages or sorted(str(q.relative_to(root)) for q in (root / "book").rglob("*.html"))
+    res = check_pages(root, pages)
+    failed = False
+    for page, r in res.items():
+        bad = "error" in r or r["broken"] or ("cells/" in page and r["images"] < a.min_images)
+        failed |= bool(bad)
+        print(f"{'FAIL' if bad else 'ok  '} {page}: {r}")
+    return 1 if failed else 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
