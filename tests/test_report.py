@@ -1,0 +1,80 @@
+import re
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from trex_core import attribution, book, report
+
+
+def _table(pref, rows, std=1.0):
+    """rows: {policy: (R1, R2)} -> an attribution table as the pipeline writes it."""
+    w = np.array([float(x) for x in pref.split(";")])
+    comp = {int(k[1:]): np.array(v, float) for k, v in rows.items() if k.startswith("c")}
+    stds = {k: np.array([std, std]) for k in rows}
+    return attribution.table(w, np.array(rows["expert"], float), np.array(rows["original"], float), comp, None, stds)
+
+
+def _results(hc_mid, swim_energy=(100, 100), ant_both=False):
+    base = {"expert": (100, 100), "original": (100, 100), "c0": (100, 100), "c1": (100, 100)}
+    res = {}
+    for env in ("halfcheetah", "ant", "swimmer"):
+        for pref in ("0.25;0.75", "0.5;0.5", "0.75;0.25"):
+            rows = dict(base)
+            if env == "halfcheetah" and pref == "0.5;0.5":
+                rows["c0"] = hc_mid
+            if env == "swimmer":
+                rows["c1"] = (100, swim_energy[1])
+            if env == "ant" and ant_both:
+                rows["c1"] = (80, 80)
+            res[(env, pref)] = _table(pref, rows)
+    return res
+
+
+def test_claims_reproduced_and_not():
+    v = {c.text[:20]: c.verdict for c in report.claims(_results(hc_mid=(130, 85), ant_both=True), n_episodes=10)}
+    assert list(v.values()) == ["reproduced", "reproduced", "reproduced", "reproduced"]
+    v = [c.verdict for c in report.claims(_results(hc_mid=(100, 100), swim_energy=(100, 80)), n_episodes=10)]
+    # Swimmer's energy now moves by 20%: claim 3 fails, and so does claim 2 (Swimmer at (0.75,0.25) deviates)
+    assert v == ["not reproduced", "not reproduced", "not reproduced", "not reproduced"]
+
+
+def test_claims_are_not_fooled_by_noise():
+    """The same contrary deviation inside the evaluation noise does not count."""
+    res = _results(hc_mid=(103, 98))
+    res[("halfcheetah", "0.5;0.5")] = _table("0.5;0.5", {"expert": (100, 100), "original": (100, 100), "c0": (103, 98),
+                                                         "c1": (100, 100)}, std=20.0)  # fmt: skip
+    assert report.claims(res, n_episodes=5)[0].verdict == "not reproduced"
+
+
+def test_missing_cells_are_inconclusive():
+    res = _results(hc_mid=(130, 85))
+    del res[("ant", "0.5;0.5")]
+    assert report.claims(res, 10)[3].verdict == "inconclusive"
+
+
+def test_audit_finds_the_halfcheetah_ras_unweighted():
+    a = report.audit()
+    hc = a[a.env == "MO-HalfCheetah"]
+    assert (hc["dR1 ok"] & hc["dR2 ok"] & hc["dR ok"]).all()
+    assert hc["RAS matches"].str.contains("unweighted").all()
+    assert (a[a.env == "MO-Swimmer"]["RAS ok"]).all()
+
+
+def test_cell_config_profiles_and_overrides():
+    full = book.cell_config("swimmer", (0.25, 0.75), "full")
+    assert (full.sample.m, full.sample.epsilon, full.sample.T, full.segment.l, full.segment.alpha) == (25, 0.05, 500, 20, 5)
+    smoke = book.cell_config("swimmer", (0.25, 0.75), "smoke", m=4, proxy_steps=3, l=None)
+    assert smoke.sample.m == 4 and smoke.proxy.steps == 3 and smoke.segment.l == 10
+    with pytest.raises(ValueError, match="unknown cell setting 'mm'"):
+        book.cell_config("swimmer", (0.5, 0.5), "smoke", mm=3)
+    with pytest.raises(ValueError, match="unknown profile 'huge'"):
+        book.cell_config("swimmer", (0.5, 0.5), "huge")
+
+
+def test_bold_max_marks_the_largest_per_preference():
+    t = pd.concat([_table("0.5;0.5", {"expert": (1, 1), "original": (10, 10), "c0": (5, 10), "c1": (9, 10)})])
+    html = report.bold_max(t).to_html()
+    # c0 (row 2) has the largest dR and RAS: both of its cells, and nothing else, are bold
+    assert re.search(r"#T_\w+_row2_col\d+, #T_\w+_row2_col\d+ \{\s*font-weight: bold", html)
+    assert html.count("font-weight: bold") == 1
