@@ -48,5 +48,17 @@ def test_expert_eval(tmp_path, tiny_expert, capsys):
     rc = cli.main(["expert", "eval", "--env", "halfcheetah", "--expert", str(tiny_expert), "--out", str(tmp_path),
                    "--eval-points", "3", "--eval-episodes", "1", "--T", "20"])  # fmt: skip
     assert rc == 0 and (tmp_path / "front.png").exists()
-    assert len(pd.read_csv(tmp_path / "evaluation.csv")) == 6
+    assert len(pd.read_csv(tmp_path / "evaluation.csv")) == 5  # (0,1), (0.5,0.5), (1,0) + the paper's other two
     assert "hypervolume" in capsys.readouterr().out
+
+
+def test_expert_eval_rejects_a_grid_off_the_simplex(tmp_path, tiny_expert, capsys):
+    rc = cli.main(["expert", "eval", "--expert", str(tiny_expert), "--out", str(tmp_path), "--preferences", "0.5,0.5", "0.5,0.6"])
+    assert rc == 2 and "[0.5, 0.6] sums to 1.1" in capsys.readouterr().err
+
+
+def test_expert_train_rejects_a_bad_dataset(tmp_path, capsys):
+    bad = tmp_path / "bad.pkl"
+    bad.write_bytes(b"garbage")
+    rc = cli.main(["expert", "train", "--env", "halfcheetah", "--dataset", str(bad), "--workdir", str(tmp_path / "w")])
+    assert rc == 2 and "cannot read dataset" in capsys.readouterr().err

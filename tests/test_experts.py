@@ -62,7 +62,7 @@ def test_tiny_recipe_end_to_end_and_resume(tmp_path):
     assert (tmp_path / "behaviour" / "behaviour.pt").exists()
     tr = experts.load_d4morl(tmp_path / "dataset.pkl")
     assert tr.obs.shape[0] == 3 and info["dataset"]["trajectories"] == 3
-    assert len(info["evaluation"]) == 3 + 3 and "expert" in info["hypervolume"]
+    assert len(info["evaluation"]) == 3 + 2 and "expert" in info["hypervolume"]
     # the preference -> return regression of the target returns was fitted on the dataset
     assert model.return_intercept.abs().sum() > 0
     stamp = (tmp_path / "expert.pt").stat().st_mtime_ns

@@ -17,6 +17,8 @@ from pathlib import Path
 
 os.environ.setdefault("MUJOCO_GL", "egl")
 
+from .artifacts import ArtifactError  # noqa: E402
+
 
 def field_docs(cls) -> dict[str, str]:
     """The docstring under each field of a dataclass (read from its source)."""
@@ -104,6 +106,8 @@ def build_parser() -> argparse.ArgumentParser:
     ev.add_argument("--env", default="halfcheetah", help="short name or gymnasium id (default: halfcheetah)")
     ev.add_argument("--expert", default=None, help="checkpoint (default: the shipped expert of --env)")
     ev.add_argument("--out", default=None, help="output folder (default: runs/experts/<env>/eval)")
+    ev.add_argument("--preferences", nargs="+", default=None, metavar="W1,W2",
+                    help="preferences to evaluate, e.g. 0.1,0.9 0.3,0.7 (default: --eval-points evenly spaced)")  # fmt: skip
     add_fields(ev, ExpertConfig, skip=("env", "n_trajectories", "dataset_seed"))
     return p
 
@@ -116,7 +120,7 @@ def main(argv=None) -> int:
         if args.command == "expert" and args.expert_command == "train":
             return _expert_train(args)
         return _expert_eval(args)
-    except (ValueError, FileNotFoundError) as e:
+    except (ValueError, FileNotFoundError, ArtifactError) as e:
         print(f"trex: error: {e}", file=sys.stderr)
         return 2
 
@@ -186,7 +190,7 @@ def _expert_eval(args) -> int:
     import matplotlib
 
     matplotlib.use("Agg")
-    from . import envs, experts, plots
+    from . import artifacts, envs, experts, plots
 
     envs.resolve(args.env)
     cfg = collect(args, experts.ExpertConfig, env=args.env)
@@ -194,12 +198,22 @@ def _expert_eval(args) -> int:
     model = experts.load(path, args.env)
     out = Path(args.out or f"runs/experts/{envs.short_name(args.env)}/eval")
     out.mkdir(parents=True, exist_ok=True)
-    table = experts.evaluate_expert(model, cfg)
+    prefs = [[float(x) for x in p.split(",")] for p in args.preferences] if args.preferences else None
+    table = experts.evaluate_expert(model, cfg, preferences=prefs)
     table.to_csv(out / "evaluation.csv", index=False)
     hv = experts.hypervolume(table[~table.paper][["R1", "R2"]].values)
-    plots.front(
-        {"expert (MODT(P))": table[["R1", "R2"]].values}, title=f"{envs.display_name(args.env)}: hypervolume {hv:.4g}"
-    ).savefig(out / "front.png", dpi=120)
+    points = {"expert (MODT(P))": table[["R1", "R2"]].values}
+    card_path = path.with_suffix(".json")
+    if card_path.exists():  # the expert's card has the behaviour policy and the dataset it was distilled from
+        import numpy as np
+        import pandas as pd
+
+        card = artifacts.load_json(card_path)
+        points["dataset (behaviour, stochastic)"] = np.array(card["dataset"]["returns"])
+        if "behaviour_evaluation" in card:
+            points["behaviour CAPQL"] = pd.DataFrame(card["behaviour_evaluation"])[["R1", "R2"]].values
+    title = f"{envs.display_name(args.env)}: hypervolume {hv:.4g}"
+    plots.front(points, title=title).savefig(out / "front.png", dpi=120)
     print(table.to_string(index=False, float_format="{:.2f}".format))
     print(f"hypervolume (ref 0,0): {hv:.6g}; wrote {out}/evaluation.csv and front.png")
     return 0

@@ -32,7 +32,7 @@ from .. import artifacts, envs
 from ..behaviour import DEFAULT_GAMMA, BehaviourConfig, BehaviourPolicy, train_behaviour
 from ..modt import MODT
 from ..policies import TrainConfig, Trajectories, evaluate, train
-from ..sampling import FunctionActor, rollout
+from ..sampling import FunctionActor, check_preference, rollout
 
 HERE = Path(__file__).parent
 PAPER_PREFERENCES = [(0.25, 0.75), (0.5, 0.5), (0.75, 0.25)]
@@ -186,9 +186,18 @@ def load_d4morl(path_or_data) -> Trajectories:
     return Trajectories(obs, act, suffix * w[:, None, :], ts, w, lengths, rew.sum(1))
 
 
-def evaluate_expert(model: MODT, cfg: ExpertConfig, progress: bool = True) -> pd.DataFrame:
+def eval_grid(cfg: ExpertConfig, preferences=None) -> list[tuple[float, ...]]:
+    """The evaluated preferences: ``preferences`` (each checked to lie on the simplex), else the evenly spaced
+    grid of ``cfg.eval_points``; the paper's three are always added."""
+    n_obj = envs.spec(cfg.env)["n_obj"]
+    base = [check_preference(w, n_obj) for w in preferences] if preferences else simplex_grid(cfg.eval_points)
+    grid = [tuple(round(float(x), 6) for x in w) for w in base]
+    return grid + [w for w in PAPER_PREFERENCES if w not in grid]
+
+
+def evaluate_expert(model: MODT, cfg: ExpertConfig, progress: bool = True, preferences=None) -> pd.DataFrame:
     """Returns at the evaluation grid and the paper's preferences, ``eval_episodes`` each."""
-    grid = [tuple(map(float, w)) for w in simplex_grid(cfg.eval_points)] + PAPER_PREFERENCES
+    grid = eval_grid(cfg, preferences)
     seeds = [cfg.eval_seed + j for j in range(cfg.eval_episodes)]
     rows = []
     for w in tqdm(grid, desc="evaluating expert", disable=not progress):
@@ -199,7 +208,7 @@ def evaluate_expert(model: MODT, cfg: ExpertConfig, progress: bool = True) -> pd
 
 
 def evaluate_behaviour(policy: BehaviourPolicy, cfg: ExpertConfig) -> pd.DataFrame:
-    grid = [tuple(map(float, w)) for w in simplex_grid(cfg.eval_points)] + PAPER_PREFERENCES
+    grid = eval_grid(cfg)
     seeds = [cfg.eval_seed + j for j in range(cfg.eval_episodes)]
     actor = FunctionActor(lambda o, w: policy(o, w))
     rows = []
