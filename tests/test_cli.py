@@ -62,3 +62,13 @@ def test_expert_train_rejects_a_bad_dataset(tmp_path, capsys):
     bad.write_bytes(b"garbage")
     rc = cli.main(["expert", "train", "--env", "halfcheetah", "--dataset", str(bad), "--workdir", str(tmp_path / "w")])
     assert rc == 2 and "cannot read dataset" in capsys.readouterr().err
+
+
+def test_expert_train_tiny_budget(tmp_path, capsys):
+    rc = cli.main(["expert", "train", "--env", "swimmer", "--workdir", str(tmp_path), "--capql-steps", "200",
+                   "--capql-learning-starts", "100", "--capql-chunk", "100", "--capql-batch-size", "16", "--n-trajectories", "2",
+                   "--T", "20", "--modt-n-layer", "1", "--modt-n-embd", "16", "--modt-context", "5", "--modt-steps", "4",
+                   "--modt-eval-every", "2", "--eval-points", "2", "--eval-episodes", "1"])  # fmt: skip
+    assert rc == 0 and "hypervolume" in capsys.readouterr().out
+    card = (tmp_path / "card.json").read_text()
+    assert '"gamma": 0.9999' in card  # Swimmer's long-horizon default

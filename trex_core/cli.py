@@ -31,8 +31,8 @@ def field_docs(cls) -> dict[str, str]:
     return docs
 
 
-def add_fields(parser, cls, prefix: str = "", skip=()):
-    """One ``--prefix-field`` option per scalar field of a settings dataclass."""
+def add_fields(parser, cls, prefix: str = "", skip=(), defaults=None):
+    """One ``--prefix-field`` option per scalar field of a settings dataclass (defaults from ``defaults`` if given)."""
     docs = field_docs(cls)
     group = parser.add_argument_group(f"{cls.__name__} ({cls.__doc__.strip().splitlines()[0]})")
     for f in dataclasses.fields(cls):
@@ -41,6 +41,8 @@ def add_fields(parser, cls, prefix: str = "", skip=()):
         ):
             continue
         default = f.default if f.default is not dataclasses.MISSING else None
+        if defaults is not None:
+            default = getattr(defaults, f.name)
         kind = {"int": int, "float": float, "str": str, "bool": _bool}.get(str(f.type).split(" |")[0])
         if kind is None:
             continue
@@ -67,7 +69,7 @@ def collect(args, cls, prefix: str = "", **overrides):
 def build_parser() -> argparse.ArgumentParser:
     from .behaviour import BehaviourConfig
     from .clustering import ClusterConfig
-    from .experts import ExpertConfig
+    from .experts import ExpertConfig, default_config
     from .pipeline import CellConfig
     from .policies import TrainConfig
     from .sampling import SampleConfig
@@ -101,7 +103,7 @@ def build_parser() -> argparse.ArgumentParser:
     tr.add_argument("--dataset", default=None, help="train MODT(P) on this D4MORL-layout file instead of collecting one")
     add_fields(tr, ExpertConfig, skip=("env",))
     add_fields(tr, BehaviourConfig, prefix="capql-", skip=("env",))
-    add_fields(tr, TrainConfig, prefix="modt-")
+    add_fields(tr, TrainConfig, prefix="modt-", defaults=default_config("halfcheetah").modt)
     ev = exs.add_parser("eval", help="evaluate an expert across preferences: returns, Pareto-front plot, hypervolume")
     ev.add_argument("--env", default="halfcheetah", help="short name or gymnasium id (default: halfcheetah)")
     ev.add_argument("--expert", default=None, help="checkpoint (default: the shipped expert of --env)")
@@ -166,7 +168,7 @@ def _expert_config(args):
     capql = collect(args, BehaviourConfig, "capql_", env=args.env)
     if capql.gamma == BehaviourConfig.gamma:  # not given: the environment's default
         capql.gamma = base.behaviour.gamma
-    modt = collect(args, TrainConfig, "modt_") if hasattr(args, "modt_steps") else base.modt
+    modt = collect(args, TrainConfig, "modt_")
     return collect(args, ExpertConfig, env=args.env, behaviour=capql, modt=modt)
 
 
