@@ -127,27 +127,24 @@ class _Stage:
         artifacts.save_json(self.dir / "key.json", {"key": self.key})
 
 
-def _cached_arrays(stage: _Stage, name: str, cls, compute):
-    p = stage.path(name)
-    if not stage.fresh and p.exists():
+def _load_or_compute(path: Path, cls, compute, reuse: bool = True):
+    """The dataclass saved at ``path`` if it is there and readable (and ``reuse``), else ``compute()`` saved there."""
+    if reuse and path.exists():
         try:
-            return artifacts.load_arrays(cls, p)
+            return artifacts.load_arrays(cls, path)
         except artifacts.ArtifactError as e:
-            warnings.warn(f"{e}; recomputing", stacklevel=2)
+            warnings.warn(f"{e}; recomputing", stacklevel=3)
     obj = compute()
-    artifacts.save_arrays(p, obj)
+    artifacts.save_arrays(path, obj)
     return obj
 
 
+def _cached_arrays(stage: _Stage, name: str, cls, compute):
+    return _load_or_compute(stage.path(name), cls, compute, reuse=not stage.fresh)
+
+
 def _cached_returns(path: Path, compute) -> Returns:
-    if path.exists():
-        try:
-            return artifacts.load_arrays(Returns, path)
-        except artifacts.ArtifactError as e:
-            warnings.warn(f"{e}; recomputing", stacklevel=2)
-    r = compute()
-    artifacts.save_arrays(path, r)
-    return r
+    return _load_or_compute(path, Returns, compute)
 
 
 def run_cell(cfg: CellConfig, progress: bool = True) -> CellResult:
