@@ -30,8 +30,8 @@ class BehaviourConfig:
 
     env: str = "halfcheetah"
     """Short name or gymnasium id."""
-    steps: int = 150_000
-    """Environment steps of online training."""
+    steps: int = 100_000
+    """Environment steps of online training (the shipped experts used 100k)."""
     gamma: float = 0.99
     """Discount (Swimmer needs a long horizon: 0.9999)."""
     net_arch: tuple[int, ...] = (256, 256)
