@@ -31,7 +31,7 @@ class BehaviourConfig:
     env: str = "halfcheetah"
     """Short name or gymnasium id."""
     steps: int = 100_000
-    """Environment steps of online training (the shipped experts used 100k)."""
+    """Environment steps of online training (the shipped experts: DEFAULT_STEPS)."""
     gamma: float = 0.99
     """Discount (Swimmer needs a long horizon: 0.9999)."""
     net_arch: tuple[int, ...] = (256, 256)
@@ -48,6 +48,8 @@ class BehaviourConfig:
 
 #: a gamma per paper environment (SPEC / TOOLCHAIN: Swimmer stalls with 0.99)
 DEFAULT_GAMMA = {"halfcheetah": 0.99, "ant": 0.99, "swimmer": 0.9999}
+#: the CAPQL budget of each shipped expert (HalfCheetah still stood still at every preference after 100k steps)
+DEFAULT_STEPS = {"halfcheetah": 150_000, "ant": 100_000, "swimmer": 100_000}
 
 
 class BehaviourPolicy(nn.Module):

@@ -103,6 +103,13 @@ def build_parser() -> argparse.ArgumentParser:
     tr.add_argument("--dataset", default=None, help="train MODT(P) on this D4MORL-layout file instead of collecting one")
     add_fields(tr, ExpertConfig, skip=("env",))
     add_fields(tr, BehaviourConfig, prefix="capql-", skip=("env",))
+    for action in tr._actions:  # these two default per environment (behaviour.DEFAULT_STEPS / DEFAULT_GAMMA)
+        if action.dest in ("capql_steps", "capql_gamma"):
+            action.default = None
+            action.help = (
+                action.help.rsplit("(default:", 1)[0]
+                + "(default: per environment: halfcheetah 150000 / 0.99, ant 100000 / 0.99, swimmer 100000 / 0.9999)"
+            )
     add_fields(tr, TrainConfig, prefix="modt-", defaults=default_config("halfcheetah").modt)
     ev = exs.add_parser("eval", help="evaluate an expert across preferences: returns, Pareto-front plot, hypervolume")
     ev.add_argument("--env", default="halfcheetah", help="short name or gymnasium id (default: halfcheetah)")
@@ -166,8 +173,9 @@ def _expert_config(args):
 
     base = default_config(args.env)
     capql = collect(args, BehaviourConfig, "capql_", env=args.env)
-    if capql.gamma == BehaviourConfig.gamma:  # not given: the environment's default
-        capql.gamma = base.behaviour.gamma
+    for name in ("gamma", "steps"):  # not given on the command line: the environment's default
+        if getattr(capql, name) is None:
+            setattr(capql, name, getattr(base.behaviour, name))
     modt = collect(args, TrainConfig, "modt_")
     return collect(args, ExpertConfig, env=args.env, behaviour=capql, modt=modt)
 

@@ -29,7 +29,7 @@ import pandas as pd
 from tqdm import tqdm
 
 from .. import artifacts, envs
-from ..behaviour import DEFAULT_GAMMA, BehaviourConfig, BehaviourPolicy, train_behaviour
+from ..behaviour import DEFAULT_GAMMA, DEFAULT_STEPS, BehaviourConfig, BehaviourPolicy, train_behaviour
 from ..modt import MODT
 from ..policies import TrainConfig, Trajectories, evaluate, train
 from ..sampling import FunctionActor, check_preference, rollout
@@ -107,7 +107,8 @@ class ExpertConfig:
 
 def default_config(env: str) -> ExpertConfig:
     name = envs.short_name(env)
-    return ExpertConfig(env=env, behaviour=BehaviourConfig(env=env, gamma=DEFAULT_GAMMA.get(name, 0.99)))
+    capql = BehaviourConfig(env=env, gamma=DEFAULT_GAMMA.get(name, 0.99), steps=DEFAULT_STEPS.get(name, BehaviourConfig.steps))
+    return ExpertConfig(env=env, behaviour=capql)
 
 
 def simplex_grid(n_points: int, n_obj: int = 2) -> np.ndarray:
