@@ -67,7 +67,7 @@ def collect(args, cls, prefix: str = "", **overrides):
 
 
 def build_parser() -> argparse.ArgumentParser:
-    from .behaviour import BehaviourConfig
+    from .behaviour import DEFAULT_GAMMA, DEFAULT_STEPS, BehaviourConfig
     from .clustering import ClusterConfig
     from .experts import ExpertConfig, default_config
     from .pipeline import CellConfig
@@ -106,10 +106,8 @@ def build_parser() -> argparse.ArgumentParser:
     for action in tr._actions:  # these two default per environment (behaviour.DEFAULT_STEPS / DEFAULT_GAMMA)
         if action.dest in ("capql_steps", "capql_gamma"):
             action.default = None
-            action.help = (
-                action.help.rsplit("(default:", 1)[0]
-                + "(default: per environment: halfcheetah 150000 / 0.99, ant 100000 / 0.99, swimmer 100000 / 0.9999)"
-            )
+            table = DEFAULT_STEPS if action.dest == "capql_steps" else DEFAULT_GAMMA
+            action.help = action.help.rsplit("(default:", 1)[0] + f"(default: per environment, {table})"
     add_fields(tr, TrainConfig, prefix="modt-", defaults=default_config("halfcheetah").modt)
     ev = exs.add_parser("eval", help="evaluate an expert across preferences: returns, Pareto-front plot, hypervolume")
     ev.add_argument("--env", default="halfcheetah", help="short name or gymnasium id (default: halfcheetah)")
