@@ -71,7 +71,7 @@ def card(env: str) -> dict:
 
 
 def _expert_train_config() -> TrainConfig:
-    return TrainConfig(n_layer=3, n_embd=128, steps=3000, eval_every=500, select_episodes=1, warmup=300, lr=3e-4)
+    return TrainConfig(n_layer=3, n_embd=128, steps=1500, eval_every=500, select_episodes=1, warmup=150, lr=3e-4)
 
 
 @dataclass
