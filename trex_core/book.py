@@ -129,12 +129,13 @@ def run(
 
     profile = profile_name(profile)
     book_dir = Path(book_dir or ROOT / "book")
-    experts_id = [artifacts.file_digest(p) for p in sorted((ROOT / "trex_core" / "experts").glob("*.pt"))]
+    shipped = {p.stem: artifacts.file_digest(p) for p in sorted((ROOT / "trex_core" / "experts").glob("*.pt"))}
     todo = []
     for template, rel, params in jobs():
         if only and not any(o in str(rel) for o in only):
             continue
         params = {**params, "profile": profile}
+        experts_id = shipped.get(params["env"]) if "env" in params else shipped  # a cell depends on its own expert
         key = artifacts.digest(params, artifacts.file_digest(ROOT / "notebooks" / template), experts_id)
         if not force and (book_dir / rel).exists() and _recorded_key(book_dir / rel) == key:
             print(f"[book] {rel}: up to date, skipped")
