@@ -36,7 +36,7 @@ PAPER_ENVS = ["halfcheetah", "ant", "swimmer"]
 PROFILES: dict[str, dict] = {
     "full": {},
     "quick": {
-        "sample": SampleConfig(m=8, T=300),
+        "sample": SampleConfig(m=10, T=500),
         "cluster": ClusterConfig(k_min=2, k_max=6, n_init=4),
         "proxy": TrainConfig(steps=600, eval_every=200, select_episodes=2),
         "report_episodes": 4,
