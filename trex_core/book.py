@@ -136,7 +136,8 @@ def run(
             continue
         params = {**params, "profile": profile}
         experts_id = shipped.get(params["env"]) if "env" in params else shipped  # a cell depends on its own expert
-        key = artifacts.digest(params, artifacts.file_digest(ROOT / "notebooks" / template), experts_id)
+        notebook_id = artifacts.file_digest(ROOT / "notebooks" / template)
+        key = artifacts.digest(params, repr(PROFILES[profile]), notebook_id, experts_id)  # the profile's settings too
         if not force and (book_dir / rel).exists() and _recorded_key(book_dir / rel) == key:
             print(f"[book] {rel}: up to date, skipped")
             continue
