@@ -28,6 +28,7 @@ def main() -> None:
     p.add_argument("--env", default="halfcheetah")
     p.add_argument("--preference", type=float, nargs="+", default=[0.5, 0.5])
     p.add_argument("--expert", default=None)
+    p.add_argument("--sampling-only", action="store_true", help="only the batched vs one-at-a-time sampler comparison")
     args = p.parse_args()
     torch.set_num_threads(2)
     expert_path = args.expert or str(experts.default_path(args.env))
@@ -47,6 +48,8 @@ def main() -> None:
         f"ratio {t_single / t_batched:.1f}x (returns {batched.returns.mean(0).round(1)} vs {single.returns.mean(0).round(1)})"
     )
 
+    if args.sampling_only:
+        return
     t0 = time.perf_counter()
     res = run_cell(cfg, progress=False)
     total = time.perf_counter() - t0
