@@ -3,6 +3,7 @@
 import json
 import subprocess
 import sys
+from pathlib import Path
 
 import pandas as pd
 import pytest
@@ -19,8 +20,8 @@ def tree(tmp_path_factory):
 
 @pytest.fixture(scope="module")
 def html(tree):
-    out = subprocess.run([sys.executable, "-m", "jupyter_book", "build", str(tree), "-W", "-n", "--keep-going"],
-                         capture_output=True, text=True)  # fmt: skip
+    jb = Path(sys.executable).parent / "jupyter-book"
+    out = subprocess.run([str(jb), "build", str(tree), "-W", "-n", "--keep-going"], capture_output=True, text=True)
     assert out.returncode == 0, out.stdout[-3000:] + out.stderr[-3000:]
     return tree / "_build" / "html"
 
