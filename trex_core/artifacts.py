@@ -27,7 +27,8 @@ class ArtifactError(RuntimeError):
     """A stage output or checkpoint is missing, truncated or of the wrong kind."""
 
 
-def _atomic(path: Path, write) -> Path:
+def atomic_write(path: Path, write) -> Path:
+    """Call ``write(file)`` on a temporary file beside ``path``, then rename it over ``path``."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
@@ -45,7 +46,7 @@ def _atomic(path: Path, write) -> Path:
 
 
 def save_json(path: Path, obj: Any) -> Path:
-    return _atomic(path, lambda f: f.write(json.dumps(obj, indent=2, default=_jsonable).encode()))
+    return atomic_write(path, lambda f: f.write(json.dumps(obj, indent=2, default=_jsonable).encode()))
 
 
 def load_json(path: Path) -> Any:
@@ -68,7 +69,7 @@ def _jsonable(x):
 def save_arrays(path: Path, obj) -> Path:
     """Save a dataclass whose fields are numpy arrays, numbers or strings."""
     fields = {f.name: np.asarray(getattr(obj, f.name)) for f in dataclasses.fields(obj)}
-    return _atomic(path, lambda f: np.savez(f, **fields))
+    return atomic_write(path, lambda f: np.savez(f, **fields))
 
 
 def load_arrays(cls: type[T], path: Path) -> T:
@@ -85,7 +86,7 @@ def load_arrays(cls: type[T], path: Path) -> T:
 
 
 def save_checkpoint(path: Path, ckpt: dict) -> Path:
-    return _atomic(path, lambda f: torch.save(ckpt, f))
+    return atomic_write(path, lambda f: torch.save(ckpt, f))
 
 
 def load_checkpoint(path: Path) -> dict:

@@ -258,4 +258,4 @@ def _proxy(stage: _Stage, name: str, seg: Segments, env, w, p_cfg: TrainConfig, 
 
 
 def _csv(df: pd.DataFrame, path: Path) -> None:
-    artifacts._atomic(path, lambda f: f.write(df.to_csv(index=False).encode()))
+    artifacts.atomic_write(path, lambda f: f.write(df.to_csv(index=False).encode()))

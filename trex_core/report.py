@@ -88,10 +88,6 @@ class Claim:
     why: str
 
 
-def _cells(results: dict, env: str, pref: str):
-    return results.get((env, pref))
-
-
 def claims(results: dict[tuple[str, str], pd.DataFrame], n_episodes: int, gap_limit: float = 0.2) -> list[Claim]:
     """Check the paper's qualitative claims against our tables.
 

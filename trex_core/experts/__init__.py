@@ -140,7 +140,7 @@ def collect_dataset(policy: BehaviourPolicy, cfg: ExpertConfig, path: Path) -> l
             "raw_rewards": ep.rewards[0, :n], "preference": np.tile(w, (n, 1)),
             "terminals": np.arange(n) == n - 1,
         })  # fmt: skip
-    artifacts._atomic(Path(path), lambda f: pickle.dump(data, f))
+    artifacts.atomic_write(Path(path), lambda f: pickle.dump(data, f))
     return data
 
 
