@@ -78,3 +78,10 @@ def test_bold_max_marks_the_largest_per_preference():
     # c0 (row 2) has the largest dR and RAS: both of its cells, and nothing else, are bold
     assert re.search(r"#T_\w+_row2_col\d+, #T_\w+_row2_col\d+ \{\s*font-weight: bold", html)
     assert html.count("font-weight: bold") == 1
+
+
+def test_expert_quality_against_the_paper():
+    card = {"evaluation": [{"w1": 0.5, "w2": 0.5, "R1": 1975.156, "R2": 2237.225, "w.R": 2106.1905, "paper": True},
+                           {"w1": 0.0, "w2": 1.0, "R1": 0.0, "R2": 1.0, "w.R": 1.0, "paper": False}]}  # fmt: skip
+    q = report.expert_quality({"halfcheetah": card})
+    assert len(q) == 1 and q["% of paper"].iloc[0] == pytest.approx(100.0, abs=1e-3)  # the paper's own expert row

@@ -188,3 +188,19 @@ def bold_max(df: pd.DataFrame, cols=("dR", "RAS")):
         return styles
 
     return df.style.apply(per_pref, subset=list(cols)).format(precision=3, na_rep="").hide(axis="index")
+
+
+def expert_quality(cards: dict[str, dict]) -> pd.DataFrame:
+    """Our experts' returns at the paper's preferences against the paper's expert rows (w·R and % of it)."""
+    rows = []
+    for env, card in cards.items():
+        ev = pd.DataFrame(card["evaluation"])
+        paper = paper_table(env)
+        for _, r in ev[ev.paper].iterrows():
+            pref = f"{r.w1:g};{r.w2:g}"
+            p = paper[(paper.preference == pref) & (paper.policy == "expert")].iloc[0]
+            paper_wr = float(np.array([r.w1, r.w2]) @ [p.R1, p.R2])
+            rows.append({"env": ENV_NAMES.get(env, env), "preference": pref, "R1": r.R1, "R2": r.R2, "paper R1": p.R1,
+                         "paper R2": p.R2, "w·R": r["w.R"], "paper w·R": paper_wr,
+                         "% of paper": 100 * r["w.R"] / paper_wr})  # fmt: skip
+    return pd.DataFrame(rows)
