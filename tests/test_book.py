@@ -34,7 +34,7 @@ def test_every_notebook_ran_without_error(tree):
         assert not errors, f"{rel}: {errors[:1]}"
 
 
-def test_cells_recorded_their_tables():
+def test_cells_recorded_their_tables(tree):  # the smoke batch wrote them
     for env in book.PAPER_ENVS:
         for w in ((0.25, 0.75), (0.5, 0.5), (0.75, 0.25)):
             cfg = book.cell_config(env, w, "smoke")
