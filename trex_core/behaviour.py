@@ -49,7 +49,7 @@ class BehaviourConfig:
 #: a gamma per paper environment (SPEC / TOOLCHAIN: Swimmer stalls with 0.99)
 DEFAULT_GAMMA = {"halfcheetah": 0.99, "ant": 0.99, "swimmer": 0.9999}
 #: the CAPQL budget of each shipped expert
-DEFAULT_STEPS = {"halfcheetah": 110_000, "ant": 100_000, "swimmer": 100_000}
+DEFAULT_STEPS = {"halfcheetah": 150_000, "ant": 100_000, "swimmer": 150_000}
 
 
 class BehaviourPolicy(nn.Module):
@@ -99,15 +99,86 @@ def _agent(cfg: BehaviourConfig):
     )  # fmt: skip
 
 
+#: the preferences at which every chunk's probe rolls the policy out (the paper's three)
+PROBE_PREFERENCES = ((0.25, 0.75), (0.5, 0.5), (0.75, 0.25))
+
+
+def _probe(agent, env_id: str, seed: int) -> list[list[float]]:
+    """Deterministic returns R at each probe preference, one episode each (seeds apart from training)."""
+    env, out = envs.make(env_id), []
+    for i, w in enumerate(PROBE_PREFERENCES):
+        obs, _ = env.reset(seed=seed + i)
+        R, done = np.zeros(env.unwrapped.reward_dim), False
+        tw = torch.tensor(w, dtype=torch.float32)
+        while not done:
+            with torch.no_grad():
+                a = agent.policy.get_action(torch.as_tensor(obs, dtype=torch.float32), tw).numpy()
+            obs, r, term, trunc, _ = env.step(a)
+            R += r
+            done = term or trunc
+        out.append(R.tolist())
+    env.close()
+    return out
+
+
+def _score(returns: list[list[float]]) -> float:
+    """Mean scalarised return w·R over the probe preferences."""
+    return float(np.mean([np.dot(w, R) for w, R in zip(PROBE_PREFERENCES, returns)]))
+
+
+def _run_chunk(agent, cfg: BehaviourConfig, start: int, n: int) -> None:
+    """n environment steps of CAPQL from global step ``start``, one preference ω ~ Uniform(simplex) per episode.
+
+    morl-baselines' own ``CAPQL.train`` draws a new ω at every step within 22.5° of the diagonal
+    (w1 in [0.29, 0.71] for two objectives), so it never trains at the ends of the front; this loop
+    keeps its agent and ``update()`` and changes only how data are collected: ω uniform on the simplex,
+    held for an episode, and actions sampled from the tanh-Gaussian policy as in SAC (``CAPQL.train``
+    acts with the deterministic mean, which explores only through the random warm-up steps).
+    """
+    env, n_obj = agent.env, agent.reward_dim
+    rng = np.random.default_rng([cfg.seed, start])
+    obs, _ = env.reset(seed=cfg.seed + start)
+    env.action_space.seed(cfg.seed + start)
+    w = rng.dirichlet(np.ones(n_obj)).astype(np.float32)
+    for _ in range(n):
+        agent.global_step += 1
+        if agent.global_step < cfg.learning_starts:
+            action = env.action_space.sample()
+        else:
+            with torch.no_grad():  # SAC's stochastic action (morl-baselines collects with the mean action)
+                action = agent.policy.sample(torch.as_tensor(obs, dtype=torch.float32)[None], torch.as_tensor(w)[None])[0]
+            action = action[0].numpy()
+        next_obs, r, terminated, truncated, _ = env.step(action)
+        agent.replay_buffer.push(obs, action, w, r, next_obs, terminated)
+        if agent.global_step >= cfg.learning_starts:
+            agent.update()
+        if terminated or truncated:
+            obs, _ = env.reset()
+            w = rng.dirichlet(np.ones(n_obj)).astype(np.float32)
+        else:
+            obs = next_obs
+
+
+def _export(agent, cfg: BehaviourConfig) -> BehaviourPolicy:
+    spec = envs.spec(cfg.env)
+    policy = BehaviourPolicy(spec["obs_dim"], spec["n_obj"], spec["act_dim"], cfg.net_arch)
+    policy.load_state_dict({k: v for k, v in agent.policy.state_dict().items() if not k.startswith("action_")})
+    return policy.eval()
+
+
 def train_behaviour(cfg: BehaviourConfig, out_dir: Path) -> BehaviourPolicy:
     """Train (or resume) CAPQL; writes ``out_dir/capql_resume.tar`` every chunk and ``behaviour.pt`` at the end.
 
-    A resumed run must have the same settings, except that its budget ``steps`` may be larger (train on)
-    or smaller down to the step already reached (stop there and export).
+    After every chunk the policy is probed at the paper's three preferences (``PROBE_PREFERENCES``,
+    one deterministic episode each) and the chunk with the best mean w·R is kept in ``behaviour_best.pt``;
+    CAPQL on short budgets can collapse to a standing-still policy late in training, and the exported
+    behaviour policy is that best chunk. A resumed run must have the same settings, except that its
+    budget ``steps`` may be larger (train on) or smaller down to the step already reached (stop there).
     """
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     final, resume, log_path = out_dir / "behaviour.pt", out_dir / "capql_resume.tar", out_dir / "behaviour.json"
+    best_path = out_dir / "behaviour_best.pt"
     meta = {"config": {**asdict(cfg), "net_arch": list(cfg.net_arch)}, "step": 0, "wall_s": 0.0, "chunks": []}
     if final.exists() and log_path.exists():
         done = artifacts.load_json(log_path)
@@ -134,21 +205,23 @@ def train_behaviour(cfg: BehaviourConfig, out_dir: Path) -> BehaviourPolicy:
     while meta["step"] < cfg.steps:
         n = min(cfg.chunk, cfg.steps - meta["step"])
         t0 = time.time()
-        agent.env.reset(seed=cfg.seed + meta["step"])
-        agent.env.action_space.seed(cfg.seed + meta["step"])
-        agent.train(total_timesteps=n, eval_env=None, ref_point=np.zeros(2), reset_num_timesteps=False)
+        _run_chunk(agent, cfg, meta["step"], n)
         meta["step"] += n
         meta["wall_s"] += time.time() - t0
-        meta["chunks"].append({"step": meta["step"], "steps_per_s": n / (time.time() - t0)})
+        probe = _probe(agent, env_id, seed=1_000_000 + cfg.seed)
+        chunk = {"step": meta["step"], "steps_per_s": n / (time.time() - t0), "probe_R": probe, "probe_score": _score(probe)}
+        meta["chunks"].append(chunk)
+        if chunk["probe_score"] >= max(c.get("probe_score", -np.inf) for c in meta["chunks"]):
+            artifacts.save_checkpoint(best_path, {**_export(agent, cfg).checkpoint(), "step": meta["step"]})
         tmp = out_dir / ".capql_resume.tmp.tar"
         agent.save(save_dir=str(out_dir), filename=tmp.stem, save_replay_buffer=True)
         tmp.replace(resume)
         artifacts.save_json(log_path, meta)
         bar.update(n)
+        bar.set_postfix(score=f"{chunk['probe_score']:.0f}")
     bar.close()
-    spec = envs.spec(cfg.env)
-    policy = BehaviourPolicy(spec["obs_dim"], spec["n_obj"], spec["act_dim"], cfg.net_arch)
-    sd = {k: v for k, v in agent.policy.state_dict().items() if not k.startswith("action_")}
-    policy.load_state_dict(sd)
-    artifacts.save_checkpoint(final, policy.checkpoint())
-    return policy.eval()
+    best = artifacts.load_checkpoint(best_path)
+    meta["exported_step"] = int(best.pop("step"))
+    artifacts.save_checkpoint(final, best)
+    artifacts.save_json(log_path, meta)
+    return BehaviourPolicy.from_checkpoint(best)
