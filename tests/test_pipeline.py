@@ -40,6 +40,16 @@ def test_cell_end_to_end_and_resume(tmp_path, tiny_expert):
     pd.testing.assert_frame_equal(again.table, res.table)
 
 
+def test_parallel_proxies_match_serial(tmp_path, tiny_expert):
+    """Training the proxies in two worker processes gives the serial run's table (seeds are per proxy)."""
+    serial = pipeline.run_cell(_cfg(tmp_path / "a", tiny_expert), progress=False)
+    parallel = pipeline.run_cell(_cfg(tmp_path / "b", tiny_expert), progress=False, workers=2)
+    cols = ["R1", "R2", "dR1", "dR2", "dR", "RAS"]
+    np.testing.assert_allclose(parallel.table[cols].values, serial.table[cols].values, rtol=1e-3, atol=1e-3)
+    with pytest.raises(ValueError, match="workers=0"):
+        pipeline.run_cell(_cfg(tmp_path / "c", tiny_expert), progress=False, workers=0)
+
+
 def test_interrupted_cell_resumes(tmp_path, tiny_expert):
     cfg = _cfg(tmp_path, tiny_expert)
     res = pipeline.run_cell(cfg, progress=False)

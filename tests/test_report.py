@@ -85,3 +85,10 @@ def test_expert_quality_against_the_paper():
                            {"w1": 0.0, "w2": 1.0, "R1": 0.0, "R2": 1.0, "w.R": 1.0, "paper": False}]}  # fmt: skip
     q = report.expert_quality({"halfcheetah": card})
     assert len(q) == 1 and q["% of paper"].iloc[0] == pytest.approx(100.0, abs=1e-3)  # the paper's own expert row
+
+
+def test_beyond_noise_names_the_moved_objectives():
+    t = _table("0.5;0.5", {"expert": (100, 100), "original": (100, 100), "c0": (130, 100), "c1": (100, 80)})
+    assert report.beyond_noise(t, n_episodes=10) == "Beyond noise (|R_k − R_c| > 2 standard errors): c0 on R^1, c1 on R^2."
+    quiet = _table("0.5;0.5", {"expert": (100, 100), "original": (100, 100), "c0": (101, 99)}, std=20.0)
+    assert report.beyond_noise(quiet, n_episodes=10).endswith(": none.")

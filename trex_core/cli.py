@@ -93,6 +93,10 @@ def build_parser() -> argparse.ArgumentParser:
     add_fields(pla, ClusterConfig, prefix="cluster-")
     add_fields(pla, TrainConfig, prefix="proxy-")
     pla.add_argument("--quiet", action="store_true", help="no progress bars")
+    pla.add_argument(
+        "--workers", type=int, default=os.cpu_count() or 1,
+        help="proxies (pi_k, pi_c) trained at once, one process and one torch thread each (default: the CPU count, %(default)s)",
+    )  # fmt: skip
 
     ex = sub.add_parser("expert", help="train or evaluate an expert (CAPQL -> D4MORL-style data -> MODT(P))")
     exs = ex.add_subparsers(dest="expert_command", required=True)
@@ -151,7 +155,7 @@ def _pla(args) -> int:
         proxy=collect(args, TrainConfig, "proxy_"),
     )  # fmt: skip
     cfg.validate()
-    res = run_cell(cfg, progress=not args.quiet)
+    res = run_cell(cfg, progress=not args.quiet, workers=args.workers)
     out = res.directory / "attribution"
     plots.pca(res.clusters).savefig(out / "pca.png", dpi=120)
     plots.silhouette(res.clusters).savefig(out / "silhouette.png", dpi=120)

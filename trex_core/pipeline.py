@@ -9,13 +9,17 @@ policies are cached one by one.
 
 from __future__ import annotations
 
+import multiprocessing
+import os
 import time
 import warnings
+from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
 import numpy as np
 import pandas as pd
+import torch
 from tqdm import tqdm
 
 from . import artifacts, attribution, clustering, encoding, envs, experts, policies, sampling, segments
@@ -147,8 +151,14 @@ def _cached_returns(path: Path, compute) -> Returns:
     return _load_or_compute(path, Returns, compute)
 
 
-def run_cell(cfg: CellConfig, progress: bool = True) -> CellResult:
-    """PLA at one preference: sample D_k, split, encode, cluster, train pi_k and every pi_c, attribute."""
+def run_cell(cfg: CellConfig, progress: bool = True, workers: int = 1) -> CellResult:
+    """PLA at one preference: sample D_k, split, encode, cluster, train pi_k and every pi_c, attribute.
+
+    ``workers`` > 1 trains that many proxies at once in separate processes (one torch thread each by
+    default); every proxy is seeded by itself, so ``workers`` changes nothing but floating-point noise.
+    """
+    if workers < 1:
+        raise ValueError(f"workers={workers}; expected at least 1")
     spec = cfg.validate()
     expert_path = Path(cfg.expert) if cfg.expert else experts.default_path(cfg.env)
     expert = experts.load(expert_path, cfg.env)
@@ -200,9 +210,8 @@ def run_cell(cfg: CellConfig, progress: bool = True) -> CellResult:
         for f in po.dir.glob("*") if po.dir.exists() else []:
             f.unlink()
     masks = {"original": np.ones(len(seg), bool)} | {f"c{c}": cl.labels != c for c in range(cl.k)}
-    skipped, models = {}, {}
-    t0 = time.time()
-    for name, keep in tqdm(masks.items(), desc="pi_k and pi_c", disable=not progress):
+    skipped, jobs = {}, {}
+    for name, keep in masks.items():
         if keep.sum() < cfg.min_train_segments:
             if name == "original":
                 raise ValueError(
@@ -211,10 +220,11 @@ def run_cell(cfg: CellConfig, progress: bool = True) -> CellResult:
             skipped[int(name[1:])] = f"only {int(keep.sum())} sub-trajectories left without it (< {cfg.min_train_segments})"
             warnings.warn(f"cluster {name}: {skipped[int(name[1:])]}; not trained", stacklevel=2)
             continue
-        models[name] = _proxy(po, name, seg.subset(keep), cfg.env, w, p_cfg, cfg.sample.T, progress)
-        returns[name] = _cached_returns(
-            po.path(f"{name}_returns.npz"), lambda m=models[name]: policies.evaluate(m, cfg.env, w, report, cfg.sample.T)
-        )
+        jobs[name] = (po.dir, name, seg.subset(keep), cfg.env, w, p_cfg, cfg.sample.T, report)
+    t0 = time.time()
+    models = _train_proxies(jobs, workers, progress)
+    for name in models:
+        returns[name] = artifacts.load_arrays(Returns, po.path(f"{name}_returns.npz"))
     po.done()
     timings["policies"] = time.time() - t0
     # 6. attribution
@@ -239,22 +249,48 @@ def run_cell(cfg: CellConfig, progress: bool = True) -> CellResult:
     return CellResult(cfg, episodes, seg, emb, cl, returns, df, timings, skipped, root)
 
 
-def _proxy(stage: _Stage, name: str, seg: Segments, env, w, p_cfg: TrainConfig, T: int, progress: bool) -> MODT:
-    path = stage.path(f"{name}.pt")
+def _proxy(stage_dir: Path, name: str, seg: Segments, env, w, p_cfg: TrainConfig, T: int, report, progress=False) -> None:
+    """Train one proxy (pi_k or a pi_c) unless its checkpoint is there, then evaluate it on the report seeds."""
+    path = stage_dir / f"{name}.pt"
+    model = None
     if path.exists():
         try:
-            return MODT.from_checkpoint(artifacts.load_checkpoint(path))
+            model = MODT.from_checkpoint(artifacts.load_checkpoint(path))
         except (artifacts.ArtifactError, RuntimeError, KeyError) as e:
             warnings.warn(f"{e}; retraining {name}", stacklevel=2)
-    model, log = policies.train(
-        policies.Trajectories.from_segments(seg), env, p_cfg, [w], T, resume_path=stage.path(f"{name}.resume.pt"),
-        desc=f"training {name}", progress=progress,
-    )  # fmt: skip
-    artifacts.save_json(stage.path(f"{name}.json"), log)
-    artifacts.save_checkpoint(path, model.checkpoint(train_log_best_step=log["best_step"]))
-    stage.path(f"{name}.resume.pt").unlink(missing_ok=True)
-    stage.path(f"{name}.resume.json").unlink(missing_ok=True)
-    return model
+    if model is None:
+        resume = stage_dir / f"{name}.resume.pt"
+        model, log = policies.train(
+            policies.Trajectories.from_segments(seg), env, p_cfg, [w], T, resume_path=resume, desc=f"training {name}",
+            progress=progress,
+        )  # fmt: skip
+        artifacts.save_json(stage_dir / f"{name}.json", log)
+        artifacts.save_checkpoint(path, model.checkpoint(train_log_best_step=log["best_step"]))
+        resume.unlink(missing_ok=True)
+        resume.with_suffix(".json").unlink(missing_ok=True)
+    _cached_returns(stage_dir / f"{name}_returns.npz", lambda: policies.evaluate(model, env, w, report, T))
+
+
+def _worker_init(threads: int) -> None:
+    torch.set_num_threads(threads)
+
+
+def _train_proxies(jobs: dict, workers: int, progress: bool) -> dict[str, MODT]:
+    """Run :func:`_proxy` for every job, ``workers`` at a time; returns the trained models by name."""
+    bar = tqdm(total=len(jobs), desc="pi_k and pi_c", disable=not progress)
+    if workers == 1 or len(jobs) == 1:
+        for job in jobs.values():
+            _proxy(*job, progress=progress)
+            bar.update(1)
+    else:
+        threads = max(1, (os.cpu_count() or 1) // workers)
+        ctx = multiprocessing.get_context("spawn")
+        with ProcessPoolExecutor(workers, mp_context=ctx, initializer=_worker_init, initargs=(threads,)) as pool:
+            for fut in as_completed([pool.submit(_proxy, *job) for job in jobs.values()]):
+                fut.result()
+                bar.update(1)
+    bar.close()
+    return {name: MODT.from_checkpoint(artifacts.load_checkpoint(job[0] / f"{name}.pt")) for name, job in jobs.items()}
 
 
 def _csv(df: pd.DataFrame, path: Path) -> None:

@@ -50,9 +50,9 @@ class TrainConfig:
     """Steps of linear learning-rate warm-up."""
     batch: int = 64
     """Windows per gradient step."""
-    steps: int = 2000
-    """Gradient steps."""
-    eval_every: int = 500
+    steps: int = 1000
+    """Gradient steps (the paper's reference trains 200k on a GPU; see the book's proxy-gap column)."""
+    eval_every: int = 250
     """Steps between evaluations for checkpoint selection (0: keep the last weights)."""
     select_episodes: int = 3
     """Episodes per selection evaluation (seeds select_seed, select_seed+1, ...)."""

@@ -81,6 +81,15 @@ def significance(table: pd.DataFrame, n_episodes: int, z: float = 2.0) -> pd.Dat
     return out
 
 
+def beyond_noise(table: pd.DataFrame, n_episodes: int, z: float = 2.0) -> str:
+    """One sentence: which pi_c moved which objective by more than z standard errors (see :func:`significance`)."""
+    sig = significance(table, n_episodes, z)
+    moved = [
+        f"{r.policy} on " + " and ".join(f"R^{i}" for i in (1, 2) if r[f"sig{i}"]) for _, r in sig.iterrows() if r.sig1 or r.sig2
+    ]
+    return f"Beyond noise (|R_k − R_c| > {z:g} standard errors): {', '.join(moved) or 'none'}."
+
+
 @dataclass
 class Claim:
     text: str
