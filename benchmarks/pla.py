@@ -11,6 +11,7 @@ Targets on a 2-core machine: sampler >= 5x, whole cell <= 10 min, peak <= 4 GB.
 from __future__ import annotations
 
 import argparse
+import os
 import resource
 import tempfile
 import time
@@ -28,6 +29,7 @@ def main() -> None:
     p.add_argument("--env", default="halfcheetah")
     p.add_argument("--preference", type=float, nargs="+", default=[0.5, 0.5])
     p.add_argument("--expert", default=None)
+    p.add_argument("--workers", type=int, default=os.cpu_count() or 1, help="proxy trainings at once (default: CPUs)")
     p.add_argument("--sampling-only", action="store_true", help="only the batched vs one-at-a-time sampler comparison")
     args = p.parse_args()
     torch.set_num_threads(2)
@@ -51,14 +53,21 @@ def main() -> None:
     if args.sampling_only:
         return
     t0 = time.perf_counter()
-    res = run_cell(cfg, progress=False)
+    res = run_cell(cfg, progress=False, workers=args.workers)
     total = time.perf_counter() - t0
     peak_gb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 2**20
-    print(f"cell {args.env} {cfg.preference}: k={res.clusters.k}, {len(res.segments)} sub-trajectories")
+    child_gb = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss / 2**20
+    print(
+        f"cell {args.env} {cfg.preference}: k={res.clusters.k}, {len(res.segments)} sub-trajectories, "
+        f"proxy {cfg.proxy.n_layer}x{cfg.proxy.n_embd} x {cfg.proxy.steps} steps, {args.workers} workers"
+    )
     for stage, s in res.timings.items():
         print(f"  {stage:<18} {s:8.1f} s")
     print(f"  {'total':<18} {total:8.1f} s  ({total / 60:.1f} min)")
-    print(f"peak memory {peak_gb:.2f} GB")
+    print(
+        f"peak memory: main process {peak_gb:.2f} GB, largest proxy worker {child_gb:.2f} GB; "
+        f"at most {peak_gb + args.workers * child_gb:.2f} GB with {args.workers} workers"
+    )
     print(np.round(res.table[["policy", "R1", "R2", "dR", "RAS"]].set_index("policy"), 3).to_string())
 
 
