@@ -4,7 +4,7 @@ Profiles fix the budget of every cell:
 
 * ``full``: the paper's parameters (m=25, ε=0.05, T=500, l=20, α=5, k in 2..10)
   and the default proxy budget; the committed book is built with it;
-* ``quick``: the same pipeline at a small budget (minutes);
+* ``quick``: the same pipeline at a small budget (m=10, k in 2..4, 300 proxy steps: minutes);
 * ``smoke``: tiny budgets for CI (seconds per cell).
 
 The batch is resumable: an executed notebook records the hash of its
@@ -37,8 +37,8 @@ PROFILES: dict[str, dict] = {
     "full": {},
     "quick": {
         "sample": SampleConfig(m=10, T=500),
-        "cluster": ClusterConfig(k_min=2, k_max=6, n_init=4),
-        "proxy": TrainConfig(steps=600, eval_every=200, select_episodes=2),
+        "cluster": ClusterConfig(k_min=2, k_max=4, n_init=4),
+        "proxy": TrainConfig(steps=300, eval_every=100, select_episodes=1, warmup=100),
         "report_episodes": 4,
     },
     "smoke": {
