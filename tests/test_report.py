@@ -92,3 +92,9 @@ def test_beyond_noise_names_the_moved_objectives():
     assert report.beyond_noise(t, n_episodes=10) == "Beyond noise (|R_k − R_c| > 2 standard errors): c0 on R^1, c1 on R^2."
     quiet = _table("0.5;0.5", {"expert": (100, 100), "original": (100, 100), "c0": (101, 99)}, std=20.0)
     assert report.beyond_noise(quiet, n_episodes=10).endswith(": none.")
+
+
+def test_proxy_workers():
+    assert book.proxy_workers("smoke") == 1
+    assert book.proxy_workers("full") >= 1
+    assert book.proxy_workers("full", 3) == 3

@@ -52,6 +52,13 @@ PROFILES: dict[str, dict] = {
 }
 
 
+def proxy_workers(profile: str | None = None, workers: int | None = None) -> int:
+    """Proxies trained at once in a cell: ``workers`` if given, else one per CPU (smoke: 1, its trainings are tiny)."""
+    if workers is not None:
+        return workers
+    return 1 if profile_name(profile) == "smoke" else os.cpu_count() or 1
+
+
 def profile_name(name: str | None = None) -> str:
     """The profile: the argument, else $TREX_PROFILE, else 'smoke' (what nbval runs)."""
     name = name or os.environ.get("TREX_PROFILE", "smoke")
