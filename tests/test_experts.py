@@ -3,7 +3,7 @@ import pickle
 import numpy as np
 import pytest
 
-from trex_core import experts
+from trex_core import behaviour, experts
 from trex_core.behaviour import BehaviourConfig
 from trex_core.experts import ExpertConfig
 from trex_core.policies import TrainConfig
@@ -65,6 +65,10 @@ def test_tiny_recipe_end_to_end_and_resume(tmp_path):
     assert len(info["evaluation"]) == 3 + 2 and "expert" in info["hypervolume"]
     # the preference -> return regression of the target returns was fitted on the dataset
     assert model.return_intercept.abs().sum() > 0
+    # the card says how CAPQL collected its data, and the probe of each chunk (2 chunks of 150 steps)
+    assert info["training"]["behaviour_collector"] == behaviour.COLLECTOR
+    assert [p["step"] for p in info["training"]["behaviour_probes"]] == [150, 300]
+    assert info["training"]["behaviour_exported_step"] in (150, 300)
     stamp = (tmp_path / "expert.pt").stat().st_mtime_ns
     experts.train_expert(TINY_RECIPE, tmp_path, progress=False)
     assert (tmp_path / "expert.pt").stat().st_mtime_ns == stamp

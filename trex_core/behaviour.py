@@ -99,6 +99,17 @@ def _agent(cfg: BehaviourConfig):
     )  # fmt: skip
 
 
+#: how the data of CAPQL's updates are collected (stated in the expert's card)
+COLLECTOR = "trex: ω ~ Uniform(simplex) held per episode, actions sampled from the SAC policy"
+#: what behaviour.json files written before trex had its own collection loop used
+LEGACY_COLLECTOR = "morl-baselines CAPQL.train: a new ω per step within 22.5° of the diagonal, mean actions"
+
+
+def collector(meta: dict) -> str:
+    """How the behaviour policy logged in ``meta`` (a behaviour.json) collected its data: only trex's loop probes."""
+    return COLLECTOR if any("probe_R" in c for c in meta.get("chunks", [])) else LEGACY_COLLECTOR
+
+
 #: the preferences at which every chunk's probe rolls the policy out (the paper's three)
 PROBE_PREFERENCES = ((0.25, 0.75), (0.5, 0.5), (0.75, 0.25))
 
@@ -179,7 +190,8 @@ def train_behaviour(cfg: BehaviourConfig, out_dir: Path) -> BehaviourPolicy:
     out_dir.mkdir(parents=True, exist_ok=True)
     final, resume, log_path = out_dir / "behaviour.pt", out_dir / "capql_resume.tar", out_dir / "behaviour.json"
     best_path = out_dir / "behaviour_best.pt"
-    meta = {"config": {**asdict(cfg), "net_arch": list(cfg.net_arch)}, "step": 0, "wall_s": 0.0, "chunks": []}
+    config = {**asdict(cfg), "net_arch": list(cfg.net_arch)}
+    meta = {"config": config, "step": 0, "wall_s": 0.0, "chunks": []}
     if final.exists() and log_path.exists():
         done = artifacts.load_json(log_path)
         if done["config"] == meta["config"] and done["step"] == cfg.steps:

@@ -29,7 +29,7 @@ import pandas as pd
 from tqdm import tqdm
 
 from .. import artifacts, envs
-from ..behaviour import DEFAULT_GAMMA, DEFAULT_STEPS, BehaviourConfig, BehaviourPolicy, train_behaviour
+from ..behaviour import DEFAULT_GAMMA, DEFAULT_STEPS, BehaviourConfig, BehaviourPolicy, collector, train_behaviour
 from ..modt import MODT
 from ..policies import TrainConfig, Trajectories, evaluate, train
 from ..sampling import FunctionActor, check_preference, rollout
@@ -71,7 +71,10 @@ def card(env: str) -> dict:
 
 
 def _expert_train_config() -> TrainConfig:
-    return TrainConfig(n_layer=3, n_embd=128, steps=1500, eval_every=500, select_episodes=1, warmup=150, lr=3e-4)
+    """MODT(P) of the shipped experts: 3 layers as PEDA, width 64 (PEDA: 512). On the first Ant dataset, width 64
+    selected at w·R 781 against 759 for width 128, in a third of the time; a 4x cheaper forward pass is what
+    makes sampling D_k and encoding fast on a CPU."""
+    return TrainConfig(n_layer=3, n_embd=64, steps=3000, eval_every=500, select_episodes=1, warmup=150, lr=3e-4)
 
 
 @dataclass
@@ -244,10 +247,11 @@ def train_expert(cfg: ExpertConfig, workdir: Path, progress: bool = True, datase
     With ``dataset`` (a D4MORL-layout file, e.g. PEDA's own) steps 1-2 are skipped.
     """
     workdir = Path(workdir)
-    wall, behaviour = {}, None
+    wall, behaviour, blog = {}, None, {}
     if dataset is None:
         behaviour = train_behaviour(cfg.behaviour, workdir / "behaviour")
-        wall["behaviour_s"] = artifacts.load_json(workdir / "behaviour" / "behaviour.json")["wall_s"]
+        blog = artifacts.load_json(workdir / "behaviour" / "behaviour.json")
+        wall["behaviour_s"] = blog["wall_s"]
         ds_path = workdir / "dataset.pkl"
         ds_key = artifacts.digest(cfg.behaviour, cfg.n_trajectories, cfg.T, cfg.dataset_seed)
         key_file = workdir / "dataset.key.json"
@@ -286,6 +290,11 @@ def train_expert(cfg: ExpertConfig, workdir: Path, progress: bool = True, datase
         },  # fmt: skip
         "training": {
             "behaviour_steps": cfg.behaviour.steps if dataset is None else None,
+            "behaviour_collector": collector(blog) if dataset is None else None,
+            "behaviour_exported_step": blog.get("exported_step", blog.get("step")) if dataset is None else None,
+            "behaviour_probes": [
+                {k: c[k] for k in ("step", "probe_R", "probe_score")} for c in blog.get("chunks", []) if "probe_R" in c
+            ],
             "modt_steps": cfg.modt.steps,
             "modt_best_step": log["best_step"],
             "modt_evals": log["evals"],
