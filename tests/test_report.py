@@ -98,3 +98,19 @@ def test_proxy_workers():
     assert book.proxy_workers("smoke") == 1
     assert book.proxy_workers("full") >= 1
     assert book.proxy_workers("full", 3) == 3
+
+
+def _card(r1, r2, std=10.0):
+    ev = [{"w1": w, "w2": 1 - w, "R1": a, "R2": b, "R1 std": std, "R2 std": std, "paper": True}
+          for w, a, b in zip((0.75, 0.25, 0.5), r1, r2)]  # fmt: skip
+    return {"evaluation": ev, "recipe": {"eval_episodes": 5}}
+
+
+def test_preference_response():
+    cards = {"halfcheetah": _card((2400, 900, 1900), (1700, 2400, 2100)), "swimmer": _card((34, 30, 29), (142, 146, 146))}
+    resp = report.preference_response(cards).set_index("env")
+    assert resp.loc["MO-HalfCheetah", "responds to ω"]
+    assert list(resp.filter(like="R1 at").loc["MO-HalfCheetah"]) == [900, 1900, 2400]
+    assert not resp.loc["MO-Swimmer", "R1 rises"]  # not monotone, and the change is inside the noise
+    text = report.describe_response(report.preference_response(cards))
+    assert "HalfCheetah expert trades" in text and "Swimmer expert does not respond" in text

@@ -49,7 +49,7 @@ class BehaviourConfig:
 #: a gamma per paper environment (SPEC / TOOLCHAIN: Swimmer stalls with 0.99)
 DEFAULT_GAMMA = {"halfcheetah": 0.99, "ant": 0.99, "swimmer": 0.9999}
 #: the CAPQL budget of each shipped expert
-DEFAULT_STEPS = {"halfcheetah": 150_000, "ant": 100_000, "swimmer": 150_000}
+DEFAULT_STEPS = {"halfcheetah": 100_000, "ant": 100_000, "swimmer": 100_000}
 
 
 class BehaviourPolicy(nn.Module):

@@ -213,3 +213,44 @@ def expert_quality(cards: dict[str, dict]) -> pd.DataFrame:
                          "paper R2": p.R2, "w·R": r["w.R"], "paper w·R": paper_wr,
                          "% of paper": 100 * r["w.R"] / paper_wr})  # fmt: skip
     return pd.DataFrame(rows)
+
+
+def preference_response(cards: dict[str, dict], z: float = 2.0, min_change: float = 0.1) -> pd.DataFrame:
+    """Does each expert's behaviour change with ω? Its returns at the paper's three preferences (by w_1).
+
+    "R1 rises" / "R2 falls": monotone across the three, and the change from the first to the last is larger
+    than z standard errors of the difference (the card's evaluation episodes) and than ``min_change`` of |R^i|.
+    """
+    rows = []
+    for env, card in cards.items():
+        ev = pd.DataFrame(card["evaluation"])
+        ev = ev[ev.paper].sort_values("w1")
+        n = card.get("recipe", {}).get("eval_episodes", 1)
+        row = {"env": ENV_NAMES.get(env, env)}
+        for i, sign in ((1, 1), (2, -1)):
+            r, sd = ev[f"R{i}"].to_numpy(), ev[f"R{i} std"].to_numpy()
+            for w1, v in zip(ev.w1, r):
+                row[f"R{i} at w1={w1:g}"] = v
+            se = np.sqrt((sd[0] ** 2 + sd[-1] ** 2) / n)
+            row[f"R{i} {'rises' if sign > 0 else 'falls'}"] = bool(
+                np.all(sign * np.diff(r) > 0) and sign * (r[-1] - r[0]) > max(z * se, min_change * np.abs(r).mean(), 1e-9)
+            )
+        row["responds to ω"] = row["R1 rises"] and row["R2 falls"]
+        rows.append(row)
+    return pd.DataFrame(rows)
+
+
+def describe_response(resp: pd.DataFrame) -> str:
+    """One sentence per expert from :func:`preference_response`."""
+    out = []
+    for _, r in resp.iterrows():
+        r1 = [v for k, v in r.items() if str(k).startswith("R1 at")]
+        if r["responds to ω"]:
+            out.append(f"the {r.env} expert trades objective 2 for objective 1 as w_1 grows (R^1 {r1[0]:.0f} → {r1[-1]:.0f})")
+        else:
+            what = [w for w, ok in (("R^1 does not rise", r["R1 rises"]), ("R^2 does not fall", r["R2 falls"])) if not ok]
+            what[-1] += " by 10% beyond noise"
+            why = " and ".join(what)
+            how = "does not respond to ω" if len(what) == 2 else "responds to ω on one objective only"
+            out.append(f"the {r.env} expert {how} ({why}; R^1 {r1[0]:.0f} → {r1[-1]:.0f})")
+    return "Across ω = (0.25, 0.75), (0.5, 0.5), (0.75, 0.25): " + "; ".join(out) + "."
