@@ -34,6 +34,8 @@ class BehaviourConfig:
     """Environment steps of online training (the shipped experts: DEFAULT_STEPS)."""
     gamma: float = 0.99
     """Discount (Swimmer needs a long horizon: 0.9999)."""
+    alpha: float = 0.2
+    """SAC's entropy coefficient; it must match the reward scale (Swimmer's rewards are ~10x smaller: 0.02)."""
     net_arch: tuple[int, ...] = (256, 256)
     """Hidden layers of the actor and the critics."""
     learning_starts: int = 1000
@@ -48,6 +50,10 @@ class BehaviourConfig:
 
 #: a gamma per paper environment (SPEC / TOOLCHAIN: Swimmer stalls with 0.99)
 DEFAULT_GAMMA = {"halfcheetah": 0.99, "ant": 0.99, "swimmer": 0.9999}
+#: an entropy coefficient per paper environment: SAC's 0.2 assumes rewards of order 1 per step (HalfCheetah,
+#: Ant: up to ~5); Swimmer's are ~10x smaller (speed ~0.5, energy <= 0.3), and with 0.2 the entropy bonus
+#: outweighs them and the policy stays near-random (a first 50k-step run never swam faster than ~0.06)
+DEFAULT_ALPHA = {"halfcheetah": 0.2, "ant": 0.2, "swimmer": 0.02}
 #: the CAPQL budget of each shipped expert
 DEFAULT_STEPS = {"halfcheetah": 100_000, "ant": 100_000, "swimmer": 100_000}
 
@@ -94,7 +100,7 @@ def _agent(cfg: BehaviourConfig):
         raise ImportError("training a behaviour policy needs morl-baselines: pip install '.[experts]'") from e
     env = envs.make(cfg.env)
     return CAPQL(
-        env, gamma=cfg.gamma, net_arch=list(cfg.net_arch), learning_starts=cfg.learning_starts,
+        env, gamma=cfg.gamma, alpha=cfg.alpha, net_arch=list(cfg.net_arch), learning_starts=cfg.learning_starts,
         batch_size=cfg.batch_size, seed=cfg.seed, device="cpu", log=False,
     )  # fmt: skip
 

@@ -67,7 +67,7 @@ def collect(args, cls, prefix: str = "", **overrides):
 
 
 def build_parser() -> argparse.ArgumentParser:
-    from .behaviour import DEFAULT_GAMMA, DEFAULT_STEPS, BehaviourConfig
+    from .behaviour import DEFAULT_ALPHA, DEFAULT_GAMMA, DEFAULT_STEPS, BehaviourConfig
     from .clustering import ClusterConfig
     from .experts import ExpertConfig, default_config
     from .pipeline import CellConfig
@@ -107,10 +107,11 @@ def build_parser() -> argparse.ArgumentParser:
     tr.add_argument("--dataset", default=None, help="train MODT(P) on this D4MORL-layout file instead of collecting one")
     add_fields(tr, ExpertConfig, skip=("env",))
     add_fields(tr, BehaviourConfig, prefix="capql-", skip=("env",))
-    for action in tr._actions:  # these two default per environment (behaviour.DEFAULT_STEPS / DEFAULT_GAMMA)
-        if action.dest in ("capql_steps", "capql_gamma"):
+    per_env = {"capql_steps": DEFAULT_STEPS, "capql_gamma": DEFAULT_GAMMA, "capql_alpha": DEFAULT_ALPHA}
+    for action in tr._actions:  # these default per environment (behaviour.DEFAULT_STEPS / _GAMMA / _ALPHA)
+        if action.dest in per_env:
             action.default = None
-            table = DEFAULT_STEPS if action.dest == "capql_steps" else DEFAULT_GAMMA
+            table = per_env[action.dest]
             action.help = action.help.rsplit("(default:", 1)[0] + f"(default: per environment, {table})"
     add_fields(tr, TrainConfig, prefix="modt-", defaults=default_config("halfcheetah").modt)
     ev = exs.add_parser("eval", help="evaluate an expert across preferences: returns, Pareto-front plot, hypervolume")
@@ -175,7 +176,7 @@ def _expert_config(args):
 
     base = default_config(args.env)
     capql = collect(args, BehaviourConfig, "capql_", env=args.env)
-    for name in ("gamma", "steps"):  # not given on the command line: the environment's default
+    for name in ("gamma", "alpha", "steps"):  # not given on the command line: the environment's default
         if getattr(capql, name) is None:
             setattr(capql, name, getattr(base.behaviour, name))
     modt = collect(args, TrainConfig, "modt_")

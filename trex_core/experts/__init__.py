@@ -29,7 +29,7 @@ import pandas as pd
 from tqdm import tqdm
 
 from .. import artifacts, envs
-from ..behaviour import DEFAULT_GAMMA, DEFAULT_STEPS, BehaviourConfig, BehaviourPolicy, collector, train_behaviour
+from ..behaviour import DEFAULT_ALPHA, DEFAULT_GAMMA, DEFAULT_STEPS, BehaviourConfig, BehaviourPolicy, collector, train_behaviour
 from ..modt import MODT
 from ..policies import TrainConfig, Trajectories, evaluate, train
 from ..sampling import FunctionActor, check_preference, rollout
@@ -110,7 +110,10 @@ class ExpertConfig:
 
 def default_config(env: str) -> ExpertConfig:
     name = envs.short_name(env)
-    capql = BehaviourConfig(env=env, gamma=DEFAULT_GAMMA.get(name, 0.99), steps=DEFAULT_STEPS.get(name, BehaviourConfig.steps))
+    capql = BehaviourConfig(
+        env=env, gamma=DEFAULT_GAMMA.get(name, 0.99), alpha=DEFAULT_ALPHA.get(name, BehaviourConfig.alpha),
+        steps=DEFAULT_STEPS.get(name, BehaviourConfig.steps),
+    )  # fmt: skip
     return ExpertConfig(env=env, behaviour=capql)
 
 
