@@ -94,10 +94,13 @@ def test_beyond_noise_names_the_moved_objectives():
     assert report.beyond_noise(quiet, n_episodes=10).endswith(": none.")
 
 
-def test_proxy_workers():
+def test_proxy_workers(monkeypatch):
+    monkeypatch.delenv("TREX_PROXY_WORKERS", raising=False)
     assert book.proxy_workers("smoke") == 1
     assert book.proxy_workers("full") >= 1
     assert book.proxy_workers("full", 3) == 3
+    monkeypatch.setenv("TREX_PROXY_WORKERS", "1")
+    assert book.proxy_workers("full") == 1
 
 
 def _card(r1, r2, std=10.0):

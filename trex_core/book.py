@@ -53,9 +53,12 @@ PROFILES: dict[str, dict] = {
 
 
 def proxy_workers(profile: str | None = None, workers: int | None = None) -> int:
-    """Proxies trained at once in a cell: ``workers`` if given, else one per CPU (smoke: 1, its trainings are tiny)."""
+    """Proxies trained at once in a cell: ``workers`` if given, else $TREX_PROXY_WORKERS, else one per CPU
+    (smoke: 1, its trainings are tiny). :func:`run` sets the variable to 1 when it runs cells in parallel."""
     if workers is not None:
         return workers
+    if os.environ.get("TREX_PROXY_WORKERS"):
+        return int(os.environ["TREX_PROXY_WORKERS"])
     return 1 if profile_name(profile) == "smoke" else os.cpu_count() or 1
 
 
@@ -151,7 +154,7 @@ def run(
         todo.append((template, book_dir / rel, params, key))
     env = {**os.environ, "TREX_PROFILE": profile, "MUJOCO_GL": os.environ.get("MUJOCO_GL", "egl")}
     if workers > 1:
-        env["OMP_NUM_THREADS"] = "1"
+        env["OMP_NUM_THREADS"], env["TREX_PROXY_WORKERS"] = "1", "1"
     cells = [t for t in todo if t[0] == "pla.ipynb"]
     with ThreadPoolExecutor(max_workers=max(1, workers)) as pool:
         for f in [pool.submit(_execute, *t, env) for t in cells]:
