@@ -29,15 +29,15 @@ def main() -> None:
     p.add_argument("--env", default="halfcheetah")
     p.add_argument("--preference", type=float, nargs="+", default=[0.5, 0.5])
     p.add_argument("--expert", default=None)
+    p.add_argument("--runs", default=None, help="run directory (default: a fresh temporary one, so nothing is cached)")
     p.add_argument("--workers", type=int, default=os.cpu_count() or 1, help="proxy trainings at once (default: CPUs)")
     p.add_argument("--sampling-only", action="store_true", help="only the batched vs one-at-a-time sampler comparison")
     args = p.parse_args()
     torch.set_num_threads(2)
     expert_path = args.expert or str(experts.default_path(args.env))
     model = experts.load(expert_path, args.env)
-    cfg = CellConfig(
-        env=args.env, preference=tuple(args.preference), expert=expert_path, runs=tempfile.mkdtemp(prefix="trex-bench-")
-    )
+    runs = args.runs or tempfile.mkdtemp(prefix="trex-bench-")
+    cfg = CellConfig(env=args.env, preference=tuple(args.preference), expert=expert_path, runs=runs)
 
     t0 = time.perf_counter()
     batched = sampling.sample(MODTActor(model), args.env, cfg.preference, cfg.sample, progress=False)
