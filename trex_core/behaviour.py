@@ -35,7 +35,7 @@ class BehaviourConfig:
     gamma: float = 0.99
     """Discount (Swimmer needs a long horizon: 0.9999)."""
     alpha: float = 0.2
-    """SAC's entropy coefficient; it must match the reward scale (Swimmer's rewards are ~10x smaller: 0.02)."""
+    """SAC's entropy coefficient, relative to the reward scale (Swimmer's rewards are ~10x smaller)."""
     net_arch: tuple[int, ...] = (256, 256)
     """Hidden layers of the actor and the critics."""
     learning_starts: int = 1000
@@ -50,10 +50,9 @@ class BehaviourConfig:
 
 #: a gamma per paper environment (SPEC / TOOLCHAIN: Swimmer stalls with 0.99)
 DEFAULT_GAMMA = {"halfcheetah": 0.99, "ant": 0.99, "swimmer": 0.9999}
-#: an entropy coefficient per paper environment: SAC's 0.2 assumes rewards of order 1 per step (HalfCheetah,
-#: Ant: up to ~5); Swimmer's are ~10x smaller (speed ~0.5, energy <= 0.3), and with 0.2 the entropy bonus
-#: outweighs them and the policy stays near-random (a first 50k-step run never swam faster than ~0.06)
-DEFAULT_ALPHA = {"halfcheetah": 0.2, "ant": 0.2, "swimmer": 0.02}
+#: an entropy coefficient per paper environment (SAC's 0.2). Swimmer's rewards are ~10x smaller than
+#: HalfCheetah's, so 0.02 was tried there as well: neither swam faster than ~0.07 per step within 50-60k steps
+DEFAULT_ALPHA = {"halfcheetah": 0.2, "ant": 0.2, "swimmer": 0.2}
 #: the CAPQL budget of each shipped expert
 DEFAULT_STEPS = {"halfcheetah": 100_000, "ant": 100_000, "swimmer": 100_000}
 
