@@ -8,7 +8,8 @@ from trex_core.modt import MODT, ModelConfig, MODTActor
 
 def _model(**kw):
     torch.manual_seed(0)
-    return MODT(ModelConfig(state_dim=5, act_dim=3, n_obj=2, context=6, n_layer=2, n_embd=16, dropout=0.0, **kw)).eval()
+    cfg = dict(state_dim=5, act_dim=3, n_obj=2, context=6, n_layer=2, n_embd=16, dropout=0.0) | kw
+    return MODT(ModelConfig(**cfg)).eval()
 
 
 def _batch(B=4, L=6):
@@ -73,6 +74,25 @@ def test_actor_matches_teacher_forced_forward():
     with torch.no_grad():
         full = m(s, a, rtg, torch.arange(6).expand(2, 6), torch.as_tensor(w).expand(2, 2))
     np.testing.assert_allclose(np.stack(preds, 1), full.numpy(), atol=1e-5)
+
+
+def test_actor_with_a_sliding_window_matches_the_window_forward():
+    """Past K steps the actor sees the last K steps only; its action equals the full forward over that window."""
+    m = _model(context=3)
+    s, a, _, _, _ = _batch(B=2, L=7)
+    w = np.array([0.6, 0.4], np.float32)
+    actor = MODTActor(m, target=np.array([30.0, 20.0]))
+    actor.reset(2, w)
+    r = np.random.default_rng(1).uniform(0, 2, (7, 2, 2)).astype(np.float32)
+    g = [np.tile([30.0, 20.0], (2, 1))]
+    for t in range(7):
+        got = actor.act(s[:, t].numpy())
+        actor.update(a[:, t].numpy(), r[t])
+        g.append(g[-1] - w * r[t])
+    rtg = torch.as_tensor(np.stack(g[4:7], 1), dtype=torch.float32)
+    with torch.no_grad():
+        full = m(s[:, 4:7], a[:, 4:7], rtg, torch.arange(4, 7).expand(2, 3), torch.as_tensor(w).expand(2, 2))
+    np.testing.assert_allclose(got, full[:, -1].numpy(), atol=1e-5)
 
 
 def test_corrupted_checkpoint_is_reported(tmp_path):

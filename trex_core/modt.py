@@ -57,12 +57,16 @@ class CausalSelfAttention(nn.Module):
         self.proj = nn.Linear(cfg.n_embd, cfg.n_embd)
         self.resid_drop = nn.Dropout(cfg.dropout)
 
-    def forward(self, x):
+    def forward(self, x, last_only: bool = False):
+        """Causal attention; with ``last_only`` only the last position's output (it sees every position)."""
         B, L, C = x.shape
         q, k, v = self.qkv(x).split(C, dim=2)
-        q, k, v = (t.view(B, L, self.n_head, C // self.n_head).transpose(1, 2) for t in (q, k, v))
-        y = F.scaled_dot_product_attention(q, k, v, is_causal=True, dropout_p=self.dropout if self.training else 0.0)
-        return self.resid_drop(self.proj(y.transpose(1, 2).reshape(B, L, C)))
+        if last_only:
+            q = q[:, -1:]
+        q, k, v = (t.view(B, -1, self.n_head, C // self.n_head).transpose(1, 2) for t in (q, k, v))
+        drop = self.dropout if self.training else 0.0
+        y = F.scaled_dot_product_attention(q, k, v, is_causal=not last_only, dropout_p=drop)
+        return self.resid_drop(self.proj(y.transpose(1, 2).reshape(B, q.shape[2], C)))
 
 
 class Block(nn.Module):
@@ -74,8 +78,8 @@ class Block(nn.Module):
             nn.Linear(cfg.n_embd, 4 * cfg.n_embd), nn.GELU(), nn.Linear(4 * cfg.n_embd, cfg.n_embd), nn.Dropout(cfg.dropout)
         )
 
-    def forward(self, x):
-        x = x + self.attn(self.ln1(x))
+    def forward(self, x, last_only: bool = False):
+        x = (x[:, -1:] if last_only else x) + self.attn(self.ln1(x), last_only)
         return x + self.mlp(self.ln2(x))
 
 
@@ -114,8 +118,12 @@ class MODT(nn.Module):
             if getattr(m, "bias", None) is not None:
                 nn.init.zeros_(m.bias)
 
-    def hidden(self, states, actions, rtg, timesteps, preference):
-        """Final-block outputs (after the final LayerNorm), shape (B, 3L, d), tokens ordered g, s, a."""
+    def hidden(self, states, actions, rtg, timesteps, preference, last_state: bool = False):
+        """Final-block outputs (after the final LayerNorm), shape (B, 3L, d), tokens ordered g, s, a.
+
+        ``last_state``: only the output at the last state token s_L, (B, 1, d); the tokens after it are not
+        used and the final block computes that one position (what acting needs; exact, by causality).
+        """
         B, L, _ = states.shape
         s = ((states - self.state_mean) / self.state_std).clamp(-10, 10)
         s = torch.cat([s, preference[:, None, :].expand(B, L, -1)], dim=-1)
@@ -123,9 +131,9 @@ class MODT(nn.Module):
         tokens = torch.stack(
             [self.embed_rtg(rtg / self.cfg.rtg_scale) + t, self.embed_state(s) + t, self.embed_action(actions) + t], dim=2
         ).reshape(B, 3 * L, -1)
-        x = self.drop(self.ln_in(tokens))
-        for block in self.blocks:
-            x = block(x)
+        x = self.drop(self.ln_in(tokens[:, :-1] if last_state else tokens))
+        for i, block in enumerate(self.blocks):
+            x = block(x, last_only=last_state and i == len(self.blocks) - 1)
         return self.ln_f(x)
 
     def forward(self, states, actions, rtg, timesteps, preference):
@@ -187,8 +195,8 @@ class MODTActor:
         acts = torch.cat([self.actions, torch.zeros(n, 1, self.cfg.act_dim)], 1)[:, -self.K :]
         L = self.states.shape[1]
         ts = torch.arange(self.t - L + 1, self.t + 1).expand(n, L)
-        pred = self.model(self.states, acts, self.rtg[:, -L:], ts, self.w.expand(n, -1))
-        return pred[:, -1].numpy()
+        h = self.model.hidden(self.states, acts, self.rtg[:, -L:], ts, self.w.expand(n, -1), last_state=True)
+        return self.model.head(h[:, -1]).numpy()
 
     def update(self, actions: np.ndarray, rewards: np.ndarray) -> None:
         a = torch.as_tensor(np.asarray(actions, dtype=np.float32))[:, None]
