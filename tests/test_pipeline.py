@@ -38,6 +38,9 @@ def test_cell_end_to_end_and_resume(tmp_path, tiny_expert):
     again = pipeline.run_cell(cfg, progress=False)
     assert {p: p.stat().st_mtime_ns for p in res.directory.rglob("*.pt")} == stamps
     pd.testing.assert_frame_equal(again.table, res.table)
+    # the recorded wall times are those of the computation, not of loading the cache
+    for stage in ("sampling", "encoding", "policies"):
+        assert again.timings[stage] == res.timings[stage] > 0
 
 
 def test_parallel_proxies_match_serial(tmp_path, tiny_expert):

@@ -170,39 +170,44 @@ def run_cell(cfg: CellConfig, progress: bool = True, workers: int = 1) -> CellRe
     seed_everything(cfg.seed)
     expert_id = artifacts.file_digest(expert_path)
 
-    def timed(name, fn):
-        t0 = time.time()
-        out = fn()
-        timings[name] = time.time() - t0
-        return out
+    def timed(name, compute):
+        """``compute`` that records its wall time when it runs (a stage loaded from the cache keeps its old time)."""
+
+        def run():
+            t0 = time.time()
+            out = compute()
+            timings[name] = time.time() - t0
+            return out
+
+        return run
 
     # 1. sampling
     s_cfg = SampleConfig(**{**asdict(cfg.sample), "seed": cfg.sample.seed + 1000 * cfg.seed})
     st = _Stage(root, "sampling", expert_id, spec["env_id"], cfg.preference, s_cfg)
-    episodes = timed("sampling", lambda: _cached_arrays(st, "episodes.npz", Episodes,
-                     lambda: sampling.sample(MODTActor(expert), cfg.env, w, s_cfg, progress=progress)))  # fmt: skip
+    episodes = _cached_arrays(st, "episodes.npz", Episodes, timed("sampling",
+                              lambda: sampling.sample(MODTActor(expert), cfg.env, w, s_cfg, progress=progress)))  # fmt: skip
     st.done()
     # 2. segmentation
     sg = _Stage(root, "segments", st.key, cfg.segment)
-    seg = timed("segments", lambda: _cached_arrays(sg, "segments.npz", Segments, lambda: segments.split(episodes, cfg.segment)))
+    seg = _cached_arrays(sg, "segments.npz", Segments, timed("segments", lambda: segments.split(episodes, cfg.segment)))
     sg.done()
     # 3. encoding
     en = _Stage(root, "encoding", sg.key, cfg.encoder, expert_id if cfg.encoder == "transformer" else None)
     enc = encoding.TransformerEncoder(expert) if cfg.encoder == "transformer" else encoding.FeatureEncoder()
-    emb = timed("encoding", lambda: _cached_arrays(en, "embeddings.npz", Embeddings, lambda: encoding.encode(seg, enc)))
+    emb = _cached_arrays(en, "embeddings.npz", Embeddings, timed("encoding", lambda: encoding.encode(seg, enc)))
     en.done()
     # 4. clustering
     c_cfg = ClusterConfig(**{**asdict(cfg.cluster), "random_state": cfg.cluster.random_state + cfg.seed})
     cs = _Stage(root, "clustering", en.key, c_cfg)
-    cl = timed("clustering", lambda: _cached_arrays(cs, "clusters.npz", Clusters, lambda: clustering.cluster(emb.vectors, c_cfg)))
+    cl = _cached_arrays(cs, "clusters.npz", Clusters, timed("clustering", lambda: clustering.cluster(emb.vectors, c_cfg)))
     cs.done()
     # 5. the expert, pi_k and every pi_c, evaluated on the report seeds
     report = [cfg.report_seed + j for j in range(cfg.report_episodes)]
     ev = _Stage(root, "evaluation", expert_id, spec["env_id"], cfg.preference, report, cfg.sample.T)
     if ev.fresh:
         ev.path("expert.npz").unlink(missing_ok=True)
-    returns = {"expert": timed("expert evaluation", lambda: _cached_returns(
-        ev.path("expert.npz"), lambda: policies.evaluate(expert, cfg.env, w, report, cfg.sample.T)))}  # fmt: skip
+    returns = {"expert": _cached_returns(ev.path("expert.npz"), timed("expert evaluation",
+               lambda: policies.evaluate(expert, cfg.env, w, report, cfg.sample.T)))}  # fmt: skip
     ev.done()
     p_cfg = TrainConfig(**{**asdict(cfg.proxy), "seed": cfg.proxy.seed + cfg.seed})
     po = _Stage(root, "policies", cs.key, p_cfg, report, cfg.min_train_segments)
@@ -221,12 +226,13 @@ def run_cell(cfg: CellConfig, progress: bool = True, workers: int = 1) -> CellRe
             warnings.warn(f"cluster {name}: {skipped[int(name[1:])]}; not trained", stacklevel=2)
             continue
         jobs[name] = (po.dir, name, seg.subset(keep), cfg.env, w, p_cfg, cfg.sample.T, report)
-    t0 = time.time()
+    t0, trained = time.time(), any(not po.path(f"{name}_returns.npz").exists() for name in jobs)
     models = _train_proxies(jobs, workers, progress)
     for name in models:
         returns[name] = artifacts.load_arrays(Returns, po.path(f"{name}_returns.npz"))
     po.done()
-    timings["policies"] = time.time() - t0
+    if trained:
+        timings["policies"] = time.time() - t0
     # 6. attribution
     t0 = time.time()
     a_k = attribution.predict_actions(models["original"], seg)
@@ -245,6 +251,10 @@ def run_cell(cfg: CellConfig, progress: bool = True, workers: int = 1) -> CellRe
     df = pd.concat([df, pd.DataFrame(skipped_rows)], ignore_index=True) if skipped_rows else df
     _csv(df, root / "attribution" / "table.csv")
     timings["attribution"] = time.time() - t0
+    try:  # every stage keeps the wall time of its last computation
+        timings = {**artifacts.load_json(root / "timings.json"), **timings}
+    except artifacts.ArtifactError:
+        pass
     artifacts.save_json(root / "timings.json", timings)
     return CellResult(cfg, episodes, seg, emb, cl, returns, df, timings, skipped, root)
 
