@@ -20,7 +20,7 @@ import torch
 import torch.nn as nn
 from tqdm import tqdm
 
-from . import artifacts, envs
+from . import artifacts, envs, sampling
 from .seeding import seed_everything
 
 
@@ -121,20 +121,16 @@ PROBE_PREFERENCES = ((0.25, 0.75), (0.5, 0.5), (0.75, 0.25))
 
 def _probe(agent, env_id: str, seed: int) -> list[list[float]]:
     """Deterministic returns R at each probe preference, one episode each (seeds apart from training)."""
-    env, out = envs.make(env_id), []
-    for i, w in enumerate(PROBE_PREFERENCES):
-        obs, _ = env.reset(seed=seed + i)
-        R, done = np.zeros(env.unwrapped.reward_dim), False
-        tw = torch.tensor(w, dtype=torch.float32)
-        while not done:
-            with torch.no_grad():
-                a = agent.policy.get_action(torch.as_tensor(obs, dtype=torch.float32), tw).numpy()
-            obs, r, term, trunc, _ = env.step(a)
-            R += r
-            done = term or trunc
-        out.append(R.tolist())
-    env.close()
-    return out
+
+    def act(obs, w):
+        with torch.no_grad():
+            return agent.policy.get_action(torch.as_tensor(obs, dtype=torch.float32), torch.as_tensor(w)[None]).numpy()
+
+    T = envs.spec(env_id)["max_steps"]
+    return [
+        sampling.rollout(sampling.FunctionActor(act), env_id, w, [seed + i], T=T).returns[0].tolist()
+        for i, w in enumerate(PROBE_PREFERENCES)
+    ]
 
 
 def _score(returns: list[list[float]]) -> float:
