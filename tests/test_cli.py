@@ -1,3 +1,5 @@
+import json
+
 import pandas as pd
 import pytest
 
@@ -65,10 +67,28 @@ def test_expert_train_rejects_a_bad_dataset(tmp_path, capsys):
 
 
 def test_expert_train_tiny_budget(tmp_path, capsys):
-    rc = cli.main(["expert", "train", "--env", "swimmer", "--workdir", str(tmp_path), "--capql-steps", "200",
-                   "--capql-learning-starts", "100", "--capql-chunk", "100", "--capql-batch-size", "16", "--n-trajectories", "2",
+    # Swimmer's default behaviour learner is the ARS population
+    rc = cli.main(["expert", "train", "--env", "swimmer", "--workdir", str(tmp_path), "--behaviour-steps", "600",
+                   "--behaviour-chunk", "100", "--behaviour-grid", "3", "--n-trajectories", "2",
                    "--T", "20", "--modt-n-layer", "1", "--modt-n-embd", "16", "--modt-context", "5", "--modt-steps", "4",
                    "--modt-eval-every", "2", "--eval-points", "2", "--eval-episodes", "1"])  # fmt: skip
     assert rc == 0 and "hypervolume" in capsys.readouterr().out
-    card = (tmp_path / "card.json").read_text()
-    assert '"gamma": 0.9999' in card  # Swimmer's long-horizon default
+    card = json.loads((tmp_path / "card.json").read_text())
+    assert card["recipe"]["behaviour"]["learner"] == "ars" and card["recipe"]["behaviour"]["grid"] == 3
+    assert card["training"]["behaviour_collector"].startswith("sb3-contrib ARS")
+    assert len(card["training"]["behaviour_probes"]) == 1
+
+
+def test_expert_train_rejects_an_unknown_learner(tmp_path, capsys):
+    rc = cli.main(["expert", "train", "--env", "swimmer", "--workdir", str(tmp_path), "--behaviour-learner", "ppo"])
+    assert rc == 2 and "unknown behaviour learner 'ppo'" in capsys.readouterr().err
+
+
+def test_expert_train_learner_defaults_per_environment():
+    from trex_core.cli import _expert_config, build_parser
+
+    for env, learner, gamma in (("swimmer", "ars", 0.9999), ("ant", "capql", 0.99)):
+        cfg = _expert_config(build_parser().parse_args(["expert", "train", "--env", env]))
+        assert (cfg.behaviour.learner, cfg.behaviour.gamma) == (learner, gamma)
+    cfg = _expert_config(build_parser().parse_args(["expert", "train", "--env", "swimmer", "--behaviour-learner", "capql"]))
+    assert cfg.behaviour.learner == "capql" and cfg.behaviour.steps == 100_000  # the learner's budget, not ARS's

@@ -1,12 +1,24 @@
-"""The online behaviour policy of the expert recipe: morl-baselines' CAPQL.
+"""The online behaviour policy of the expert recipe: morl-baselines' CAPQL, or an ARS population.
 
-CAPQL (Lu et al., ICLR 2023) is a preference-conditioned SAC; it is trained
-here on the PEDA-objective environment in chunks of ``chunk`` environment
-steps, and after every chunk the whole agent (networks, optimisers, replay
-buffer, step count) is saved, so a killed run resumes from its last chunk.
-The final policy is exported as a plain torch MLP (:class:`BehaviourPolicy`)
-so that using it needs only torch; training needs the ``experts`` extra
-(``pip install .[experts]``).
+``learner="capql"``: CAPQL (Lu et al., ICLR 2023) is a preference-conditioned
+SAC; it is trained here on the PEDA-objective environment in chunks of
+``chunk`` environment steps, and after every chunk the whole agent (networks,
+optimisers, replay buffer, step count) is saved, so a killed run resumes from
+its last chunk. The final policy is exported as a plain torch MLP
+(:class:`BehaviourPolicy`).
+
+``learner="ars"``: a population of linear policies, one per preference of an
+evenly spaced grid, each trained by sb3-contrib's Augmented Random Search
+(Mania et al., 2018) on the scalarised reward ω·r (MO-Gymnasium's
+``LinearReward``); acting at ω uses the policy of the nearest grid preference
+(:class:`PopulationPolicy`), the way PGMORL's population covers the front.
+CAPQL does not learn to swim in MO-Swimmer within 100k steps here (SAC needs
+~1M), while ARS's linear policies do within a few hundred thousand, which is
+why Swimmer's recipe uses it. Each finished grid policy is saved, so a killed
+run resumes from the last one.
+
+Using a behaviour policy needs only torch; training needs the ``experts``
+extra (``pip install .[experts]``: morl-baselines, sb3-contrib).
 """
 
 from __future__ import annotations
@@ -26,12 +38,14 @@ from .seeding import seed_everything
 
 @dataclass
 class BehaviourConfig:
-    """CAPQL settings for one environment."""
+    """Behaviour-policy settings for one environment (CAPQL, or an ARS population)."""
 
     env: str = "halfcheetah"
     """Short name or gymnasium id."""
+    learner: str = "capql"
+    """'capql' (one preference-conditioned SAC) or 'ars' (one linear ARS policy per grid preference)."""
     steps: int = 100_000
-    """Environment steps of online training (the shipped experts: DEFAULT_STEPS)."""
+    """Environment steps of online training, all of the population's policies together (shipped: DEFAULT_STEPS)."""
     gamma: float = 0.99
     """Discount (Swimmer needs a long horizon: 0.9999)."""
     alpha: float = 0.2
@@ -46,6 +60,32 @@ class BehaviourConfig:
     """Environment steps between checkpoints."""
     seed: int = 0
     """Seed of networks, environment and preference sampling."""
+    grid: int = 11
+    """ARS: policies in the population, at ω1 = 0, 1/(grid-1), ..., 1 (two objectives)."""
+    ars_n_delta: int = 1
+    """ARS: random directions per update (the ARS paper's Swimmer setting: 1)."""
+    ars_delta_std: float = 0.01
+    """ARS: standard deviation ν of the parameter perturbations."""
+    ars_learning_rate: float = 0.02
+    """ARS: step size α."""
+    ars_action_noise: float = 0.1
+    """ARS: standard deviation of the Gaussian action noise of the stochastic (dataset-collecting) policy."""
+
+    def __post_init__(self):
+        if self.learner not in LEARNERS:
+            raise ValueError(f"unknown behaviour learner {self.learner!r}; expected one of {LEARNERS}")
+
+    def key(self) -> dict:
+        """The settings that define the run: those of its learner only (a CAPQL run's key predates the ARS fields)."""
+        d = {**asdict(self), "net_arch": list(self.net_arch)}
+        if self.learner == "capql":
+            return {k: v for k, v in d.items() if k not in ARS_FIELDS and k != "learner"}
+        return {k: v for k, v in d.items() if k not in CAPQL_FIELDS}
+
+
+LEARNERS = ("capql", "ars")
+ARS_FIELDS = ("grid", "ars_n_delta", "ars_delta_std", "ars_learning_rate", "ars_action_noise")
+CAPQL_FIELDS = ("gamma", "alpha", "net_arch", "learning_starts", "batch_size")
 
 
 #: a gamma per paper environment (SPEC / TOOLCHAIN: Swimmer stalls with 0.99)
@@ -53,8 +93,12 @@ DEFAULT_GAMMA = {"halfcheetah": 0.99, "ant": 0.99, "swimmer": 0.9999}
 #: an entropy coefficient per paper environment (SAC's 0.2). Swimmer's rewards are ~10x smaller than
 #: HalfCheetah's, so 0.02 was tried there as well: neither swam faster than ~0.07 per step within 50-60k steps
 DEFAULT_ALPHA = {"halfcheetah": 0.2, "ant": 0.2, "swimmer": 0.2}
-#: the CAPQL budget of each shipped expert
-DEFAULT_STEPS = {"halfcheetah": 100_000, "ant": 100_000, "swimmer": 100_000}
+#: the learner of each shipped expert's behaviour policy (CAPQL does not learn to swim within 100k steps)
+DEFAULT_LEARNER = {"halfcheetah": "capql", "ant": "capql", "swimmer": "ars"}
+#: the online budget of each shipped expert (Swimmer: 11 ARS policies x 200k steps, ~20 min here)
+DEFAULT_STEPS = {"halfcheetah": 100_000, "ant": 100_000, "swimmer": 2_200_000}
+#: the budget of a learner that is not the environment's default one
+LEARNER_STEPS = {"capql": 100_000, "ars": 2_200_000}
 
 
 class BehaviourPolicy(nn.Module):
@@ -92,6 +136,51 @@ class BehaviourPolicy(nn.Module):
         return p.eval()
 
 
+class PopulationPolicy(nn.Module):
+    """ARS's population as one module: at ω, the linear policy π_j of the nearest grid preference ω_j,
+    a = clip(W_j s) (deterministic), plus Gaussian noise of std ``noise`` before clipping (stochastic)."""
+
+    def __init__(self, obs_dim: int, n_obj: int, act_dim: int, preferences, low, high, noise: float = 0.1):
+        super().__init__()
+        self.register_buffer("preferences", torch.as_tensor(np.asarray(preferences, np.float32)))
+        self.register_buffer("W", torch.zeros(len(self.preferences), act_dim, obs_dim))
+        self.register_buffer("low", torch.as_tensor(np.asarray(low, np.float32)))
+        self.register_buffer("high", torch.as_tensor(np.asarray(high, np.float32)))
+        self.noise = noise
+        self.dims = {"kind": "ars", "obs_dim": obs_dim, "n_obj": n_obj, "act_dim": act_dim,
+                     "preferences": np.asarray(preferences).tolist(), "low": np.asarray(low).tolist(),
+                     "high": np.asarray(high).tolist(), "noise": noise}  # fmt: skip
+
+    def nearest(self, w: torch.Tensor) -> torch.Tensor:
+        """Index j of the grid preference nearest to each row of ω."""
+        return torch.cdist(w, self.preferences).argmin(1)
+
+    @torch.no_grad()
+    def forward(self, obs: np.ndarray, w: np.ndarray, stochastic: bool = False, generator=None) -> np.ndarray:
+        obs = torch.as_tensor(obs, dtype=torch.float32)
+        w = torch.as_tensor(w, dtype=torch.float32).expand(obs.shape[0], -1)
+        a = torch.einsum("bij,bj->bi", self.W[self.nearest(w)], obs)
+        if stochastic:
+            a = a + self.noise * torch.randn(a.shape, generator=generator)
+        return torch.maximum(torch.minimum(a, self.high), self.low).numpy()
+
+    def checkpoint(self) -> dict:
+        return {"model": self.state_dict(), "config": self.dims}
+
+    @classmethod
+    def from_checkpoint(cls, ckpt: dict) -> PopulationPolicy:
+        cfg = {k: v for k, v in ckpt["config"].items() if k != "kind"}
+        p = cls(**cfg)
+        p.load_state_dict(ckpt["model"])
+        return p.eval()
+
+
+def load_policy(ckpt: dict) -> BehaviourPolicy | PopulationPolicy:
+    """Rebuild a behaviour policy of either learner from its checkpoint."""
+    kind = ckpt["config"].get("kind", "capql")
+    return PopulationPolicy.from_checkpoint(ckpt) if kind == "ars" else BehaviourPolicy.from_checkpoint(ckpt)
+
+
 def _agent(cfg: BehaviourConfig):
     try:
         from morl_baselines.multi_policy.capql.capql import CAPQL
@@ -110,8 +199,20 @@ COLLECTOR = "trex: ω ~ Uniform(simplex) held per episode, actions sampled from 
 LEGACY_COLLECTOR = "morl-baselines CAPQL.train: a new ω per step within 22.5° of the diagonal, mean actions"
 
 
+#: how the ARS population is trained (stated in the expert's card)
+ARS_COLLECTOR = "sb3-contrib ARS: one linear policy per grid ω on the scalarised reward ω·r; at ω, the nearest grid policy"
+
+
+def learner_label(card: dict) -> str:
+    """Short name of the learner of an expert card's behaviour policy (cards before the ARS learner: CAPQL)."""
+    learner = card.get("recipe", {}).get("behaviour", {}).get("learner", "capql")
+    return {"capql": "CAPQL", "ars": "ARS population"}[learner]
+
+
 def collector(meta: dict) -> str:
     """How the behaviour policy logged in ``meta`` (a behaviour.json) collected its data: only trex's loop probes."""
+    if meta.get("config", {}).get("learner") == "ars":
+        return ARS_COLLECTOR
     return COLLECTOR if any("probe_R" in c for c in meta.get("chunks", [])) else LEGACY_COLLECTOR
 
 
@@ -120,12 +221,14 @@ PROBE_PREFERENCES = ((0.25, 0.75), (0.5, 0.5), (0.75, 0.25))
 
 
 def _probe(agent, env_id: str, seed: int) -> list[list[float]]:
-    """Deterministic returns R at each probe preference, one episode each (seeds apart from training)."""
+    """Deterministic returns R at each probe preference, one episode each (seeds apart from training).
+    ``agent`` is a CAPQL agent or any ``act(obs, w) -> actions`` callable."""
 
     def act(obs, w):
         with torch.no_grad():
             return agent.policy.get_action(torch.as_tensor(obs, dtype=torch.float32), torch.as_tensor(w)[None]).numpy()
 
+    act = agent if callable(agent) else act
     T = envs.spec(env_id)["max_steps"]
     return [
         sampling.rollout(sampling.FunctionActor(act), env_id, w, [seed + i], T=T).returns[0].tolist()
@@ -178,7 +281,12 @@ def _export(agent, cfg: BehaviourConfig) -> BehaviourPolicy:
     return policy.eval()
 
 
-def train_behaviour(cfg: BehaviourConfig, out_dir: Path) -> BehaviourPolicy:
+def train_behaviour(cfg: BehaviourConfig, out_dir: Path) -> BehaviourPolicy | PopulationPolicy:
+    """Train (or resume) the behaviour policy of ``cfg.learner`` in ``out_dir``."""
+    return _train_ars(cfg, Path(out_dir)) if cfg.learner == "ars" else _train_capql(cfg, Path(out_dir))
+
+
+def _train_capql(cfg: BehaviourConfig, out_dir: Path) -> BehaviourPolicy:
     """Train (or resume) CAPQL; writes ``out_dir/capql_resume.tar`` every chunk and ``behaviour.pt`` at the end.
 
     After every chunk the policy is probed at the paper's three preferences (``PROBE_PREFERENCES``,
@@ -191,8 +299,7 @@ def train_behaviour(cfg: BehaviourConfig, out_dir: Path) -> BehaviourPolicy:
     out_dir.mkdir(parents=True, exist_ok=True)
     final, resume, log_path = out_dir / "behaviour.pt", out_dir / "capql_resume.tar", out_dir / "behaviour.json"
     best_path = out_dir / "behaviour_best.pt"
-    config = {**asdict(cfg), "net_arch": list(cfg.net_arch)}
-    meta = {"config": config, "step": 0, "wall_s": 0.0, "chunks": []}
+    meta = {"config": cfg.key(), "step": 0, "wall_s": 0.0, "chunks": []}
     if final.exists() and log_path.exists():
         done = artifacts.load_json(log_path)
         if done["config"] == meta["config"] and done["step"] == cfg.steps:
@@ -238,3 +345,93 @@ def train_behaviour(cfg: BehaviourConfig, out_dir: Path) -> BehaviourPolicy:
     artifacts.save_checkpoint(final, best)
     artifacts.save_json(log_path, meta)
     return BehaviourPolicy.from_checkpoint(best)
+
+
+def _ars_grid(cfg: BehaviourConfig) -> np.ndarray:
+    n_obj = envs.spec(cfg.env)["n_obj"]
+    if n_obj != 2:
+        raise ValueError(f"the ARS population is built on a grid of 2-objective preferences; {cfg.env} has {n_obj}")
+    if cfg.grid < 2:
+        raise ValueError(f"grid must be >= 2 preferences, got {cfg.grid}")
+    a = np.linspace(0, 1, cfg.grid)
+    return np.stack([a, 1 - a], 1).astype(np.float32)
+
+
+def _train_ars(cfg: BehaviourConfig, out_dir: Path) -> PopulationPolicy:
+    """Train (or resume) one linear ARS policy per grid preference ω_j on ω_j·r; writes ``behaviour.pt``.
+
+    Each policy gets ``steps // grid`` environment steps, in chunks of ``chunk``; after every chunk
+    (and before the first, at ARS's zero initial policy) it is rolled out once, deterministically, at
+    ω_j, and the parameters with the best ω_j·R are kept (ARS with one direction is noisy; the same
+    guard as CAPQL's best chunk). A finished policy is saved in ``policy_<j>.pt``, so a killed run
+    resumes at the next one. The card's probes are the population's returns at the paper's preferences.
+    """
+    try:
+        from mo_gymnasium.wrappers import LinearReward
+        from sb3_contrib import ARS
+    except ImportError as e:  # pragma: no cover - depends on the optional extra
+        raise ImportError("training an ARS behaviour policy needs sb3-contrib: pip install '.[experts]'") from e
+    out_dir.mkdir(parents=True, exist_ok=True)
+    final, log_path = out_dir / "behaviour.pt", out_dir / "behaviour.json"
+    meta = {"config": cfg.key(), "step": 0, "wall_s": 0.0, "policies": [], "chunks": []}
+    if log_path.exists():
+        old = artifacts.load_json(log_path)
+        if old["config"] != meta["config"]:
+            raise ValueError(f"{out_dir} holds an ARS run with {old['config']}; this run asks for {meta['config']}")
+        if final.exists():
+            return PopulationPolicy.from_checkpoint(artifacts.load_checkpoint(final))
+        meta = old
+    env_id, spec, grid = envs.resolve(cfg.env), envs.spec(cfg.env), _ars_grid(cfg)
+    space = envs.make(cfg.env).action_space
+    population = PopulationPolicy(spec["obs_dim"], 2, spec["act_dim"], grid, space.low, space.high, cfg.ars_action_noise)
+    per_policy = cfg.steps // cfg.grid
+    probe_seed = 1_000_000 + cfg.seed
+    bar = tqdm(total=per_policy * cfg.grid, initial=meta["step"], desc=f"ARS {env_id}", unit="step")
+    for j, w in enumerate(grid):
+        path = out_dir / f"policy_{j:02d}.pt"
+        if j < len(meta["policies"]) and path.exists():
+            population.W[j] = artifacts.load_checkpoint(path)["model"]["W"]
+            continue
+        t0 = time.time()
+        seed_everything(cfg.seed + j)
+        env = LinearReward(envs.make(cfg.env), weight=w.astype(np.float64))
+        model = ARS(
+            "LinearPolicy", env, n_delta=cfg.ars_n_delta, learning_rate=cfg.ars_learning_rate,
+            delta_std=cfg.ars_delta_std, seed=cfg.seed + j,
+        )  # fmt: skip
+        net = model.policy.action_net[0]
+
+        def act(obs, _w, net=net):
+            with torch.no_grad():
+                return np.clip(net(torch.as_tensor(obs, dtype=torch.float32)).numpy(), space.low, space.high)
+
+        def probe():
+            R = sampling.rollout(sampling.FunctionActor(act), env_id, w, [probe_seed + j], T=spec["max_steps"]).returns[0]
+            return float(w @ R), R.tolist()
+
+        best_score, best_R = initial = probe()
+        best_W, best_step, done = net.weight.detach().clone(), 0, 0
+        while done < per_policy:
+            n = min(cfg.chunk, per_policy - done)
+            model.learn(n, reset_num_timesteps=False)
+            done += n
+            score, R = probe()
+            if score > best_score:
+                best_score, best_R, best_W, best_step = score, R, net.weight.detach().clone(), done
+            bar.update(n)
+            bar.set_postfix(w1=f"{w[0]:.2f}", score=f"{best_score:.1f}")
+        population.W[j] = best_W
+        artifacts.save_checkpoint(path, {"model": {"W": best_W}, "config": {"w": w.tolist(), "score": best_score}})
+        meta["step"] += per_policy
+        meta["wall_s"] += time.time() - t0
+        meta["policies"].append({
+            "w": w.tolist(), "best_step": best_step, "best_R": best_R, "best_score": best_score, "initial_score": initial[0],
+        })  # fmt: skip
+        artifacts.save_json(log_path, meta)
+    bar.close()
+    probe = _probe(lambda o, w: population(o, w), env_id, seed=probe_seed)
+    meta["chunks"] = [{"step": meta["step"], "probe_R": probe, "probe_score": _score(probe)}]
+    meta["exported_step"] = meta["step"]
+    artifacts.save_checkpoint(final, population.checkpoint())
+    artifacts.save_json(log_path, meta)
+    return population.eval()

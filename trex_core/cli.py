@@ -67,7 +67,7 @@ def collect(args, cls, prefix: str = "", **overrides):
 
 
 def build_parser() -> argparse.ArgumentParser:
-    from .behaviour import DEFAULT_ALPHA, DEFAULT_GAMMA, DEFAULT_STEPS, BehaviourConfig
+    from .behaviour import DEFAULT_ALPHA, DEFAULT_GAMMA, DEFAULT_LEARNER, DEFAULT_STEPS, BehaviourConfig
     from .clustering import ClusterConfig
     from .experts import ExpertConfig, default_config
     from .pipeline import CellConfig
@@ -98,7 +98,7 @@ def build_parser() -> argparse.ArgumentParser:
         help="proxies (pi_k, pi_c) trained at once, one process and one torch thread each (default: the CPU count, %(default)s)",
     )  # fmt: skip
 
-    ex = sub.add_parser("expert", help="train or evaluate an expert (CAPQL -> D4MORL-style data -> MODT(P))")
+    ex = sub.add_parser("expert", help="train or evaluate an expert (CAPQL or ARS -> D4MORL-style data -> MODT(P))")
     exs = ex.add_subparsers(dest="expert_command", required=True)
     tr = exs.add_parser("train", help="run (or resume) the expert recipe for one environment")
     tr.add_argument("--env", default="halfcheetah", help="short name or gymnasium id (default: halfcheetah)")
@@ -106,9 +106,10 @@ def build_parser() -> argparse.ArgumentParser:
     tr.add_argument("--ship", action="store_true", help="copy the result into trex_core/experts as the default expert")
     tr.add_argument("--dataset", default=None, help="train MODT(P) on this D4MORL-layout file instead of collecting one")
     add_fields(tr, ExpertConfig, skip=("env",))
-    add_fields(tr, BehaviourConfig, prefix="capql-", skip=("env",))
-    per_env = {"capql_steps": DEFAULT_STEPS, "capql_gamma": DEFAULT_GAMMA, "capql_alpha": DEFAULT_ALPHA}
-    for action in tr._actions:  # these default per environment (behaviour.DEFAULT_STEPS / _GAMMA / _ALPHA)
+    add_fields(tr, BehaviourConfig, prefix="behaviour-", skip=("env",))
+    per_env = {"behaviour_steps": DEFAULT_STEPS, "behaviour_gamma": DEFAULT_GAMMA, "behaviour_alpha": DEFAULT_ALPHA,
+               "behaviour_learner": DEFAULT_LEARNER}  # fmt: skip
+    for action in tr._actions:  # these default per environment (behaviour.DEFAULT_STEPS / _GAMMA / _ALPHA / _LEARNER)
         if action.dest in per_env:
             action.default = None
             table = per_env[action.dest]
@@ -170,17 +171,20 @@ def _pla(args) -> int:
 
 
 def _expert_config(args):
-    from .behaviour import BehaviourConfig
+    from .behaviour import LEARNER_STEPS, BehaviourConfig
     from .experts import ExpertConfig, default_config
     from .policies import TrainConfig
 
     base = default_config(args.env)
-    capql = collect(args, BehaviourConfig, "capql_", env=args.env)
-    for name in ("gamma", "alpha", "steps"):  # not given on the command line: the environment's default
-        if getattr(capql, name) is None:
-            setattr(capql, name, getattr(base.behaviour, name))
+    given = {n: getattr(args, f"behaviour_{n}") for n in ("gamma", "alpha", "steps", "learner")}
+    # not given on the command line: the environment's default
+    defaults = {n: getattr(base.behaviour, n) for n, v in given.items() if v is None}
+    learner = given["learner"] or base.behaviour.learner
+    if given["steps"] is None and learner != base.behaviour.learner:
+        defaults["steps"] = LEARNER_STEPS[learner] if learner in LEARNER_STEPS else base.behaviour.steps
+    behaviour = collect(args, BehaviourConfig, "behaviour_", env=args.env, **defaults)
     modt = collect(args, TrainConfig, "modt_")
-    return collect(args, ExpertConfig, env=args.env, behaviour=capql, modt=modt)
+    return collect(args, ExpertConfig, env=args.env, behaviour=behaviour, modt=modt)
 
 
 def _expert_train(args) -> int:
@@ -204,6 +208,7 @@ def _expert_eval(args) -> int:
 
     matplotlib.use("Agg")
     from . import artifacts, envs, experts, plots
+    from .behaviour import learner_label
 
     envs.resolve(args.env)
     cfg = collect(args, experts.ExpertConfig, env=args.env)
@@ -224,7 +229,7 @@ def _expert_eval(args) -> int:
         card = artifacts.load_json(card_path)
         points["dataset (behaviour, stochastic)"] = np.array(card["dataset"]["returns"])
         if "behaviour_evaluation" in card:
-            points["behaviour CAPQL"] = pd.DataFrame(card["behaviour_evaluation"])[["R1", "R2"]].values
+            points[f"behaviour {learner_label(card)}"] = pd.DataFrame(card["behaviour_evaluation"])[["R1", "R2"]].values
     title = f"{envs.display_name(args.env)}: hypervolume {hv:.4g}"
     plots.front(points, title=title).savefig(out / "front.png", dpi=120)
     print(table.to_string(index=False, float_format="{:.2f}".format))

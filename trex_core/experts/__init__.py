@@ -1,10 +1,11 @@
-"""Experts from scratch: CAPQL behaviour policy -> D4MORL-style dataset -> MODT(P).
+"""Experts from scratch: behaviour policy (CAPQL or ARS) -> D4MORL-style dataset -> MODT(P).
 
 The paper's expert is PEDA's MODT(P) trained on D4MORL, which cannot be
 obtained; this recipe rebuilds one (SPEC section 4):
 
 1. a preference-conditioned behaviour policy trained online with CAPQL
-   (:mod:`trex_core.behaviour`);
+   (HalfCheetah, Ant) or a population of linear ARS policies on a preference
+   grid (Swimmer) (:mod:`trex_core.behaviour`);
 2. a dataset of trajectories collected with it at preferences drawn uniformly
    on the simplex, written in the D4MORL layout (a pickled list of dicts of
    numpy arrays: observations, actions, next_observations, raw_rewards,
@@ -29,7 +30,8 @@ import pandas as pd
 from tqdm import tqdm
 
 from .. import artifacts, envs
-from ..behaviour import DEFAULT_ALPHA, DEFAULT_GAMMA, DEFAULT_STEPS, BehaviourConfig, BehaviourPolicy, collector, train_behaviour
+from .. import behaviour as _behaviour
+from ..behaviour import BehaviourConfig, BehaviourPolicy, PopulationPolicy, collector, train_behaviour
 from ..modt import MODT
 from ..policies import TrainConfig, Trajectories, evaluate, train
 from ..sampling import FunctionActor, check_preference, rollout
@@ -84,7 +86,7 @@ class ExpertConfig:
     env: str = "halfcheetah"
     """Short name or gymnasium id."""
     behaviour: BehaviourConfig = field(default_factory=BehaviourConfig)
-    """CAPQL settings (env is copied from above)."""
+    """Behaviour-policy settings (env is copied from above)."""
     n_trajectories: int = 200
     """Trajectories in the dataset."""
     T: int = 500
@@ -110,11 +112,12 @@ class ExpertConfig:
 
 def default_config(env: str) -> ExpertConfig:
     name = envs.short_name(env)
-    capql = BehaviourConfig(
-        env=env, gamma=DEFAULT_GAMMA.get(name, 0.99), alpha=DEFAULT_ALPHA.get(name, BehaviourConfig.alpha),
-        steps=DEFAULT_STEPS.get(name, BehaviourConfig.steps),
+    behaviour = BehaviourConfig(
+        env=env, learner=_behaviour.DEFAULT_LEARNER.get(name, "capql"), gamma=_behaviour.DEFAULT_GAMMA.get(name, 0.99),
+        alpha=_behaviour.DEFAULT_ALPHA.get(name, BehaviourConfig.alpha),
+        steps=_behaviour.DEFAULT_STEPS.get(name, BehaviourConfig.steps),
     )  # fmt: skip
-    return ExpertConfig(env=env, behaviour=capql)
+    return ExpertConfig(env=env, behaviour=behaviour)
 
 
 def simplex_grid(n_points: int, n_obj: int = 2) -> np.ndarray:
@@ -125,7 +128,7 @@ def simplex_grid(n_points: int, n_obj: int = 2) -> np.ndarray:
     return np.stack([a, 1 - a], 1).astype(np.float32)
 
 
-def collect_dataset(policy: BehaviourPolicy, cfg: ExpertConfig, path: Path) -> list[dict]:
+def collect_dataset(policy: BehaviourPolicy | PopulationPolicy, cfg: ExpertConfig, path: Path) -> list[dict]:
     """Roll the (stochastic) behaviour policy out at ω ~ Uniform(simplex); write the D4MORL layout."""
     import torch
 
@@ -214,7 +217,7 @@ def evaluate_expert(model: MODT, cfg: ExpertConfig, progress: bool = True, prefe
     return pd.DataFrame(rows)
 
 
-def evaluate_behaviour(policy: BehaviourPolicy, cfg: ExpertConfig) -> pd.DataFrame:
+def evaluate_behaviour(policy: BehaviourPolicy | PopulationPolicy, cfg: ExpertConfig) -> pd.DataFrame:
     grid = eval_grid(cfg)
     seeds = [cfg.eval_seed + j for j in range(cfg.eval_episodes)]
     actor = FunctionActor(lambda o, w: policy(o, w))
@@ -256,7 +259,7 @@ def train_expert(cfg: ExpertConfig, workdir: Path, progress: bool = True, datase
         blog = artifacts.load_json(workdir / "behaviour" / "behaviour.json")
         wall["behaviour_s"] = blog["wall_s"]
         ds_path = workdir / "dataset.pkl"
-        ds_key = artifacts.digest(cfg.behaviour, cfg.n_trajectories, cfg.T, cfg.dataset_seed)
+        ds_key = artifacts.digest(cfg.behaviour.key(), cfg.n_trajectories, cfg.T, cfg.dataset_seed)
         key_file = workdir / "dataset.key.json"
         if ds_path.exists() and key_file.exists() and artifacts.load_json(key_file).get("key") == ds_key:
             data = load_d4morl(ds_path)
