@@ -10,8 +10,9 @@ its last chunk. The final policy is exported as a plain torch MLP
 ``learner="ars"``: a population of linear policies, one per preference of an
 evenly spaced grid, each trained by sb3-contrib's Augmented Random Search
 (Mania et al., 2018) on the scalarised reward ω·r (MO-Gymnasium's
-``LinearReward``); acting at ω uses the policy of the nearest grid preference
-(:class:`PopulationPolicy`), the way PGMORL's population covers the front.
+``LinearReward``); acting at ω uses the population's policy whose return is
+best for ω (:class:`PopulationPolicy`), the way a policy set (PGMORL's, for
+instance) covers the front.
 CAPQL does not learn to swim in MO-Swimmer within 100k steps here (SAC needs
 ~1M), while ARS's linear policies do within a few hundred thousand, which is
 why Swimmer's recipe uses it. Each finished grid policy is saved, so a killed
@@ -137,13 +138,16 @@ class BehaviourPolicy(nn.Module):
 
 
 class PopulationPolicy(nn.Module):
-    """ARS's population as one module: at ω, the linear policy π_j of the nearest grid preference ω_j,
-    a = clip(W_j s) (deterministic), plus Gaussian noise of std ``noise`` before clipping (stochastic)."""
+    """ARS's population as one preference-conditioned policy: at ω, the linear policy π_j whose return R_j
+    is best for ω (j = argmax_j ω·R_j, the population's convex coverage set), a = clip(W_j s) (deterministic),
+    plus Gaussian noise of std ``noise`` before clipping (stochastic). A linear policy ignores ω, so R_j
+    (one probe episode) is its return at every preference."""
 
     def __init__(self, obs_dim: int, n_obj: int, act_dim: int, preferences, low, high, noise: float = 0.1):
         super().__init__()
         self.register_buffer("preferences", torch.as_tensor(np.asarray(preferences, np.float32)))
         self.register_buffer("W", torch.zeros(len(self.preferences), act_dim, obs_dim))
+        self.register_buffer("returns", torch.zeros(len(self.preferences), n_obj))
         self.register_buffer("low", torch.as_tensor(np.asarray(low, np.float32)))
         self.register_buffer("high", torch.as_tensor(np.asarray(high, np.float32)))
         self.noise = noise
@@ -151,15 +155,15 @@ class PopulationPolicy(nn.Module):
                      "preferences": np.asarray(preferences).tolist(), "low": np.asarray(low).tolist(),
                      "high": np.asarray(high).tolist(), "noise": noise}  # fmt: skip
 
-    def nearest(self, w: torch.Tensor) -> torch.Tensor:
-        """Index j of the grid preference nearest to each row of ω."""
-        return torch.cdist(w, self.preferences).argmin(1)
+    def select(self, w: torch.Tensor) -> torch.Tensor:
+        """Index j of the population's policy with the best scalarised return ω·R_j, for each row of ω."""
+        return (w @ self.returns.T).argmax(1)
 
     @torch.no_grad()
     def forward(self, obs: np.ndarray, w: np.ndarray, stochastic: bool = False, generator=None) -> np.ndarray:
         obs = torch.as_tensor(obs, dtype=torch.float32)
         w = torch.as_tensor(w, dtype=torch.float32).expand(obs.shape[0], -1)
-        a = torch.einsum("bij,bj->bi", self.W[self.nearest(w)], obs)
+        a = torch.einsum("bij,bj->bi", self.W[self.select(w)], obs)
         if stochastic:
             a = a + self.noise * torch.randn(a.shape, generator=generator)
         return torch.maximum(torch.minimum(a, self.high), self.low).numpy()
@@ -200,7 +204,7 @@ LEGACY_COLLECTOR = "morl-baselines CAPQL.train: a new ω per step within 22.5° 
 
 
 #: how the ARS population is trained (stated in the expert's card)
-ARS_COLLECTOR = "sb3-contrib ARS: one linear policy per grid ω on the scalarised reward ω·r; at ω, the nearest grid policy"
+ARS_COLLECTOR = "sb3-contrib ARS: one linear policy per grid ω on the scalarised reward ω·r; at ω, the policy with the best ω·R"
 
 
 def learner_label(card: dict) -> str:
@@ -391,6 +395,7 @@ def _train_ars(cfg: BehaviourConfig, out_dir: Path) -> PopulationPolicy:
         path = out_dir / f"policy_{j:02d}.pt"
         if j < len(meta["policies"]) and path.exists():
             population.W[j] = artifacts.load_checkpoint(path)["model"]["W"]
+            population.returns[j] = torch.as_tensor(meta["policies"][j]["best_R"])
             continue
         t0 = time.time()
         seed_everything(cfg.seed + j)
@@ -420,7 +425,7 @@ def _train_ars(cfg: BehaviourConfig, out_dir: Path) -> PopulationPolicy:
                 best_score, best_R, best_W, best_step = score, R, net.weight.detach().clone(), done
             bar.update(n)
             bar.set_postfix(w1=f"{w[0]:.2f}", score=f"{best_score:.1f}")
-        population.W[j] = best_W
+        population.W[j], population.returns[j] = best_W, torch.as_tensor(best_R)
         artifacts.save_checkpoint(path, {"model": {"W": best_W}, "config": {"w": w.tolist(), "score": best_score}})
         meta["step"] += per_policy
         meta["wall_s"] += time.time() - t0
