@@ -32,19 +32,6 @@ def test_epsilon_fraction_and_seeding(tiny_expert):
     np.testing.assert_array_equal(a.actions, b.actions)
 
 
-@pytest.mark.parametrize("threads", ["2", "5"])
-def test_threaded_stepping_gives_the_plain_loops_episodes(threads, monkeypatch):
-    """Stepping the environments from several threads changes nothing: same episodes, bit for bit (ε > 0 too)."""
-    actor = sampling.FunctionActor(lambda o, w: np.tanh(o[:, :6] * 0.5))
-    monkeypatch.setenv("TREX_STEP_THREADS", "1")
-    plain = sampling.rollout(actor, "halfcheetah", [0.5, 0.5], [0, 1, 2, 3, 4], T=40, epsilon=0.2, rng_seed=3)
-    monkeypatch.setenv("TREX_STEP_THREADS", threads)
-    assert sampling.step_threads() == int(threads)
-    other = sampling.rollout(actor, "halfcheetah", [0.5, 0.5], [0, 1, 2, 3, 4], T=40, epsilon=0.2, rng_seed=3)
-    for f in ("obs", "actions", "rewards", "random", "lengths"):
-        np.testing.assert_array_equal(getattr(plain, f), getattr(other, f))
-
-
 @pytest.mark.parametrize(
     "w,msg",
     [([0.5, 0.3, 0.2], "3 entries; expected 2"), ([1.2, -0.2], "negative"), ([0.5, 0.6], "sums to 1.1")],

@@ -8,8 +8,6 @@ replaced by a uniformly random action. What was executed is what is recorded
 
 from __future__ import annotations
 
-import os
-from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from typing import Protocol
 
@@ -99,14 +97,6 @@ def check_preference(w, n_obj: int) -> np.ndarray:
     return w.astype(np.float32)
 
 
-def step_threads() -> int:
-    """Threads that step a rollout's environments: $TREX_STEP_THREADS, else torch's thread budget
-    (one per CPU, or 1 in a process told to use one, such as a proxy worker)."""
-    import torch
-
-    return int(os.environ.get("TREX_STEP_THREADS") or torch.get_num_threads())
-
-
 def rollout(
     actor: Actor,
     env_id: str,
@@ -117,12 +107,7 @@ def rollout(
     rng_seed: int = 0,
     progress: bool | str = False,
 ) -> Episodes:
-    """Run len(seeds) episodes in lockstep, one batched ``actor.act`` per step.
-
-    The environments of a step are stepped by :func:`step_threads` threads, each on its own share of them
-    (MuJoCo releases the GIL while it simulates); every environment is stepped by one thread only
-    and in the same order, so the episodes are the same as with a plain loop.
-    """
+    """Run len(seeds) episodes in lockstep, one batched ``actor.act`` per step."""
     n = len(seeds)
     venv = [envs.make(env_id) for _ in range(n)]
     n_obj = venv[0].unwrapped.reward_space.shape[0]
@@ -139,35 +124,22 @@ def rollout(
     alive = np.ones(n, bool)
     actor.reset(n, w)
     bar = tqdm(range(T), desc=progress if isinstance(progress, str) else "rollout", disable=not progress, leave=False)
-    n_threads = min(step_threads(), n)
-    pool = ThreadPoolExecutor(n_threads) if n_threads > 1 else None
-
-    def step(share, t, act, rew):
-        for j in share:
-            o, r, term, trunc, _ = venv[j].step(act[j])
-            R[j, t] = rew[j] = r
-            obs[j] = o
-            if term or trunc:
-                alive[j], lengths[j] = False, t + 1
-
     for t in bar:
         act = np.clip(actor.act(obs), space.low, space.high).astype(np.float32)
         explore = rng.random(n) < epsilon
         for j in np.flatnonzero(explore):
             act[j] = venv[j].action_space.sample()
         rew = np.zeros((n, n_obj), np.float32)
-        live = np.flatnonzero(alive)
-        O[live, t], A[live, t], rand[live, t] = obs[live], act[live], explore[live]
-        if pool is None:
-            step(live, t, act, rew)
-        else:
-            shares = [live[i::n_threads] for i in range(n_threads)]
-            list(pool.map(step, shares, [t] * n_threads, [act] * n_threads, [rew] * n_threads))
+        for j in np.flatnonzero(alive):
+            O[j, t], A[j, t], rand[j, t] = obs[j], act[j], explore[j]
+            o, r, term, trunc, _ = venv[j].step(act[j])
+            R[j, t] = rew[j] = r
+            obs[j] = o
+            if term or trunc:
+                alive[j], lengths[j] = False, t + 1
         actor.update(act, rew)
         if not alive.any():
             break
-    if pool is not None:
-        pool.shutdown()
     for e in venv:
         e.close()
     return Episodes(O, A, R, rand, lengths, w, np.asarray(seeds), env_id)
