@@ -117,3 +117,9 @@ def test_preference_response():
     assert not resp.loc["MO-Swimmer", "R1 rises"]  # not monotone, and the change is inside the noise
     text = report.describe_response(report.preference_response(cards))
     assert "HalfCheetah expert trades" in text and "Swimmer expert does not respond" in text
+
+
+def test_cell_workers_per_profile(monkeypatch):
+    monkeypatch.setattr(book.os, "cpu_count", lambda: 4)
+    assert book.cell_workers("quick") == 4 and book.cell_workers("full") == 1 and book.cell_workers("smoke") == 1
+    assert book.cell_workers("full", 3) == 3

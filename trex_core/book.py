@@ -4,7 +4,8 @@ Profiles fix the budget of every cell:
 
 * ``full``: the paper's parameters (m=25, ε=0.05, T=500, l=20, α=5, k in 2..10)
   and the default proxy budget; the committed book is built with it;
-* ``quick``: the same pipeline at a small budget (m=10, k in 2..4, 300 proxy steps: minutes);
+* ``quick``: the same pipeline at a small budget (m=10, k in 2..3, 150 proxy steps; the nine
+  cells run two at a time: ~10 minutes here);
 * ``smoke``: tiny budgets for CI (seconds per cell).
 
 The batch is resumable: an executed notebook records the hash of its
@@ -37,8 +38,8 @@ PROFILES: dict[str, dict] = {
     "full": {},
     "quick": {
         "sample": SampleConfig(m=10, T=500),
-        "cluster": ClusterConfig(k_min=2, k_max=4, n_init=4),
-        "proxy": TrainConfig(steps=300, eval_every=100, select_episodes=1, warmup=100),
+        "cluster": ClusterConfig(k_min=2, k_max=3, n_init=4),
+        "proxy": TrainConfig(steps=150, eval_every=75, select_episodes=1, warmup=50),
         "report_episodes": 4,
     },
     "smoke": {
@@ -60,6 +61,15 @@ def proxy_workers(profile: str | None = None, workers: int | None = None) -> int
     if os.environ.get("TREX_PROXY_WORKERS"):
         return int(os.environ["TREX_PROXY_WORKERS"])
     return 1 if profile_name(profile) == "smoke" else os.cpu_count() or 1
+
+
+def cell_workers(profile: str | None = None, workers: int | None = None) -> int:
+    """Cells run at once by :func:`run`: ``workers`` if given, else one per CPU for the quick profile (whose
+    cells are short and leave cores idle while a notebook starts, renders and plots) and 1 otherwise (the
+    full profile's cells already keep every core busy with their proxy workers)."""
+    if workers is not None:
+        return workers
+    return (os.cpu_count() or 1) if profile_name(profile) == "quick" else 1
 
 
 def profile_name(name: str | None = None) -> str:
@@ -110,6 +120,10 @@ def jobs() -> list[tuple[str, Path, dict]]:
     return out
 
 
+#: chapters that do not read the nine cells' results (they may run beside the cells)
+CELL_FREE = ("experts.ipynb", "paper_audit.ipynb")
+
+
 def stage_tree(dest: Path) -> Path:
     """Copy the book's static part (config, toc, markdown pages, data) to ``dest``: a book that builds on its own.
 
@@ -133,7 +147,8 @@ def run(
     """Execute the notebooks with papermill into book/, skipping those already done with the same inputs.
 
     A notebook's key covers its parameters, its template and the shipped experts. With ``workers`` > 1 the
-    nine cells run in parallel, one torch thread each; the summary notebooks run after them.
+    notebooks run ``workers`` at a time, one torch thread each: the nine cells and the chapters that do not
+    read them (``CELL_FREE``), then the chapters that summarise the cells.
     """
     from concurrent.futures import ThreadPoolExecutor
 
@@ -155,13 +170,13 @@ def run(
     env = {**os.environ, "TREX_PROFILE": profile, "MUJOCO_GL": os.environ.get("MUJOCO_GL", "egl")}
     if workers > 1:
         env["OMP_NUM_THREADS"], env["TREX_PROXY_WORKERS"] = "1", "1"
-    cells = [t for t in todo if t[0] == "pla.ipynb"]
+    # the cells, and the chapters that do not read them, first; then the chapters that summarise the cells
+    first = [t for t in todo if t[0] == "pla.ipynb" or t[0] in CELL_FREE]
+    then = [t for t in todo if t not in first]
     with ThreadPoolExecutor(max_workers=max(1, workers)) as pool:
-        for f in [pool.submit(_execute, *t, env) for t in cells]:
-            f.result()
-    for t in todo:
-        if t[0] != "pla.ipynb":
-            _execute(*t, env)
+        for batch in (first, then):
+            for f in [pool.submit(_execute, *t, env) for t in batch]:
+                f.result()
 
 
 def _execute(template: str, target: Path, params: dict, key: str, env: dict) -> None:
@@ -200,10 +215,13 @@ def main(argv=None) -> int:
     p.add_argument(
         "--tree", default=None, help="build a separate book tree here (config, pages and notebooks); implies --book-dir"
     )
-    p.add_argument("--workers", type=int, default=1, help="cells run in parallel (default: 1)")
+    p.add_argument(
+        "--workers", type=int, default=None,
+        help="cells run in parallel, one torch thread each (default: one per CPU for the quick profile, else 1)",
+    )  # fmt: skip
     a = p.parse_args(argv)
     book_dir = stage_tree(a.tree) if a.tree else a.book_dir
-    run(a.profile, a.only, a.force, book_dir, a.workers)
+    run(a.profile, a.only, a.force, book_dir, cell_workers(a.profile, a.workers))
     return 0
 
 
