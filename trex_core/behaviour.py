@@ -224,15 +224,19 @@ def collector(meta: dict) -> str:
 PROBE_PREFERENCES = ((0.25, 0.75), (0.5, 0.5), (0.75, 0.25))
 
 
-def _probe(agent, env_id: str, seed: int) -> list[list[float]]:
-    """Deterministic returns R at each probe preference, one episode each (seeds apart from training).
-    ``agent`` is a CAPQL agent or any ``act(obs, w) -> actions`` callable."""
+def _capql_act(agent):
+    """CAPQL's deterministic action as an ``act(obs, w) -> actions`` function."""
 
     def act(obs, w):
         with torch.no_grad():
             return agent.policy.get_action(torch.as_tensor(obs, dtype=torch.float32), torch.as_tensor(w)[None]).numpy()
 
-    act = agent if callable(agent) else act
+    return act
+
+
+def _probe(act, env_id: str, seed: int) -> list[list[float]]:
+    """Deterministic returns R of ``act(obs, w) -> actions`` at each probe preference, one episode each
+    (seeds apart from training)."""
     T = envs.spec(env_id)["max_steps"]
     return [
         sampling.rollout(sampling.FunctionActor(act), env_id, w, [seed + i], T=T).returns[0].tolist()
@@ -332,7 +336,7 @@ def _train_capql(cfg: BehaviourConfig, out_dir: Path) -> BehaviourPolicy:
         _run_chunk(agent, cfg, meta["step"], n)
         meta["step"] += n
         meta["wall_s"] += time.time() - t0
-        probe = _probe(agent, env_id, seed=1_000_000 + cfg.seed)
+        probe = _probe(_capql_act(agent), env_id, seed=1_000_000 + cfg.seed)
         chunk = {"step": meta["step"], "steps_per_s": n / (time.time() - t0), "probe_R": probe, "probe_score": _score(probe)}
         meta["chunks"].append(chunk)
         if chunk["probe_score"] >= max(c.get("probe_score", -np.inf) for c in meta["chunks"]):
@@ -434,7 +438,7 @@ def _train_ars(cfg: BehaviourConfig, out_dir: Path) -> PopulationPolicy:
         })  # fmt: skip
         artifacts.save_json(log_path, meta)
     bar.close()
-    probe = _probe(lambda o, w: population(o, w), env_id, seed=probe_seed)
+    probe = _probe(population, env_id, seed=probe_seed)
     meta["chunks"] = [{"step": meta["step"], "probe_R": probe, "probe_score": _score(probe)}]
     meta["exported_step"] = meta["step"]
     artifacts.save_checkpoint(final, population.checkpoint())
