@@ -77,6 +77,7 @@ def test_expert_train_tiny_budget(tmp_path, capsys):
     assert card["recipe"]["behaviour"]["learner"] == "ars" and card["recipe"]["behaviour"]["grid"] == 3
     assert card["training"]["behaviour_collector"].startswith("sb3-contrib ARS")
     assert len(card["training"]["behaviour_probes"]) == 1
+    assert [p["w"][0] for p in card["training"]["behaviour_population"]] == [0.0, 0.5, 1.0]
 
 
 def test_expert_train_rejects_an_unknown_learner(tmp_path, capsys):

@@ -301,6 +301,8 @@ def train_expert(cfg: ExpertConfig, workdir: Path, progress: bool = True, datase
             "behaviour_probes": [
                 {k: c[k] for k in ("step", "probe_R", "probe_score")} for c in blog.get("chunks", []) if "probe_R" in c
             ],
+            # an ARS population: each grid policy's preference, kept chunk and probe return R_j
+            "behaviour_population": blog.get("policies"),
             "modt_steps": cfg.modt.steps,
             "modt_best_step": log["best_step"],
             "modt_evals": log["evals"],
