@@ -123,3 +123,13 @@ def test_cell_workers_per_profile(monkeypatch):
     monkeypatch.setattr(book.os, "cpu_count", lambda: 4)
     assert book.cell_workers("quick") == 4 and book.cell_workers("full") == 1 and book.cell_workers("smoke") == 1
     assert book.cell_workers("full", 3) == 3
+
+
+def test_population_table_names_the_policy_used_at_each_paper_preference():
+    pop = [{"w": [0.0, 1.0], "best_R": [0.0, 150.0], "best_score": 150.0, "best_step": 0},
+           {"w": [0.5, 0.5], "best_R": [90.0, 130.0], "best_score": 110.0, "best_step": 20000},
+           {"w": [1.0, 0.0], "best_R": [60.0, 30.0], "best_score": 60.0, "best_step": 5000}]  # fmt: skip
+    t = report.population({"training": {"behaviour_population": pop}})
+    # (0.25, 0.75): 112.5 vs 120 -> the ω=(0.5, 0.5) policy; the one trained at (1, 0) is never used
+    assert list(t["acts at the paper's ω"]) == ["", "(0.25, 0.75), (0.5, 0.5), (0.75, 0.25)", ""]
+    assert report.population({"training": {"behaviour_population": None}}) is None

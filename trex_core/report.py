@@ -254,3 +254,28 @@ def describe_response(resp: pd.DataFrame) -> str:
             how = "does not respond to ω" if len(what) == 2 else "responds to ω on one objective only"
             out.append(f"the {r.env} expert {how} ({why}; R^1 {r1[0]:.0f} → {r1[-1]:.0f})")
     return "Across ω = (0.25, 0.75), (0.5, 0.5), (0.75, 0.25): " + "; ".join(out) + "."
+
+
+def population(card: dict) -> pd.DataFrame | None:
+    """An ARS expert's behaviour population, one row per grid policy π_j: the preference ω_j it was trained
+    at, its probe return R_j, ω_j·R_j, the chunk that was kept, and the preferences of the paper at which
+    the population acts with π_j (its best ω·R_j); None for a CAPQL expert."""
+    from .experts import PAPER_PREFERENCES
+
+    pop = card.get("training", {}).get("behaviour_population")
+    if not pop:
+        return None
+    R = np.array([p["best_R"] for p in pop])
+    chosen = {j: [] for j in range(len(pop))}
+    for w in PAPER_PREFERENCES:
+        chosen[int(np.argmax(R @ np.array(w)))].append(f"({w[0]:g}, {w[1]:g})")
+    return pd.DataFrame(
+        {
+            "trained at w1": [p["w"][0] for p in pop],
+            "R1": R[:, 0],
+            "R2": R[:, 1],
+            "ω_j·R_j": [p["best_score"] for p in pop],
+            "kept step": [p["best_step"] for p in pop],
+            "acts at the paper's ω": [", ".join(chosen[j]) for j in range(len(pop))],
+        }
+    )
