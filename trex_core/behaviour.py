@@ -356,13 +356,9 @@ def _train_capql(cfg: BehaviourConfig, out_dir: Path) -> BehaviourPolicy:
 
 
 def _ars_grid(cfg: BehaviourConfig) -> np.ndarray:
-    n_obj = envs.spec(cfg.env)["n_obj"]
-    if n_obj != 2:
-        raise ValueError(f"the ARS population is built on a grid of 2-objective preferences; {cfg.env} has {n_obj}")
     if cfg.grid < 2:
         raise ValueError(f"grid must be >= 2 preferences, got {cfg.grid}")
-    a = np.linspace(0, 1, cfg.grid)
-    return np.stack([a, 1 - a], 1).astype(np.float32)
+    return sampling.simplex_grid(cfg.grid, envs.spec(cfg.env)["n_obj"])
 
 
 def _train_ars(cfg: BehaviourConfig, out_dir: Path) -> PopulationPolicy:

@@ -97,6 +97,14 @@ def check_preference(w, n_obj: int) -> np.ndarray:
     return w.astype(np.float32)
 
 
+def simplex_grid(n_points: int, n_obj: int = 2) -> np.ndarray:
+    """Evenly spaced preferences (two objectives: (0,1), ..., (1,0))."""
+    if n_obj != 2:
+        raise ValueError(f"an evenly spaced grid is built for 2 objectives; got {n_obj}")
+    a = np.linspace(0, 1, n_points)
+    return np.stack([a, 1 - a], 1).astype(np.float32)
+
+
 def rollout(
     actor: Actor,
     env_id: str,

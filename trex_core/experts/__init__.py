@@ -34,7 +34,7 @@ from .. import behaviour as _behaviour
 from ..behaviour import BehaviourConfig, BehaviourPolicy, PopulationPolicy, collector, train_behaviour
 from ..modt import MODT
 from ..policies import TrainConfig, Trajectories, evaluate, train
-from ..sampling import FunctionActor, check_preference, rollout
+from ..sampling import FunctionActor, check_preference, rollout, simplex_grid
 
 HERE = Path(__file__).parent
 PAPER_PREFERENCES = [(0.25, 0.75), (0.5, 0.5), (0.75, 0.25)]
@@ -118,14 +118,6 @@ def default_config(env: str) -> ExpertConfig:
         steps=_behaviour.DEFAULT_STEPS.get(name, BehaviourConfig.steps),
     )  # fmt: skip
     return ExpertConfig(env=env, behaviour=behaviour)
-
-
-def simplex_grid(n_points: int, n_obj: int = 2) -> np.ndarray:
-    """Evenly spaced preferences (two objectives: (0,1), ..., (1,0))."""
-    if n_obj != 2:
-        raise ValueError(f"an evenly spaced grid is built for 2 objectives; got {n_obj}")
-    a = np.linspace(0, 1, n_points)
-    return np.stack([a, 1 - a], 1).astype(np.float32)
 
 
 def collect_dataset(policy: BehaviourPolicy | PopulationPolicy, cfg: ExpertConfig, path: Path) -> list[dict]:
