@@ -2,15 +2,17 @@ import numpy as np
 import pytest
 import torch
 
-from trex_core import artifacts, behaviour
-from trex_core.behaviour import BehaviourConfig, PopulationPolicy
+from trex_core import artifacts, behaviour, envs
+from trex_core.behaviour import BehaviourConfig, GaussianPolicy, PopulationPolicy, PreferenceConditioned
 
 TINY_ARS = BehaviourConfig(env="swimmer", learner="ars", steps=900, chunk=150, grid=3)
+TINY_PPO = BehaviourConfig(env="ant", learner="ppo", steps=512, chunk=256, net_arch=(16,), ppo_n_envs=2, ppo_n_steps=64,
+                           ppo_batch_size=64, ppo_epochs=2)  # fmt: skip
 
 
 def test_unknown_learner_is_named():
-    with pytest.raises(ValueError, match="unknown behaviour learner 'ppo'"):
-        BehaviourConfig(learner="ppo")
+    with pytest.raises(ValueError, match="unknown behaviour learner 'dqn'"):
+        BehaviourConfig(learner="dqn")
 
 
 def test_capql_key_is_unchanged_by_the_ars_fields():
@@ -19,6 +21,9 @@ def test_capql_key_is_unchanged_by_the_ars_fields():
     assert set(key) == {"env", "steps", "gamma", "alpha", "net_arch", "learning_starts", "batch_size", "chunk", "seed"}
     ars = BehaviourConfig(env="swimmer", learner="ars").key()
     assert ars["learner"] == "ars" and "gamma" not in ars and ars["grid"] == 11
+    assert not any(k.startswith("ppo_") for k in ars)
+    ppo = BehaviourConfig(env="ant", learner="ppo").key()
+    assert ppo["gamma"] == 0.99 and "grid" not in ppo and "alpha" not in ppo and ppo["ppo_n_envs"] == 8
 
 
 def test_population_policy_acts_with_the_policy_best_for_the_preference():
@@ -67,3 +72,67 @@ def test_ars_population_trains_resumes_and_refuses_other_settings(tmp_path):
 def test_ars_population_needs_two_objectives():
     with pytest.raises(ValueError, match="grid must be >= 2"):
         behaviour._ars_grid(BehaviourConfig(env="swimmer", learner="ars", grid=1))
+
+
+def test_preference_conditioned_env_appends_the_preference_and_scalarises():
+    env = PreferenceConditioned(envs.make("ant"), seed=3)
+    obs, _ = env.reset(seed=0)
+    w = env.w
+    assert obs.shape == env.observation_space.shape == (29,) and np.all(obs[-2:] == w) and np.isclose(w.sum(), 1)
+    raw = envs.make("ant")
+    raw.reset(seed=0)
+    a = np.full(8, 0.3)
+    o, r, *_ = env.step(a)
+    ro, rr, *_ = raw.step(a)
+    np.testing.assert_allclose(o[:-2], ro)
+    assert r == pytest.approx(float(w @ rr))
+    ws = {tuple(env.reset()[0][-2:]) for _ in range(5)}
+    assert len(ws) == 5  # a new ω every episode
+    again = PreferenceConditioned(envs.make("ant"), seed=3)
+    assert np.all(again.reset(seed=0)[0][-2:] == w)  # seeded
+    # training-time termination: the torso outside the healthy z range (here: above it) ends the episode
+    env.unwrapped.set_state(np.r_[0.0, 0.0, 2.0, env.unwrapped.init_qpos[3:]], env.unwrapped.init_qvel)
+    assert env.step(np.zeros(8))[2]
+    lenient = PreferenceConditioned(envs.make("ant"), terminate_unhealthy=False)
+    lenient.reset(seed=0)
+    lenient.unwrapped.set_state(np.r_[0.0, 0.0, 2.0, lenient.unwrapped.init_qpos[3:]], lenient.unwrapped.init_qvel)
+    assert not lenient.step(np.zeros(8))[2]
+    assert not PreferenceConditioned(envs.make("swimmer")).terminate_unhealthy  # no is_healthy: nothing to end
+
+
+def test_ppo_trains_exports_resumes_and_refuses_other_settings(tmp_path):
+    policy = behaviour.train_behaviour(TINY_PPO, tmp_path)
+    assert isinstance(policy, GaussianPolicy)
+    meta = artifacts.load_json(tmp_path / "behaviour.json")
+    assert meta["step"] == 512 and [c["step"] for c in meta["chunks"]] == [256, 512]
+    assert behaviour.collector(meta) == behaviour.PPO_COLLECTOR
+    best = int(np.argmax([c["probe_score"] for c in meta["chunks"]]))
+    assert meta["exported_step"] == meta["chunks"][best]["step"]
+    # the exported torch policy is PPO's: same deterministic action on the normalised s ⊕ ω
+    from stable_baselines3 import PPO
+
+    model = PPO.load(str(tmp_path / "ppo_resume.zip"), device="cpu")
+    last = behaviour._ppo_export(model, _norm(tmp_path), TINY_PPO)
+    rng = np.random.default_rng(0)
+    obs, w = rng.normal(size=(5, 27)).astype(np.float32), np.array([0.3, 0.7], np.float32)
+    x = np.concatenate([obs, np.tile(w, (5, 1))], 1)
+    x = np.clip((x - last.obs_mean.numpy()) / np.sqrt(last.obs_var.numpy() + 1e-8), -10, 10)
+    np.testing.assert_allclose(last(obs, w), model.predict(x, deterministic=True)[0], atol=1e-5)
+    assert not np.allclose(last(obs, w, stochastic=True), last(obs, w))
+    q = behaviour.load_policy(policy.checkpoint())
+    assert isinstance(q, GaussianPolicy)
+    np.testing.assert_allclose(q(obs, w), policy(obs, w))
+    # a longer budget resumes from the last chunk; other settings are refused
+    longer = BehaviourConfig(**{**TINY_PPO.__dict__, "steps": 768})
+    behaviour.train_behaviour(longer, tmp_path)
+    assert [c["step"] for c in artifacts.load_json(tmp_path / "behaviour.json")["chunks"]] == [256, 512, 768]
+    with pytest.raises(ValueError, match="holds a PPO run"):
+        behaviour.train_behaviour(BehaviourConfig(**{**TINY_PPO.__dict__, "ppo_epochs": 3}), tmp_path)
+
+
+def _norm(run_dir):
+    from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
+
+    norm = VecNormalize(DummyVecEnv([lambda: PreferenceConditioned(envs.make("ant"))]))
+    behaviour._load_norm(run_dir / "ppo_norm.npz", norm)
+    return norm

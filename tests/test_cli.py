@@ -81,8 +81,8 @@ def test_expert_train_tiny_budget(tmp_path, capsys):
 
 
 def test_expert_train_rejects_an_unknown_learner(tmp_path, capsys):
-    rc = cli.main(["expert", "train", "--env", "swimmer", "--workdir", str(tmp_path), "--behaviour-learner", "ppo"])
-    assert rc == 2 and "unknown behaviour learner 'ppo'" in capsys.readouterr().err
+    rc = cli.main(["expert", "train", "--env", "swimmer", "--workdir", str(tmp_path), "--behaviour-learner", "sarsa"])
+    assert rc == 2 and "unknown behaviour learner 'sarsa'" in capsys.readouterr().err
 
 
 def test_expert_train_learner_defaults_per_environment():
@@ -93,3 +93,7 @@ def test_expert_train_learner_defaults_per_environment():
         assert (cfg.behaviour.learner, cfg.behaviour.gamma) == (learner, gamma)
     cfg = _expert_config(build_parser().parse_args(["expert", "train", "--env", "swimmer", "--behaviour-learner", "capql"]))
     assert cfg.behaviour.learner == "capql" and cfg.behaviour.steps == 100_000  # the learner's budget, not ARS's
+    assert cfg.behaviour.chunk == 10_000
+    args = ["expert", "train", "--env", "halfcheetah", "--behaviour-learner", "ppo", "--behaviour-net-arch", "64", "64"]
+    cfg = _expert_config(build_parser().parse_args(args))
+    assert (cfg.behaviour.steps, cfg.behaviour.chunk, cfg.behaviour.net_arch) == (5_000_000, 204_800, (64, 64))

@@ -1,4 +1,4 @@
-"""The online behaviour policy of the expert recipe: morl-baselines' CAPQL, or an ARS population.
+"""The online behaviour policy of the expert recipe: morl-baselines' CAPQL, an ARS population, or PPO.
 
 ``learner="capql"``: CAPQL (Lu et al., ICLR 2023) is a preference-conditioned
 SAC; it is trained here on the PEDA-objective environment in chunks of
@@ -18,8 +18,19 @@ CAPQL does not learn to swim in MO-Swimmer within 100k steps here (SAC needs
 why Swimmer's recipe uses it. Each finished grid policy is saved, so a killed
 run resumes from the last one.
 
+``learner="ppo"``: one preference-conditioned stochastic policy trained by
+stable-baselines3's PPO: ω ~ Uniform(simplex) is drawn at every reset and
+appended to the observation, the reward is ω·r (:class:`PreferenceConditioned`).
+PPO's cheap updates let it run ~40x more environment steps per CPU-second than
+SAC here (~1500 vs ~35 steps/s on one core for Ant), which is what a walking
+Ant needs. Training-time episodes end when the body is unhealthy (MuJoCo's
+``is_healthy``: the Ant's torso leaves z ∈ [0.2, 1]), the usual shaping for
+Ant; the dataset and every evaluation use the PEDA environment unchanged.
+Every ``chunk`` steps the agent and its normalisation statistics are saved
+and the policy is probed; the best chunk is exported (:class:`GaussianPolicy`).
+
 Using a behaviour policy needs only torch; training needs the ``experts``
-extra (``pip install .[experts]``: morl-baselines, sb3-contrib).
+extra (``pip install .[experts]``: morl-baselines, sb3-contrib, stable-baselines3).
 """
 
 from __future__ import annotations
@@ -28,6 +39,7 @@ import time
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
+import gymnasium as gym
 import numpy as np
 import torch
 import torch.nn as nn
@@ -44,21 +56,23 @@ class BehaviourConfig:
     env: str = "halfcheetah"
     """Short name or gymnasium id."""
     learner: str = "capql"
-    """'capql' (one preference-conditioned SAC) or 'ars' (one linear ARS policy per grid preference)."""
+    """'capql' (one preference-conditioned SAC), 'ars' (one linear ARS policy per grid preference) or
+    'ppo' (one preference-conditioned PPO policy)."""
     steps: int = 100_000
     """Environment steps of online training, all of the population's policies together (shipped: DEFAULT_STEPS)."""
     gamma: float = 0.99
-    """Discount (Swimmer needs a long horizon: 0.9999)."""
+    """Discount of CAPQL and PPO (Swimmer needs a long horizon: 0.9999)."""
     alpha: float = 0.2
     """SAC's entropy coefficient, relative to the reward scale (Swimmer's rewards are ~10x smaller)."""
     net_arch: tuple[int, ...] = (256, 256)
-    """Hidden layers of the actor and the critics."""
+    """Hidden layers of the actor and the critics (CAPQL, PPO)."""
     learning_starts: int = 1000
     """Random-action steps before the first update."""
     batch_size: int = 128
     """Replay minibatch."""
-    chunk: int = 10_000
-    """Environment steps between checkpoints."""
+    chunk: int | None = None
+    """Environment steps between checkpoints; None: the learner's (LEARNER_CHUNK: CAPQL and ARS 10 000,
+    PPO 204 800). PPO rounds it up to whole rollouts of ppo_n_envs x ppo_n_steps."""
     seed: int = 0
     """Seed of networks, environment and preference sampling."""
     grid: int = 11
@@ -71,21 +85,43 @@ class BehaviourConfig:
     """ARS: step size α."""
     ars_action_noise: float = 0.1
     """ARS: standard deviation of the Gaussian action noise of the stochastic (dataset-collecting) policy."""
+    ppo_n_envs: int = 8
+    """PPO: environments stepped together."""
+    ppo_n_steps: int = 256
+    """PPO: steps per environment per rollout (a rollout is ppo_n_envs x ppo_n_steps transitions)."""
+    ppo_batch_size: int = 512
+    """PPO: minibatch of each gradient step."""
+    ppo_epochs: int = 10
+    """PPO: passes over each rollout."""
+    ppo_learning_rate: float = 3e-4
+    """PPO: Adam step size."""
+    ppo_gae_lambda: float = 0.95
+    """PPO: λ of generalised advantage estimation."""
+    ppo_log_std_init: float = -1.0
+    """PPO: initial log standard deviation of the Gaussian policy."""
+    ppo_terminate_unhealthy: bool = True
+    """PPO: end training episodes when the body is unhealthy (environments with ``is_healthy``: Ant)."""
 
     def __post_init__(self):
         if self.learner not in LEARNERS:
             raise ValueError(f"unknown behaviour learner {self.learner!r}; expected one of {LEARNERS}")
+        if self.chunk is None:
+            self.chunk = LEARNER_CHUNK[self.learner]
 
     def key(self) -> dict:
         """The settings that define the run: those of its learner only (a CAPQL run's key predates the ARS fields)."""
         d = {**asdict(self), "net_arch": list(self.net_arch)}
         if self.learner == "capql":
-            return {k: v for k, v in d.items() if k not in ARS_FIELDS and k != "learner"}
-        return {k: v for k, v in d.items() if k not in CAPQL_FIELDS}
+            return {k: v for k, v in d.items() if k not in ARS_FIELDS + PPO_FIELDS and k != "learner"}
+        if self.learner == "ars":
+            return {k: v for k, v in d.items() if k not in CAPQL_FIELDS + PPO_FIELDS}
+        return {k: v for k, v in d.items() if k not in ARS_FIELDS + ("alpha", "learning_starts", "batch_size")}
 
 
-LEARNERS = ("capql", "ars")
+LEARNERS = ("capql", "ars", "ppo")
 ARS_FIELDS = ("grid", "ars_n_delta", "ars_delta_std", "ars_learning_rate", "ars_action_noise")
+PPO_FIELDS = ("ppo_n_envs", "ppo_n_steps", "ppo_batch_size", "ppo_epochs", "ppo_learning_rate", "ppo_gae_lambda",
+              "ppo_log_std_init", "ppo_terminate_unhealthy")  # fmt: skip
 CAPQL_FIELDS = ("gamma", "alpha", "net_arch", "learning_starts", "batch_size")
 
 
@@ -99,7 +135,9 @@ DEFAULT_LEARNER = {"halfcheetah": "capql", "ant": "capql", "swimmer": "ars"}
 #: the online budget of each shipped expert (Swimmer: 11 ARS policies x 200k steps, ~20 min here)
 DEFAULT_STEPS = {"halfcheetah": 100_000, "ant": 100_000, "swimmer": 2_200_000}
 #: the budget of a learner that is not the environment's default one
-LEARNER_STEPS = {"capql": 100_000, "ars": 2_200_000}
+LEARNER_STEPS = {"capql": 100_000, "ars": 2_200_000, "ppo": 5_000_000}
+#: environment steps between checkpoints of each learner (PPO's: ~3 min here)
+LEARNER_CHUNK = {"capql": 10_000, "ars": 10_000, "ppo": 204_800}
 
 
 class BehaviourPolicy(nn.Module):
@@ -179,10 +217,81 @@ class PopulationPolicy(nn.Module):
         return p.eval()
 
 
-def load_policy(ckpt: dict) -> BehaviourPolicy | PopulationPolicy:
-    """Rebuild a behaviour policy of either learner from its checkpoint."""
+class GaussianPolicy(nn.Module):
+    """PPO's actor rebuilt with torch alone: a = clip(μ(norm(s) ⊕ ω)) (deterministic) or clip(μ + σ ε)
+    (stochastic), where norm(s) is the running observation normalisation PPO trained with (clipped to ±10)
+    and σ the learned state-independent standard deviation."""
+
+    def __init__(self, obs_dim: int, n_obj: int, act_dim: int, net_arch=(256, 256), low=None, high=None):
+        super().__init__()
+        layers, d = [], obs_dim + n_obj
+        for h in net_arch:
+            layers += [nn.Linear(d, h), nn.Tanh()]
+            d = h
+        self.policy_net = nn.Sequential(*layers)
+        self.action_net = nn.Linear(d, act_dim)
+        self.log_std = nn.Parameter(torch.zeros(act_dim))
+        self.register_buffer("obs_mean", torch.zeros(obs_dim + n_obj))
+        self.register_buffer("obs_var", torch.ones(obs_dim + n_obj))
+        low = -np.ones(act_dim) if low is None else np.asarray(low)
+        high = np.ones(act_dim) if high is None else np.asarray(high)
+        self.register_buffer("low", torch.as_tensor(low, dtype=torch.float32))
+        self.register_buffer("high", torch.as_tensor(high, dtype=torch.float32))
+        self.dims = {"kind": "ppo", "obs_dim": obs_dim, "n_obj": n_obj, "act_dim": act_dim, "net_arch": list(net_arch),
+                     "low": low.tolist(), "high": high.tolist()}  # fmt: skip
+
+    @torch.no_grad()
+    def forward(self, obs: np.ndarray, w: np.ndarray, stochastic: bool = False, generator=None) -> np.ndarray:
+        obs = torch.as_tensor(obs, dtype=torch.float32)
+        x = torch.cat([obs, torch.as_tensor(w, dtype=torch.float32).expand(obs.shape[0], -1)], -1)
+        x = ((x - self.obs_mean) / torch.sqrt(self.obs_var + 1e-8)).clamp(-10, 10)
+        a = self.action_net(self.policy_net(x))
+        if stochastic:
+            a = a + self.log_std.exp() * torch.randn(a.shape, generator=generator)
+        return torch.maximum(torch.minimum(a, self.high), self.low).numpy()
+
+    def checkpoint(self) -> dict:
+        return {"model": self.state_dict(), "config": self.dims}
+
+    @classmethod
+    def from_checkpoint(cls, ckpt: dict) -> GaussianPolicy:
+        p = cls(**{k: v for k, v in ckpt["config"].items() if k != "kind"})
+        p.load_state_dict(ckpt["model"])
+        return p.eval()
+
+
+def load_policy(ckpt: dict) -> BehaviourPolicy | PopulationPolicy | GaussianPolicy:
+    """Rebuild a behaviour policy of any learner from its checkpoint."""
     kind = ckpt["config"].get("kind", "capql")
-    return PopulationPolicy.from_checkpoint(ckpt) if kind == "ars" else BehaviourPolicy.from_checkpoint(ckpt)
+    return {"ars": PopulationPolicy, "ppo": GaussianPolicy}.get(kind, BehaviourPolicy).from_checkpoint(ckpt)
+
+
+class PreferenceConditioned(gym.Wrapper):
+    """A multi-objective environment as the single-objective one PPO trains on: at every reset a preference
+    ω ~ Uniform(simplex) is drawn (seeded); the observation is s ⊕ ω and the reward ω·r. With
+    ``terminate_unhealthy``, an episode also ends when the body is unhealthy (``unwrapped.is_healthy``),
+    for training only."""
+
+    def __init__(self, env: gym.Env, seed: int = 0, terminate_unhealthy: bool = True):
+        super().__init__(env)
+        self.n_obj = env.unwrapped.reward_space.shape[0]
+        space = env.observation_space
+        lo, hi = np.zeros(self.n_obj, space.dtype), np.ones(self.n_obj, space.dtype)
+        self.observation_space = gym.spaces.Box(np.concatenate([space.low, lo]), np.concatenate([space.high, hi]))
+        self.rng = np.random.default_rng(seed)
+        self.terminate_unhealthy = terminate_unhealthy and hasattr(env.unwrapped, "is_healthy")
+        self.w = self.rng.dirichlet(np.ones(self.n_obj)).astype(np.float32)
+
+    def reset(self, **kwargs):
+        obs, info = self.env.reset(**kwargs)
+        self.w = self.rng.dirichlet(np.ones(self.n_obj)).astype(np.float32)
+        return np.concatenate([obs, self.w]).astype(np.float32), info
+
+    def step(self, action):
+        obs, r, terminated, truncated, info = self.env.step(action)
+        if self.terminate_unhealthy and not self.env.unwrapped.is_healthy:
+            terminated = True
+        return np.concatenate([obs, self.w]).astype(np.float32), float(self.w @ r), terminated, truncated, info
 
 
 def _agent(cfg: BehaviourConfig):
@@ -203,6 +312,8 @@ COLLECTOR = "trex: ω ~ Uniform(simplex) held per episode, actions sampled from 
 LEGACY_COLLECTOR = "morl-baselines CAPQL.train: a new ω per step within 22.5° of the diagonal, mean actions"
 
 
+#: how PPO's data are collected (stated in the expert's card)
+PPO_COLLECTOR = "stable-baselines3 PPO: ω ~ Uniform(simplex) per episode appended to the observation, reward ω·r"
 #: how the ARS population is trained (stated in the expert's card)
 ARS_COLLECTOR = "sb3-contrib ARS: one linear policy per grid ω on the scalarised reward ω·r; at ω, the policy with the best ω·R"
 
@@ -210,13 +321,14 @@ ARS_COLLECTOR = "sb3-contrib ARS: one linear policy per grid ω on the scalarise
 def learner_label(card: dict) -> str:
     """Short name of the learner of an expert card's behaviour policy (cards before the ARS learner: CAPQL)."""
     learner = card.get("recipe", {}).get("behaviour", {}).get("learner", "capql")
-    return {"capql": "CAPQL", "ars": "ARS population"}[learner]
+    return {"capql": "CAPQL", "ars": "ARS population", "ppo": "PPO"}[learner]
 
 
 def collector(meta: dict) -> str:
     """How the behaviour policy logged in ``meta`` (a behaviour.json) collected its data: only trex's loop probes."""
-    if meta.get("config", {}).get("learner") == "ars":
-        return ARS_COLLECTOR
+    learner = meta.get("config", {}).get("learner")
+    if learner in ("ars", "ppo"):
+        return {"ars": ARS_COLLECTOR, "ppo": PPO_COLLECTOR}[learner]
     return COLLECTOR if any("probe_R" in c for c in meta.get("chunks", [])) else LEGACY_COLLECTOR
 
 
@@ -289,9 +401,10 @@ def _export(agent, cfg: BehaviourConfig) -> BehaviourPolicy:
     return policy.eval()
 
 
-def train_behaviour(cfg: BehaviourConfig, out_dir: Path) -> BehaviourPolicy | PopulationPolicy:
+def train_behaviour(cfg: BehaviourConfig, out_dir: Path) -> BehaviourPolicy | PopulationPolicy | GaussianPolicy:
     """Train (or resume) the behaviour policy of ``cfg.learner`` in ``out_dir``."""
-    return _train_ars(cfg, Path(out_dir)) if cfg.learner == "ars" else _train_capql(cfg, Path(out_dir))
+    train = {"capql": _train_capql, "ars": _train_ars, "ppo": _train_ppo}[cfg.learner]
+    return train(cfg, Path(out_dir))
 
 
 def _train_capql(cfg: BehaviourConfig, out_dir: Path) -> BehaviourPolicy:
@@ -440,3 +553,108 @@ def _train_ars(cfg: BehaviourConfig, out_dir: Path) -> PopulationPolicy:
     artifacts.save_checkpoint(final, population.checkpoint())
     artifacts.save_json(log_path, meta)
     return population.eval()
+
+
+def _ppo_export(model, norm, cfg: BehaviourConfig) -> GaussianPolicy:
+    spec, space = envs.spec(cfg.env), envs.make(cfg.env).action_space
+    policy = GaussianPolicy(spec["obs_dim"], spec["n_obj"], spec["act_dim"], cfg.net_arch, space.low, space.high)
+    sd = model.policy.state_dict()
+    policy.policy_net.load_state_dict({k[len("mlp_extractor.policy_net."):]: v for k, v in sd.items()
+                                       if k.startswith("mlp_extractor.policy_net.")})  # fmt: skip
+    policy.action_net.load_state_dict({k[len("action_net.") :]: v for k, v in sd.items() if k.startswith("action_net.")})
+    policy.log_std.data.copy_(sd["log_std"])
+    policy.obs_mean.copy_(torch.as_tensor(norm.obs_rms.mean))
+    policy.obs_var.copy_(torch.as_tensor(norm.obs_rms.var))
+    return policy.eval()
+
+
+def _save_norm(path: Path, norm) -> None:
+    stats = {f"{name}_{k}": np.asarray(getattr(getattr(norm, f"{name}_rms"), k))
+             for name in ("obs", "ret") for k in ("mean", "var", "count")}  # fmt: skip
+    artifacts.atomic_write(path, lambda f: np.savez(f, **stats))
+
+
+def _load_norm(path: Path, norm) -> None:
+    with np.load(path, allow_pickle=False) as f:
+        z = dict(f)
+    norm.obs_rms.mean, norm.obs_rms.var, norm.obs_rms.count = z["obs_mean"], z["obs_var"], float(z["obs_count"])
+    norm.ret_rms.mean, norm.ret_rms.var, norm.ret_rms.count = z["ret_mean"], z["ret_var"], float(z["ret_count"])
+
+
+def _train_ppo(cfg: BehaviourConfig, out_dir: Path) -> GaussianPolicy:
+    """Train (or resume) one preference-conditioned PPO policy; writes ``ppo_resume.zip`` (+ its observation
+    and return normalisation in ``ppo_norm.npz``) every chunk and ``behaviour.pt`` at the end.
+
+    The agent sees s ⊕ ω with ω ~ Uniform(simplex) per episode and is rewarded ω·r
+    (:class:`PreferenceConditioned`), over ``ppo_n_envs`` environments with observations and rewards
+    normalised by stable-baselines3's ``VecNormalize``. After every chunk the deterministic policy is probed
+    at the paper's three preferences on the PEDA environment and the best chunk is kept, as for CAPQL.
+    A resumed run must have the same settings except for a budget ``steps`` >= the step reached.
+    """
+    try:
+        from stable_baselines3 import PPO
+        from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
+    except ImportError as e:  # pragma: no cover - depends on the optional extra
+        raise ImportError("training a PPO behaviour policy needs stable-baselines3: pip install '.[experts]'") from e
+    out_dir.mkdir(parents=True, exist_ok=True)
+    final, resume, norm_path = out_dir / "behaviour.pt", out_dir / "ppo_resume.zip", out_dir / "ppo_norm.npz"
+    log_path, best_path = out_dir / "behaviour.json", out_dir / "behaviour_best.pt"
+    meta = {"config": cfg.key(), "step": 0, "wall_s": 0.0, "chunks": []}
+    if log_path.exists():
+        old = artifacts.load_json(log_path)
+        budget_free = [{k: v for k, v in c.items() if k != "steps"} for c in (old["config"], meta["config"])]
+        if budget_free[0] != budget_free[1] or old["step"] > cfg.steps:
+            raise ValueError(
+                f"{out_dir} holds a PPO run with {old['config']} (at step {old['step']}); this run asks for "
+                f"{meta['config']} (only a budget 'steps' >= the step reached may differ)"
+            )
+        if final.exists() and old["step"] == cfg.steps:
+            return GaussianPolicy.from_checkpoint(artifacts.load_checkpoint(final))
+        if resume.exists():
+            meta = {**old, "config": meta["config"]}
+    seed_everything(cfg.seed + meta["step"])
+    make = [
+        lambda i=i: PreferenceConditioned(envs.make(cfg.env), [cfg.seed, meta["step"], i], cfg.ppo_terminate_unhealthy)
+        for i in range(cfg.ppo_n_envs)
+    ]  # fmt: skip
+    norm = VecNormalize(DummyVecEnv(make), gamma=cfg.gamma)
+    norm.seed(cfg.seed + meta["step"])
+    kwargs = dict(
+        n_steps=cfg.ppo_n_steps, batch_size=cfg.ppo_batch_size, n_epochs=cfg.ppo_epochs, learning_rate=cfg.ppo_learning_rate,
+        gamma=cfg.gamma, gae_lambda=cfg.ppo_gae_lambda, seed=cfg.seed + meta["step"], device="cpu",
+        policy_kwargs={"net_arch": list(cfg.net_arch), "log_std_init": cfg.ppo_log_std_init},
+    )  # fmt: skip
+    if meta["step"]:
+        _load_norm(norm_path, norm)
+        model = PPO.load(str(resume), env=norm, **{k: v for k, v in kwargs.items() if k not in ("policy_kwargs",)})
+    else:
+        model = PPO("MlpPolicy", norm, **kwargs)
+    rollout = cfg.ppo_n_envs * cfg.ppo_n_steps
+    chunk = -(-cfg.chunk // rollout) * rollout
+    env_id = envs.resolve(cfg.env)
+    bar = tqdm(total=cfg.steps, initial=meta["step"], desc=f"PPO {env_id}", unit="step")
+    while meta["step"] < cfg.steps:
+        n = min(chunk, cfg.steps - meta["step"])
+        t0 = time.time()
+        model.learn(n, reset_num_timesteps=False)
+        meta["step"] += n
+        meta["wall_s"] += time.time() - t0
+        policy = _ppo_export(model, norm, cfg)
+        probe = _probe(policy, env_id, seed=1_000_000 + cfg.seed)
+        chunk_log = {"step": meta["step"], "steps_per_s": n / (time.time() - t0), "probe_R": probe, "probe_score": _score(probe)}
+        meta["chunks"].append(chunk_log)
+        if chunk_log["probe_score"] >= max(c["probe_score"] for c in meta["chunks"]):
+            artifacts.save_checkpoint(best_path, {**policy.checkpoint(), "step": meta["step"]})
+        _save_norm(norm_path, norm)
+        tmp = out_dir / ".ppo_resume.tmp.zip"
+        model.save(str(tmp))
+        tmp.replace(resume)
+        artifacts.save_json(log_path, meta)
+        bar.update(n)
+        bar.set_postfix(score=f"{chunk_log['probe_score']:.0f}")
+    bar.close()
+    best = artifacts.load_checkpoint(best_path)
+    meta["exported_step"] = int(best.pop("step"))
+    artifacts.save_checkpoint(final, best)
+    artifacts.save_json(log_path, meta)
+    return GaussianPolicy.from_checkpoint(best)

@@ -43,12 +43,13 @@ def add_fields(parser, cls, prefix: str = "", skip=(), defaults=None):
         default = f.default if f.default is not dataclasses.MISSING else None
         if defaults is not None:
             default = getattr(defaults, f.name)
-        kind = {"int": int, "float": float, "str": str, "bool": _bool}.get(str(f.type).split(" |")[0])
+        kind = {"int": int, "float": float, "str": str, "bool": _bool, "tuple[int, ...]": int}.get(str(f.type).split(" |")[0])
         if kind is None:
             continue
         group.add_argument(
             f"--{prefix}{f.name.replace('_', '-')}", dest=f"{prefix.replace('-', '_')}{f.name}", type=kind,
-            default=default, help=f"{docs.get(f.name, '')} (default: {default})",
+            nargs="+" if str(f.type).startswith("tuple") else None, default=default,
+            help=f"{docs.get(f.name, '')} (default: {default})",
         )  # fmt: skip
 
 
@@ -63,6 +64,7 @@ def _bool(s: str) -> bool:
 def collect(args, cls, prefix: str = "", **overrides):
     names = {f.name for f in dataclasses.fields(cls)}
     kw = {n: getattr(args, f"{prefix}{n}") for n in names if hasattr(args, f"{prefix}{n}")}
+    kw = {n: tuple(v) if isinstance(v, list) else v for n, v in kw.items()}
     return cls(**{**kw, **overrides})
 
 

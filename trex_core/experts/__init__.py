@@ -1,11 +1,12 @@
-"""Experts from scratch: behaviour policy (CAPQL or ARS) -> D4MORL-style dataset -> MODT(P).
+"""Experts from scratch: behaviour policy (CAPQL, ARS or PPO) -> D4MORL-style dataset -> MODT(P).
 
 The paper's expert is PEDA's MODT(P) trained on D4MORL, which cannot be
 obtained; this recipe rebuilds one (SPEC section 4):
 
 1. a preference-conditioned behaviour policy trained online with CAPQL
-   (HalfCheetah, Ant) or a population of linear ARS policies on a preference
-   grid (Swimmer) (:mod:`trex_core.behaviour`);
+   (HalfCheetah, Ant), a population of linear ARS policies on a preference grid
+   (Swimmer), or PPO on the preference-augmented observation
+   (:mod:`trex_core.behaviour`);
 2. a dataset of trajectories collected with it at preferences drawn uniformly
    on the simplex, written in the D4MORL layout (a pickled list of dicts of
    numpy arrays: observations, actions, next_observations, raw_rewards,
@@ -31,7 +32,7 @@ from tqdm import tqdm
 
 from .. import artifacts, envs
 from .. import behaviour as _behaviour
-from ..behaviour import BehaviourConfig, BehaviourPolicy, PopulationPolicy, collector, train_behaviour
+from ..behaviour import BehaviourConfig, BehaviourPolicy, GaussianPolicy, PopulationPolicy, collector, train_behaviour
 from ..modt import MODT
 from ..policies import TrainConfig, Trajectories, evaluate, train
 from ..sampling import FunctionActor, check_preference, rollout, simplex_grid
@@ -120,7 +121,7 @@ def default_config(env: str) -> ExpertConfig:
     return ExpertConfig(env=env, behaviour=behaviour)
 
 
-def collect_dataset(policy: BehaviourPolicy | PopulationPolicy, cfg: ExpertConfig, path: Path) -> list[dict]:
+def collect_dataset(policy: BehaviourPolicy | PopulationPolicy | GaussianPolicy, cfg: ExpertConfig, path: Path) -> list[dict]:
     """Roll the (stochastic) behaviour policy out at ω ~ Uniform(simplex); write the D4MORL layout."""
     import torch
 
@@ -209,7 +210,7 @@ def evaluate_expert(model: MODT, cfg: ExpertConfig, progress: bool = True, prefe
     return pd.DataFrame(rows)
 
 
-def evaluate_behaviour(policy: BehaviourPolicy | PopulationPolicy, cfg: ExpertConfig) -> pd.DataFrame:
+def evaluate_behaviour(policy: BehaviourPolicy | PopulationPolicy | GaussianPolicy, cfg: ExpertConfig) -> pd.DataFrame:
     grid = eval_grid(cfg)
     seeds = [cfg.eval_seed + j for j in range(cfg.eval_episodes)]
     actor = FunctionActor(lambda o, w: policy(o, w))
