@@ -80,6 +80,21 @@ def test_expert_train_tiny_budget(tmp_path, capsys):
     assert [p["w"][0] for p in card["training"]["behaviour_population"]] == [0.0, 0.5, 1.0]
 
 
+def test_expert_train_tiny_budget_ppo(tmp_path, capsys):
+    # Ant's default behaviour learner is PPO
+    rc = cli.main(["expert", "train", "--env", "ant", "--workdir", str(tmp_path), "--behaviour-steps", "256",
+                   "--behaviour-chunk", "128", "--behaviour-ppo-n-envs", "2", "--behaviour-ppo-n-steps", "64",
+                   "--behaviour-ppo-batch-size", "64", "--behaviour-ppo-epochs", "1", "--behaviour-net-arch", "16",
+                   "--n-trajectories", "2", "--T", "20", "--modt-n-layer", "1", "--modt-n-embd", "16", "--modt-context", "5",
+                   "--modt-steps", "4", "--modt-eval-every", "2", "--eval-points", "2", "--eval-episodes", "1"])  # fmt: skip
+    assert rc == 0 and "hypervolume" in capsys.readouterr().out
+    card = json.loads((tmp_path / "card.json").read_text())
+    b = card["recipe"]["behaviour"]
+    assert (b["learner"], b["net_arch"], b["chunk"]) == ("ppo", [16], 128)
+    assert card["training"]["behaviour_collector"].startswith("stable-baselines3 PPO")
+    assert len(card["training"]["behaviour_probes"]) == 2 and card["training"]["behaviour_exported_step"] in (128, 256)
+
+
 def test_expert_train_rejects_an_unknown_learner(tmp_path, capsys):
     rc = cli.main(["expert", "train", "--env", "swimmer", "--workdir", str(tmp_path), "--behaviour-learner", "sarsa"])
     assert rc == 2 and "unknown behaviour learner 'sarsa'" in capsys.readouterr().err
@@ -88,7 +103,7 @@ def test_expert_train_rejects_an_unknown_learner(tmp_path, capsys):
 def test_expert_train_learner_defaults_per_environment():
     from trex_core.cli import _expert_config, build_parser
 
-    for env, learner, gamma in (("swimmer", "ars", 0.9999), ("ant", "capql", 0.99)):
+    for env, learner, gamma in (("swimmer", "ars", 0.9999), ("ant", "ppo", 0.99), ("halfcheetah", "capql", 0.99)):
         cfg = _expert_config(build_parser().parse_args(["expert", "train", "--env", env]))
         assert (cfg.behaviour.learner, cfg.behaviour.gamma) == (learner, gamma)
     cfg = _expert_config(build_parser().parse_args(["expert", "train", "--env", "swimmer", "--behaviour-learner", "capql"]))
@@ -96,4 +111,4 @@ def test_expert_train_learner_defaults_per_environment():
     assert cfg.behaviour.chunk == 10_000
     args = ["expert", "train", "--env", "halfcheetah", "--behaviour-learner", "ppo", "--behaviour-net-arch", "64", "64"]
     cfg = _expert_config(build_parser().parse_args(args))
-    assert (cfg.behaviour.steps, cfg.behaviour.chunk, cfg.behaviour.net_arch) == (5_000_000, 204_800, (64, 64))
+    assert (cfg.behaviour.steps, cfg.behaviour.chunk, cfg.behaviour.net_arch) == (2_048_000, 204_800, (64, 64))

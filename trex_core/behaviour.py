@@ -130,12 +130,14 @@ DEFAULT_GAMMA = {"halfcheetah": 0.99, "ant": 0.99, "swimmer": 0.9999}
 #: an entropy coefficient per paper environment (SAC's 0.2). Swimmer's rewards are ~10x smaller than
 #: HalfCheetah's, so 0.02 was tried there as well: neither swam faster than ~0.07 per step within 50-60k steps
 DEFAULT_ALPHA = {"halfcheetah": 0.2, "ant": 0.2, "swimmer": 0.2}
-#: the learner of each shipped expert's behaviour policy (CAPQL does not learn to swim within 100k steps)
-DEFAULT_LEARNER = {"halfcheetah": "capql", "ant": "capql", "swimmer": "ars"}
-#: the online budget of each shipped expert (Swimmer: 11 ARS policies x 200k steps, ~20 min here)
-DEFAULT_STEPS = {"halfcheetah": 100_000, "ant": 100_000, "swimmer": 2_200_000}
+#: the learner of each shipped expert's behaviour policy (CAPQL does not learn to swim within 100k steps,
+#: and its Ant walks at ~1 per step after 100k; PPO's ~35 min of 2M steps walks at ~3)
+DEFAULT_LEARNER = {"halfcheetah": "capql", "ant": "ppo", "swimmer": "ars"}
+#: the online budget of each shipped expert (Swimmer: 11 ARS policies x 200k steps, ~20 min here;
+#: Ant: 10 PPO chunks of 204 800 steps, ~35 min here)
+DEFAULT_STEPS = {"halfcheetah": 100_000, "ant": 2_048_000, "swimmer": 2_200_000}
 #: the budget of a learner that is not the environment's default one
-LEARNER_STEPS = {"capql": 100_000, "ars": 2_200_000, "ppo": 5_000_000}
+LEARNER_STEPS = {"capql": 100_000, "ars": 2_200_000, "ppo": 2_048_000}
 #: environment steps between checkpoints of each learner (PPO's: ~3 min here)
 LEARNER_CHUNK = {"capql": 10_000, "ars": 10_000, "ppo": 204_800}
 
