@@ -3,8 +3,9 @@
     python benchmarks/pla.py [--env halfcheetah] [--preference 0.5 0.5] [--expert PATH]
 
 Prints the wall time of every stage, the peak memory of the process, and the
-speed-up of the batched sampler over sampling the same m x T dataset one
-episode at a time (as the paper's code does), both measured in this run.
+speed-up of the batched sampler (in one process, and in two worker processes
+with half the episodes each) over sampling the same m x T dataset one episode
+at a time (as the paper's code does), all measured in this run.
 Targets on a 2-core machine: sampler >= 5x, whole cell <= 10 min, peak <= 4 GB.
 """
 
@@ -43,11 +44,16 @@ def main() -> None:
     batched = sampling.sample(MODTActor(model), args.env, cfg.preference, cfg.sample, progress=False)
     t_batched = time.perf_counter() - t0
     t0 = time.perf_counter()
+    parallel = sampling.sample(MODTActor(model), args.env, cfg.preference, cfg.sample, progress=False, workers=2)
+    t_parallel = time.perf_counter() - t0
+    t0 = time.perf_counter()
     single = sampling.sample(MODTActor(model), args.env, cfg.preference, cfg.sample, batched=False, progress=False)
     t_single = time.perf_counter() - t0
     print(
-        f"sampling m={cfg.sample.m} x T={cfg.sample.T}: batched {t_batched:.1f} s, one at a time {t_single:.1f} s, "
-        f"ratio {t_single / t_batched:.1f}x (returns {batched.returns.mean(0).round(1)} vs {single.returns.mean(0).round(1)})"
+        f"sampling m={cfg.sample.m} x T={cfg.sample.T}: batched {t_batched:.1f} s, batched in 2 worker processes "
+        f"{t_parallel:.1f} s, one at a time {t_single:.1f} s; ratio one at a time / batched {t_single / t_batched:.1f}x, "
+        f"/ 2 workers {t_single / t_parallel:.1f}x (mean returns {batched.returns.mean(0).round(1)}, "
+        f"{parallel.returns.mean(0).round(1)}, {single.returns.mean(0).round(1)})"
     )
 
     if args.sampling_only:

@@ -38,6 +38,7 @@ def test_pla_writes_table_and_figures(tmp_path, tiny_expert, capsys):
         (["--preference", "1"], "has 1 entries; expected 2"),
         (["--env", "hopper"], "unknown environment 'hopper'"),
         (["--l", "5", "--alpha", "6"], "l=5 <= overlap alpha=6"),
+        (["--sample-workers", "0"], "sample_workers=0; expected at least 1 each"),
     ],
 )
 def test_bad_input_is_a_clear_error(tmp_path, tiny_expert, capsys, args, msg):

@@ -23,6 +23,29 @@ def test_batched_equals_one_at_a_time(tiny_expert):
     np.testing.assert_allclose(a.returns, b.returns, rtol=1e-4)
 
 
+def test_worker_cohorts_equal_one_process(tiny_expert):
+    """Sampling in worker processes (contiguous cohorts, each with its columns of the same ε mask) gives
+    the one-process episodes up to floating-point noise, in seed order; bad worker counts are named."""
+    model = experts.load(tiny_expert, "halfcheetah")
+    cfg = SampleConfig(m=5, T=30, epsilon=0.2, seed=3)
+    a = sampling.sample(MODTActor(model), "halfcheetah", [0.5, 0.5], cfg, progress=False)
+    b = sampling.sample(MODTActor(model), "halfcheetah", [0.5, 0.5], cfg, progress=False, workers=2)
+    assert list(b.seeds) == list(a.seeds) == [3, 4, 5, 6, 7] and a.random.any()
+    np.testing.assert_array_equal(b.random, a.random)
+    np.testing.assert_allclose(b.obs, a.obs, atol=1e-4)
+    np.testing.assert_allclose(b.returns, a.returns, rtol=1e-4)
+    with pytest.raises(ValueError, match="workers=0"):
+        sampling.sample(MODTActor(model), "halfcheetah", [0.5, 0.5], cfg, progress=False, workers=0)
+
+
+def test_precomputed_mask_is_the_per_step_draw():
+    """The ε mask drawn before the first step is the sequence of per-step draws of one generator."""
+    T, n, eps = 40, 6, 0.3
+    rng = np.random.default_rng(11)
+    per_step = np.stack([rng.random(n) < eps for _ in range(T)])
+    np.testing.assert_array_equal(np.random.default_rng(11).random((T, n)) < eps, per_step)
+
+
 def test_epsilon_fraction_and_seeding(tiny_expert):
     model = experts.load(tiny_expert, "halfcheetah")
     cfg = SampleConfig(m=4, T=50, epsilon=0.3, seed=7)

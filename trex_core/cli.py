@@ -99,6 +99,11 @@ def build_parser() -> argparse.ArgumentParser:
         "--workers", type=int, default=os.cpu_count() or 1,
         help="proxies (pi_k, pi_c) trained at once, one process and one torch thread each (default: the CPU count, %(default)s)",
     )  # fmt: skip
+    pla.add_argument(
+        "--sample-workers", type=int, default=1,
+        help="processes that sample D_k, each stepping its share of the m episodes in lockstep (default: 1; 2 was "
+             "1.16x faster on 2 cores; D_k is the same up to floating-point noise, which the dynamics can grow)",
+    )  # fmt: skip
 
     ex = sub.add_parser("expert", help="train or evaluate an expert (CAPQL or ARS -> D4MORL-style data -> MODT(P))")
     exs = ex.add_subparsers(dest="expert_command", required=True)
@@ -159,7 +164,7 @@ def _pla(args) -> int:
         proxy=collect(args, TrainConfig, "proxy_"),
     )  # fmt: skip
     cfg.validate()
-    res = run_cell(cfg, progress=not args.quiet, workers=args.workers)
+    res = run_cell(cfg, progress=not args.quiet, workers=args.workers, sample_workers=args.sample_workers)
     out = res.directory / "attribution"
     plots.pca(res.clusters).savefig(out / "pca.png", dpi=120)
     plots.silhouette(res.clusters).savefig(out / "silhouette.png", dpi=120)

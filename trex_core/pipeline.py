@@ -151,14 +151,16 @@ def _cached_returns(path: Path, compute) -> Returns:
     return _load_or_compute(path, Returns, compute)
 
 
-def run_cell(cfg: CellConfig, progress: bool = True, workers: int = 1) -> CellResult:
+def run_cell(cfg: CellConfig, progress: bool = True, workers: int = 1, sample_workers: int = 1) -> CellResult:
     """PLA at one preference: sample D_k, split, encode, cluster, train pi_k and every pi_c, attribute.
 
     ``workers`` > 1 trains that many proxies at once in separate processes (one torch thread each by
     default); every proxy is seeded by itself, so ``workers`` changes nothing but floating-point noise.
+    ``sample_workers`` > 1 samples D_k in that many processes (:func:`sampling.sample`); D_k is the
+    same up to floating-point noise, which the dynamics can grow, and a cached D_k is kept either way.
     """
-    if workers < 1:
-        raise ValueError(f"workers={workers}; expected at least 1")
+    if workers < 1 or sample_workers < 1:
+        raise ValueError(f"workers={workers}, sample_workers={sample_workers}; expected at least 1 each")
     spec = cfg.validate()
     expert_path = Path(cfg.expert) if cfg.expert else experts.default_path(cfg.env)
     expert = experts.load(expert_path, cfg.env)
@@ -185,7 +187,8 @@ def run_cell(cfg: CellConfig, progress: bool = True, workers: int = 1) -> CellRe
     s_cfg = SampleConfig(**{**asdict(cfg.sample), "seed": cfg.sample.seed + 1000 * cfg.seed})
     st = _Stage(root, "sampling", expert_id, spec["env_id"], cfg.preference, s_cfg)
     episodes = _cached_arrays(st, "episodes.npz", Episodes, timed("sampling",
-                              lambda: sampling.sample(MODTActor(expert), cfg.env, w, s_cfg, progress=progress)))  # fmt: skip
+                              lambda: sampling.sample(MODTActor(expert), cfg.env, w, s_cfg, progress=progress,
+                                                     workers=sample_workers)))  # fmt: skip
     st.done()
     # 2. segmentation
     sg = _Stage(root, "segments", st.key, cfg.segment)

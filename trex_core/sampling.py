@@ -8,6 +8,8 @@ replaced by a uniformly random action. What was executed is what is recorded
 
 from __future__ import annotations
 
+import multiprocessing
+from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass
 from typing import Protocol
 
@@ -114,14 +116,20 @@ def rollout(
     epsilon: float = 0.0,
     rng_seed: int = 0,
     progress: bool | str = False,
+    explore: np.ndarray | None = None,
 ) -> Episodes:
-    """Run len(seeds) episodes in lockstep, one batched ``actor.act`` per step."""
+    """Run len(seeds) episodes in lockstep, one batched ``actor.act`` per step.
+
+    Step t of episode j takes the ε-random action where ``explore[t, j]``; by default that mask is
+    ``default_rng(rng_seed).random((T, n)) < epsilon``, drawn before the first step.
+    """
     n = len(seeds)
     venv = [envs.make(env_id) for _ in range(n)]
     n_obj = venv[0].unwrapped.reward_space.shape[0]
     w = check_preference(preference, n_obj)
     space = venv[0].action_space
-    rng = np.random.default_rng(rng_seed)
+    if explore is None:
+        explore = np.random.default_rng(rng_seed).random((T, n)) < epsilon
     obs_dim, act_dim = venv[0].observation_space.shape[0], space.shape[0]
     O, A = np.zeros((n, T, obs_dim), np.float32), np.zeros((n, T, act_dim), np.float32)
     R, rand = np.zeros((n, T, n_obj), np.float32), np.zeros((n, T), bool)
@@ -134,12 +142,11 @@ def rollout(
     bar = tqdm(range(T), desc=progress if isinstance(progress, str) else "rollout", disable=not progress, leave=False)
     for t in bar:
         act = np.clip(actor.act(obs), space.low, space.high).astype(np.float32)
-        explore = rng.random(n) < epsilon
-        for j in np.flatnonzero(explore):
+        for j in np.flatnonzero(explore[t]):
             act[j] = venv[j].action_space.sample()
         rew = np.zeros((n, n_obj), np.float32)
         for j in np.flatnonzero(alive):
-            O[j, t], A[j, t], rand[j, t] = obs[j], act[j], explore[j]
+            O[j, t], A[j, t], rand[j, t] = obs[j], act[j], explore[t, j]
             o, r, term, trunc, _ = venv[j].step(act[j])
             R[j, t] = rew[j] = r
             obs[j] = o
@@ -153,9 +160,21 @@ def rollout(
     return Episodes(O, A, R, rand, lengths, w, np.asarray(seeds), env_id)
 
 
-def sample(actor: Actor, env: str, preference, cfg: SampleConfig, batched: bool = True, progress=True) -> Episodes:
+def _one_thread() -> None:
+    import torch
+
+    torch.set_num_threads(1)
+
+
+def sample(
+    actor: Actor, env: str, preference, cfg: SampleConfig, batched: bool = True, progress=True, workers: int = 1
+) -> Episodes:
     """D_k: cfg.m ε-greedy episodes of the expert at ω_k.
 
+    ``workers`` > 1 splits the m episodes into that many contiguous cohorts stepped in lockstep in
+    separate (forked) processes, one torch thread each, each with its columns of the same ε mask: the
+    same data as ``workers=1`` up to floating-point noise (a window's output depends on the batch it is
+    computed in, in the last bits), which the chaotic dynamics can grow over an episode.
     ``batched=False`` runs one episode at a time as the paper's code does
     (same seeds, so the same data up to floating-point noise); it exists for
     the benchmark.
@@ -163,14 +182,27 @@ def sample(actor: Actor, env: str, preference, cfg: SampleConfig, batched: bool 
     env_id = envs.resolve(env)
     if cfg.m < 1 or cfg.T < 1 or not 0 <= cfg.epsilon <= 1:
         raise ValueError(f"SampleConfig m={cfg.m}, T={cfg.T}, epsilon={cfg.epsilon}: expected m>=1, T>=1, 0<=epsilon<=1")
+    if workers < 1:
+        raise ValueError(f"workers={workers}; expected at least 1")
     seeds = cfg.seed + np.arange(cfg.m)
     label = "sampling D_k" if progress else False
-    if batched:
+    if batched and (workers == 1 or cfg.m == 1):
         return rollout(actor, env_id, preference, seeds, cfg.T, cfg.epsilon, cfg.seed, progress=label)
-    parts = [
-        rollout(actor, env_id, preference, [s], cfg.T, cfg.epsilon, cfg.seed * 100003 + int(s))
-        for s in tqdm(seeds, desc="sampling one at a time", disable=not progress, leave=False)
-    ]
+    if batched:
+        explore = np.random.default_rng(cfg.seed).random((cfg.T, cfg.m)) < cfg.epsilon
+        cohorts = np.array_split(np.arange(cfg.m), min(workers, cfg.m))
+        ctx = multiprocessing.get_context("fork")
+        with ProcessPoolExecutor(len(cohorts), mp_context=ctx, initializer=_one_thread) as pool:
+            futures = [
+                pool.submit(rollout, actor, env_id, preference, seeds[c], cfg.T, cfg.epsilon, explore=explore[:, c])
+                for c in cohorts
+            ]
+            parts = [f.result() for f in tqdm(futures, desc=f"sampling D_k ({len(cohorts)} workers)", disable=not progress)]
+    else:
+        parts = [
+            rollout(actor, env_id, preference, [s], cfg.T, cfg.epsilon, cfg.seed * 100003 + int(s))
+            for s in tqdm(seeds, desc="sampling one at a time", disable=not progress, leave=False)
+        ]
     return Episodes(
         *(np.concatenate([getattr(p, f) for p in parts]) for f in ("obs", "actions", "rewards", "random", "lengths")),
         parts[0].preference,
