@@ -21,9 +21,9 @@ run resumes from the last one.
 ``learner="ppo"``: one preference-conditioned stochastic policy trained by
 stable-baselines3's PPO: ω ~ Uniform(simplex) is drawn at every reset and
 appended to the observation, the reward is ω·r (:class:`PreferenceConditioned`).
-PPO's cheap updates let it run ~40x more environment steps per CPU-second than
-SAC here (~1500 vs ~35 steps/s on one core for Ant), which is what a walking
-Ant needs. Training-time episodes end when the body is unhealthy (MuJoCo's
+PPO's cheap updates let it run ~30x more environment steps per CPU-second than
+SAC here (~1000 vs ~34 steps/s on one core for Ant, probes and checkpoints
+included), which is what a walking Ant needs. Training-time episodes end when the body is unhealthy (MuJoCo's
 ``is_healthy``: the Ant's torso leaves z ∈ [0.2, 1]), the usual shaping for
 Ant; the dataset and every evaluation use the PEDA environment unchanged.
 Every ``chunk`` steps the agent and its normalisation statistics are saved

@@ -105,7 +105,7 @@ def build_parser() -> argparse.ArgumentParser:
              "1.16x faster on 2 cores; D_k is the same up to floating-point noise, which the dynamics can grow)",
     )  # fmt: skip
 
-    ex = sub.add_parser("expert", help="train or evaluate an expert (CAPQL or ARS -> D4MORL-style data -> MODT(P))")
+    ex = sub.add_parser("expert", help="train or evaluate an expert (CAPQL, ARS or PPO -> D4MORL-style data -> MODT(P))")
     exs = ex.add_subparsers(dest="expert_command", required=True)
     tr = exs.add_parser("train", help="run (or resume) the expert recipe for one environment")
     tr.add_argument("--env", default="halfcheetah", help="short name or gymnasium id (default: halfcheetah)")
