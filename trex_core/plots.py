@@ -61,6 +61,27 @@ def front(points: dict[str, np.ndarray], ax=None, title: str = ""):
     return fig
 
 
+def training(card: dict, paper_score: float | None = None, ax=None, title: str = ""):
+    """An expert card's training: the behaviour policy's probe (mean w·R over the paper's preferences, one
+    deterministic episode each) after every chunk, the exported chunk marked; the paper expert's mean w·R
+    as a dashed line when given."""
+    fig, ax = _fig(ax, (4.5, 3.5))
+    t = card["training"]
+    probes = t.get("behaviour_probes") or []
+    steps = np.array([p["step"] for p in probes])
+    scores = np.array([p["probe_score"] for p in probes])
+    ax.plot(steps, scores, "o-", ms=4, label="behaviour policy (probe)")
+    exported = t.get("behaviour_exported_step")
+    if exported in set(steps.tolist()):
+        ax.scatter([exported], scores[steps == exported], marker="*", s=180, color="C3", zorder=3, label="exported")
+    if paper_score is not None:
+        ax.axhline(paper_score, color="k", ls="--", lw=1, label="paper's expert")
+    ax.set_xlim(left=0)
+    ax.set(xlabel="environment steps", ylabel="mean w·R at the paper's ω", title=title or "Behaviour-policy training")
+    ax.legend(fontsize=7)
+    return fig
+
+
 def _fig(ax, size):
     if ax is None:
         fig, ax = plt.subplots(figsize=size, layout="constrained")
