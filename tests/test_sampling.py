@@ -36,6 +36,12 @@ def test_worker_cohorts_equal_one_process(tiny_expert):
     np.testing.assert_allclose(b.returns, a.returns, rtol=1e-4)
     with pytest.raises(ValueError, match="workers=0"):
         sampling.sample(MODTActor(model), "halfcheetah", [0.5, 0.5], cfg, progress=False, workers=0)
+    # the workers inherit the actor, so one that cannot be pickled (a closure) works too
+    zero = sampling.FunctionActor(lambda obs, w: np.zeros((len(obs), 6)))
+    c = sampling.sample(zero, "halfcheetah", [0.5, 0.5], cfg, progress=False, workers=3)
+    d = sampling.sample(zero, "halfcheetah", [0.5, 0.5], cfg, progress=False)
+    np.testing.assert_array_equal(c.actions, d.actions)
+    np.testing.assert_allclose(c.obs, d.obs)
 
 
 def test_precomputed_mask_is_the_per_step_draw():

@@ -160,10 +160,19 @@ def rollout(
     return Episodes(O, A, R, rand, lengths, w, np.asarray(seeds), env_id)
 
 
+#: what the forked sampling workers inherit from the parent (set only while they run)
+_FORKED: dict = {}
+
+
 def _one_thread() -> None:
     import torch
 
     torch.set_num_threads(1)
+
+
+def _cohort(env_id: str, preference, seeds, T: int, epsilon: float, explore: np.ndarray) -> Episodes:
+    """One worker's cohort of episodes, stepped in lockstep by the actor inherited from the parent."""
+    return rollout(_FORKED["actor"], env_id, preference, seeds, T, epsilon, explore=explore)
 
 
 def sample(
@@ -189,15 +198,19 @@ def sample(
     if batched and (workers == 1 or cfg.m == 1):
         return rollout(actor, env_id, preference, seeds, cfg.T, cfg.epsilon, cfg.seed, progress=label)
     if batched:
+        if "fork" not in multiprocessing.get_all_start_methods():
+            raise ValueError(f"workers={workers} needs the 'fork' start method (Linux, macOS); use workers=1 here")
         explore = np.random.default_rng(cfg.seed).random((cfg.T, cfg.m)) < cfg.epsilon
         cohorts = np.array_split(np.arange(cfg.m), min(workers, cfg.m))
-        ctx = multiprocessing.get_context("fork")
-        with ProcessPoolExecutor(len(cohorts), mp_context=ctx, initializer=_one_thread) as pool:
-            futures = [
-                pool.submit(rollout, actor, env_id, preference, seeds[c], cfg.T, cfg.epsilon, explore=explore[:, c])
-                for c in cohorts
-            ]
-            parts = [f.result() for f in tqdm(futures, desc=f"sampling D_k ({len(cohorts)} workers)", disable=not progress)]
+        _FORKED["actor"] = actor  # the forked workers inherit it: any actor works, picklable or not
+        try:
+            ctx = multiprocessing.get_context("fork")
+            with ProcessPoolExecutor(len(cohorts), mp_context=ctx, initializer=_one_thread) as pool:
+                futures = [pool.submit(_cohort, env_id, preference, seeds[c], cfg.T, cfg.epsilon, explore[:, c]) for c in cohorts]
+                desc = f"sampling D_k ({len(cohorts)} workers)"
+                parts = [f.result() for f in tqdm(futures, desc=desc, disable=not progress)]
+        finally:
+            _FORKED.clear()
     else:
         parts = [
             rollout(actor, env_id, preference, [s], cfg.T, cfg.epsilon, cfg.seed * 100003 + int(s))
