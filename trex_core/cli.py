@@ -101,8 +101,8 @@ def build_parser() -> argparse.ArgumentParser:
     )  # fmt: skip
     pla.add_argument(
         "--sample-workers", type=int, default=1,
-        help="processes that sample D_k, each stepping its share of the m episodes in lockstep (default: 1; 2 was "
-             "1.16x faster on 2 cores; D_k is the same up to floating-point noise, which the dynamics can grow)",
+        help="processes that sample D_k, each stepping its share of the m episodes in lockstep (default: 1; 2 were "
+             "~1.2x faster on 2 cores; D_k is the same up to floating-point noise, which the dynamics can grow)",
     )  # fmt: skip
 
     ex = sub.add_parser("expert", help="train or evaluate an expert (CAPQL, ARS or PPO -> D4MORL-style data -> MODT(P))")
