@@ -363,6 +363,26 @@ def _score(returns: list[list[float]]) -> float:
     return float(np.mean([np.dot(w, R) for w, R in zip(PROBE_PREFERENCES, returns)]))
 
 
+def _log_chunk(meta: dict, act, export, env_id: str, seed: int, n: int, t0: float, best_path: Path) -> dict:
+    """After a chunk of n steps begun at ``t0``: probe ``act``, log the chunk in ``meta``, and save
+    ``export()`` (the policy's checkpoint) in ``best_path`` when its probe is the best so far."""
+    probe = _probe(act, env_id, seed=1_000_000 + seed)
+    chunk = {"step": meta["step"], "steps_per_s": n / (time.time() - t0), "probe_R": probe, "probe_score": _score(probe)}
+    meta["chunks"].append(chunk)
+    if chunk["probe_score"] >= max(c.get("probe_score", -np.inf) for c in meta["chunks"]):
+        artifacts.save_checkpoint(best_path, {**export().checkpoint(), "step": meta["step"]})
+    return chunk
+
+
+def _export_best(meta: dict, best_path: Path, final: Path, log_path: Path) -> dict:
+    """The best chunk's checkpoint becomes the run's ``behaviour.pt``; its step is logged as exported."""
+    best = artifacts.load_checkpoint(best_path)
+    meta["exported_step"] = int(best.pop("step"))
+    artifacts.save_checkpoint(final, best)
+    artifacts.save_json(log_path, meta)
+    return best
+
+
 def _run_chunk(agent, cfg: BehaviourConfig, start: int, n: int) -> None:
     """n environment steps of CAPQL from global step ``start``, one preference ω ~ Uniform(simplex) per episode.
 
@@ -451,11 +471,7 @@ def _train_capql(cfg: BehaviourConfig, out_dir: Path) -> BehaviourPolicy:
         _run_chunk(agent, cfg, meta["step"], n)
         meta["step"] += n
         meta["wall_s"] += time.time() - t0
-        probe = _probe(_capql_act(agent), env_id, seed=1_000_000 + cfg.seed)
-        chunk = {"step": meta["step"], "steps_per_s": n / (time.time() - t0), "probe_R": probe, "probe_score": _score(probe)}
-        meta["chunks"].append(chunk)
-        if chunk["probe_score"] >= max(c.get("probe_score", -np.inf) for c in meta["chunks"]):
-            artifacts.save_checkpoint(best_path, {**_export(agent, cfg).checkpoint(), "step": meta["step"]})
+        chunk = _log_chunk(meta, _capql_act(agent), lambda: _export(agent, cfg), env_id, cfg.seed, n, t0, best_path)
         tmp = out_dir / ".capql_resume.tmp.tar"
         agent.save(save_dir=str(out_dir), filename=tmp.stem, save_replay_buffer=True)
         tmp.replace(resume)
@@ -463,11 +479,7 @@ def _train_capql(cfg: BehaviourConfig, out_dir: Path) -> BehaviourPolicy:
         bar.update(n)
         bar.set_postfix(score=f"{chunk['probe_score']:.0f}")
     bar.close()
-    best = artifacts.load_checkpoint(best_path)
-    meta["exported_step"] = int(best.pop("step"))
-    artifacts.save_checkpoint(final, best)
-    artifacts.save_json(log_path, meta)
-    return BehaviourPolicy.from_checkpoint(best)
+    return BehaviourPolicy.from_checkpoint(_export_best(meta, best_path, final, log_path))
 
 
 def _ars_grid(cfg: BehaviourConfig) -> np.ndarray:
@@ -642,11 +654,7 @@ def _train_ppo(cfg: BehaviourConfig, out_dir: Path) -> GaussianPolicy:
         meta["step"] += n
         meta["wall_s"] += time.time() - t0
         policy = _ppo_export(model, norm, cfg)
-        probe = _probe(policy, env_id, seed=1_000_000 + cfg.seed)
-        chunk_log = {"step": meta["step"], "steps_per_s": n / (time.time() - t0), "probe_R": probe, "probe_score": _score(probe)}
-        meta["chunks"].append(chunk_log)
-        if chunk_log["probe_score"] >= max(c["probe_score"] for c in meta["chunks"]):
-            artifacts.save_checkpoint(best_path, {**policy.checkpoint(), "step": meta["step"]})
+        chunk_log = _log_chunk(meta, policy, lambda: policy, env_id, cfg.seed, n, t0, best_path)
         _save_norm(norm_path, norm)
         tmp = out_dir / ".ppo_resume.tmp.zip"
         model.save(str(tmp))
@@ -655,8 +663,4 @@ def _train_ppo(cfg: BehaviourConfig, out_dir: Path) -> GaussianPolicy:
         bar.update(n)
         bar.set_postfix(score=f"{chunk_log['probe_score']:.0f}")
     bar.close()
-    best = artifacts.load_checkpoint(best_path)
-    meta["exported_step"] = int(best.pop("step"))
-    artifacts.save_checkpoint(final, best)
-    artifacts.save_json(log_path, meta)
-    return GaussianPolicy.from_checkpoint(best)
+    return GaussianPolicy.from_checkpoint(_export_best(meta, best_path, final, log_path))
