@@ -142,16 +142,21 @@ LEARNER_STEPS = {"capql": 100_000, "ars": 2_200_000, "ppo": 2_048_000}
 LEARNER_CHUNK = {"capql": 10_000, "ars": 10_000, "ppo": 204_800}
 
 
+def _mlp(d: int, net_arch, activation) -> tuple[nn.Sequential, int]:
+    """Linear + activation per hidden layer of ``net_arch`` (the layout of stable-baselines3's networks), and its output width."""
+    layers = []
+    for h in net_arch:
+        layers += [nn.Linear(d, h), activation()]
+        d = h
+    return nn.Sequential(*layers), d
+
+
 class BehaviourPolicy(nn.Module):
     """CAPQL's actor rebuilt with torch alone: tanh(mean(obs ⊕ ω)) (deterministic) or a tanh-Gaussian sample."""
 
     def __init__(self, obs_dim: int, n_obj: int, act_dim: int, net_arch=(256, 256)):
         super().__init__()
-        layers, d = [], obs_dim + n_obj
-        for h in net_arch:
-            layers += [nn.Linear(d, h), nn.ReLU()]
-            d = h
-        self.latent_pi = nn.Sequential(*layers)
+        self.latent_pi, d = _mlp(obs_dim + n_obj, net_arch, nn.ReLU)
         self.mean = nn.Linear(d, act_dim)
         self.log_std_linear = nn.Linear(d, act_dim)
         self.dims = {"obs_dim": obs_dim, "n_obj": n_obj, "act_dim": act_dim, "net_arch": list(net_arch)}
@@ -226,11 +231,7 @@ class GaussianPolicy(nn.Module):
 
     def __init__(self, obs_dim: int, n_obj: int, act_dim: int, net_arch=(256, 256), low=None, high=None):
         super().__init__()
-        layers, d = [], obs_dim + n_obj
-        for h in net_arch:
-            layers += [nn.Linear(d, h), nn.Tanh()]
-            d = h
-        self.policy_net = nn.Sequential(*layers)
+        self.policy_net, d = _mlp(obs_dim + n_obj, net_arch, nn.Tanh)
         self.action_net = nn.Linear(d, act_dim)
         self.log_std = nn.Parameter(torch.zeros(act_dim))
         self.register_buffer("obs_mean", torch.zeros(obs_dim + n_obj))
