@@ -74,3 +74,73 @@ def test_registered_ids_and_mo_gymnasium_ids():
 def test_unknown_env_lists_known():
     with pytest.raises(ValueError, match="unknown environment 'cheetah'.*halfcheetah"):
         envs.resolve("cheetah")
+
+
+# -- the paper's bodies (PEDA's gears and reset noise, SPEC section 3) ----------------------------------------
+
+PEDA_BODIES = {  # PEDA's assets/*.xml and reset_model, read by hand from its repository
+    "halfcheetah": ([120, 90, 60, 120, 60, 30], 1e-3),
+    "ant": ([100] * 8, 1e-3),
+    "swimmer": ([300] * 2, 1e-3),
+}
+
+
+@pytest.mark.parametrize("name", sorted(PEDA_BODIES))
+def test_bodies_are_pedas(name):
+    gear, noise = PEDA_BODIES[name]
+    env = envs.make(name)
+    u = env.unwrapped
+    np.testing.assert_array_equal(u.model.actuator_gear[:, 0], gear)
+    assert u._reset_noise_scale == noise
+    assert envs.body(name)["actuator_gear"] == gear and envs.body(name)["reset_noise_scale"] == noise
+    # the noise as sampled: qpos within U(-c, c) of the initial pose; qvel of scale c
+    dq, dv = [], []
+    for seed in range(40):
+        env.reset(seed=seed)
+        dq.append(u.data.qpos - u.init_qpos)
+        dv.append(u.data.qvel - u.init_qvel)
+    dq, dv = np.array(dq), np.array(dv)
+    assert np.abs(dq).max() <= noise and np.abs(dq).max() > 0.5 * noise
+    assert 0.3 * noise < dv.std() < 1.5 * noise
+    env.close()
+
+
+def test_the_gear_changes_the_dynamics():
+    """The compiled gear is what acts: the same action moves PEDA's Swimmer (gear 300) further than gear 150."""
+
+    def dx(gear):
+        env = envs.make("swimmer", gear=gear, reset_noise_scale=0.0)
+        env.reset(seed=0)
+        env.step(np.array([1.0, -1.0]))
+        return float(np.abs(env.unwrapped.data.qvel[3:]).sum())  # the two joints' speed after one step
+
+    assert dx(300.0) > 1.5 * dx(150.0)
+
+
+@pytest.mark.parametrize("kw", [{"gear": -1.0}, {"gear": float("nan")}, {"reset_noise_scale": -0.1}, {"reset_noise_scale": "big"}])
+def test_body_options_outside_range_are_errors(kw):
+    name, value = next(iter(kw.items()))
+    with pytest.raises(ValueError, match=f"{name}={value!r} is outside the options"):
+        envs.make("ant", **kw)
+
+
+def test_check_body_names_the_difference():
+    b = envs.body("ant")
+    envs.check_body(b, "ant", "x")  # same body: fine
+    with pytest.raises(ValueError, match=r"actuator_gear: \[150.0.*\[100.0"):
+        envs.check_body({**b, "actuator_gear": [150.0] * 8}, "ant", "expert e.pt")
+    with pytest.raises(ValueError, match="reset_noise_scale: 0.1 there, 0.001"):
+        envs.check_body({**b, "reset_noise_scale": 0.1}, "ant", "expert e.pt")
+    with pytest.raises(ValueError, match="records no body"):
+        envs.check_body(None, "ant", "expert e.pt")
+
+
+def test_no_passive_checker_warning_about_vector_rewards():
+    import warnings
+
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        env = envs.make("halfcheetah")
+        env.reset(seed=0)
+        env.step(np.zeros(6))
+    assert not [w for w in caught if "must be a float" in str(w.message)]

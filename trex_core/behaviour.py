@@ -110,7 +110,7 @@ class BehaviourConfig:
 
     def key(self) -> dict:
         """The settings that define the run: those of its learner only (a CAPQL run's key predates the ARS fields)."""
-        d = {**asdict(self), "net_arch": list(self.net_arch)}
+        d = {**asdict(self), "net_arch": list(self.net_arch), "body": envs.body(self.env)}
         if self.learner == "capql":
             return {k: v for k, v in d.items() if k not in ARS_FIELDS + PPO_FIELDS and k != "learner"}
         if self.learner == "ars":

@@ -220,7 +220,11 @@ def _expert_eval(args) -> int:
     envs.resolve(args.env)
     cfg = collect(args, experts.ExpertConfig, env=args.env)
     path = Path(args.expert) if args.expert else experts.default_path(args.env)
-    model = experts.load(path, args.env)
+    model = experts.load(path, args.env, check_body=False)
+    try:  # evaluating an expert on another body is allowed (it is how the body's effect is measured), but loudly
+        envs.check_body(experts.recorded_body(path), args.env, f"expert {path}")
+    except ValueError as e:
+        print(f"WARNING: {e}\nWARNING: the returns below are on {envs.resolve(args.env)}'s body", file=sys.stderr)
     out = Path(args.out or f"runs/experts/{envs.short_name(args.env)}/eval")
     out.mkdir(parents=True, exist_ok=True)
     prefs = [[float(x) for x in p.split(",")] for p in args.preferences] if args.preferences else None

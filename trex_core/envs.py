@@ -1,7 +1,23 @@
 """MO-MuJoCo environments with the PEDA / D4MORL (PGMORL) objectives.
 
-The bodies are gymnasium's MuJoCo v5 models; only the vector reward, the
-observation and the termination rule change, following SPEC section 3:
+The bodies are PEDA's (Zhu et al., ICLR 2023, from PGMORL): gymnasium's MuJoCo
+v5 model files compiled with PEDA's actuator gears, and PEDA's reset noise
+(c = 1e-3; gymnasium's default is 0.1). PEDA's reset noise has gymnasium's own
+form (HalfCheetah and Ant: qpos + U(-c, c), qvel + c N(0, 1); Swimmer: qpos and
+qvel + U(-c, c)), so only its scale changes:
+
+=========== ================================= ==================
+env         actuator gear (PEDA / gymnasium)  reset noise c
+=========== ================================= ==================
+HalfCheetah gymnasium's (120 90 60 120 60 30) 1e-3 (gymnasium 0.1)
+Ant         100 on all 8 motors (150)         1e-3 (gymnasium 0.1)
+Swimmer     300 on both motors (150)          1e-3 (gymnasium 0.1)
+=========== ================================= ==================
+
+The gear is set on gymnasium's model file through MuJoCo's ``MjSpec`` before
+compiling (PEDA's own files are not copied); :func:`body` reads the gears and
+the noise back from a built environment, and every expert records it. The
+vector reward, the observation and the termination rule are PEDA's:
 
 =========== ========== ====================== ============================================
 env         frame_skip objective 1            objective 2
@@ -21,6 +37,8 @@ continuous action space (``mo-halfcheetah-v5`` ...).
 
 from __future__ import annotations
 
+import warnings
+
 import gymnasium as gym
 import mujoco
 import numpy as np
@@ -30,6 +48,10 @@ from gymnasium.envs.mujoco.swimmer_v5 import SwimmerEnv
 from gymnasium.spaces import Box
 
 MAX_EPISODE_STEPS = 500
+#: PEDA's reset noise scale c (gymnasium's v5 default: 0.1)
+PEDA_RESET_NOISE = 1e-3
+#: PEDA's actuator gear of every motor, where it differs from gymnasium's model file
+PEDA_GEAR = {"halfcheetah": None, "ant": 100.0, "swimmer": 300.0}
 
 
 def _quiet_mujoco() -> None:
@@ -45,11 +67,38 @@ def _quiet_mujoco() -> None:
 _quiet_mujoco()
 
 
-class MOHalfCheetah(HalfCheetahEnv):
-    """HalfCheetah with PEDA's objectives: running speed (capped at 4) and energy."""
+class PedaBody:
+    """Mixin for gymnasium's MuJoCo v5 classes: compile the model file with one actuator gear for every motor
+    (``gear``; None keeps the file's gears) and reset with noise scale ``reset_noise_scale``."""
 
-    def __init__(self, **kwargs):
-        super().__init__(frame_skip=5, **kwargs)
+    def _set_body(self, gear: float | None, reset_noise_scale: float) -> dict:
+        for name, value, lo, hi in (("gear", gear, 1.0, 1000.0), ("reset_noise_scale", reset_noise_scale, 0.0, 1.0)):
+            if value is None and name == "gear":
+                continue
+            if not isinstance(value, (int, float)) or not np.isfinite(value) or not lo <= value <= hi:
+                raise ValueError(f"{type(self).__name__}: {name}={value!r} is outside the options; expected a number in [{lo}, {hi}]")
+        self._gear = None if gear is None else float(gear)
+        return {"reset_noise_scale": float(reset_noise_scale)}
+
+    def _initialize_simulation(self):
+        spec = mujoco.MjSpec.from_file(self.fullpath)
+        if self._gear is not None:
+            for actuator in spec.actuators:
+                actuator.gear[0] = self._gear
+        with warnings.catch_warnings():  # gymnasium's files use mujoco's deprecated 'settotalmass'
+            warnings.filterwarnings("ignore", message=".*settotalmass.*")
+            model = spec.compile()
+        model.vis.global_.offwidth = max(model.vis.global_.offwidth, self.width)
+        model.vis.global_.offheight = max(model.vis.global_.offheight, self.height)
+        return model, mujoco.MjData(model)
+
+
+class MOHalfCheetah(PedaBody, HalfCheetahEnv):
+    """HalfCheetah with PEDA's objectives: running speed (capped at 4) and energy; PEDA's body (gymnasium's
+    gears) and reset noise."""
+
+    def __init__(self, gear: float | None = PEDA_GEAR["halfcheetah"], reset_noise_scale: float = PEDA_RESET_NOISE, **kwargs):
+        super().__init__(frame_skip=5, **self._set_body(gear, reset_noise_scale), **kwargs)
         self.reward_space = Box(
             low=np.array([-np.inf, -np.inf], np.float32), high=np.array([5.0, 5.0], np.float32), dtype=np.float32
         )
@@ -68,14 +117,16 @@ class MOHalfCheetah(HalfCheetahEnv):
         return obs, reward, terminated, False, {"x_velocity": velocity}
 
 
-class MOAnt(AntEnv):
-    """Ant with PEDA's objectives: x and y velocity of the torso, each plus survival minus control cost."""
+class MOAnt(PedaBody, AntEnv):
+    """Ant with PEDA's objectives: x and y velocity of the torso, each plus survival minus control cost;
+    PEDA's body (gear 100 on all 8 motors; gymnasium's 150) and reset noise."""
 
-    def __init__(self, **kwargs):
+    def __init__(self, gear: float | None = PEDA_GEAR["ant"], reset_noise_scale: float = PEDA_RESET_NOISE, **kwargs):
         super().__init__(
             frame_skip=5,
             terminate_when_unhealthy=False,
             include_cfrc_ext_in_observation=False,
+            **self._set_body(gear, reset_noise_scale),
             **kwargs,
         )
         self.reward_space = Box(low=-np.inf, high=np.inf, shape=(2,), dtype=np.float32)
@@ -95,11 +146,12 @@ class MOAnt(AntEnv):
         return obs, reward, terminated, False, {"x_velocity": vx, "y_velocity": vy}
 
 
-class MOSwimmer(SwimmerEnv):
-    """Swimmer with PEDA's objectives: forward speed and energy."""
+class MOSwimmer(PedaBody, SwimmerEnv):
+    """Swimmer with PEDA's objectives: forward speed and energy; PEDA's body (gear 300 on both motors;
+    gymnasium's 150) and reset noise."""
 
-    def __init__(self, **kwargs):
-        super().__init__(frame_skip=4, **kwargs)
+    def __init__(self, gear: float | None = PEDA_GEAR["swimmer"], reset_noise_scale: float = PEDA_RESET_NOISE, **kwargs):
+        super().__init__(frame_skip=4, **self._set_body(gear, reset_noise_scale), **kwargs)
         self.reward_space = Box(
             low=np.array([-np.inf, -np.inf], np.float32), high=np.array([np.inf, 0.3], np.float32), dtype=np.float32
         )
@@ -126,7 +178,8 @@ PAPER_ENVS = {
 
 for _id, _cls, _ in PAPER_ENVS.values():
     if _id not in gym.registry:
-        gym.register(id=_id, entry_point=_cls, max_episode_steps=MAX_EPISODE_STEPS)
+        # vector rewards: gymnasium's passive checker would warn "the reward must be a float" (MO-Gymnasium drops it too)
+        gym.register(id=_id, entry_point=_cls, max_episode_steps=MAX_EPISODE_STEPS, disable_env_checker=True)
 
 
 def _mo_gymnasium_ids() -> list[str]:
@@ -194,3 +247,32 @@ def spec(env: str) -> dict:
     }
     e.close()
     return out
+
+
+def body(env: str | gym.Env, **kwargs) -> dict:
+    """What an expert is trained and evaluated on, read back from a built environment: the actuator gears of
+    the compiled model, the reset noise scale, the frame skip and the model's timestep."""
+    e = make(env, **kwargs) if isinstance(env, str) else env
+    u = e.unwrapped
+    out = {
+        "actuator_gear": [round(float(g), 6) for g in u.model.actuator_gear[:, 0]],
+        "reset_noise_scale": float(getattr(u, "_reset_noise_scale", float("nan"))),
+        "frame_skip": int(u.frame_skip),
+        "timestep": float(u.model.opt.timestep),
+    }
+    if isinstance(env, str):
+        e.close()
+    return out
+
+
+def check_body(recorded: dict | None, env: str, what: str) -> None:
+    """Raise a ValueError naming every difference between a recorded body and ``env``'s."""
+    if recorded is None:
+        raise ValueError(
+            f"{what} records no body (actuator gears and reset noise); it predates the bodies of "
+            f"trex 0.3 and cannot be checked against {resolve(env)}: retrain it with `trex expert train`"
+        )
+    have = body(env)
+    diff = [f"{k}: {recorded.get(k)!r} there, {have[k]!r} in {resolve(env)}" for k in have if recorded.get(k) != have[k]]
+    if diff:
+        raise ValueError(f"{what} was trained on another body than {resolve(env)}'s: " + "; ".join(diff))

@@ -52,9 +52,22 @@ def default_path(env: str) -> Path:
     return p
 
 
-def load(path: Path, env: str | None = None) -> MODT:
-    """Load an expert checkpoint; with ``env``, check its sizes match the environment's."""
-    model = MODT.from_checkpoint(artifacts.load_checkpoint(path))
+def recorded_body(path: Path, ckpt: dict | None = None) -> dict | None:
+    """The body an expert checkpoint was trained on: its own ``body`` entry, else its card's (``<stem>.json``
+    beside it); None when neither records one."""
+    path = Path(path)
+    ckpt = artifacts.load_checkpoint(path) if ckpt is None else ckpt
+    if "body" in ckpt:
+        return ckpt["body"]
+    card_path = path.with_suffix(".json")
+    return artifacts.load_json(card_path).get("body") if card_path.exists() else None
+
+
+def load(path: Path, env: str | None = None, check_body: bool = True) -> MODT:
+    """Load an expert checkpoint; with ``env``, check its sizes match the environment's and (``check_body``)
+    that it was trained on the environment's body (:func:`envs.check_body`): a clear error otherwise."""
+    ckpt = artifacts.load_checkpoint(path)
+    model = MODT.from_checkpoint(ckpt)
     if env is not None:
         s = envs.spec(env)
         have = (model.cfg.state_dim, model.cfg.act_dim, model.cfg.n_obj)
@@ -63,6 +76,8 @@ def load(path: Path, env: str | None = None) -> MODT:
             raise ValueError(
                 f"checkpoint {path} has (state, action, objective) sizes {have}; environment {s['env_id']} has {want}"
             )
+        if check_body:
+            envs.check_body(recorded_body(path, ckpt), env, f"expert {path}")
     return model
 
 
@@ -252,7 +267,7 @@ def train_expert(cfg: ExpertConfig, workdir: Path, progress: bool = True, datase
         blog = artifacts.load_json(workdir / "behaviour" / "behaviour.json")
         wall["behaviour_s"] = blog["wall_s"]
         ds_path = workdir / "dataset.pkl"
-        ds_key = artifacts.digest(cfg.behaviour.key(), cfg.n_trajectories, cfg.T, cfg.dataset_seed)
+        ds_key = artifacts.digest(cfg.behaviour.key(), cfg.n_trajectories, cfg.T, cfg.dataset_seed)  # key has the body
         key_file = workdir / "dataset.key.json"
         if ds_path.exists() and key_file.exists() and artifacts.load_json(key_file).get("key") == ds_key:
             data = load_d4morl(ds_path)
@@ -264,19 +279,20 @@ def train_expert(cfg: ExpertConfig, workdir: Path, progress: bool = True, datase
     else:
         data, ds_key = load_d4morl(dataset), artifacts.file_digest(dataset)
     model_path = workdir / "expert.pt"
-    modt_key = artifacts.digest(ds_key, cfg.modt)
+    modt_key = artifacts.digest(ds_key, cfg.modt, envs.body(cfg.env))
     ckpt = artifacts.load_checkpoint(model_path) if model_path.exists() else {}
     if ckpt.get("recipe_key") == modt_key:
         model, log = MODT.from_checkpoint(ckpt), ckpt["train_log"]
     else:
         model, log = train(data, cfg.env, cfg.modt, PAPER_PREFERENCES, cfg.T, workdir / "modt_resume.pt", desc="training MODT(P)")
         log = {k: log[k] for k in ("best_step", "best_score", "wall_s", "evals")}
-        artifacts.save_checkpoint(model_path, model.checkpoint(recipe_key=modt_key, train_log=log))
+        artifacts.save_checkpoint(model_path, model.checkpoint(recipe_key=modt_key, train_log=log, body=envs.body(cfg.env)))
     wall["modt_s"] = log["wall_s"]
     table = evaluate_expert(model, cfg, progress)
     table.to_csv(workdir / "evaluation.csv", index=False)
     info = {
         "env": envs.resolve(cfg.env),
+        "body": envs.body(cfg.env),
         "recipe": {**asdict(cfg), "behaviour": {**asdict(cfg.behaviour), "net_arch": list(cfg.behaviour.net_arch)}},
         "dataset_file": str(dataset) if dataset else "collected by the recipe",
         "model": asdict(model.cfg),
@@ -317,7 +333,7 @@ def ship(workdir: Path, env: str) -> Path:
     """Copy a trained expert and its card next to this file, making it the default for env."""
     name = envs.short_name(env)
     ckpt = artifacts.load_checkpoint(Path(workdir) / "expert.pt")
-    ckpt = {"model": ckpt["model"], "config": ckpt["config"]}
+    ckpt = {"model": ckpt["model"], "config": ckpt["config"], "body": ckpt["body"]}
     artifacts.save_checkpoint(HERE / f"{name}.pt", ckpt)
     artifacts.save_json(HERE / f"{name}.json", artifacts.load_json(Path(workdir) / "card.json"))
     return HERE / f"{name}.pt"
