@@ -29,3 +29,23 @@ def test_seeded():
 def test_bad_k_range(kmin, kmax, n, msg):
     with pytest.raises(ValueError, match=msg):
         cluster(np.random.default_rng(0).normal(size=(n, 3)), ClusterConfig(k_min=kmin, k_max=kmax))
+
+
+def test_nearest_members_are_sorted_by_distance_to_the_centroid():
+    from trex_core.clustering import Clusters, nearest
+
+    X = np.array([[0.0], [3.0], [1.0], [10.0], [2.0], [11.0]])
+    labels = np.array([0, 0, 0, 1, 0, 1])
+    cl = Clusters(
+        labels,
+        np.array([[0.9], [10.0]], np.float32),
+        np.array([2]),
+        np.array([0.5]),
+        np.array([2, 3]),
+        np.zeros((6, 2), np.float32),
+        np.zeros((2, 2), np.float32),
+    )
+    np.testing.assert_array_equal(nearest(X, cl, 0, n=3), [2, 0, 4])
+    np.testing.assert_array_equal(nearest(X, cl, 1, n=3), [3, 5])
+    with pytest.raises(ValueError, match="cluster 2 does not exist"):
+        nearest(X, cl, 2)

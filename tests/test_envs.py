@@ -117,7 +117,9 @@ def test_the_gear_changes_the_dynamics():
     assert dx(300.0) > 1.5 * dx(150.0)
 
 
-@pytest.mark.parametrize("kw", [{"gear": -1.0}, {"gear": float("nan")}, {"reset_noise_scale": -0.1}, {"reset_noise_scale": "big"}])
+@pytest.mark.parametrize(
+    "kw", [{"gear": -1.0}, {"gear": float("nan")}, {"reset_noise_scale": -0.1}, {"reset_noise_scale": "big"}]
+)
 def test_body_options_outside_range_are_errors(kw):
     name, value = next(iter(kw.items()))
     with pytest.raises(ValueError, match=f"{name}={value!r} is outside the options"):

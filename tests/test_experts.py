@@ -3,7 +3,7 @@ import pickle
 import numpy as np
 import pytest
 
-from trex_core import behaviour, experts
+from trex_core import artifacts, behaviour, experts
 from trex_core.behaviour import BehaviourConfig
 from trex_core.experts import ExpertConfig
 from trex_core.policies import TrainConfig
@@ -87,3 +87,21 @@ def test_shipped_experts_load(env):
         pytest.skip(f"no expert shipped for {env} yet")
     model = experts.load(path, env)
     assert experts.card(env)["model"]["state_dim"] == model.cfg.state_dim
+
+
+class _Exploit:
+    def __reduce__(self):
+        import os
+
+        return (os.system, ("touch pwned_by_d4morl",))
+
+
+def test_d4morl_loader_refuses_a_crafted_pickle(tmp_path, monkeypatch):
+    import pickle
+
+    monkeypatch.chdir(tmp_path)
+    p = tmp_path / "evil.pkl"
+    p.write_bytes(pickle.dumps([{"observations": _Exploit()}]))
+    with pytest.raises(artifacts.ArtifactError, match=r"cannot read dataset .*evil.pkl: refused global (posix|os)\.system"):
+        experts.load_d4morl(p)
+    assert not (tmp_path / "pwned_by_d4morl").exists()

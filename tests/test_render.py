@@ -18,3 +18,57 @@ def test_replay_detects_a_foreign_episode(random_episodes):
     tampered = dataclasses.replace(random_episodes, obs=random_episodes.obs + 1.0)
     with pytest.raises(RuntimeError, match="diverged"):
         render.segment_frames(tampered, episode=0, start=0, length=3, size=(32, 32))
+
+
+ACT_DIM = {"halfcheetah": 6, "ant": 8, "swimmer": 2}
+
+
+def _gait(act_dim):
+    t = [0]
+
+    def act(obs, w):
+        t[0] += 1
+        return 0.5 * np.sin(0.3 * t[0] + np.arange(act_dim) * np.pi / 2)[None].repeat(obs.shape[0], 0)
+
+    return act
+
+
+@pytest.mark.parametrize("env", sorted(ACT_DIM))
+def test_late_frames_show_the_whole_body(env):
+    """The last 20 steps of a 500-step moving episode: the robot covers >= 2% of every frame, inside the border."""
+    from trex_core import envs, sampling
+
+    ep = sampling.rollout(sampling.FunctionActor(_gait(ACT_DIM[env])), envs.resolve(env), np.array([0.5, 0.5]), [3], T=500)
+    assert ep.lengths[0] == 500
+    seg = render.replay(ep, 0, 480, 20, size=(120, 160), segmentation=True)
+    assert seg.shape == (20, 120, 160)
+    for frame in seg:
+        share, on_border = render.body_share(frame)
+        assert share >= 0.02 and not on_border
+
+
+@pytest.mark.parametrize("env", sorted(ACT_DIM))
+def test_camera_follows_a_body_far_from_the_origin(env):
+    cam = render.Camera(env, (120, 160))
+    cam.env.reset(seed=0)
+    u = cam.env.unwrapped
+    qpos = u.data.qpos.copy()
+    qpos[0] += 40.0
+    u.set_state(qpos, u.data.qvel)
+    share, on_border = render.body_share(cam.render(segmentation=True))
+    cam.close()
+    assert share >= 0.02 and not on_border
+
+
+def test_body_share_counts_robot_pixels_and_the_border():
+    frame = np.zeros((10, 10), int)
+    frame[4:6, 4:6] = 3
+    assert render.body_share(frame) == (0.04, False)
+    frame[0, 5] = 1
+    assert render.body_share(frame)[1]
+
+
+def test_label_writes_the_time_step():
+    frames = np.full((2, 40, 80, 3), 128, np.uint8)
+    out = render.label(frames, [450, 451])
+    assert out.shape == frames.shape and (out[:, :14, :58] != 128).any() and (out[:, 20:] == 128).all()

@@ -83,3 +83,13 @@ def cluster(vectors: np.ndarray, cfg: ClusterConfig) -> Clusters:
         best.labels_.astype(np.int64), best.cluster_centers_.astype(np.float32), ks, np.asarray(scores), rep,
         pca.transform(X).astype(np.float32), pca.transform(best.cluster_centers_).astype(np.float32),
     )  # fmt: skip
+
+
+def nearest(vectors: np.ndarray, clusters: Clusters, c: int, n: int = 3) -> np.ndarray:
+    """Indices of the ``n`` members of cluster ``c`` nearest its centroid, nearest first (the first is the
+    representative)."""
+    if not 0 <= c < clusters.k:
+        raise ValueError(f"cluster {c} does not exist; the clustering has k={clusters.k}")
+    members = np.flatnonzero(clusters.labels == c)
+    d = np.linalg.norm(np.asarray(vectors, np.float64)[members] - clusters.centroids[c], axis=1)
+    return members[np.argsort(d, kind="stable")[:n]]

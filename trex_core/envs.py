@@ -76,7 +76,9 @@ class PedaBody:
             if value is None and name == "gear":
                 continue
             if not isinstance(value, (int, float)) or not np.isfinite(value) or not lo <= value <= hi:
-                raise ValueError(f"{type(self).__name__}: {name}={value!r} is outside the options; expected a number in [{lo}, {hi}]")
+                raise ValueError(
+                    f"{type(self).__name__}: {name}={value!r} is outside the options; expected a number in [{lo}, {hi}]"
+                )
         self._gear = None if gear is None else float(gear)
         return {"reset_noise_scale": float(reset_noise_scale)}
 

@@ -3,7 +3,16 @@
 Observations omit the x position, so a sub-trajectory is re-created by
 replaying its episode: reset with the episode's seed and step the recorded
 (executed) actions; MuJoCo is deterministic, so the states are the ones that
-were sampled. A tracking camera keeps the body in frame.
+were sampled.
+
+The frames come from MuJoCo's own ``mujoco.Renderer`` with a tracking camera
+(``mjCAMERA_TRACKING`` on the body's root, its look-at point moved to the
+root's centre of mass before every frame), so the body stays in view at any
+time step. (gymnasium's renderer turns a configured camera back into a free
+one, which is how the book's strips came to show an empty floor once the body
+had run out of view.) :func:`body_share` measures, with MuJoCo's segmentation
+rendering, which share of a frame the body covers and whether it touches the
+border; the tests use it.
 """
 
 from __future__ import annotations
@@ -18,29 +27,98 @@ from .sampling import Episodes
 
 os.environ.setdefault("MUJOCO_GL", "egl")
 
+#: camera distance, elevation and azimuth per paper environment (others: CAMERA_DEFAULT)
 CAMERA = {
-    "halfcheetah": {"distance": 3.5, "elevation": -15.0, "lookat": np.array([0.0, 0.0, 0.3])},
-    "ant": {"distance": 9.0, "elevation": -35.0, "lookat": np.array([0.0, 0.0, 0.5])},
-    "swimmer": {"distance": 4.0, "elevation": -60.0, "lookat": np.array([0.0, 0.0, 0.0])},
+    "halfcheetah": {"distance": 2.8, "elevation": -15.0, "azimuth": 90.0},
+    "ant": {"distance": 4.5, "elevation": -30.0, "azimuth": 90.0},
+    "swimmer": {"distance": 3.0, "elevation": -70.0, "azimuth": 90.0},
 }
+CAMERA_DEFAULT = {"distance": 5.0, "elevation": -20.0, "azimuth": 90.0}
+
+
+class Camera:
+    """Off-screen renderer of one environment's body, with a camera that tracks its root body."""
+
+    def __init__(self, env: str, size=(240, 320)):
+        self.env = envs.make(env)
+        u = self.env.unwrapped
+        self.model, self.data = u.model, u.data
+        self.model.vis.global_.offheight = max(self.model.vis.global_.offheight, size[0])
+        self.model.vis.global_.offwidth = max(self.model.vis.global_.offwidth, size[1])
+        self.renderer = mujoco.Renderer(self.model, height=size[0], width=size[1])
+        self.cam = mujoco.MjvCamera()
+        self.cam.type = mujoco.mjtCamera.mjCAMERA_TRACKING
+        self.cam.trackbodyid = 1  # the root body (torso) of every MuJoCo locomotion model
+        for k, v in CAMERA.get(envs.short_name(env), CAMERA_DEFAULT).items():
+            setattr(self.cam, k, v)
+
+    def render(self, segmentation: bool = False) -> np.ndarray:
+        """The current state as RGB (H, W, 3) uint8, or with ``segmentation`` the (H, W) body id of each pixel's
+        geom (-1 where no geom)."""
+        self.cam.lookat[:] = self.data.subtree_com[1]
+        if segmentation:
+            self.renderer.enable_segmentation_rendering()
+            self.renderer.update_scene(self.data, camera=self.cam)
+            seg = self.renderer.render()
+            self.renderer.disable_segmentation_rendering()
+            geom, kind = seg[..., 0], seg[..., 1]
+            body = np.full(geom.shape, -1, np.int64)
+            is_geom = (kind == mujoco.mjtObj.mjOBJ_GEOM) & (geom >= 0)
+            body[is_geom] = self.model.geom_bodyid[geom[is_geom]]
+            return body
+        self.renderer.update_scene(self.data, camera=self.cam)
+        return self.renderer.render().copy()
+
+    def close(self) -> None:
+        self.renderer.close()
+        self.env.close()
+
+
+def body_share(body_ids: np.ndarray) -> tuple[float, bool]:
+    """(share of pixels showing the robot, whether the robot touches the image border) of a segmentation frame;
+    the robot is every body but the world (body 0, which holds the floor)."""
+    robot = body_ids > 0
+    border = np.concatenate([robot[0], robot[-1], robot[:, 0], robot[:, -1]])
+    return float(robot.mean()), bool(border.any())
+
+
+def replay(
+    episodes: Episodes, episode: int, start: int, length: int, size=(240, 320), every: int = 1, segmentation: bool = False
+) -> np.ndarray:
+    """Frames of steps [start, start + length) of one episode of D_k: RGB (n, H, W, 3), or with ``segmentation``
+    the body id of every pixel (n, H, W). Raises a RuntimeError if the replay leaves the recorded episode."""
+    cam = Camera(episodes.env_id, size)
+    obs, _ = cam.env.reset(seed=int(episodes.seeds[episode]))
+    frames = []
+    try:
+        for t in range(start + length):
+            if t >= start and (t - start) % every == 0:
+                frames.append(cam.render(segmentation))
+            if not np.allclose(obs, episodes.obs[episode, t], atol=1e-4):
+                raise RuntimeError(f"replay of episode {episode} diverged from the recorded observations at step {t}")
+            obs, *_ = cam.env.step(episodes.actions[episode, t])
+    finally:
+        cam.close()
+    return np.stack(frames)
 
 
 def segment_frames(episodes: Episodes, episode: int, start: int, length: int, size=(240, 320), every: int = 1) -> np.ndarray:
     """RGB frames (n, H, W, 3) of steps [start, start + length) of one episode of D_k."""
-    name = envs.short_name(episodes.env_id)
-    cam = {"type": mujoco.mjtCamera.mjCAMERA_TRACKING, "trackbodyid": 1, **CAMERA.get(name, {"distance": 5.0})}
-    env = envs.make(episodes.env_id, render_mode="rgb_array", height=size[0], width=size[1], default_camera_config=cam)
-    obs, _ = env.reset(seed=int(episodes.seeds[episode]))
-    frames = []
-    for t in range(start + length):
-        if t >= start and (t - start) % every == 0:
-            frames.append(env.render())
-        if not np.allclose(obs, episodes.obs[episode, t], atol=1e-4):
-            env.close()
-            raise RuntimeError(f"replay of episode {episode} diverged from the recorded observations at step {t}")
-        obs, *_ = env.step(episodes.actions[episode, t])
-    env.close()
-    return np.stack(frames)
+    return replay(episodes, episode, start, length, size, every)
+
+
+def label(frames: np.ndarray, steps) -> np.ndarray:
+    """The frames with their time step written in the top-left corner (Pillow's default font)."""
+    from PIL import Image, ImageDraw
+
+    out = []
+    for f, t in zip(frames, steps, strict=True):
+        img = Image.fromarray(f)
+        draw = ImageDraw.Draw(img)
+        draw.rectangle([0, 0, 58, 14], fill=(255, 255, 255))
+        draw.text((3, 2), f"t = {int(t)}", fill=(0, 0, 0))
+        out.append(np.asarray(img))
+    return np.stack(out)
 
 
 def gif_bytes(frames: np.ndarray, fps: int = 10) -> bytes:

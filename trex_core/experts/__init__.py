@@ -161,13 +161,40 @@ def collect_dataset(policy: BehaviourPolicy | PopulationPolicy | GaussianPolicy,
     return data
 
 
+#: what a D4MORL pickle may contain: numpy arrays, their dtypes and scalars (plus lists, dicts, numbers and
+#: strings, which pickle builds without a global)
+_D4MORL_GLOBALS = {
+    ("numpy.core.multiarray", "_reconstruct"),
+    ("numpy._core.multiarray", "_reconstruct"),
+    ("numpy.core.multiarray", "scalar"),
+    ("numpy._core.multiarray", "scalar"),
+    ("numpy", "ndarray"),
+    ("numpy", "dtype"),
+}
+
+
+class _D4MORLUnpickler(pickle.Unpickler):
+    """Unpickles only the layout's own types: a crafted file that names any other callable is refused before it
+    runs (``pickle.load`` would call it)."""
+
+    def find_class(self, module: str, name: str):
+        if (module, name) in _D4MORL_GLOBALS:
+            return super().find_class(module, name)
+        raise pickle.UnpicklingError(
+            f"refused global {module}.{name}: a D4MORL dataset holds only numpy arrays, lists, dicts, numbers and strings"
+        )
+
+
 def load_d4morl(path_or_data) -> Trajectories:
-    """Read a D4MORL-layout dataset (file or list of dicts) into :class:`Trajectories`, checking keys and shapes."""
+    """Read a D4MORL-layout dataset (file or list of dicts) into :class:`Trajectories`, checking keys and shapes.
+
+    A file is read with a restricted unpickler (numpy arrays and dtypes, lists, dicts, scalars, strings), so a
+    crafted pickle cannot run code."""
     if isinstance(path_or_data, (str, Path)):
         try:
             with open(path_or_data, "rb") as f:
-                data = pickle.load(f)
-        except (OSError, pickle.UnpicklingError, EOFError) as e:
+                data = _D4MORLUnpickler(f).load()
+        except (OSError, pickle.UnpicklingError, EOFError, AttributeError, ValueError) as e:
             raise artifacts.ArtifactError(f"cannot read dataset {path_or_data}: {e}") from e
     else:
         data = path_or_data
