@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 import torch
 
-from trex_core import artifacts, policies, sampling
+from trex_core import artifacts, envs, policies, sampling
 from trex_core.policies import TrainConfig, Trajectories
 
 torch.set_num_threads(1)
@@ -28,5 +28,5 @@ def tiny_expert(tmp_path_factory, random_episodes):
     """Path of a tiny HalfCheetah MODT(P) checkpoint."""
     model, _ = policies.train(Trajectories.from_episodes(random_episodes), "halfcheetah", TINY, T=60, progress=False)
     path = tmp_path_factory.mktemp("expert") / "tiny.pt"
-    artifacts.save_checkpoint(path, model.checkpoint())
+    artifacts.save_checkpoint(path, model.checkpoint(body=envs.body("halfcheetah")))
     return path

@@ -4,7 +4,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from trex_core import artifacts, experts, pipeline
+from trex_core import artifacts, cache, experts, pipeline
 from trex_core.clustering import ClusterConfig
 from trex_core.pipeline import CellConfig
 from trex_core.policies import TrainConfig
@@ -64,7 +64,7 @@ def test_interrupted_cell_resumes(tmp_path, tiny_expert):
     keep = {p: p.stat().st_mtime_ns for p in pol.glob("*.pt")}
     seg = res.directory / "segments" / "segments.npz"
     seg.write_bytes(seg.read_bytes()[:100])
-    with pytest.warns(UserWarning, match="cannot read Segments"):
+    with pytest.warns(UserWarning, match="segments.npz does not match its recorded digest"):
         again = pipeline.run_cell(cfg, progress=False)
     assert (pol / f"{last}.pt").exists()
     assert all(p.stat().st_mtime_ns == t for p, t in keep.items())
@@ -124,3 +124,85 @@ def test_config_json_written(tmp_path, tiny_expert):
     res = pipeline.run_cell(_cfg(tmp_path, tiny_expert), progress=False)
     cfg = json.loads((res.directory / "config.json").read_text())
     assert cfg["sample"]["m"] == 3 and cfg["preference"] == [0.5, 0.5]
+
+
+# -- a cell killed with SIGKILL in each stage of its first run (issue: finished proxies were lost) ---------------
+
+_KILLER = """
+import os, signal, sys
+import torch
+torch.set_num_threads(1)  # as the test process (conftest): the same floating-point results
+sys.path.insert(0, {tests!r})
+from test_pipeline import _cfg
+from trex_core import pipeline, {module}
+calls = [0]
+original = {module}.{function}
+
+def killing(*args, **kwargs):
+    calls[0] += 1
+    if calls[0] == {after}:
+        os.kill(os.getpid(), signal.SIGKILL)
+    return original(*args, **kwargs)
+
+{module}.{function} = killing
+pipeline.run_cell(_cfg(__import__("pathlib").Path({tmp!r}), {expert!r}), progress=False)
+"""
+
+
+@pytest.mark.parametrize(
+    "module, function, after",
+    [
+        ("sampling", "sample", 1),  # killed in sampling
+        ("segments", "split", 1),
+        ("encoding", "encode", 1),
+        ("clustering", "cluster", 1),
+        ("policies", "evaluate", 1),  # the expert's evaluation
+        ("policies", "train", 2),  # pi_k finished, the first pi_c killed
+        ("policies", "evaluate", 3),  # pi_k and its returns finished, a pi_c's evaluation killed
+    ],
+)
+def test_a_killed_cell_resumes_with_what_it_finished(tmp_path, tiny_expert, module, function, after):
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    code = _KILLER.format(tests=str(Path(__file__).parent), module=module, function=function, after=after,
+                          tmp=str(tmp_path / "killed"), expert=str(tiny_expert))  # fmt: skip
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    assert proc.returncode == -9, proc.stderr[-2000:]
+    root = _cfg(tmp_path / "killed", tiny_expert).directory
+    finished = {p: p.stat().st_mtime_ns for p in root.rglob("*.sha256")}
+    if (module, function, after) == ("policies", "train", 2):
+        assert root / "policies" / "original.pt.sha256" in finished
+    resumed = pipeline.run_cell(_cfg(tmp_path / "killed", tiny_expert), progress=False)
+    assert {p: p.stat().st_mtime_ns for p in finished} == finished  # nothing finished was computed again
+    fresh = pipeline.run_cell(_cfg(tmp_path / "fresh", tiny_expert), progress=False)
+    pd.testing.assert_frame_equal(resumed.table, fresh.table)
+
+
+@pytest.mark.parametrize(
+    "item", ["sampling/episodes.npz", "clustering/clusters.npz", "policies/original.pt", "policies/c0_returns.npz"]
+)
+@pytest.mark.parametrize("damage", ["truncate", "flip"])
+def test_damaged_artifacts_are_detected_and_recomputed(tmp_path, tiny_expert, item, damage):
+    cfg = _cfg(tmp_path, tiny_expert)
+    res = pipeline.run_cell(cfg, progress=False)
+    path = res.directory / item
+    data = bytearray(path.read_bytes())
+    if damage == "truncate":
+        data = data[: len(data) // 2]
+    else:  # one flipped bit in the middle: the file may still load; its digest no longer matches
+        data[len(data) // 2] ^= 0x01
+    path.write_bytes(bytes(data))
+    with pytest.warns(UserWarning, match=f"{path.name} does not match its recorded digest"):
+        again = pipeline.run_cell(cfg, progress=False)
+    pd.testing.assert_frame_equal(again.table, res.table)
+    assert (path.parent / (path.name + ".sha256")).read_text() == cache.sha256(path)
+
+
+def test_a_damaged_key_file_reopens_the_stage(tmp_path, tiny_expert):
+    cfg = _cfg(tmp_path, tiny_expert)
+    res = pipeline.run_cell(cfg, progress=False)
+    (res.directory / "clustering" / "key.json").write_text("{not json")
+    again = pipeline.run_cell(cfg, progress=False)
+    pd.testing.assert_frame_equal(again.table, res.table)

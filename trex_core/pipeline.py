@@ -1,10 +1,11 @@
 """One PLA cell (one environment, one preference, one seed), stage by stage, cached on disk.
 
 Each stage writes under ``runs/<env>/<preference>/seed<n>/<stage>/`` together
-with ``key.json``, a hash of everything its output depends on. A stage whose
-key matches is loaded instead of recomputed, and every write is atomic, so a
-cell killed at any moment resumes where it stopped. The complementary
-policies are cached one by one.
+with ``key.json``, a hash of its version and of everything its output depends
+on (:mod:`trex_core.cache`). A stage whose key matches is loaded instead of
+recomputed; every item is written atomically with its digest beside it, and
+the proxies are cached one by one, so a cell killed at any moment resumes
+where it stopped and a damaged file is computed again.
 """
 
 from __future__ import annotations
@@ -22,7 +23,7 @@ import pandas as pd
 import torch
 from tqdm import tqdm
 
-from . import artifacts, attribution, clustering, encoding, envs, experts, policies, sampling, segments
+from . import artifacts, attribution, cache, clustering, encoding, envs, experts, policies, sampling, segments
 from .clustering import ClusterConfig, Clusters
 from .encoding import Embeddings
 from .modt import MODT, MODTActor
@@ -111,46 +112,6 @@ class CellResult:
     directory: Path
 
 
-class _Stage:
-    """A cached stage: ``fresh`` tells whether its key changed; ``done()`` records the key."""
-
-    def __init__(self, root: Path, name: str, *key_parts):
-        self.dir = root / name
-        self.key = artifacts.digest(*key_parts)
-        kf = self.dir / "key.json"
-        try:
-            old = artifacts.load_json(kf)["key"] if kf.exists() else None
-        except artifacts.ArtifactError:
-            old = None
-        self.fresh = old != self.key
-
-    def path(self, name: str) -> Path:
-        return self.dir / name
-
-    def done(self) -> None:
-        artifacts.save_json(self.dir / "key.json", {"key": self.key})
-
-
-def _load_or_compute(path: Path, cls, compute, reuse: bool = True):
-    """The dataclass saved at ``path`` if it is there and readable (and ``reuse``), else ``compute()`` saved there."""
-    if reuse and path.exists():
-        try:
-            return artifacts.load_arrays(cls, path)
-        except artifacts.ArtifactError as e:
-            warnings.warn(f"{e}; recomputing", stacklevel=3)
-    obj = compute()
-    artifacts.save_arrays(path, obj)
-    return obj
-
-
-def _cached_arrays(stage: _Stage, name: str, cls, compute):
-    return _load_or_compute(stage.path(name), cls, compute, reuse=not stage.fresh)
-
-
-def _cached_returns(path: Path, compute) -> Returns:
-    return _load_or_compute(path, Returns, compute)
-
-
 def run_cell(cfg: CellConfig, progress: bool = True, workers: int = 1, sample_workers: int = 1) -> CellResult:
     """PLA at one preference: sample D_k, split, encode, cluster, train pi_k and every pi_c, attribute.
 
@@ -185,38 +146,29 @@ def run_cell(cfg: CellConfig, progress: bool = True, workers: int = 1, sample_wo
 
     # 1. sampling
     s_cfg = SampleConfig(**{**asdict(cfg.sample), "seed": cfg.sample.seed + 1000 * cfg.seed})
-    st = _Stage(root, "sampling", expert_id, spec["env_id"], cfg.preference, s_cfg)
-    episodes = _cached_arrays(st, "episodes.npz", Episodes, timed("sampling",
-                              lambda: sampling.sample(MODTActor(expert), cfg.env, w, s_cfg, progress=progress,
-                                                     workers=sample_workers)))  # fmt: skip
-    st.done()
+    st = cache.Stage(root, "sampling", expert_id, spec["env_id"], cfg.preference, s_cfg)
+    sample = timed(
+        "sampling", lambda: sampling.sample(MODTActor(expert), cfg.env, w, s_cfg, progress=progress, workers=sample_workers)
+    )
+    episodes = st.arrays("episodes.npz", Episodes, sample)
     # 2. segmentation
-    sg = _Stage(root, "segments", st.key, cfg.segment)
-    seg = _cached_arrays(sg, "segments.npz", Segments, timed("segments", lambda: segments.split(episodes, cfg.segment)))
-    sg.done()
+    sg = cache.Stage(root, "segments", st.key, cfg.segment)
+    seg = sg.arrays("segments.npz", Segments, timed("segments", lambda: segments.split(episodes, cfg.segment)))
     # 3. encoding
-    en = _Stage(root, "encoding", sg.key, cfg.encoder, expert_id if cfg.encoder == "transformer" else None)
+    en = cache.Stage(root, "encoding", sg.key, cfg.encoder, expert_id if cfg.encoder == "transformer" else None)
     enc = encoding.TransformerEncoder(expert) if cfg.encoder == "transformer" else encoding.FeatureEncoder()
-    emb = _cached_arrays(en, "embeddings.npz", Embeddings, timed("encoding", lambda: encoding.encode(seg, enc)))
-    en.done()
+    emb = en.arrays("embeddings.npz", Embeddings, timed("encoding", lambda: encoding.encode(seg, enc)))
     # 4. clustering
     c_cfg = ClusterConfig(**{**asdict(cfg.cluster), "random_state": cfg.cluster.random_state + cfg.seed})
-    cs = _Stage(root, "clustering", en.key, c_cfg)
-    cl = _cached_arrays(cs, "clusters.npz", Clusters, timed("clustering", lambda: clustering.cluster(emb.vectors, c_cfg)))
-    cs.done()
+    cs = cache.Stage(root, "clustering", en.key, c_cfg)
+    cl = cs.arrays("clusters.npz", Clusters, timed("clustering", lambda: clustering.cluster(emb.vectors, c_cfg)))
     # 5. the expert, pi_k and every pi_c, evaluated on the report seeds
     report = [cfg.report_seed + j for j in range(cfg.report_episodes)]
-    ev = _Stage(root, "evaluation", expert_id, spec["env_id"], cfg.preference, report, cfg.sample.T)
-    if ev.fresh:
-        ev.path("expert.npz").unlink(missing_ok=True)
-    returns = {"expert": _cached_returns(ev.path("expert.npz"), timed("expert evaluation",
-               lambda: policies.evaluate(expert, cfg.env, w, report, cfg.sample.T)))}  # fmt: skip
-    ev.done()
+    ev = cache.Stage(root, "evaluation", expert_id, spec["env_id"], cfg.preference, report, cfg.sample.T)
+    evaluate_expert = timed("expert evaluation", lambda: policies.evaluate(expert, cfg.env, w, report, cfg.sample.T))
+    returns = {"expert": ev.arrays("expert.npz", Returns, evaluate_expert)}
     p_cfg = TrainConfig(**{**asdict(cfg.proxy), "seed": cfg.proxy.seed + cfg.seed})
-    po = _Stage(root, "policies", cs.key, p_cfg, report, cfg.min_train_segments)
-    if po.fresh:
-        for f in po.dir.glob("*") if po.dir.exists() else []:
-            f.unlink()
+    po = cache.Stage(root, "policies", cs.key, p_cfg, report, cfg.min_train_segments)
     masks = {"original": np.ones(len(seg), bool)} | {f"c{c}": cl.labels != c for c in range(cl.k)}
     skipped, jobs = {}, {}
     for name, keep in masks.items():
@@ -229,11 +181,11 @@ def run_cell(cfg: CellConfig, progress: bool = True, workers: int = 1, sample_wo
             warnings.warn(f"cluster {name}: {skipped[int(name[1:])]}; not trained", stacklevel=2)
             continue
         jobs[name] = (po.dir, name, seg.subset(keep), cfg.env, w, p_cfg, cfg.sample.T, report)
-    t0, trained = time.time(), any(not po.path(f"{name}_returns.npz").exists() for name in jobs)
+    t0 = time.time()
+    trained = any(not po.path(f"{name}_returns.npz.sha256").exists() for name in jobs)
     models = _train_proxies(jobs, workers, progress)
     for name in models:
         returns[name] = artifacts.load_arrays(Returns, po.path(f"{name}_returns.npz"))
-    po.done()
     if trained:
         timings["policies"] = time.time() - t0
     # 6. attribution
@@ -263,25 +215,30 @@ def run_cell(cfg: CellConfig, progress: bool = True, workers: int = 1, sample_wo
 
 
 def _proxy(stage_dir: Path, name: str, seg: Segments, env, w, p_cfg: TrainConfig, T: int, report, progress=False) -> None:
-    """Train one proxy (pi_k or a pi_c) unless its checkpoint is there, then evaluate it on the report seeds."""
-    path = stage_dir / f"{name}.pt"
-    model = None
-    if path.exists():
-        try:
-            model = MODT.from_checkpoint(artifacts.load_checkpoint(path))
-        except (artifacts.ArtifactError, RuntimeError, KeyError) as e:
-            warnings.warn(f"{e}; retraining {name}", stacklevel=2)
-    if model is None:
-        resume = stage_dir / f"{name}.resume.pt"
+    """Train one proxy (pi_k or a pi_c) unless its checkpoint is cached, then evaluate it on the report seeds;
+    each is an item of the policies stage (run in a worker process when several train at once)."""
+    stage, best = cache.Stage.at(stage_dir), {}
+
+    def fit() -> MODT:
+        resume = stage.path(f"{name}.resume.pt")
         model, log = policies.train(
             policies.Trajectories.from_segments(seg), env, p_cfg, [w], T, resume_path=resume, desc=f"training {name}",
             progress=progress,
         )  # fmt: skip
-        artifacts.save_json(stage_dir / f"{name}.json", log)
-        artifacts.save_checkpoint(path, model.checkpoint(train_log_best_step=log["best_step"]))
+        artifacts.save_json(stage.path(f"{name}.json"), log)
+        best["step"] = log["best_step"]
         resume.unlink(missing_ok=True)
         resume.with_suffix(".json").unlink(missing_ok=True)
-    _cached_returns(stage_dir / f"{name}_returns.npz", lambda: policies.evaluate(model, env, w, report, T))
+        return model
+
+    def save(path: Path, model: MODT) -> None:
+        artifacts.save_checkpoint(path, model.checkpoint(train_log_best_step=best["step"]))
+
+    def load(path: Path) -> MODT:
+        return MODT.from_checkpoint(artifacts.load_checkpoint(path))
+
+    model = stage.item(f"{name}.pt", load, fit, save)
+    stage.arrays(f"{name}_returns.npz", Returns, lambda: policies.evaluate(model, env, w, report, T))
 
 
 def _worker_init(threads: int) -> None:

@@ -1,0 +1,134 @@
+"""Caching of a cell's stages: one idiom for every stage, keys that notice code changes, damaged files detected.
+
+A stage (sampling, segments, ...) lives in one folder of its cell's run
+directory, ``runs/<env>/<preference>/seed<n>/<stage>/``, with ``key.json``:
+a digest of the stage's name, its **version** (:data:`VERSIONS`) and
+everything its output depends on (settings, the expert's digest, the key of
+the stage before it).
+
+* **Opening** a stage (:class:`Stage`) compares the key: when it differs, the
+  folder's old files are removed and the new key is written *at once*, before
+  any work, so what a first run finishes is kept when it is killed: every item
+  (a dataset, a proxy's checkpoint, its returns) is written atomically and is
+  valid on its own.
+* **Items** (:meth:`Stage.item`): each file has a ``<file>.sha256`` beside it,
+  written after the file. An item is reused only when the file's digest matches
+  it and it loads; a truncated or altered file, or one without its digest, is
+  reported (a warning naming the path) and computed again. Items of one stage
+  may be computed by several processes at once (the proxies of a cell): each
+  writes only its own files.
+* **Code changes.** A key covers the inputs, not the code. Each stage therefore
+  carries a version number in :data:`VERSIONS`, which is part of its key: a
+  change to the code that changes a stage's results must bump that stage's
+  version (and so invalidates that stage and every stage after it, whose keys
+  chain), while a refactor that changes no number keeps every cache and the
+  committed book. ``tests/test_fingerprints.py`` enforces this: it runs each
+  stage on a small fixed input and compares a digest of its output with the one
+  recorded for the stage's version in ``tests/fingerprints.json``; a change of
+  results without a version bump fails there (re-record with
+  ``TREX_RECORD_FINGERPRINTS=1 pytest tests/test_fingerprints.py`` after the bump).
+  The book's notebook keys include :data:`VERSIONS` too.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import shutil
+import warnings
+from collections.abc import Callable
+from pathlib import Path
+from typing import TypeVar
+
+from . import artifacts
+
+T = TypeVar("T")
+
+#: version of each stage's results; bump one when a code change changes what that stage computes
+VERSIONS = {
+    "sampling": 1,
+    "segments": 1,
+    "encoding": 1,
+    "clustering": 1,
+    "evaluation": 1,
+    "policies": 1,
+    "attribution": 1,
+}
+
+
+def sha256(path: Path) -> str:
+    h = hashlib.sha256()
+    with open(path, "rb") as f:
+        for chunk in iter(lambda: f.read(1 << 20), b""):
+            h.update(chunk)
+    return h.hexdigest()
+
+
+class Stage:
+    """One cached stage of a cell. ``Stage(root, name, *key_parts)`` opens ``root/name``: a folder whose key
+    differs from ``digest(name, VERSIONS[name], *key_parts)`` is emptied and given the new key."""
+
+    def __init__(self, root: Path, name: str, *key_parts):
+        if name not in VERSIONS:
+            raise ValueError(f"unknown stage {name!r}; expected one of {sorted(VERSIONS)}")
+        self.name, self.dir = name, Path(root) / name
+        self.key = artifacts.digest(name, VERSIONS[name], *key_parts)
+        key_file = self.dir / "key.json"
+        try:
+            old = artifacts.load_json(key_file).get("key") if key_file.exists() else None
+        except artifacts.ArtifactError:
+            old = None
+        self.reused = old == self.key
+        if not self.reused:
+            if self.dir.exists():
+                shutil.rmtree(self.dir)
+            self.dir.mkdir(parents=True)
+            artifacts.save_json(key_file, {"key": self.key, "stage": name, "version": VERSIONS[name]})
+
+    @classmethod
+    def at(cls, directory: Path) -> Stage:
+        """A stage already opened (by another process): its items, without comparing or writing the key."""
+        stage = cls.__new__(cls)
+        stage.dir, stage.name, stage.reused = Path(directory), Path(directory).name, True
+        return stage
+
+    def path(self, name: str) -> Path:
+        return self.dir / name
+
+    def valid(self, name: str) -> bool:
+        """Whether item ``name`` is there with its digest, and the file matches it (a warning when it does not)."""
+        path, sidecar = self.path(name), self.path(name + ".sha256")
+        if not path.exists():
+            return False
+        if not sidecar.exists():
+            warnings.warn(f"{path} has no recorded digest (interrupted while written?); computing it again", stacklevel=3)
+            return False
+        if sidecar.read_text().strip() != sha256(path):
+            warnings.warn(f"{path} does not match its recorded digest (damaged); computing it again", stacklevel=3)
+            return False
+        return True
+
+    def seal(self, name: str) -> None:
+        """Record the digest of item ``name``, just written."""
+        path = self.path(name)
+        artifacts.atomic_write(self.path(name + ".sha256"), lambda f: f.write(sha256(path).encode()))
+
+    def forget(self, name: str) -> None:
+        self.path(name + ".sha256").unlink(missing_ok=True)
+        self.path(name).unlink(missing_ok=True)
+
+    def item(self, name: str, load: Callable[[Path], T], compute: Callable[[], T], save: Callable[[Path, T], object]) -> T:
+        """The item ``name``: loaded when valid, else ``compute()`` saved with ``save(path, value)`` and sealed."""
+        if self.valid(name):
+            try:
+                return load(self.path(name))
+            except artifacts.ArtifactError as e:
+                warnings.warn(f"{e}; computing it again", stacklevel=2)
+        self.forget(name)
+        value = compute()
+        save(self.path(name), value)
+        self.seal(name)
+        return value
+
+    def arrays(self, name: str, cls: type[T], compute: Callable[[], T]) -> T:
+        """:meth:`item` for a dataclass of numpy arrays (npz)."""
+        return self.item(name, lambda p: artifacts.load_arrays(cls, p), compute, artifacts.save_arrays)
