@@ -101,6 +101,14 @@ class BehaviourConfig:
     """PPO: initial log standard deviation of the Gaussian policy."""
     ppo_terminate_unhealthy: bool = True
     """PPO: end training episodes when the body is unhealthy (environments with ``is_healthy``: Ant)."""
+    ppo_curriculum: float = 0.0
+    """PPO: a preference curriculum from the centre of the simplex outwards: over this fraction of the budget the
+    concentration of ω ~ Dirichlet(c, ..., c) falls geometrically, chunk by chunk, from
+    ``ppo_curriculum_concentration`` to 1 (uniform), so gaits are learnt where both objectives count before
+    the policy meets the preferences where standing still is a local optimum (HalfCheetah at w1 <= 0.3).
+    0: uniform from the start."""
+    ppo_curriculum_concentration: float = 20.0
+    """PPO: the Dirichlet concentration c at the start of the curriculum (20: w1 within 0.5 ± 0.08 for 2 objectives)."""
 
     def __post_init__(self):
         if self.learner not in LEARNERS:
@@ -115,13 +123,24 @@ class BehaviourConfig:
             return {k: v for k, v in d.items() if k not in ARS_FIELDS + PPO_FIELDS and k != "learner"}
         if self.learner == "ars":
             return {k: v for k, v in d.items() if k not in CAPQL_FIELDS + PPO_FIELDS}
-        return {k: v for k, v in d.items() if k not in ARS_FIELDS + ("alpha", "learning_starts", "batch_size")}
+        d = {k: v for k, v in d.items() if k not in ARS_FIELDS + ("alpha", "learning_starts", "batch_size")}
+        if not self.ppo_curriculum:  # runs without a curriculum keep the keys they had before it existed
+            d = {k: v for k, v in d.items() if k not in CURRICULUM_FIELDS}
+        return d
+
+    def concentration(self, step: int) -> float:
+        """The Dirichlet concentration of the preference curriculum at training step ``step`` (1: uniform)."""
+        if not self.ppo_curriculum:
+            return 1.0
+        frac = min(1.0, step / (self.ppo_curriculum * self.steps))
+        return float(self.ppo_curriculum_concentration ** (1.0 - frac))
 
 
 LEARNERS = ("capql", "ars", "ppo")
 ARS_FIELDS = ("grid", "ars_n_delta", "ars_delta_std", "ars_learning_rate", "ars_action_noise")
 PPO_FIELDS = ("ppo_n_envs", "ppo_n_steps", "ppo_batch_size", "ppo_epochs", "ppo_learning_rate", "ppo_gae_lambda",
-              "ppo_log_std_init", "ppo_terminate_unhealthy")  # fmt: skip
+              "ppo_log_std_init", "ppo_terminate_unhealthy", "ppo_curriculum", "ppo_curriculum_concentration")  # fmt: skip
+CURRICULUM_FIELDS = ("ppo_curriculum", "ppo_curriculum_concentration")
 CAPQL_FIELDS = ("gamma", "alpha", "net_arch", "learning_starts", "batch_size")
 
 
@@ -283,11 +302,12 @@ class PreferenceConditioned(gym.Wrapper):
         self.observation_space = gym.spaces.Box(np.concatenate([space.low, lo]), np.concatenate([space.high, hi]))
         self.rng = np.random.default_rng(seed)
         self.terminate_unhealthy = terminate_unhealthy and hasattr(env.unwrapped, "is_healthy")
+        self.concentration = 1.0  # of the Dirichlet ω is drawn from (1: uniform; a curriculum lowers it to 1)
         self.w = self.rng.dirichlet(np.ones(self.n_obj)).astype(np.float32)
 
     def reset(self, **kwargs):
         obs, info = self.env.reset(**kwargs)
-        self.w = self.rng.dirichlet(np.ones(self.n_obj)).astype(np.float32)
+        self.w = self.rng.dirichlet(np.full(self.n_obj, self.concentration)).astype(np.float32)
         return np.concatenate([obs, self.w]).astype(np.float32), info
 
     def step(self, action):
@@ -651,6 +671,8 @@ def _train_ppo(cfg: BehaviourConfig, out_dir: Path) -> GaussianPolicy:
     while meta["step"] < cfg.steps:
         n = min(chunk, cfg.steps - meta["step"])
         t0 = time.time()
+        for e in norm.venv.envs:
+            e.concentration = cfg.concentration(meta["step"])
         model.learn(n, reset_num_timesteps=False)
         meta["step"] += n
         meta["wall_s"] += time.time() - t0
