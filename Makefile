@@ -22,9 +22,9 @@ setup: $(VENV)/.installed
 pla: setup                      ## the default cell: the shipped HalfCheetah expert at (0.5, 0.5), paper parameters
 	$(BIN)/trex pla --env halfcheetah --preference 0.5 0.5
 
-book: setup                     ## papermill batch (resumable) then jupyter-book
+book: setup                     ## papermill batch (resumable) then jupyter-book; PROFILE=quick builds runs/book-quick
 	$(BIN)/python -m trex_core.book --profile $(PROFILE)
-	$(BIN)/jupyter-book build . -W -n --keep-going
+	$(BIN)/jupyter-book build $(if $(filter full,$(PROFILE)),.,runs/book-$(PROFILE)) -W -n --keep-going
 
 lint: setup
 	$(BIN)/ruff check .

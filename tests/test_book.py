@@ -45,7 +45,22 @@ def test_cells_recorded_their_tables(tree):  # the smoke batch wrote them
 
 def test_rerun_skips_finished_notebooks(tree, capsys):
     book.run("smoke", book_dir=tree / "book", only=["cells/halfcheetah_0.5-0.5"])
-    assert "up to date, skipped" in capsys.readouterr().out
+    out = capsys.readouterr().out
+    assert "up to date, skipped" in out and "--force` re-runs them" in out
+
+
+def test_a_stage_version_bump_makes_the_notebooks_stale(tree, capsys, monkeypatch):
+    from trex_core import cache
+
+    monkeypatch.setitem(cache.VERSIONS, "clustering", cache.VERSIONS["clustering"] + 1)
+    monkeypatch.setattr(book, "_execute", lambda template, target, *a: print(f"would run {target.name}"))
+    book.run("smoke", book_dir=tree / "book", only=["cells/ant_0.5-0.5"])
+    assert "would run ant_0.5-0.5.ipynb" in capsys.readouterr().out
+
+
+def test_other_profiles_get_their_own_tree():
+    assert book.default_tree("full") is None
+    assert book.default_tree("quick") == book.ROOT / "runs" / "book-quick"
 
 
 def test_pages_and_images_load(html):

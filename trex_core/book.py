@@ -23,7 +23,7 @@ import time
 from dataclasses import replace
 from pathlib import Path
 
-from . import artifacts
+from . import artifacts, cache
 from .clustering import ClusterConfig
 from .experts import PAPER_PREFERENCES
 from .pipeline import CellConfig
@@ -124,6 +124,12 @@ def jobs() -> list[tuple[str, Path, dict]]:
 CELL_FREE = ("experts.ipynb", "paper_audit.ipynb")
 
 
+def default_tree(profile: str | None) -> Path | None:
+    """Where a profile's book goes: None (the committed ``book/``) for full, else ``runs/book-<profile>``."""
+    name = profile_name(profile)
+    return None if name == "full" else ROOT / "runs" / f"book-{name}"
+
+
 def stage_tree(dest: Path) -> Path:
     """Copy the book's static part (config, toc, markdown pages, data) to ``dest``: a book that builds on its own.
 
@@ -146,7 +152,8 @@ def run(
 ) -> None:
     """Execute the notebooks with papermill into book/, skipping those already done with the same inputs.
 
-    A notebook's key covers its parameters, its template and the shipped experts. With ``workers`` > 1 the
+    A notebook's key covers its parameters, its template, the shipped experts and the stages' versions
+    (:data:`trex_core.cache.VERSIONS`: a code change that changes results bumps one). With ``workers`` > 1 the
     notebooks run ``workers`` at a time, one torch thread each: the nine cells and the chapters that do not
     read them (``CELL_FREE``), then the chapters that summarise the cells.
     """
@@ -162,11 +169,14 @@ def run(
         params = {**params, "profile": profile}
         experts_id = shipped.get(params["env"]) if "env" in params else shipped  # a cell depends on its own expert
         notebook_id = artifacts.file_digest(ROOT / "notebooks" / template)
-        key = artifacts.digest(params, repr(PROFILES[profile]), notebook_id, experts_id)  # the profile's settings too
+        key = artifacts.digest(params, repr(PROFILES[profile]), notebook_id, experts_id, cache.VERSIONS)
         if not force and (book_dir / rel).exists() and _recorded_key(book_dir / rel) == key:
             print(f"[book] {rel}: up to date, skipped")
             continue
         todo.append((template, book_dir / rel, params, key))
+    if not todo:
+        print(f"[book] every notebook in {book_dir} is up to date; `python -m trex_core.book --force` re-runs them")
+        return
     env = {**os.environ, "TREX_PROFILE": profile, "MUJOCO_GL": os.environ.get("MUJOCO_GL", "egl")}
     if workers > 1:
         env["OMP_NUM_THREADS"], env["TREX_PROXY_WORKERS"] = "1", "1"
@@ -211,16 +221,21 @@ def main(argv=None) -> int:
     p.add_argument("--profile", default=None, help="full, quick or smoke (default: $TREX_PROFILE or smoke)")
     p.add_argument("--only", nargs="*", help="run only the notebooks whose output path contains one of these")
     p.add_argument("--force", action="store_true", help="re-run even when up to date")
-    p.add_argument("--book-dir", default=None, help="where executed notebooks go (default: book/)")
+    p.add_argument("--book-dir", default=None, help="where executed notebooks go (default: book/ for the full profile)")
     p.add_argument(
-        "--tree", default=None, help="build a separate book tree here (config, pages and notebooks); implies --book-dir"
-    )
+        "--tree", default=None,
+        help="build a separate book tree here (config, pages and notebooks); implies --book-dir "
+        "(default for profiles other than full: runs/book-<profile>, so the committed book is never replaced)",
+    )  # fmt: skip
     p.add_argument(
         "--workers", type=int, default=None,
         help="cells run in parallel, one torch thread each (default: one per CPU for the quick profile, else 1)",
     )  # fmt: skip
     a = p.parse_args(argv)
-    book_dir = stage_tree(a.tree) if a.tree else a.book_dir
+    tree = a.tree or (default_tree(a.profile) if a.book_dir is None else None)
+    book_dir = stage_tree(tree) if tree else a.book_dir
+    if tree:
+        print(f"[book] profile {profile_name(a.profile)}: notebooks go to {book_dir} (build: jupyter-book build {tree})")
     run(a.profile, a.only, a.force, book_dir, cell_workers(a.profile, a.workers))
     return 0
 
