@@ -100,3 +100,19 @@ def test_corrupted_checkpoint_is_reported(tmp_path):
     p.write_bytes(p.read_bytes()[:200])
     with pytest.raises(artifacts.ArtifactError, match="corrupted or truncated"):
         artifacts.load_checkpoint(p)
+
+
+def test_actor_subtracts_the_weighted_reward_from_the_return_to_go():
+    """After every step the return-to-go falls by ω ⊙ r (PEDA's MODT(P)), per episode and objective."""
+    from trex_core.modt import MODTActor
+
+    m = _model()
+    actor = MODTActor(m, target=np.array([1000.0, 500.0]))
+    w = np.array([0.25, 0.75], np.float32)
+    actor.reset(2, w)
+    obs = np.zeros((2, m.cfg.state_dim), np.float32)
+    r = np.array([[4.0, 2.0], [-1.0, 3.0]], np.float32)
+    for _ in range(3):
+        actor.update(actor.act(obs), r)
+    np.testing.assert_allclose(actor.rtg[:, -1].numpy(), np.array([1000.0, 500.0]) - 3 * w * r, rtol=1e-6)
+    np.testing.assert_allclose(actor.rtg[:, -2].numpy(), np.array([1000.0, 500.0]) - 2 * w * r, rtol=1e-6)

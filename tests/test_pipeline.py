@@ -1,3 +1,4 @@
+import dataclasses
 import json
 
 import numpy as np
@@ -206,3 +207,30 @@ def test_a_damaged_key_file_reopens_the_stage(tmp_path, tiny_expert):
     (res.directory / "clustering" / "key.json").write_text("{not json")
     again = pipeline.run_cell(cfg, progress=False)
     pd.testing.assert_frame_equal(again.table, res.table)
+
+
+def test_selection_report_and_sampling_seeds_never_overlap(tmp_path, tiny_expert, monkeypatch):
+    """Every rollout of a cell is on its own seeds: D_k, each proxy's selection episodes and the report episodes."""
+    from trex_core import policies, sampling
+
+    calls = []
+
+    def spy(module):
+        original = module.rollout
+
+        def rollout(actor, env_id, preference, seeds, *a, **kw):
+            calls.append(tuple(int(s) for s in seeds))
+            return original(actor, env_id, preference, seeds, *a, **kw)
+
+        monkeypatch.setattr(module, "rollout", rollout)
+
+    spy(policies)
+    spy(sampling)
+    cfg = _cfg(tmp_path, tiny_expert, proxy=dataclasses.replace(PROXY, select_episodes=2))
+    pipeline.run_cell(cfg, progress=False)
+    report = tuple(cfg.report_seed + j for j in range(cfg.report_episodes))
+    groups = {c for c in calls}
+    assert report in groups and len(groups) >= 3  # D_k, selection and report at least
+    for g in groups:
+        for h in groups:
+            assert g == h or not set(g) & set(h), f"seed lists {g} and {h} overlap"
