@@ -38,3 +38,4 @@ parts:
       - file: book/paper_audit
       - file: book/claims
       - file: book/reproduce
+      - file: book/provenance

@@ -215,6 +215,33 @@ def expert_quality(cards: dict[str, dict]) -> pd.DataFrame:
     return pd.DataFrame(rows)
 
 
+#: the bar a shipped expert meets at each of the paper's preferences: w·R and R1 (speed) as shares of the paper's expert's
+BAR_WR, BAR_R1 = 0.90, 0.80
+#: PEDA's MODT(P) on D4MORL expert data, hypervolume with reference point (0, 0) (PEDA, ICLR 2023)
+PEDA_HYPERVOLUME = {"halfcheetah": 5.73e6, "ant": 6.21e6, "swimmer": 3.15e4}
+
+
+def expert_bar(cards: dict[str, dict]) -> pd.DataFrame:
+    """:func:`expert_quality` with the shares of the paper's expert's w·R and R1 and whether each row meets the bar
+    (w·R >= BAR_WR and R1 >= BAR_R1 of the paper's expert's, and the expert responds to ω: :func:`preference_response`)."""
+    q = expert_quality(cards)
+    q = q.assign(w1=q.preference.str.split(";").str[0].astype(float)).sort_values(["env", "w1"]).drop(columns="w1")
+    q = q.reset_index(drop=True)
+    q["% of paper w·R"] = q["% of paper"]
+    q["% of paper R1"] = 100 * q.R1 / q["paper R1"]
+    responds = preference_response(cards).set_index("env")["responds to ω"]
+    q["responds to ω"] = q.env.map(responds)
+    q["meets bar"] = (q["% of paper w·R"] >= 100 * BAR_WR) & (q["% of paper R1"] >= 100 * BAR_R1) & q["responds to ω"]
+    return q
+
+
+def learner_name(card: dict) -> str:
+    """The behaviour learner of an expert card, by name."""
+    from .behaviour import learner_label
+
+    return learner_label(card)
+
+
 def preference_response(cards: dict[str, dict], z: float = 2.0, min_change: float = 0.1) -> pd.DataFrame:
     """Does each expert's behaviour change with ω? Its returns at the paper's three preferences (by w_1).
 

@@ -1,0 +1,178 @@
+"""Text that is generated, never typed: the README's result blocks and the book's page "How this book was made".
+
+Every number in them is read from committed files: the shipped experts' cards
+(``trex_core/experts/<env>.json``) and the metadata that the book's batch
+writes into every executed notebook (``metadata.trex``: key, profile, wall
+time, the machine and the package versions it ran with). The README holds
+blocks between ``<!-- BEGIN generated:NAME -->`` and ``<!-- END generated:NAME -->``;
+``python -m trex_core.generated`` rewrites them and ``book/provenance.md``,
+``--check`` fails when either differs from what it would write (the tests run
+the check).
+"""
+
+from __future__ import annotations
+
+import json
+import re
+import sys
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from . import artifacts, report
+
+ROOT = Path(__file__).resolve().parents[1]
+README = ROOT / "README.md"
+PROVENANCE = ROOT / "book" / "provenance.md"
+EXPERTS = ROOT / "trex_core" / "experts"
+BLOCK = re.compile(r"(<!-- BEGIN generated:(?P<name>[\w-]+) -->\n)(?P<body>.*?)(<!-- END generated:(?P=name) -->)", re.S)
+
+
+def _cards() -> dict[str, dict]:
+    return {p.stem: artifacts.load_json(p) for p in sorted(EXPERTS.glob("*.json"))}
+
+
+def _md(df: pd.DataFrame, floatfmt: str = ".1f") -> str:
+    return df.to_markdown(index=False, floatfmt=floatfmt)
+
+
+def experts_block(cards: dict[str, dict] | None = None) -> str:
+    """The shipped experts against the paper's expert and the bar, their hypervolumes, bodies and wall times."""
+    cards = _cards() if cards is None else cards
+    bar = report.expert_bar(cards)
+    table = bar[["env", "preference", "R1", "R2", "w·R", "paper w·R", "% of paper w·R", "% of paper R1", "meets bar"]]
+    lines = [
+        f"The bar: at each of the paper's preferences, w·R at least {report.BAR_WR:.0%} of the paper's expert's and "
+        f"R1 at least {report.BAR_R1:.0%} of its R1 (`report.expert_bar`); evaluation episodes per preference: "
+        + ", ".join(f"{report.ENV_NAMES.get(e, e)} {c['recipe']['eval_episodes']}" for e, c in cards.items())
+        + ".",
+        "",
+        _md(table.assign(**{"meets bar": table["meets bar"].map({True: "yes", False: "**no**"})})),
+        "",
+    ]
+    rows = []
+    for env, card in cards.items():
+        wall = card.get("training", {}).get("wall_s", {})
+        body = card.get("body")
+        body_text = f"{sorted(set(body['actuator_gear']))}, {body['reset_noise_scale']:g}" if body else "not recorded"
+        minutes = ", ".join(f"{wall[k] / 60:.1f}" for k in ("behaviour_s", "dataset_s", "modt_s") if k in wall)
+        rows.append(
+            {
+                "env": report.ENV_NAMES.get(env, env),
+                "behaviour learner": report.learner_name(card),
+                "behaviour steps": card.get("training", {}).get("behaviour_steps"),
+                "body: gear, reset noise": body_text,
+                "hypervolume": card["hypervolume"]["expert"],
+                "PEDA's MODT(P)": report.PEDA_HYPERVOLUME.get(env, np.nan),
+                "behaviour, dataset, MODT(P) (min)": minutes,
+            }
+        )
+    lines += [_md(pd.DataFrame(rows), floatfmt=".4g"), ""]
+    lines.append(
+        "Hypervolumes with reference point (0, 0) over the 11-point evaluation grid; "
+        "PEDA's are its MODT(P) on D4MORL expert data."
+    )
+    return "\n".join(lines) + "\n"
+
+
+def notebooks(book_dir: Path | None = None) -> pd.DataFrame:
+    """One row per executed notebook of the book: its path, profile, wall time, key and what it ran on."""
+    book_dir = Path(book_dir or ROOT / "book")
+    rows = []
+    for p in sorted(book_dir.rglob("*.ipynb")):
+        if "_build" in p.parts or p.name.startswith("."):
+            continue
+        meta = json.loads(p.read_text())["metadata"].get("trex", {})
+        machine = meta.get("machine", {})
+        rows.append({
+            "notebook": str(p.relative_to(book_dir)), "profile": meta.get("profile", "?"), "wall (s)": meta.get("wall_s", np.nan),
+            "key": meta.get("key", "?"), "executed": meta.get("executed", "not recorded"),
+            "machine": f"{machine['cpu']}, {machine['cores']} cores" if machine else "not recorded",
+            "versions": meta.get("versions"),
+        })  # fmt: skip
+    return pd.DataFrame(rows)
+
+
+def book_block(book_dir: Path | None = None) -> str:
+    nb = notebooks(book_dir)
+    cells = nb[nb.notebook.str.startswith("cells/")]
+    return (
+        f"{len(nb)} executed notebooks ({len(cells)} cells), profiles {sorted(set(nb.profile))}; papermill wall time "
+        f"{nb['wall (s)'].sum() / 60:.1f} min in all (cells {cells['wall (s)'].min():.0f}-{cells['wall (s)'].max():.0f} s each). "
+        "Per notebook: the book's page *How this book was made*.\n"
+    )
+
+
+def provenance_page(book_dir: Path | None = None) -> str:
+    """The page ``book/provenance.md``: for every notebook its profile, wall time, key and machine; the shipped
+    experts' digests and bodies; the package versions the notebooks ran with."""
+    nb = notebooks(book_dir)
+    experts = pd.DataFrame(
+        [
+            {"expert": p.name, "sha256 (12)": artifacts.file_digest(p),
+             "body": json.dumps(_cards().get(p.stem, {}).get("body")) if p.stem in _cards() else "no card"}
+            for p in sorted(EXPERTS.glob("*.pt"))
+        ]
+    )  # fmt: skip
+    versions = sorted({json.dumps(v, sort_keys=True) for v in nb.versions if v})
+    out = [
+        "# How this book was made",
+        "",
+        "Generated by `python -m trex_core.generated` from the metadata that `python -m trex_core.book` writes into "
+        "every notebook it executes with papermill; nothing on this page is typed. A notebook's key is the digest of "
+        "its parameters, its profile's settings, its template, the shipped experts it reads and the stages' versions "
+        "(`trex_core.cache.VERSIONS`); `make book` skips a notebook whose key is unchanged.",
+        "",
+        "## Notebooks",
+        "",
+        _md(nb.drop(columns=["versions"]), floatfmt=".0f"),
+        "",
+        "## Shipped experts",
+        "",
+        _md(experts),
+        "",
+        "## Package versions",
+        "",
+    ]
+    if versions:
+        for v in versions:
+            out += [_md(pd.DataFrame([json.loads(v)])), ""]
+    else:
+        out += ["Not recorded: these notebooks were executed before the batch recorded versions.", ""]
+    return "\n".join(out)
+
+
+def render_readme(text: str) -> str:
+    blocks = {"experts": experts_block, "book": book_block}
+
+    def sub(m: re.Match) -> str:
+        name = m.group("name")
+        if name not in blocks:
+            raise ValueError(f"README block {name!r} has no generator; expected one of {sorted(blocks)}")
+        return m.group(1) + blocks[name]() + m.group(4)
+
+    return BLOCK.sub(sub, text)
+
+
+def main(argv=None) -> int:
+    import argparse
+
+    p = argparse.ArgumentParser(prog="python -m trex_core.generated", description=__doc__.splitlines()[0])
+    p.add_argument("--check", action="store_true", help="only check that README.md and book/provenance.md are up to date")
+    a = p.parse_args(argv)
+    targets = {README: render_readme(README.read_text()), PROVENANCE: provenance_page()}
+    stale = [str(path.relative_to(ROOT)) for path, text in targets.items() if not path.exists() or path.read_text() != text]
+    if a.check:
+        if stale:
+            print(f"stale: {stale}; run `python -m trex_core.generated`", file=sys.stderr)
+            return 1
+        return 0
+    for path, text in targets.items():
+        path.write_text(text)
+    print(f"wrote {', '.join(str(p.relative_to(ROOT)) for p in targets)}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
