@@ -55,6 +55,41 @@ def test_expert_eval(tmp_path, tiny_expert, capsys):
     assert "hypervolume" in capsys.readouterr().out
 
 
+def test_expert_eval_reference_point_and_body_warning(tmp_path, tiny_expert, capsys):
+    import torch
+
+    from trex_core import envs
+
+    rc = cli.main(["expert", "eval", "--expert", str(tiny_expert), "--out", str(tmp_path), "--hv-ref", "0", "0", "0"])
+    assert (
+        rc == 2 and "--hv-ref [0.0, 0.0, 0.0] has 3 entries; trex/MO-HalfCheetah-v0 has 2 objectives" in capsys.readouterr().err
+    )
+    other = tmp_path / "other_body.pt"
+    ckpt = torch.load(tiny_expert, weights_only=True)
+    torch.save({**ckpt, "body": {**envs.body("halfcheetah"), "reset_noise_scale": 0.1}}, other)
+    args = ["--out", str(tmp_path), "--eval-points", "2", "--eval-episodes", "1", "--T", "10", "--hv-ref", "-1", "-1"]
+    rc = cli.main(["expert", "eval", "--expert", str(other), *args])
+    out = capsys.readouterr()
+    assert rc == 0 and "WARNING: expert" in out.err and "reset_noise_scale: 0.1 there, 0.001" in out.err
+    assert "reference point [-1.0, -1.0]" in out.out
+
+
+def test_pla_refuses_an_expert_of_another_body(tmp_path, tiny_expert, capsys):
+    import torch
+
+    from trex_core import envs
+
+    other = tmp_path / "other_body.pt"
+    ckpt = torch.load(tiny_expert, weights_only=True)
+    torch.save({**ckpt, "body": {**envs.body("halfcheetah"), "actuator_gear": [150.0] * 6}}, other)
+    rc = cli.main(["pla", "--env", "halfcheetah", "--expert", str(other), "--runs", str(tmp_path / "runs")])
+    assert rc == 2 and "trained on another body" in capsys.readouterr().err
+    nobody = tmp_path / "no_body.pt"
+    torch.save({k: v for k, v in ckpt.items() if k != "body"}, nobody)
+    rc = cli.main(["pla", "--env", "halfcheetah", "--expert", str(nobody), "--runs", str(tmp_path / "runs")])
+    assert rc == 2 and "records no body" in capsys.readouterr().err
+
+
 def test_expert_eval_rejects_a_grid_off_the_simplex(tmp_path, tiny_expert, capsys):
     rc = cli.main(["expert", "eval", "--expert", str(tiny_expert), "--out", str(tmp_path), "--preferences", "0.5,0.5", "0.5,0.6"])
     assert rc == 2 and "[0.5, 0.6] sums to 1.1" in capsys.readouterr().err

@@ -49,11 +49,18 @@ def test_d4morl_loader_names_what_is_wrong():
         experts.load_d4morl(data)
 
 
-def test_hypervolume_2d():
+def test_hypervolume_2d_3d_and_reference():
     assert experts.hypervolume([[1, 3], [2, 2], [3, 1]]) == pytest.approx(6.0)
     assert experts.hypervolume([[1, 1], [2, 2]]) == pytest.approx(4.0)  # dominated point adds nothing
-    with pytest.raises(ValueError, match="2 objectives"):
-        experts.hypervolume(np.ones((3, 3)))
+    assert experts.hypervolume([[1, 1, 1], [2, 0.5, 1]]) == pytest.approx(1 + 0.5)
+    assert experts.hypervolume([[-1, -2]], ref=[-3, -3]) == pytest.approx(2.0)
+    assert experts.hypervolume([[-1, -2]]) == 0.0  # negative returns against the origin
+    with pytest.raises(ValueError, match=r"reference point \[0.0, 0.0, 0.0\] has 3 entries; the points have 2"):
+        experts.hypervolume([[1, 2]], ref=[0, 0, 0])
+
+    ref = experts.reference_point("mo-halfcheetah-v5", np.array([[100.0, -50.0], [200.0, -10.0]]))
+    np.testing.assert_allclose(ref, [90.0, -54.0])
+    np.testing.assert_array_equal(experts.reference_point("ant", np.ones((2, 2))), [0.0, 0.0])
 
 
 def test_tiny_recipe_end_to_end_and_resume(tmp_path):

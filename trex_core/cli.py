@@ -128,6 +128,11 @@ def build_parser() -> argparse.ArgumentParser:
     ev.add_argument("--out", default=None, help="output folder (default: runs/experts/<env>/eval)")
     ev.add_argument("--preferences", nargs="+", default=None, metavar="W1,W2",
                     help="preferences to evaluate, e.g. 0.1,0.9 0.3,0.7 (default: --eval-points evenly spaced)")  # fmt: skip
+    ev.add_argument(
+        "--hv-ref", nargs="+", type=float, default=None, metavar="R",
+        help="reference point of the hypervolume, one value per objective (default: the origin for the paper's "
+        "environments, as PEDA; else each objective's minimum over the evaluated returns minus 10%% of its range)",
+    )  # fmt: skip
     add_fields(ev, ExpertConfig, skip=("env", "n_trajectories", "dataset_seed"))
     return p
 
@@ -217,7 +222,11 @@ def _expert_eval(args) -> int:
     from . import artifacts, envs, experts, plots
     from .behaviour import learner_label
 
-    envs.resolve(args.env)
+    n_obj = envs.spec(args.env)["n_obj"]
+    if args.hv_ref is not None and len(args.hv_ref) != n_obj:
+        raise ValueError(
+            f"--hv-ref {args.hv_ref} has {len(args.hv_ref)} entries; {envs.resolve(args.env)} has {n_obj} objectives"
+        )
     cfg = collect(args, experts.ExpertConfig, env=args.env)
     path = Path(args.expert) if args.expert else experts.default_path(args.env)
     model = experts.load(path, args.env, check_body=False)
@@ -230,7 +239,9 @@ def _expert_eval(args) -> int:
     prefs = [[float(x) for x in p.split(",")] for p in args.preferences] if args.preferences else None
     table = experts.evaluate_expert(model, cfg, preferences=prefs)
     table.to_csv(out / "evaluation.csv", index=False)
-    hv = experts.hypervolume(table[~table.paper][["R1", "R2"]].values)
+    front = table[~table.paper][["R1", "R2"]].values
+    ref = experts.reference_point(args.env, front) if args.hv_ref is None else args.hv_ref
+    hv = experts.hypervolume(front, ref)
     points = {"expert (MODT(P))": table[["R1", "R2"]].values}
     card_path = path.with_suffix(".json")
     if card_path.exists():  # the expert's card has the behaviour policy and the dataset it was distilled from
@@ -244,7 +255,9 @@ def _expert_eval(args) -> int:
     title = f"{envs.display_name(args.env)}: hypervolume {hv:.4g}"
     plots.front(points, title=title).savefig(out / "front.png", dpi=120)
     print(table.to_string(index=False, float_format="{:.2f}".format))
-    print(f"hypervolume (ref 0,0): {hv:.6g}; wrote {out}/evaluation.csv and front.png")
+    print(
+        f"hypervolume (reference point {[round(float(x), 3) for x in ref]}): {hv:.6g}; wrote {out}/evaluation.csv and front.png"
+    )
     return 0
 
 

@@ -265,21 +265,30 @@ def evaluate_behaviour(policy: BehaviourPolicy | PopulationPolicy | GaussianPoli
     return pd.DataFrame(rows)
 
 
-def hypervolume(points: np.ndarray, ref=(0.0, 0.0)) -> float:
-    """2-D hypervolume dominated by ``points`` (maximisation) above the reference point."""
+def reference_point(env: str, points: np.ndarray) -> np.ndarray:
+    """The documented default reference point of the hypervolume: the origin for the paper's environments (PEDA's
+    choice, so our numbers compare with its), else each objective's minimum over ``points`` minus 10% of its range
+    (MO-Gymnasium's energy objectives are negative, where the origin would give a hypervolume of 0)."""
     P = np.asarray(points, float)
-    if P.ndim != 2 or P.shape[1] != 2:
-        raise ValueError(f"hypervolume is computed for 2 objectives; got points of shape {P.shape}")
-    P = P[(P > np.asarray(ref)).all(1)]
-    if len(P) == 0:
-        return 0.0
-    P = P[np.argsort(-P[:, 0])]
-    hv, best_y = 0.0, ref[1]
-    for x, y in P:
-        if y > best_y:
-            hv += (x - ref[0]) * (y - best_y)
-            best_y = y
-    return float(hv)
+    if envs.short_name(env) in envs.PAPER_ENVS:
+        return np.zeros(P.shape[1])
+    lo, hi = P.min(0), P.max(0)
+    return lo - 0.1 * np.maximum(hi - lo, 1e-9)
+
+
+def hypervolume(points: np.ndarray, ref=None) -> float:
+    """Hypervolume dominated by ``points`` (maximisation, any number of objectives; moocore) above ``ref``
+    (default: the origin). A reference point of another dimension than the points is an error."""
+    import moocore
+
+    P = np.asarray(points, float)
+    if P.ndim != 2 or len(P) == 0:
+        raise ValueError(f"hypervolume needs a (points, objectives) array; got shape {P.shape}")
+    ref = np.zeros(P.shape[1]) if ref is None else np.asarray(ref, float)
+    if ref.shape != (P.shape[1],):
+        raise ValueError(f"reference point {ref.tolist()} has {ref.size} entries; the points have {P.shape[1]} objectives")
+    P = P[(P > ref).all(1)]
+    return float(moocore.hypervolume(P, ref=ref, maximise=True)) if len(P) else 0.0
 
 
 def train_expert(cfg: ExpertConfig, workdir: Path, progress: bool = True, dataset: str | None = None) -> tuple[MODT, dict]:
@@ -317,6 +326,8 @@ def train_expert(cfg: ExpertConfig, workdir: Path, progress: bool = True, datase
     wall["modt_s"] = log["wall_s"]
     table = evaluate_expert(model, cfg, progress)
     table.to_csv(workdir / "evaluation.csv", index=False)
+    front = table[~table.paper][["R1", "R2"]].values
+    ref = reference_point(cfg.env, front)
     info = {
         "env": envs.resolve(cfg.env),
         "body": envs.body(cfg.env),
@@ -344,13 +355,14 @@ def train_expert(cfg: ExpertConfig, workdir: Path, progress: bool = True, datase
             "modt_evals": log["evals"],
             "wall_s": wall,
         },  # fmt: skip
-        "hypervolume": {"expert": hypervolume(table[~table.paper][["R1", "R2"]].values)},
+        "hypervolume": {"expert": hypervolume(front, ref)},
+        "hypervolume_reference": [float(x) for x in ref],
         "evaluation": table.to_dict(orient="records"),
     }
     if behaviour is not None:
         btable = evaluate_behaviour(behaviour, cfg)
         btable.to_csv(workdir / "behaviour_evaluation.csv", index=False)
-        info["hypervolume"]["behaviour"] = hypervolume(btable[~btable.paper][["R1", "R2"]].values)
+        info["hypervolume"]["behaviour"] = hypervolume(btable[~btable.paper][["R1", "R2"]].values, ref)
         info["behaviour_evaluation"] = btable.to_dict(orient="records")
     artifacts.save_json(workdir / "card.json", info)
     return model, info
