@@ -234,3 +234,16 @@ def test_selection_report_and_sampling_seeds_never_overlap(tmp_path, tiny_expert
     for g in groups:
         for h in groups:
             assert g == h or not set(g) & set(h), f"seed lists {g} and {h} overlap"
+
+
+def test_load_cell_reads_a_run_cell_and_names_a_missing_one(tmp_path, tiny_expert):
+    cfg = _cfg(tmp_path, tiny_expert)
+    with pytest.raises(cache.NotComputed, match=r"cell halfcheetah at ω = \(0.5, 0.5\) \(seed 0\) was not run: .*sampling"):
+        pipeline.load_cell(cfg)
+    assert not (tmp_path / "runs").exists()  # nothing written
+    res = pipeline.run_cell(cfg, progress=False)
+    pd.testing.assert_frame_equal(pipeline.load_cell(cfg).table, res.table)
+    (res.directory / "policies" / "c0.pt").unlink()
+    with pytest.raises(cache.NotComputed, match="c0.pt was not computed"):
+        pipeline.load_cell(cfg)
+    assert not (res.directory / "policies" / "c0.pt").exists()  # not retrained

@@ -105,6 +105,14 @@ def cell_config(env: str, preference, profile: str | None = None, seed: int = 0,
     return cfg
 
 
+def load_cell(env: str, preference, profile: str | None = None):
+    """The result of one of the book's cells, read only (a summary chapter never recomputes a cell): a cell that
+    was not run raises :class:`trex_core.cache.NotComputed` naming it."""
+    from .pipeline import load_cell as _load
+
+    return _load(cell_config(env, preference, profile))
+
+
 def pref_tag(w) -> str:
     return "-".join(f"{x:g}" for x in w)
 

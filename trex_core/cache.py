@@ -63,11 +63,17 @@ def sha256(path: Path) -> str:
     return h.hexdigest()
 
 
+class NotComputed(RuntimeError):
+    """A read-only stage (``Stage(..., readonly=True)``) lacks what it was asked for."""
+
+
 class Stage:
     """One cached stage of a cell. ``Stage(root, name, *key_parts)`` opens ``root/name``: a folder whose key
-    differs from ``digest(name, VERSIONS[name], *key_parts)`` is emptied and given the new key."""
+    differs from ``digest(name, VERSIONS[name], *key_parts)`` is emptied and given the new key. With
+    ``readonly=True`` nothing is removed, written or computed: a stage or item that is not there (with this key)
+    raises :class:`NotComputed` (the book's summary chapters read the cells this way)."""
 
-    def __init__(self, root: Path, name: str, *key_parts):
+    def __init__(self, root: Path, name: str, *key_parts, readonly: bool = False):
         if name not in VERSIONS:
             raise ValueError(f"unknown stage {name!r}; expected one of {sorted(VERSIONS)}")
         self.name, self.dir = name, Path(root) / name
@@ -77,7 +83,9 @@ class Stage:
             old = artifacts.load_json(key_file).get("key") if key_file.exists() else None
         except artifacts.ArtifactError:
             old = None
-        self.reused = old == self.key
+        self.reused, self.readonly = old == self.key, readonly
+        if not self.reused and readonly:
+            raise NotComputed(f"{self.dir} holds no results for these settings (stage {name!r} was not run with them)")
         if not self.reused:
             if self.dir.exists():
                 shutil.rmtree(self.dir)
@@ -88,7 +96,7 @@ class Stage:
     def at(cls, directory: Path) -> Stage:
         """A stage already opened (by another process): its items, without comparing or writing the key."""
         stage = cls.__new__(cls)
-        stage.dir, stage.name, stage.reused = Path(directory), Path(directory).name, True
+        stage.dir, stage.name, stage.reused, stage.readonly = Path(directory), Path(directory).name, True, False
         return stage
 
     def path(self, name: str) -> Path:
@@ -122,7 +130,11 @@ class Stage:
             try:
                 return load(self.path(name))
             except artifacts.ArtifactError as e:
+                if self.readonly:
+                    raise NotComputed(str(e)) from e
                 warnings.warn(f"{e}; computing it again", stacklevel=2)
+        if self.readonly:
+            raise NotComputed(f"{self.path(name)} was not computed (or is damaged)")
         self.forget(name)
         value = compute()
         save(self.path(name), value)

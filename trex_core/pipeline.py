@@ -112,13 +112,17 @@ class CellResult:
     directory: Path
 
 
-def run_cell(cfg: CellConfig, progress: bool = True, workers: int = 1, sample_workers: int = 1) -> CellResult:
+def run_cell(
+    cfg: CellConfig, progress: bool = True, workers: int = 1, sample_workers: int = 1, readonly: bool = False
+) -> CellResult:
     """PLA at one preference: sample D_k, split, encode, cluster, train pi_k and every pi_c, attribute.
 
     ``workers`` > 1 trains that many proxies at once in separate processes (one torch thread each by
     default); every proxy is seeded by itself, so ``workers`` changes nothing but floating-point noise.
     ``sample_workers`` > 1 samples D_k in that many processes (:func:`sampling.sample`); D_k is the
     same up to floating-point noise, which the dynamics can grow, and a cached D_k is kept either way.
+    ``readonly=True`` only loads a cell that was run: nothing is computed or written, and a missing stage
+    raises :class:`cache.NotComputed` naming it (see :func:`load_cell`).
     """
     if workers < 1 or sample_workers < 1:
         raise ValueError(f"workers={workers}, sample_workers={sample_workers}; expected at least 1 each")
@@ -127,8 +131,9 @@ def run_cell(cfg: CellConfig, progress: bool = True, workers: int = 1, sample_wo
     expert = experts.load(expert_path, cfg.env)
     w = np.asarray(cfg.preference, np.float32)
     root = cfg.directory
-    root.mkdir(parents=True, exist_ok=True)
-    artifacts.save_json(root / "config.json", {**asdict(cfg), "expert_path": str(expert_path)})
+    if not readonly:
+        root.mkdir(parents=True, exist_ok=True)
+        artifacts.save_json(root / "config.json", {**asdict(cfg), "expert_path": str(expert_path)})
     timings: dict[str, float] = {}
     seed_everything(cfg.seed)
     expert_id = artifacts.file_digest(expert_path)
@@ -146,29 +151,31 @@ def run_cell(cfg: CellConfig, progress: bool = True, workers: int = 1, sample_wo
 
     # 1. sampling
     s_cfg = SampleConfig(**{**asdict(cfg.sample), "seed": cfg.sample.seed + 1000 * cfg.seed})
-    st = cache.Stage(root, "sampling", expert_id, spec["env_id"], cfg.preference, s_cfg)
+    st = cache.Stage(root, "sampling", expert_id, spec["env_id"], cfg.preference, s_cfg, readonly=readonly)
     sample = timed(
         "sampling", lambda: sampling.sample(MODTActor(expert), cfg.env, w, s_cfg, progress=progress, workers=sample_workers)
     )
     episodes = st.arrays("episodes.npz", Episodes, sample)
     # 2. segmentation
-    sg = cache.Stage(root, "segments", st.key, cfg.segment)
+    sg = cache.Stage(root, "segments", st.key, cfg.segment, readonly=readonly)
     seg = sg.arrays("segments.npz", Segments, timed("segments", lambda: segments.split(episodes, cfg.segment)))
     # 3. encoding
-    en = cache.Stage(root, "encoding", sg.key, cfg.encoder, expert_id if cfg.encoder == "transformer" else None)
+    en = cache.Stage(
+        root, "encoding", sg.key, cfg.encoder, expert_id if cfg.encoder == "transformer" else None, readonly=readonly
+    )
     enc = encoding.TransformerEncoder(expert) if cfg.encoder == "transformer" else encoding.FeatureEncoder()
     emb = en.arrays("embeddings.npz", Embeddings, timed("encoding", lambda: encoding.encode(seg, enc)))
     # 4. clustering
     c_cfg = ClusterConfig(**{**asdict(cfg.cluster), "random_state": cfg.cluster.random_state + cfg.seed})
-    cs = cache.Stage(root, "clustering", en.key, c_cfg)
+    cs = cache.Stage(root, "clustering", en.key, c_cfg, readonly=readonly)
     cl = cs.arrays("clusters.npz", Clusters, timed("clustering", lambda: clustering.cluster(emb.vectors, c_cfg)))
     # 5. the expert, pi_k and every pi_c, evaluated on the report seeds
     report = [cfg.report_seed + j for j in range(cfg.report_episodes)]
-    ev = cache.Stage(root, "evaluation", expert_id, spec["env_id"], cfg.preference, report, cfg.sample.T)
+    ev = cache.Stage(root, "evaluation", expert_id, spec["env_id"], cfg.preference, report, cfg.sample.T, readonly=readonly)
     evaluate_expert = timed("expert evaluation", lambda: policies.evaluate(expert, cfg.env, w, report, cfg.sample.T))
     returns = {"expert": ev.arrays("expert.npz", Returns, evaluate_expert)}
     p_cfg = TrainConfig(**{**asdict(cfg.proxy), "seed": cfg.proxy.seed + cfg.seed})
-    po = cache.Stage(root, "policies", cs.key, p_cfg, report, cfg.min_train_segments)
+    po = cache.Stage(root, "policies", cs.key, p_cfg, report, cfg.min_train_segments, readonly=readonly)
     masks = {"original": np.ones(len(seg), bool)} | {f"c{c}": cl.labels != c for c in range(cl.k)}
     skipped, jobs = {}, {}
     for name, keep in masks.items():
@@ -183,6 +190,11 @@ def run_cell(cfg: CellConfig, progress: bool = True, workers: int = 1, sample_wo
         jobs[name] = (po.dir, name, seg.subset(keep), cfg.env, w, p_cfg, cfg.sample.T, report)
     t0 = time.time()
     trained = any(not po.path(f"{name}_returns.npz.sha256").exists() for name in jobs)
+    if readonly:
+        for name in jobs:
+            for item in (f"{name}.pt", f"{name}_returns.npz"):
+                if not po.valid(item):
+                    raise cache.NotComputed(f"{po.path(item)} was not computed (or is damaged)")
     models = _train_proxies(jobs, workers, progress)
     for name in models:
         returns[name] = artifacts.load_arrays(Returns, po.path(f"{name}_returns.npz"))
@@ -204,6 +216,8 @@ def run_cell(cfg: CellConfig, progress: bool = True, workers: int = 1, sample_wo
         {"preference": df.preference[0], "policy": f"c{c}", "size": int(cl.sizes[c]), "note": why} for c, why in skipped.items()
     ]
     df = pd.concat([df, pd.DataFrame(skipped_rows)], ignore_index=True) if skipped_rows else df
+    if readonly:
+        return CellResult(cfg, episodes, seg, emb, cl, returns, df, artifacts.load_json(root / "timings.json"), skipped, root)
     _csv(df, root / "attribution" / "table.csv")
     timings["attribution"] = time.time() - t0
     try:  # every stage keeps the wall time of its last computation
@@ -212,6 +226,14 @@ def run_cell(cfg: CellConfig, progress: bool = True, workers: int = 1, sample_wo
         pass
     artifacts.save_json(root / "timings.json", timings)
     return CellResult(cfg, episodes, seg, emb, cl, returns, df, timings, skipped, root)
+
+
+def load_cell(cfg: CellConfig) -> CellResult:
+    """A cell that was run, loaded without computing anything; :class:`cache.NotComputed` names what is missing."""
+    try:
+        return run_cell(cfg, progress=False, readonly=True)
+    except cache.NotComputed as e:
+        raise cache.NotComputed(f"cell {cfg.env} at ω = {cfg.preference} (seed {cfg.seed}) was not run: {e}") from e
 
 
 def _proxy(stage_dir: Path, name: str, seg: Segments, env, w, p_cfg: TrainConfig, T: int, report, progress=False) -> None:
