@@ -5,7 +5,8 @@ Every number in them is read from committed files: the shipped experts' cards
 writes into every executed notebook (``metadata.trex``: key, profile, wall
 time, the machine and the package versions it ran with). The README holds
 blocks between ``<!-- BEGIN generated:NAME -->`` and ``<!-- END generated:NAME -->``;
-``python -m trex_core.generated`` rewrites them and ``book/provenance.md``,
+``python -m trex_core.generated`` rewrites them (and those of ``book/method.md``: the bodies) and
+``book/provenance.md``,
 ``--check`` fails when either differs from what it would write (the tests run
 the check).
 """
@@ -25,6 +26,7 @@ from . import artifacts, report
 ROOT = Path(__file__).resolve().parents[1]
 README = ROOT / "README.md"
 PROVENANCE = ROOT / "book" / "provenance.md"
+METHOD = ROOT / "book" / "method.md"
 EXPERTS = ROOT / "trex_core" / "experts"
 BLOCK = re.compile(r"(<!-- BEGIN generated:(?P<name>[\w-]+) -->\n)(?P<body>.*?)(<!-- END generated:(?P=name) -->)", re.S)
 
@@ -33,8 +35,8 @@ def _cards() -> dict[str, dict]:
     return {p.stem: artifacts.load_json(p) for p in sorted(EXPERTS.glob("*.json"))}
 
 
-def _md(df: pd.DataFrame, floatfmt: str = ".1f") -> str:
-    return df.to_markdown(index=False, floatfmt=floatfmt)
+def _md(df: pd.DataFrame, floatfmt: str = ".1f", **kw) -> str:
+    return df.to_markdown(index=False, floatfmt=floatfmt, **kw)
 
 
 def experts_block(cards: dict[str, dict] | None = None) -> str:
@@ -143,8 +145,24 @@ def provenance_page(book_dir: Path | None = None) -> str:
     return "\n".join(out)
 
 
+def bodies_block() -> str:
+    """The paper's bodies as built (gears and reset noise read back from the environments) beside gymnasium's."""
+    from . import envs
+
+    rows = []
+    for name, (env_id, _, display) in envs.PAPER_ENVS.items():
+        ours, gym_body = envs.body(name), envs.body(name, gear=None, reset_noise_scale=0.1)
+        rows.append({
+            "env": display, "id": f"`{env_id}`", "actuator gear": " ".join(f"{g:g}" for g in ours["actuator_gear"]),
+            "gymnasium v5 gear": " ".join(f"{g:g}" for g in gym_body["actuator_gear"]),
+            "reset noise c": f"{ours['reset_noise_scale']:g}", "gymnasium v5 c": f"{gym_body['reset_noise_scale']:g}",
+            "frame skip": str(ours["frame_skip"]), "timestep": f"{ours['timestep']:g}",
+        })  # fmt: skip
+    return _md(pd.DataFrame(rows), disable_numparse=True) + "\n"
+
+
 def render_readme(text: str) -> str:
-    blocks = {"experts": experts_block, "book": book_block}
+    blocks = {"experts": experts_block, "book": book_block, "bodies": bodies_block}
 
     def sub(m: re.Match) -> str:
         name = m.group("name")
@@ -161,7 +179,11 @@ def main(argv=None) -> int:
     p = argparse.ArgumentParser(prog="python -m trex_core.generated", description=__doc__.splitlines()[0])
     p.add_argument("--check", action="store_true", help="only check that README.md and book/provenance.md are up to date")
     a = p.parse_args(argv)
-    targets = {README: render_readme(README.read_text()), PROVENANCE: provenance_page()}
+    targets = {
+        README: render_readme(README.read_text()),
+        METHOD: render_readme(METHOD.read_text()),
+        PROVENANCE: provenance_page(),
+    }
     stale = [str(path.relative_to(ROOT)) for path, text in targets.items() if not path.exists() or path.read_text() != text]
     if a.check:
         if stale:
