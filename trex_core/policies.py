@@ -108,8 +108,31 @@ class Returns:
         return self.per_episode @ self.preference
 
 
-def build_model(cfg: TrainConfig, data: Trajectories, env_spec: dict) -> MODT:
-    """A fresh MODT(P) sized for the environment, with normalisation and return regression fitted on data."""
+@dataclass
+class Conditioning:
+    """What a MODT(P) is conditioned with besides its weights: the state normalisation and the preference -> return
+    regression of its target returns (SPEC section 4).
+
+    The paper's reference code fits both once per cell, on all of D_k, for π_k and every π_c; refitting them on
+    each π_c's subset would make removing a cluster also change the proxy's conditioning (its target return is
+    the subset's mean return at a single preference). :func:`trex_core.proxies` therefore fits one and passes it
+    to every proxy of a cell."""
+
+    state_mean: np.ndarray  # (obs_dim,)
+    state_std: np.ndarray  # (obs_dim,)
+    return_coef: np.ndarray  # (n_obj, n_obj)
+    return_intercept: np.ndarray  # (n_obj,)
+
+    @classmethod
+    def fit(cls, data: Trajectories) -> Conditioning:
+        valid = np.arange(data.obs.shape[1])[None] < data.lengths[:, None]
+        states = data.obs[valid]
+        coef, intercept = fit_return_regression(data.preference, data.returns)
+        return cls(states.mean(0).astype(np.float32), safe_std(states).astype(np.float32), coef, intercept)
+
+
+def build_model(cfg: TrainConfig, data: Trajectories, env_spec: dict, conditioning: Conditioning | None = None) -> MODT:
+    """A fresh MODT(P) sized for the environment, conditioned with ``conditioning`` (default: fitted on data)."""
     sizes = (data.obs.shape[-1], data.actions.shape[-1], data.rtg.shape[-1])
     want = (env_spec["obs_dim"], env_spec["act_dim"], env_spec["n_obj"])
     if sizes != want:
@@ -119,13 +142,11 @@ def build_model(cfg: TrainConfig, data: Trajectories, env_spec: dict) -> MODT:
         n_embd=cfg.n_embd, n_head=cfg.n_head, dropout=cfg.dropout, max_ep_len=max(env_spec["max_steps"], 1),
     )  # fmt: skip
     model = MODT(mcfg)
-    valid = np.arange(data.obs.shape[1])[None] < data.lengths[:, None]
-    states = data.obs[valid]
-    model.state_mean.copy_(torch.as_tensor(states.mean(0)))
-    model.state_std.copy_(torch.as_tensor(safe_std(states)))
-    coef, intercept = fit_return_regression(data.preference, data.returns)
-    model.return_coef.copy_(torch.as_tensor(coef))
-    model.return_intercept.copy_(torch.as_tensor(intercept))
+    c = Conditioning.fit(data) if conditioning is None else conditioning
+    model.state_mean.copy_(torch.as_tensor(c.state_mean))
+    model.state_std.copy_(torch.as_tensor(c.state_std))
+    model.return_coef.copy_(torch.as_tensor(c.return_coef))
+    model.return_intercept.copy_(torch.as_tensor(c.return_intercept))
     return model
 
 
@@ -165,6 +186,7 @@ def train(
     desc: str = "training",
     save_every_s: float = 300.0,
     progress: bool = True,
+    conditioning: Conditioning | None = None,
 ) -> tuple[MODT, dict]:
     """Behaviour-clone MODT(P) on ``data``; returns the selected model and a training log.
 
@@ -172,14 +194,15 @@ def train(
     evaluations; the score is the mean over them of ω·R. With
     ``resume_path`` the optimiser, step and best weights are saved there every
     ``save_every_s`` seconds and a run with the same configuration continues
-    from it (another configuration is an error).
+    from it (another configuration is an error). ``conditioning``: the state normalisation and target-return
+    regression to use (default: fitted on ``data``).
     """
     spec = envs.spec(env)
     W = min(cfg.context, int(data.lengths.max()))
     if (data.lengths >= W).sum() == 0 or len(data.lengths) == 0:
         raise ValueError(f"no training trajectory is at least {W} steps long ({len(data.lengths)} given)")
     seed_everything(cfg.seed)
-    model = build_model(cfg, data, spec)
+    model = build_model(cfg, data, spec, conditioning)
     opt = torch.optim.AdamW(model.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
     sched = torch.optim.lr_scheduler.LambdaLR(opt, lambda s: min(1.0, (s + 1) / max(cfg.warmup, 1)))
     rng = np.random.default_rng(cfg.seed)
