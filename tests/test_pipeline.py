@@ -19,7 +19,7 @@ def _cfg(tmp_path, expert, **kw):
     base = dict(env="halfcheetah", preference=(0.5, 0.5), expert=str(expert), runs=str(tmp_path / "runs"),
                 sample=SampleConfig(m=3, T=40), segment=SegmentConfig(l=10, alpha=2),
                 cluster=ClusterConfig(k_min=2, k_max=3, n_init=2), proxy=PROXY, report_episodes=2,
-                min_train_segments=2)  # fmt: skip
+                min_train_segments=2, proxy_seeds=2, controls=1)  # fmt: skip
     return CellConfig(**{**base, **kw})
 
 
@@ -33,7 +33,7 @@ def test_cell_end_to_end_and_resume(tmp_path, tiny_expert):
     assert res.directory == tmp_path / "runs" / "halfcheetah" / "0.5-0.5" / "seed0"
     assert len(res.segments) == 3 * ((40 - 10) // 8 + 1)
     # the reported returns come from the report seeds, distinct from the selection seeds
-    assert set(res.returns["original"].seeds) == {200_000, 200_001}
+    assert set(res.returns["original.s0"].seeds) == set(res.returns["c0.control0"].seeds) == {200_000, 200_001}
     # a rerun loads every stage: nothing is retrained (the checkpoint files are untouched)
     stamps = {p: p.stat().st_mtime_ns for p in res.directory.rglob("*.pt")}
     again = pipeline.run_cell(cfg, progress=False)
@@ -59,7 +59,7 @@ def test_interrupted_cell_resumes(tmp_path, tiny_expert):
     res = pipeline.run_cell(cfg, progress=False)
     pol = res.directory / "policies"
     # simulate a kill during the last complementary policy: its files are gone, and a stage output is truncated
-    last = f"c{res.clusters.k - 1}"
+    last = f"c{res.clusters.k - 1}.s1"
     (pol / f"{last}.pt").unlink()
     (pol / f"{last}_returns.npz").unlink()
     keep = {p: p.stat().st_mtime_ns for p in pol.glob("*.pt")}
@@ -174,7 +174,7 @@ def test_a_killed_cell_resumes_with_what_it_finished(tmp_path, tiny_expert, modu
     root = _cfg(tmp_path / "killed", tiny_expert).directory
     finished = {p: p.stat().st_mtime_ns for p in root.rglob("*.sha256")}
     if (module, function, after) == ("policies", "train", 2):
-        assert root / "policies" / "original.pt.sha256" in finished
+        assert root / "policies" / "original.s0.pt.sha256" in finished
     resumed = pipeline.run_cell(_cfg(tmp_path / "killed", tiny_expert), progress=False)
     assert {p: p.stat().st_mtime_ns for p in finished} == finished  # nothing finished was computed again
     fresh = pipeline.run_cell(_cfg(tmp_path / "fresh", tiny_expert), progress=False)
@@ -182,7 +182,7 @@ def test_a_killed_cell_resumes_with_what_it_finished(tmp_path, tiny_expert, modu
 
 
 @pytest.mark.parametrize(
-    "item", ["sampling/episodes.npz", "clustering/clusters.npz", "policies/original.pt", "policies/c0_returns.npz"]
+    "item", ["sampling/episodes.npz", "clustering/clusters.npz", "policies/original.s0.pt", "policies/c0.control0_returns.npz"]
 )
 @pytest.mark.parametrize("damage", ["truncate", "flip"])
 def test_damaged_artifacts_are_detected_and_recomputed(tmp_path, tiny_expert, item, damage):
@@ -243,7 +243,7 @@ def test_load_cell_reads_a_run_cell_and_names_a_missing_one(tmp_path, tiny_exper
     assert not (tmp_path / "runs").exists()  # nothing written
     res = pipeline.run_cell(cfg, progress=False)
     pd.testing.assert_frame_equal(pipeline.load_cell(cfg).table, res.table)
-    (res.directory / "policies" / "c0.pt").unlink()
-    with pytest.raises(cache.NotComputed, match="c0.pt was not computed"):
+    (res.directory / "policies" / "c0.s1.pt").unlink()
+    with pytest.raises(cache.NotComputed, match="c0.s1.pt was not computed"):
         pipeline.load_cell(cfg)
-    assert not (res.directory / "policies" / "c0.pt").exists()  # not retrained
+    assert not (res.directory / "policies" / "c0.s1.pt").exists()  # not retrained

@@ -106,3 +106,62 @@ def table(
             r.update(actions[c])
         rows.append(r)
     return pd.DataFrame(rows)
+
+
+def attribute(w, expert, returns: dict, k: int, seed: int = 0, actions: dict | None = None) -> pd.DataFrame:
+    """The paper's table with 95% intervals and the size-matched random-removal control
+    (:mod:`trex_core.statistics`).
+
+    ``expert``: the expert's :class:`~trex_core.policies.Returns`; ``returns``: the report returns of every proxy
+    by item name (``original.s<s>``, ``c<c>.s<s>``, ``c<c>.control<r>``, :mod:`trex_core.proxies`). R^i of a
+    policy is the mean over its seeds of the mean over the report episodes. Columns, beside the paper's:
+    ``<name> lo`` / ``<name> hi`` for R1.., dR1.., dR and RAS; ``seeds``; ``R<i> std`` (report episodes, all
+    seeds pooled); ``dR control`` and ``RAS control`` (median over the cluster's random removals), ``dR<i> control``;
+    ``beyond control`` (ΔR), ``RAS beyond control`` and ``dR<i> beyond control``.
+    """
+    from . import statistics
+
+    w = np.asarray(w, float)
+    n = len(w)
+    rng = np.random.default_rng(seed)
+    pref = ";".join(f"{x:g}" for x in w)
+    group: dict[str, list] = {}
+    for name in sorted(returns):
+        group.setdefault(name.rsplit(".s", 1)[0] if ".control" not in name else name, []).append(returns[name].per_episode)
+    if "original" not in group:
+        raise ValueError(f"attribute needs the returns of pi_k ('original.s<s>'); got {sorted(returns)}")
+
+    def base(policy: str, per_seed: list, est) -> dict:
+        pooled = np.concatenate(per_seed)
+        r = {"preference": pref, "policy": policy, "seeds": est.seeds}
+        r |= {f"R{i + 1}": float(est.mean[i]) for i in range(n)}
+        r |= {f"R{i + 1} std": float(pooled[:, i].std()) for i in range(n)}
+        r |= {f"R{i + 1} {end}": v for i, (lo, hi) in enumerate(statistics.return_intervals(est, rng).values())
+              for end, v in (("lo", lo), ("hi", hi))}  # fmt: skip
+        return r
+
+    e = statistics.estimate([expert.per_episode])
+    k_est = statistics.estimate(group["original"])
+    rows = [base("expert", [expert.per_episode], e), base("original", group["original"], k_est)]
+    for c in range(k):
+        if f"c{c}" not in group:
+            continue
+        c_est = statistics.estimate(group[f"c{c}"])
+        r = base(f"c{c}", group[f"c{c}"], c_est)
+        dR = delta_r(k_est.mean, c_est.mean)
+        r |= {f"dR{i + 1}": float(dR[i]) for i in range(n)}
+        r["dR"], r["RAS"] = float(delta_r_norm(dR)), float(ras(w, dR))
+        for name, (lo, hi) in statistics.attribution_intervals(w, k_est, c_est, rng).items():
+            if name.startswith("d") or name == "RAS":
+                r[f"{name} lo"], r[f"{name} hi"] = lo, hi
+        controls = []
+        for name in sorted(g for g in group if g.startswith(f"c{c}.control")):
+            d = delta_r(k_est.mean, np.mean(group[name][0], 0))
+            controls.append(
+                {**{f"dR{i + 1}": float(d[i]) for i in range(n)}, "dR": float(delta_r_norm(d)), "RAS": float(ras(w, d))}
+            )
+        r |= statistics.control(r, controls, n)
+        if actions is not None and c in actions:
+            r |= actions[c]
+        rows.append(r)
+    return pd.DataFrame(rows)

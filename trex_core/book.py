@@ -2,10 +2,10 @@
 
 Profiles fix the budget of every cell:
 
-* ``full``: the paper's parameters (m=25, ε=0.05, T=500, l=20, α=5, k in 2..10)
-  and the default proxy budget; the committed book is built with it;
-* ``quick``: the same pipeline at a small budget (m=10, k in 2..3, 150 proxy steps; the nine
-  cells run two at a time: ~10 minutes here);
+* ``full``: the paper's parameters (m=25, ε=0.05, T=500, l=20, α=5, k in 3..10)
+  and the default proxy budget, seeds and controls (``CellConfig``); the committed book is built with it;
+* ``quick``: the same pipeline at a small budget (m=10, k in 3..4, 150 proxy steps, 2 proxy seeds,
+  1 control per cluster; the nine cells run two at a time);
 * ``smoke``: tiny budgets for CI (seconds per cell).
 
 The batch is resumable: an executed notebook records the hash of its
@@ -38,9 +38,11 @@ PROFILES: dict[str, dict] = {
     "full": {},
     "quick": {
         "sample": SampleConfig(m=10, T=500),
-        "cluster": ClusterConfig(k_min=2, k_max=3, n_init=4),
+        "cluster": ClusterConfig(k_min=3, k_max=4, n_init=4),
         "proxy": TrainConfig(steps=150, eval_every=75, select_episodes=1, warmup=50),
         "report_episodes": 4,
+        "proxy_seeds": 2,
+        "controls": 1,
     },
     "smoke": {
         "sample": SampleConfig(m=3, T=60),
@@ -49,6 +51,8 @@ PROFILES: dict[str, dict] = {
         "proxy": TrainConfig(n_layer=1, n_embd=16, context=10, steps=10, eval_every=5, select_episodes=1, warmup=2),
         "report_episodes": 2,
         "min_train_segments": 2,
+        "proxy_seeds": 2,
+        "controls": 1,
     },
 }
 

@@ -50,8 +50,8 @@ VERSIONS = {
     "encoding": 1,
     "clustering": 1,
     "evaluation": 1,
-    "policies": 1,
-    "attribution": 1,
+    "policies": 2,  # 2: one conditioning for every proxy of a cell, seed replicates and controls
+    "attribution": 2,  # 2: intervals and the random-removal control
 }
 
 

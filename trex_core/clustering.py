@@ -21,8 +21,8 @@ from sklearn.metrics import silhouette_score
 class ClusterConfig:
     """Settings of the K-means clustering and the silhouette search."""
 
-    k_min: int = 2
-    """Smallest number of clusters tried."""
+    k_min: int = 3
+    """Smallest number of clusters tried (3, the authors' code: every cell of the paper has 3, 4 or 6 clusters)."""
     k_max: int = 10
     """Largest number of clusters tried."""
     n_init: int = 10

@@ -10,23 +10,17 @@ where it stopped and a damaged file is computed again.
 
 from __future__ import annotations
 
-import multiprocessing
-import os
 import time
-import warnings
-from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
 import numpy as np
 import pandas as pd
-import torch
-from tqdm import tqdm
 
-from . import artifacts, attribution, cache, clustering, encoding, envs, experts, policies, sampling, segments
+from . import artifacts, attribution, cache, clustering, encoding, envs, experts, policies, proxies, sampling, segments
 from .clustering import ClusterConfig, Clusters
 from .encoding import Embeddings
-from .modt import MODT, MODTActor
+from .modt import MODTActor
 from .policies import Returns, TrainConfig
 from .sampling import Episodes, SampleConfig
 from .seeding import seed_everything
@@ -57,6 +51,10 @@ class CellConfig:
     """Size and budget of pi_k and every pi_c (identical for all)."""
     report_episodes: int = 10
     """Evaluation episodes per policy for the reported returns."""
+    proxy_seeds: int = 3
+    """N: training seeds of pi_k and of every pi_c (the table's intervals are over them and the report episodes)."""
+    controls: int = 3
+    """R: size-matched random removals per cluster, each a proxy trained on the rest (0: no control)."""
     report_seed: int = 200_000
     """First seed of the report episodes (disjoint from the selection seeds)."""
     min_train_segments: int = 10
@@ -92,6 +90,10 @@ class CellConfig:
         clustering.check_config(self.cluster, n_max)
         if self.report_episodes < 1:
             raise ValueError(f"report_episodes={self.report_episodes}; expected at least 1")
+        if self.proxy_seeds < 1 or self.controls < 0:
+            raise ValueError(
+                f"proxy_seeds={self.proxy_seeds}, controls={self.controls}; expected proxy_seeds >= 1 and controls >= 0"
+            )
         return spec
 
 
@@ -175,42 +177,29 @@ def run_cell(
     evaluate_expert = timed("expert evaluation", lambda: policies.evaluate(expert, cfg.env, w, report, cfg.sample.T))
     returns = {"expert": ev.arrays("expert.npz", Returns, evaluate_expert)}
     p_cfg = TrainConfig(**{**asdict(cfg.proxy), "seed": cfg.proxy.seed + cfg.seed})
+    jobs, skipped = proxies.plan(cl.labels, cfg.proxy_seeds, cfg.controls, cfg.seed, cfg.min_train_segments)
     po = cache.Stage(root, "policies", cs.key, p_cfg, report, cfg.min_train_segments, readonly=readonly)
-    masks = {"original": np.ones(len(seg), bool)} | {f"c{c}": cl.labels != c for c in range(cl.k)}
-    skipped, jobs = {}, {}
-    for name, keep in masks.items():
-        if keep.sum() < cfg.min_train_segments:
-            if name == "original":
-                raise ValueError(
-                    f"D_k has {len(seg)} sub-trajectories; pi_k needs at least min_train_segments={cfg.min_train_segments}"
-                )
-            skipped[int(name[1:])] = f"only {int(keep.sum())} sub-trajectories left without it (< {cfg.min_train_segments})"
-            warnings.warn(f"cluster {name}: {skipped[int(name[1:])]}; not trained", stacklevel=2)
-            continue
-        jobs[name] = (po.dir, name, seg.subset(keep), cfg.env, w, p_cfg, cfg.sample.T, report)
+    conditioning = policies.Conditioning.fit(policies.Trajectories.from_segments(seg))  # shared by every proxy
     t0 = time.time()
-    trained = any(not po.path(f"{name}_returns.npz.sha256").exists() for name in jobs)
+    trained = any(not po.path(f"{j.name}_returns.npz.sha256").exists() for j in jobs)
     if readonly:
-        for name in jobs:
-            for item in (f"{name}.pt", f"{name}_returns.npz"):
-                if not po.valid(item):
-                    raise cache.NotComputed(f"{po.path(item)} was not computed (or is damaged)")
-    models = _train_proxies(jobs, workers, progress)
-    for name in models:
-        returns[name] = artifacts.load_arrays(Returns, po.path(f"{name}_returns.npz"))
+        proxies.require(jobs, po)
+    models, proxy_returns = proxies.train_all(
+        jobs, po.dir, seg, cfg.env, w, p_cfg, cfg.sample.T, report, conditioning, workers, progress
+    )
+    returns |= proxy_returns
     if trained:
         timings["policies"] = time.time() - t0
-    # 6. attribution
+    # 6. attribution (action deviations: replicate 0 of pi_k against replicate 0 of each pi_c)
     t0 = time.time()
-    a_k = attribution.predict_actions(models["original"], seg)
+    a_k = attribution.predict_actions(models["original.s0"], seg)
     actions = {
-        c: attribution.action_deviation(a_k, attribution.predict_actions(models[f"c{c}"], seg), cl.labels, c)
-        for c in range(cl.k) if f"c{c}" in models
+        c: attribution.action_deviation(a_k, attribution.predict_actions(models[f"c{c}.s0"], seg), cl.labels, c)
+        for c in range(cl.k) if f"c{c}.s0" in models
     }  # fmt: skip
-    comp = {c: returns[f"c{c}"].mean for c in range(cl.k) if f"c{c}" in returns}
-    stds = {k: r.std for k, r in returns.items()}
-    df = attribution.table(w, returns["expert"].mean, returns["original"].mean, comp, actions, stds)
-    df.insert(2, "size", [np.nan, len(seg)] + [int(cl.sizes[c]) for c in comp])
+    df = attribution.attribute(w, returns["expert"], proxy_returns, cl.k, seed=cfg.seed, actions=actions)
+    trained_clusters = [int(p[1:]) for p in df.policy[2:]]
+    df.insert(2, "size", [np.nan, len(seg)] + [int(cl.sizes[c]) for c in trained_clusters])
     df["note"] = ""
     skipped_rows = [
         {"preference": df.preference[0], "policy": f"c{c}", "size": int(cl.sizes[c]), "note": why} for c, why in skipped.items()
@@ -234,55 +223,6 @@ def load_cell(cfg: CellConfig) -> CellResult:
         return run_cell(cfg, progress=False, readonly=True)
     except cache.NotComputed as e:
         raise cache.NotComputed(f"cell {cfg.env} at ω = {cfg.preference} (seed {cfg.seed}) was not run: {e}") from e
-
-
-def _proxy(stage_dir: Path, name: str, seg: Segments, env, w, p_cfg: TrainConfig, T: int, report, progress=False) -> None:
-    """Train one proxy (pi_k or a pi_c) unless its checkpoint is cached, then evaluate it on the report seeds;
-    each is an item of the policies stage (run in a worker process when several train at once)."""
-    stage, best = cache.Stage.at(stage_dir), {}
-
-    def fit() -> MODT:
-        resume = stage.path(f"{name}.resume.pt")
-        model, log = policies.train(
-            policies.Trajectories.from_segments(seg), env, p_cfg, [w], T, resume_path=resume, desc=f"training {name}",
-            progress=progress,
-        )  # fmt: skip
-        artifacts.save_json(stage.path(f"{name}.json"), log)
-        best["step"] = log["best_step"]
-        resume.unlink(missing_ok=True)
-        resume.with_suffix(".json").unlink(missing_ok=True)
-        return model
-
-    def save(path: Path, model: MODT) -> None:
-        artifacts.save_checkpoint(path, model.checkpoint(train_log_best_step=best["step"]))
-
-    def load(path: Path) -> MODT:
-        return MODT.from_checkpoint(artifacts.load_checkpoint(path))
-
-    model = stage.item(f"{name}.pt", load, fit, save)
-    stage.arrays(f"{name}_returns.npz", Returns, lambda: policies.evaluate(model, env, w, report, T))
-
-
-def _worker_init(threads: int) -> None:
-    torch.set_num_threads(threads)
-
-
-def _train_proxies(jobs: dict, workers: int, progress: bool) -> dict[str, MODT]:
-    """Run :func:`_proxy` for every job, ``workers`` at a time; returns the trained models by name."""
-    bar = tqdm(total=len(jobs), desc="pi_k and pi_c", disable=not progress)
-    if workers == 1 or len(jobs) == 1:
-        for job in jobs.values():
-            _proxy(*job, progress=progress)
-            bar.update(1)
-    else:
-        threads = max(1, (os.cpu_count() or 1) // workers)
-        ctx = multiprocessing.get_context("spawn")
-        with ProcessPoolExecutor(workers, mp_context=ctx, initializer=_worker_init, initargs=(threads,)) as pool:
-            for fut in as_completed([pool.submit(_proxy, *job) for job in jobs.values()]):
-                fut.result()
-                bar.update(1)
-    bar.close()
-    return {name: MODT.from_checkpoint(artifacts.load_checkpoint(job[0] / f"{name}.pt")) for name, job in jobs.items()}
 
 
 def _csv(df: pd.DataFrame, path: Path) -> None:
