@@ -51,3 +51,29 @@ def test_table_columns():
     assert list(df.policy) == ["expert", "original", "c0", "c1"]
     assert {"R1", "R2", "dR1", "dR2", "dR", "RAS"} <= set(df.columns)
     assert df.loc[3, "dR"] == 0
+
+
+def _returns(rng, mean, n=10, sd=5.0):
+    from trex_core.policies import Returns
+
+    return Returns(mean + rng.standard_normal((n, 2)) * sd, np.arange(n), np.array([0.5, 0.5]))
+
+
+def test_attribute_intervals_and_control():
+    rng = np.random.default_rng(0)
+    returns = {f"original.s{s}": _returns(rng, [1000.0 + 5 * s, 800.0]) for s in range(3)}
+    returns |= {f"c0.s{s}": _returns(rng, [700.0, 900.0 + 5 * s]) for s in range(3)}  # a large, directed effect
+    returns |= {f"c1.s{s}": _returns(rng, [995.0, 801.0 + 3 * s]) for s in range(3)}  # no effect
+    for c in (0, 1):
+        returns |= {f"c{c}.control{r}": _returns(rng, [990.0 - 5 * r, 805.0]) for r in range(3)}
+    t = attribution.attribute([0.5, 0.5], _returns(rng, [1010.0, 790.0]), returns, k=2, seed=0)
+    assert list(t.policy) == ["expert", "original", "c0", "c1"] and list(t.seeds) == [1, 3, 3, 3]
+    for name in ("R1", "R2", "dR1", "dR2", "dR", "RAS"):
+        rows = t.dropna(subset=[name])
+        assert (rows[f"{name} lo"] <= rows[name]).all() and (rows[name] <= rows[f"{name} hi"]).all(), name
+    c0, c1 = t.iloc[2], t.iloc[3]
+    assert c0["beyond control"] and c0["dR1 beyond control"] and c0["dR2 beyond control"] and c0.dR1 > 0 > c0.dR2
+    assert not c1["beyond control"] and not c1["dR1 beyond control"]
+    np.testing.assert_allclose(c0.R1, np.mean([returns[f"c0.s{s}"].per_episode[:, 0].mean() for s in range(3)]))
+    with pytest.raises(ValueError, match="needs the returns of pi_k"):
+        attribution.attribute([0.5, 0.5], _returns(rng, [1.0, 1.0]), {"c0.s0": returns["c0.s0"]}, k=1)

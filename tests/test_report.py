@@ -133,3 +133,26 @@ def test_population_table_names_the_policy_used_at_each_paper_preference():
     # (0.25, 0.75): 112.5 vs 120 -> the ω=(0.5, 0.5) policy; the one trained at (1, 0) is never used
     assert list(t["acts at the paper's ω"]) == ["", "(0.25, 0.75), (0.5, 0.5), (0.75, 0.25)", ""]
     assert report.population({"training": {"behaviour_population": None}}) is None
+
+
+def test_interval_table_and_control_sentences():
+    import numpy as np
+
+    from trex_core import attribution
+    from trex_core.policies import Returns
+
+    rng = np.random.default_rng(0)
+
+    def ret(m):
+        return Returns(np.asarray(m) + rng.standard_normal((8, 2)), np.arange(8), np.array([0.5, 0.5]))
+
+    returns = {f"original.s{s}": ret([100.0, 80.0]) for s in range(2)} | {f"c0.s{s}": ret([60.0, 90.0]) for s in range(2)}
+    returns |= {"c0.control0": ret([99.0, 80.0])}
+    t = attribution.attribute([0.5, 0.5], ret([100.0, 80.0]), returns, k=1)
+    t.insert(2, "size", [np.nan, 20, 5])
+    shown = report.interval_table(t)
+    assert shown.loc[2, "R1"].startswith("60 [") and shown.loc[2, "beyond control"].startswith("ΔR")
+    assert shown.loc[2, "RAS"].count(".") == 3  # three decimals, with its interval
+    assert "c0 (5 sub-trajectories): ΔR" in report.describe_control(t) and "beyond control" in report.describe_control(t)
+    styled = report.bold_beyond_control(shown, t).to_html()
+    assert "font-weight: bold" in styled

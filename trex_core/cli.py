@@ -156,7 +156,7 @@ def _pla(args) -> int:
     matplotlib.use("Agg")
     import pandas as pd
 
-    from . import plots
+    from . import plots, report
     from .clustering import ClusterConfig
     from .pipeline import CellConfig, run_cell
     from .policies import TrainConfig
@@ -174,8 +174,9 @@ def _pla(args) -> int:
     plots.pca(res.clusters).savefig(out / "pca.png", dpi=120)
     plots.silhouette(res.clusters).savefig(out / "silhouette.png", dpi=120)
     plots.tradeoff(res.table).savefig(out / "tradeoff.png", dpi=120)
-    with pd.option_context("display.width", 200, "display.max_columns", 30, "display.float_format", "{:.3f}".format):
-        print(res.table.drop(columns=[c for c in res.table.columns if c.endswith("std")]).to_string(index=False))
+    with pd.option_context("display.width", 250, "display.max_columns", 30, "display.max_colwidth", 40):
+        print(report.interval_table(res.table).to_string(index=False))
+    print("\n" + report.describe_control(res.table))
     print(f"\nk = {res.clusters.k} (silhouette {res.clusters.silhouette.max():.3f})")
     print(f"wrote {out}/table.csv, pca.png, silhouette.png, tradeoff.png")
     print("stage wall times (s): " + ", ".join(f"{k} {v:.1f}" for k, v in res.timings.items()))

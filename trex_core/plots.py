@@ -32,14 +32,19 @@ def pca(cl: Clusters, ax=None, title: str = ""):
 
 
 def tradeoff(df: pd.DataFrame, ax=None, title: str = ""):
-    """Every policy at its mean (R^1, R^2) with the spread (±1 std) over the report episodes."""
+    """Every policy at its mean (R^1, R^2) with its 95% interval (tables with intervals) or the spread (±1 std)
+    over the report episodes."""
     fig, ax = _fig(ax, (5, 4))
     for _, r in df.iterrows():
         fixed = {"expert": ("k", "s"), "original": ("C7", "D")}
         style = fixed[r["policy"]] if r["policy"] in fixed else (f"C{int(r['policy'][1:])}", "o")
         if np.isnan(r["R1"]):  # a cluster too large to remove: no policy to plot
             continue
-        xerr, yerr = r.get("R1 std", np.nan), r.get("R2 std", np.nan)
+        if pd.notna(r.get("R1 lo", np.nan)):
+            xerr = [[r["R1"] - r["R1 lo"]], [r["R1 hi"] - r["R1"]]]
+            yerr = [[r["R2"] - r["R2 lo"]], [r["R2 hi"] - r["R2"]]]
+        else:
+            xerr, yerr = r.get("R1 std", np.nan), r.get("R2 std", np.nan)
         ax.errorbar(r["R1"], r["R2"], xerr=xerr, yerr=yerr, fmt=style[1], color=style[0], capsize=3, label=r["policy"])
     orig = df[df.policy == "original"].iloc[0]
     ax.axvline(orig.R1, color="C7", lw=0.6, ls=":")

@@ -10,6 +10,7 @@
 
 from __future__ import annotations
 
+import re
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -197,6 +198,78 @@ def bold_max(df: pd.DataFrame, cols=("dR", "RAS")):
         return styles
 
     return df.style.apply(per_pref, subset=list(cols)).format(precision=3, na_rep="").hide(axis="index")
+
+
+def interval_table(table: pd.DataFrame, digits: int = 3) -> pd.DataFrame:
+    """A cell's table for reading: each quantity as "mean [lo, hi]" (95% interval), the controls and the verdict."""
+    n = sum(1 for c in table.columns if re.fullmatch(r"R\d+", c))
+    out = table[["policy", "size", "seeds"]].copy() if "seeds" in table else table[["policy", "size"]].copy()
+    names = [f"R{i}" for i in range(1, n + 1)] + [f"dR{i}" for i in range(1, n + 1)] + ["dR", "RAS"]
+    for name in names:
+        if name not in table:
+            continue
+        fmt = "{:.0f}" if re.fullmatch(r"R\d+", name) else f"{{:.{digits}f}}"
+
+        def cell(r, name=name, fmt=fmt):
+            if pd.isna(r[name]):
+                return ""
+            iv = (
+                f" [{fmt.format(r[name + ' lo'])}, {fmt.format(r[name + ' hi'])}]"
+                if f"{name} lo" in r and pd.notna(r[f"{name} lo"])
+                else ""
+            )
+            return fmt.format(r[name]) + iv
+
+        out[name] = table.apply(cell, axis=1)
+    for name in ("dR control", "RAS control"):
+        if name in table:
+            out[name] = table[name].map(lambda v: "" if pd.isna(v) else f"{v:.{digits}f}")
+    if "beyond control" in table:
+        out["beyond control"] = table.apply(_verdict, axis=1)
+    if "note" in table:
+        out["note"] = table["note"].fillna("")
+    return out
+
+
+def _verdict(r) -> str:
+    if r.get("beyond control") is None or pd.isna(r.get("beyond control")):
+        return ""
+    parts = ["ΔR" if r["beyond control"] else "", "RAS" if r.get("RAS beyond control") else ""]
+    parts += [f"ΔR^{i}" for i in range(1, 10) if r.get(f"dR{i} beyond control") is True]
+    parts = [p for p in parts if p]
+    return ", ".join(parts) if parts else "no"
+
+
+def bold_beyond_control(display: pd.DataFrame, table: pd.DataFrame):
+    """A Styler of :func:`interval_table` with ΔR(c) in bold where the cluster is beyond control (RAS likewise);
+    tables without the control fall back to the paper's rule (the largest in bold)."""
+    if "beyond control" not in table:
+        return bold_max(table)
+
+    def col_style(col):
+        flag = {"dR": "beyond control", "RAS": "RAS beyond control"}[col.name]
+        return ["font-weight: bold" if table.loc[i, flag] is True else "" for i in col.index]
+
+    return display.style.apply(col_style, subset=[c for c in ("dR", "RAS") if c in display]).hide(axis="index")
+
+
+def describe_control(table: pd.DataFrame) -> str:
+    """Which removals are beyond their size-matched random removals, and on which objectives, in which direction."""
+    if "beyond control" not in table:
+        return ""
+    comp = table[table.policy.str.match(r"c\d+$") & table.R1.notna()]
+    if comp["beyond control"].isna().all():
+        return "No random-removal control was trained for this cell."
+    lines = []
+    for _, r in comp.iterrows():
+        objs = [f"R^{i} {'down' if r[f'dR{i}'] > 0 else 'up'}" for i in range(1, 10) if r.get(f"dR{i} beyond control") is True]
+        what = "beyond control" if r["beyond control"] else "within what removing as much random data does"
+        lines.append(f"{r.policy} ({int(r['size'])} sub-trajectories): ΔR {r.dR:.3f} [{r['dR lo']:.3f}, {r['dR hi']:.3f}] "
+                     f"against {r['dR control']:.3f} for random removals of the same size, {what}"
+                     + (f"; per objective beyond control: {', '.join(objs)}" if objs else "") + ".")  # fmt: skip
+    seeds = int(comp.seeds.iloc[0]) if "seeds" in comp else 1
+    note = "" if seeds > 1 else " With one proxy seed, training-seed variation is not in the intervals."
+    return " ".join(lines) + note
 
 
 def expert_quality(cards: dict[str, dict]) -> pd.DataFrame:
