@@ -37,5 +37,6 @@ parts:
       - file: book/clusters
       - file: book/paper_audit
       - file: book/claims
+      - file: book/stability
       - file: book/reproduce
       - file: book/provenance

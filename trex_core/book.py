@@ -109,6 +109,11 @@ def cell_config(env: str, preference, profile: str | None = None, seed: int = 0,
     return cfg
 
 
+#: per profile: extra sampling seeds of the stability chapter's re-sampling, and of its whole attributions
+#: (the (0.5, 0.5) cells)
+STABILITY = {"full": (4, 2), "quick": (2, 1), "smoke": (1, 1)}
+
+
 def load_cell(env: str, preference, profile: str | None = None):
     """The result of one of the book's cells, read only (a summary chapter never recomputes a cell): a cell that
     was not run raises :class:`trex_core.cache.NotComputed` naming it."""
@@ -127,7 +132,7 @@ def jobs() -> list[tuple[str, Path, dict]]:
     for env in PAPER_ENVS:
         for w in PAPER_PREFERENCES:
             out.append(("pla.ipynb", Path(f"cells/{env}_{pref_tag(w)}.ipynb"), {"env": env, "preference": list(w)}))
-    for nb in ("experts.ipynb", "tables.ipynb", "clusters.ipynb", "paper_audit.ipynb", "claims.ipynb"):
+    for nb in ("experts.ipynb", "tables.ipynb", "clusters.ipynb", "paper_audit.ipynb", "claims.ipynb", "stability.ipynb"):
         out.append((nb, Path(nb), {}))
     return out
 

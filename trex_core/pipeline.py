@@ -115,7 +115,12 @@ class CellResult:
 
 
 def run_cell(
-    cfg: CellConfig, progress: bool = True, workers: int = 1, sample_workers: int = 1, readonly: bool = False
+    cfg: CellConfig,
+    progress: bool = True,
+    workers: int = 1,
+    sample_workers: int = 1,
+    readonly: bool = False,
+    until: str | None = None,
 ) -> CellResult:
     """PLA at one preference: sample D_k, split, encode, cluster, train pi_k and every pi_c, attribute.
 
@@ -124,8 +129,11 @@ def run_cell(
     ``sample_workers`` > 1 samples D_k in that many processes (:func:`sampling.sample`); D_k is the
     same up to floating-point noise, which the dynamics can grow, and a cached D_k is kept either way.
     ``readonly=True`` only loads a cell that was run: nothing is computed or written, and a missing stage
-    raises :class:`cache.NotComputed` naming it (see :func:`load_cell`).
+    raises :class:`cache.NotComputed` naming it (see :func:`load_cell`). ``until="clustering"`` stops after
+    step 3 (D_k, its sub-trajectories, embeddings and clusters; no proxies, ``table`` is None).
     """
+    if until not in (None, "clustering"):
+        raise ValueError(f"until={until!r}; expected None or 'clustering'")
     if workers < 1 or sample_workers < 1:
         raise ValueError(f"workers={workers}, sample_workers={sample_workers}; expected at least 1 each")
     spec = cfg.validate()
@@ -171,6 +179,8 @@ def run_cell(
     c_cfg = ClusterConfig(**{**asdict(cfg.cluster), "random_state": cfg.cluster.random_state + cfg.seed})
     cs = cache.Stage(root, "clustering", en.key, c_cfg, readonly=readonly)
     cl = cs.arrays("clusters.npz", Clusters, timed("clustering", lambda: clustering.cluster(emb.vectors, c_cfg)))
+    if until == "clustering":
+        return CellResult(cfg, episodes, seg, emb, cl, {}, None, timings, {}, root)
     # 5. the expert, pi_k and every pi_c, evaluated on the report seeds
     report = [cfg.report_seed + j for j in range(cfg.report_episodes)]
     ev = cache.Stage(root, "evaluation", expert_id, spec["env_id"], cfg.preference, report, cfg.sample.T, readonly=readonly)

@@ -1,0 +1,49 @@
+import numpy as np
+import pytest
+
+from trex_core import pipeline, stability
+from trex_core.clustering import Clusters
+
+
+def _clusters(centroids, labels):
+    c = np.asarray(centroids, np.float32)
+    k = len(c)
+    return Clusters(
+        np.asarray(labels), c, np.array([k]), np.array([0.5]), np.arange(k), np.zeros((len(labels), 2)), np.zeros((k, 2))
+    )
+
+
+def test_match_is_one_to_one_on_centroid_distance():
+    ref = _clusters([[0, 0], [10, 0], [0, 10]], [0, 1, 2])
+    other = _clusters([[0, 9], [1, 0], [11, 1]], [0, 1, 2])
+    assert stability.match(ref, other) == {0: 2, 1: 0, 2: 1}
+    fewer = _clusters([[9, 0], [0, 1]], [0, 1])
+    assert stability.match(ref, fewer) == {0: 1, 1: 0}
+
+
+def test_assign_to_nearest_centroid():
+    ref = _clusters([[0, 0], [10, 0]], [0, 1])
+    np.testing.assert_array_equal(stability.assign(np.array([[1, 1], [9, -1], [6, 0]]), ref), [0, 1, 1])
+
+
+def test_resample_reports_every_seed(tmp_path, tiny_expert):
+    from test_pipeline import _cfg
+
+    cfg = _cfg(tmp_path, tiny_expert)
+    t = stability.resample(cfg, seeds=(1, 2))
+    assert list(t.seed) == [0, 1, 2] and t["ARI vs seed 0"].iloc[0] == pytest.approx(1.0)
+    assert t["ARI vs seed 0"].between(-1, 1).all() and (t.k >= 2).all()
+    assert not (cfg.directory.parent / "seed1" / "policies").exists()  # sampling and clustering only
+    with pytest.raises(ValueError, match="must not contain 0"):
+        stability.resample(cfg, seeds=(0, 1))
+
+
+def test_compare_matches_two_attributions(tmp_path, tiny_expert):
+    from dataclasses import replace
+
+    from test_pipeline import _cfg
+
+    cfg = _cfg(tmp_path, tiny_expert)
+    a, b = pipeline.run_cell(cfg, progress=False), pipeline.run_cell(replace(cfg, seed=1), progress=False)
+    t = stability.compare(a, b)
+    assert len(t) == min(a.clusters.k, b.clusters.k) and {"dR", "dR (seed 0)", "beyond control"} <= set(t.columns)

@@ -1,0 +1,90 @@
+"""Stability across sampling seeds: does another D_k give the same clusters and the same verdicts?
+
+A cell's clusters come from one D_k, m episodes sampled with one seed; floating-point differences between
+CPUs are enough to change an episode (the attribution issue measured it). This module re-samples D_k with
+other cell seeds (sampling, splitting, encoding and clustering only: cheap) and compares each clustering with
+seed 0's:
+
+* :func:`resample`: for each seed, the chosen k, the cluster sizes, the silhouette, and the adjusted Rand
+  index (scikit-learn) between the seed-0 K-means' assignment of the new D_k (each embedding to its nearest
+  seed-0 centroid; the encoder is the same expert, so the embeddings share one space) and the new D_k's own
+  clustering. ARI 1: the same partition; 0: no better than chance.
+* :func:`match`: clusters of two seeds matched one to one on centroid distance (the Hungarian algorithm,
+  scipy), so that a whole attribution can be compared cluster by cluster (:func:`compare`).
+"""
+
+from __future__ import annotations
+
+from dataclasses import replace
+
+import numpy as np
+import pandas as pd
+from scipy.optimize import linear_sum_assignment
+from sklearn.metrics import adjusted_rand_score
+
+from .clustering import Clusters
+from .pipeline import CellConfig, run_cell
+
+
+def assign(vectors: np.ndarray, clusters: Clusters) -> np.ndarray:
+    """Each vector's nearest centroid of ``clusters``."""
+    d = np.linalg.norm(np.asarray(vectors, float)[:, None] - clusters.centroids[None].astype(float), axis=-1)
+    return d.argmin(1)
+
+
+def resample(cfg: CellConfig, seeds=(1, 2, 3, 4), progress: bool = False) -> pd.DataFrame:
+    """One row per cell seed (0 and ``seeds``): sub-trajectories, k, cluster sizes, silhouette, ARI against seed 0."""
+    if 0 in seeds:
+        raise ValueError(f"seeds {list(seeds)} must not contain 0, the reference seed")
+    base = run_cell(replace(cfg, seed=0), progress=progress, until="clustering")
+    rows = []
+    for s in (0, *seeds):
+        res = base if s == 0 else run_cell(replace(cfg, seed=s), progress=progress, until="clustering")
+        cl = res.clusters
+        ari = adjusted_rand_score(assign(res.embeddings.vectors, base.clusters), cl.labels)
+        rows.append({
+            "seed": s, "sub-trajectories": len(res.segments), "k": cl.k,
+            "sizes": " / ".join(str(int(n)) for n in sorted(cl.sizes, reverse=True)),
+            "largest share": float(cl.sizes.max() / cl.sizes.sum()), "silhouette": float(cl.silhouette.max()),
+            "ARI vs seed 0": float(ari),
+        })  # fmt: skip
+    return pd.DataFrame(rows)
+
+
+def match(reference: Clusters, other: Clusters) -> dict[int, int]:
+    """{cluster of ``other``: the cluster of ``reference`` it is matched to}, one to one on centroid distance;
+    with different k, the surplus clusters stay unmatched."""
+    cost = np.linalg.norm(other.centroids[:, None].astype(float) - reference.centroids[None].astype(float), axis=-1)
+    rows, cols = linear_sum_assignment(cost)
+    return {int(r): int(c) for r, c in zip(rows, cols)}
+
+
+def compare(reference, other) -> pd.DataFrame:
+    """Two results of one cell (other sampling seeds), cluster by matched cluster: size, ΔR(c), RAS(c) and
+    whether each is beyond control, with the reference cluster each one is matched to."""
+    pairs = match(reference.clusters, other.clusters)
+    ref = reference.table.set_index("policy")
+    oth = other.table.set_index("policy")
+    rows = []
+    for c_other, c_ref in sorted(pairs.items(), key=lambda kv: kv[1]):
+        if f"c{c_ref}" not in ref.index or f"c{c_other}" not in oth.index:
+            continue
+        a, b = ref.loc[f"c{c_ref}"], oth.loc[f"c{c_other}"]
+        row = {"seed-0 cluster": f"c{c_ref}", "matched": f"c{c_other}", "size (seed 0)": a["size"], "size": b["size"]}
+        for col in ("dR", "RAS", "beyond control"):
+            if col in ref:
+                row[f"{col} (seed 0)"], row[col] = a[col], b[col]
+        rows.append(row)
+    return pd.DataFrame(rows)
+
+
+def top_persists(reference, other) -> bool:
+    """Whether seed 0's cluster of largest ΔR(c) is matched to the other seed's cluster of largest ΔR(c)."""
+    pairs = match(reference.clusters, other.clusters)
+
+    def top(table):
+        comp = table[table.policy.str.match(r"c\d+$") & table.dR.notna()]
+        return int(comp.loc[comp.dR.idxmax()].policy[1:]) if len(comp) else None
+
+    t_ref, t_other = top(reference.table), top(other.table)
+    return t_ref is not None and t_other is not None and pairs.get(t_other) == t_ref
