@@ -156,3 +156,57 @@ def test_interval_table_and_control_sentences():
     assert "c0 (5 sub-trajectories): ΔR" in report.describe_control(t) and "beyond control" in report.describe_control(t)
     styled = report.bold_beyond_control(shown, t).to_html()
     assert "font-weight: bold" in styled
+
+
+def _interval_results(effect, control_effect):
+    """Nine interval tables: HalfCheetah (0.5, 0.5)'s c0 moves R1 up and R2 down by ``effect``, its random removals
+    by ``control_effect``; everything else moves nothing."""
+    from trex_core.policies import Returns
+
+    rng = np.random.default_rng(0)
+
+    def ret(m):
+        return Returns(np.asarray(m, float) + rng.standard_normal((10, 2)), np.arange(10), np.array([0.5, 0.5]))
+
+    res = {}
+    for env in ("halfcheetah", "ant", "swimmer"):
+        for pref in ("0.25;0.75", "0.5;0.5", "0.75;0.25"):
+            hit = (env, pref) == ("halfcheetah", "0.5;0.5")
+            e, ce = (effect, control_effect) if hit else (0.0, 0.0)
+            r = {f"original.s{s}": ret([100, 100]) for s in range(3)}
+            r |= {f"c0.s{s}": ret([100 + e, 100 - e]) for s in range(3)} | {f"c1.s{s}": ret([100, 100]) for s in range(3)}
+            r |= {f"c{c}.control{j}": ret([100 + ce, 100 - ce]) for c in (0, 1) for j in range(3)}
+            w = [float(x) for x in pref.split(";")]
+            res[(env, pref)] = attribution.attribute(w, ret([100, 100]), r, k=2)
+    return res
+
+
+def test_claims_on_interval_tables_need_the_control():
+    first = report.claims(_interval_results(effect=20, control_effect=0), n_episodes=10)[0]
+    assert first.verdict == "reproduced"
+    # the same move, but removing as much random data moves the objectives as much: not a behaviour's effect
+    assert report.claims(_interval_results(effect=20, control_effect=20), n_episodes=10)[0].verdict == "not reproduced"
+
+
+
+def test_no_effect_is_rarely_called_a_deviation():
+    """Pure noise: the fraction of (cluster, objective) pairs called deviations stays under the 5% of one interval."""
+    from trex_core.policies import Returns
+
+    rng = np.random.default_rng(3)
+
+    def ret():
+        return Returns(100 + rng.standard_normal((10, 2)), np.arange(10), np.array([0.5, 0.5]))
+
+    flagged, total = 0, 0
+    for _ in range(150):
+        r = {f"original.s{s}": ret() for s in range(3)} | {f"c0.s{s}": ret() for s in range(3)}
+        r |= {f"c0.control{j}": ret() for j in range(3)}
+        dev = report.deviations(attribution.attribute([0.5, 0.5], ret(), r, k=1, seed=int(rng.integers(1 << 20))), 10)
+        flagged += int(dev[["sig1", "sig2"]].values.sum())
+        total += 2
+    assert flagged / total < 0.05
+
+
+def test_the_gap_limit_is_the_papers_largest_gap():
+    assert 0.10 < report.paper_gap_limit() < 0.11

@@ -98,12 +98,53 @@ class Claim:
     why: str
 
 
-def claims(results: dict[tuple[str, str], pd.DataFrame], n_episodes: int, gap_limit: float = 0.2) -> list[Claim]:
-    """Check the paper's qualitative claims against our tables.
+def deviations(table: pd.DataFrame, n_episodes: int) -> pd.DataFrame:
+    """The π_c rows with ``sig<i>``: does removing the cluster move objective i?
 
-    ``results``: {(env short name, "0.5;0.5"): attribution table}. A claim whose cells are missing,
-    or whose proxy gap (|w·R_k - w·R_E| / |w·R_E|) exceeds ``gap_limit``, is inconclusive.
+    Tables with intervals and the control (:func:`trex_core.attribution.attribute`): ΔR^i's 95% interval
+    excludes 0 *and* ΔR^i is beyond the size-matched random removals. Tables without them (one training run:
+    the paper's own kind of evidence): |R^i_k - R^i_c| larger than 2 standard errors of the report episodes
+    (:func:`significance`)."""
+    if "dR1 lo" not in table or "dR1 beyond control" not in table or table["dR1 beyond control"].isna().all():
+        return significance(table, n_episodes)
+    out = table[table.policy.str.match(r"c\d+$") & table.R1.notna()].copy()
+    n = sum(1 for c in table.columns if re.fullmatch(r"dR\d+", c))
+    for i in range(1, n + 1):
+        excludes_zero = (out[f"dR{i} lo"] > 0) | (out[f"dR{i} hi"] < 0)
+        out[f"sig{i}"] = excludes_zero & (out[f"dR{i} beyond control"] == True)  # noqa: E712 (object column)
+    return out
+
+
+def paper_gap_limit() -> float:
+    """The largest proxy gap |w·R_k - w·R_E| / |w·R_E| in the paper's own tables: our π_k may be as far from our
+    expert as the paper's furthest π_k was from its expert."""
+    t = paper_table()
+    gaps = []
+    for (_, pref), g in t.groupby(["env", "preference"]):
+        w = _w(pref)
+        e, o = (g[g.policy == p][["R1", "R2"]].values[0] @ w for p in ("expert", "original"))
+        gaps.append(abs(o - e) / abs(e))
+    return float(max(gaps))
+
+
+def single_run_table(res) -> pd.DataFrame:
+    """A cell's table from its first training run only (replicate 0 of π_k and of each π_c), as the paper reports:
+    the evidence the paper's own bar rests on."""
+    w = np.asarray(res.config.preference, float)
+    r = res.returns
+    comp = {int(n[1:-3]): r[n].mean for n in r if re.fullmatch(r"c\d+\.s0", n)}
+    stds = {"expert": r["expert"].std, "original": r["original.s0"].std} | {f"c{c}": r[f"c{c}.s0"].std for c in comp}
+    return attribution.table(w, r["expert"].mean, r["original.s0"].mean, comp, None, stds)
+
+
+def claims(results: dict[tuple[str, str], pd.DataFrame], n_episodes: int, gap_limit: float | None = None) -> list[Claim]:
+    """Check the paper's qualitative claims against our tables, with :func:`deviations` as the bar.
+
+    ``results``: {(env short name, "0.5;0.5"): attribution table}. A claim whose cells are missing, or whose
+    proxy gap (|w·R_k - w·R_E| / |w·R_E|) exceeds ``gap_limit`` (default :func:`paper_gap_limit`), is
+    inconclusive. No other threshold: a deviation is what :func:`deviations` says.
     """
+    gap_limit = paper_gap_limit() if gap_limit is None else gap_limit
     out = []
 
     def gap(df):
@@ -118,7 +159,7 @@ def claims(results: dict[tuple[str, str], pd.DataFrame], n_episodes: int, gap_li
             out.append(Claim(text, "inconclusive", f"cells not run: {', '.join(missing)}"))
             return
         bad = [f"{e} {p} ({gap(df):.0%})" for (e, p), df in have if gap(df) > gap_limit]
-        verdict, why = test({k: significance(df, n_episodes) for k, df in have})
+        verdict, why = test({k: deviations(df, n_episodes) for k, df in have})
         if bad and verdict != "reproduced":
             verdict, why = "inconclusive", why + f"; the proxy pi_k is far from the expert in {', '.join(bad)}"
         out.append(Claim(text, verdict, why))
@@ -128,8 +169,11 @@ def claims(results: dict[tuple[str, str], pd.DataFrame], n_episodes: int, gap_li
         hit = df[df.sig1 & df.sig2 & (np.sign(df.dR1) != np.sign(df.dR2))]
         if len(hit):
             names = ", ".join(f"{r.policy} (ΔR1={r.dR1:+.3f}, ΔR2={r.dR2:+.3f})" for _, r in hit.iterrows())
-            return "reproduced", f"clusters whose removal moves the objectives in opposite directions, both beyond noise: {names}"
-        return "not reproduced", f"no cluster moves R1 and R2 significantly in opposite directions (max ΔR(c) {df.dR.max():.3f})"
+            return (
+                "reproduced",
+                f"clusters whose removal moves the objectives in opposite directions, both deviations real: {names}",
+            )
+        return "not reproduced", f"no cluster moves R1 and R2 in opposite directions beyond the bar (max ΔR(c) {df.dR.max():.3f})"
 
     check("HalfCheetah at (0.5,0.5): some clusters cause contrary deviations (one objective up, the other down).",
           [("halfcheetah", "0.5;0.5")], contrary)  # fmt: skip
@@ -138,8 +182,8 @@ def claims(results: dict[tuple[str, str], pd.DataFrame], n_episodes: int, gap_li
         parts, sig_any = [], False
         for (e, p), df in sig.items():
             s = df[df.sig1 | df.sig2]
-            sig_any |= bool(len(s) and s.dR.max() > 0.05)
-            parts.append(f"{e} {p}: max ΔR(c) {df.dR.max():.3f}, {len(s)} of {len(df)} clusters beyond noise")
+            sig_any |= bool(len(s))
+            parts.append(f"{e} {p}: max ΔR(c) {df.dR.max():.3f}, {len(s)} of {len(df)} clusters deviate")
         return ("not reproduced" if sig_any else "reproduced"), "; ".join(parts)
 
     check("At (0.75,0.25) no cluster deviates significantly in HalfCheetah and Swimmer.",
@@ -147,9 +191,9 @@ def claims(results: dict[tuple[str, str], pd.DataFrame], n_episodes: int, gap_li
 
     def insensitive(sig):
         m = max(float(df.dR2.abs().max()) for df in sig.values())
-        return (
-            "reproduced" if m <= 0.05 else "not reproduced"
-        ), f"largest |ΔR^2| over Swimmer's clusters: {m:.3f} (threshold 0.05)"
+        hits = sum(int(df.sig2.sum()) for df in sig.values())
+        verdict = "reproduced" if hits == 0 else "not reproduced"
+        return verdict, f"{hits} Swimmer clusters move R^2 beyond the bar; largest |ΔR^2| {m:.3f}"
 
     check("Swimmer's second objective (energy) is insensitive to removing any cluster.",
           [("swimmer", p) for p in ("0.25;0.75", "0.5;0.5", "0.75;0.25")], insensitive)  # fmt: skip
@@ -160,8 +204,8 @@ def claims(results: dict[tuple[str, str], pd.DataFrame], n_episodes: int, gap_li
             for (_, p), df in sig.items() for _, r in df.iterrows() if r.sig1 and r.sig2 and r.dR1 > 0 and r.dR2 > 0
         ]  # fmt: skip
         if hits:
-            return "reproduced", "clusters whose removal lowers both objectives beyond noise: " + "; ".join(hits)
-        return "not reproduced", "no Ant cluster lowers both objectives beyond noise"
+            return "reproduced", "clusters whose removal lowers both objectives beyond the bar: " + "; ".join(hits)
+        return "not reproduced", "no Ant cluster lowers both objectives beyond the bar"
 
     check("Ant: there are clusters whose removal lowers both objectives (a sign of data quality, not trade-off).",
           [("ant", p) for p in ("0.25;0.75", "0.5;0.5", "0.75;0.25")], both_down)  # fmt: skip
