@@ -247,3 +247,18 @@ def test_load_cell_reads_a_run_cell_and_names_a_missing_one(tmp_path, tiny_exper
     with pytest.raises(cache.NotComputed, match="c0.s1.pt was not computed"):
         pipeline.load_cell(cfg)
     assert not (res.directory / "policies" / "c0.s1.pt").exists()  # not retrained
+
+
+def test_ray_backend_gives_the_process_pool_table(tmp_path, tiny_expert):
+    """A smoke cell with a local Ray (2 CPUs) equals the process pool's, up to floating-point noise."""
+    ray = pytest.importorskip("ray")
+    pool = pipeline.run_cell(_cfg(tmp_path / "pool", tiny_expert), progress=False, workers=2)
+    try:
+        on_ray = pipeline.run_cell(_cfg(tmp_path / "ray", tiny_expert), progress=False, workers=2, backend="ray")
+    finally:
+        ray.shutdown()
+    cols = ["R1", "R2", "dR1", "dR2", "dR", "RAS", "dR control"]
+    np.testing.assert_allclose(on_ray.table[cols].values, pool.table[cols].values, rtol=1e-3, atol=1e-3)
+    assert (tmp_path / "ray" / "runs" / "halfcheetah" / "0.5-0.5" / "seed0" / "policies" / "original.s1.pt.sha256").exists()
+    with pytest.raises(ValueError, match="unknown backend 'spark'"):
+        pipeline.run_cell(_cfg(tmp_path / "x", tiny_expert), progress=False, backend="spark")

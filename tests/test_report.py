@@ -188,7 +188,6 @@ def test_claims_on_interval_tables_need_the_control():
     assert report.claims(_interval_results(effect=20, control_effect=20), n_episodes=10)[0].verdict == "not reproduced"
 
 
-
 def test_no_effect_is_rarely_called_a_deviation():
     """Pure noise: the fraction of (cluster, objective) pairs called deviations stays under the 5% of one interval."""
     from trex_core.policies import Returns

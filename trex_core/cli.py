@@ -101,9 +101,18 @@ def build_parser() -> argparse.ArgumentParser:
     )  # fmt: skip
     pla.add_argument(
         "--sample-workers", type=int, default=1,
-        help="processes that sample D_k, each stepping its share of the m episodes in lockstep (default: 1; 2 were "
-             "~1.2x faster on 2 cores; D_k is the same up to floating-point noise, which the dynamics can grow)",
+        help="processes that sample D_k, each stepping its share of the m episodes in lockstep (default: 1; D_k is "
+             "the same up to floating-point noise, which the dynamics can grow)",
     )  # fmt: skip
+    pla.add_argument(
+        "--backend", choices=("process", "ray"), default="process",
+        help="where the proxies train: local processes (default) or Ray tasks (pip install 'trex-core[ray]')",
+    )  # fmt: skip
+    pla.add_argument(
+        "--ray-address",
+        default=None,
+        help="address of a running Ray cluster (default: $RAY_ADDRESS, else a local Ray with --workers CPUs)",
+    )
 
     ex = sub.add_parser("expert", help="train or evaluate an expert (CAPQL, ARS or PPO -> D4MORL-style data -> MODT(P))")
     exs = ex.add_subparsers(dest="expert_command", required=True)
@@ -169,7 +178,8 @@ def _pla(args) -> int:
         proxy=collect(args, TrainConfig, "proxy_"),
     )  # fmt: skip
     cfg.validate()
-    res = run_cell(cfg, progress=not args.quiet, workers=args.workers, sample_workers=args.sample_workers)
+    res = run_cell(cfg, progress=not args.quiet, workers=args.workers, sample_workers=args.sample_workers,
+                   backend=args.backend, ray_address=args.ray_address)  # fmt: skip
     out = res.directory / "attribution"
     plots.pca(res.clusters).savefig(out / "pca.png", dpi=120)
     plots.silhouette(res.clusters).savefig(out / "silhouette.png", dpi=120)

@@ -121,17 +121,23 @@ def run_cell(
     sample_workers: int = 1,
     readonly: bool = False,
     until: str | None = None,
+    backend: str = "process",
+    ray_address: str | None = None,
 ) -> CellResult:
     """PLA at one preference: sample D_k, split, encode, cluster, train pi_k and every pi_c, attribute.
 
     ``workers`` > 1 trains that many proxies at once in separate processes (one torch thread each by
     default); every proxy is seeded by itself, so ``workers`` changes nothing but floating-point noise.
+    ``backend="ray"`` trains them as Ray tasks instead (:mod:`trex_core.proxies`; ``ray_address``: a running
+    cluster, default ``RAY_ADDRESS`` or a local Ray with ``workers`` CPUs).
     ``sample_workers`` > 1 samples D_k in that many processes (:func:`sampling.sample`); D_k is the
     same up to floating-point noise, which the dynamics can grow, and a cached D_k is kept either way.
     ``readonly=True`` only loads a cell that was run: nothing is computed or written, and a missing stage
     raises :class:`cache.NotComputed` naming it (see :func:`load_cell`). ``until="clustering"`` stops after
     step 3 (D_k, its sub-trajectories, embeddings and clusters; no proxies, ``table`` is None).
     """
+    if backend not in proxies.BACKENDS:
+        raise ValueError(f"unknown backend {backend!r}; expected one of {proxies.BACKENDS}")
     if until not in (None, "clustering"):
         raise ValueError(f"until={until!r}; expected None or 'clustering'")
     if workers < 1 or sample_workers < 1:
@@ -195,7 +201,7 @@ def run_cell(
     if readonly:
         proxies.require(jobs, po)
     models, proxy_returns = proxies.train_all(
-        jobs, po.dir, seg, cfg.env, w, p_cfg, cfg.sample.T, report, conditioning, workers, progress
+        jobs, po.dir, seg, cfg.env, w, p_cfg, cfg.sample.T, report, conditioning, workers, progress, backend, ray_address
     )
     returns |= proxy_returns
     if trained:

@@ -15,8 +15,14 @@ normalisation and target-return regression) fitted once on all of D_k, as the
 authors' code does, so removing a cluster changes the proxy's training data
 only. Replicate s is trained with seed ``proxy.seed + 1000 s``. Each proxy is
 its own cached item of the cell's ``policies`` stage (checkpoint and report
-returns), trained in worker processes when ``workers`` > 1, so a killed cell
-keeps every finished proxy.
+returns), so a killed cell keeps every finished proxy.
+
+Backends (the jobs are independent): ``process`` (default) trains ``workers``
+proxies at once in local processes; ``ray`` submits each unfinished job as a
+Ray task (``pip install 'trex-core[ray]'``) to the cluster at ``ray_address``
+(or ``RAY_ADDRESS``), else to a local Ray with ``workers`` CPUs. A Ray task
+trains in a scratch folder on its node and returns the files, which the driver
+writes into the run directory, so the nodes need not share a file system.
 """
 
 from __future__ import annotations
@@ -75,14 +81,23 @@ def plan(labels: np.ndarray, seeds: int, controls: int, cell_seed: int, min_trai
     return jobs, skipped
 
 
+BACKENDS = ("process", "ray")
+
+
 def train_all(
     jobs: list[ProxyJob], stage_dir: Path, seg: Segments, env: str, w, p_cfg: TrainConfig, T: int, report,
-    conditioning: Conditioning, workers: int = 1, progress: bool = True,
+    conditioning: Conditioning, workers: int = 1, progress: bool = True, backend: str = "process",
+    ray_address: str | None = None,
 ) -> tuple[dict[str, MODT], dict[str, Returns]]:  # fmt: skip
     """Train (or load) every job, ``workers`` at a time; returns the models and their report returns by name."""
+    if backend not in BACKENDS:
+        raise ValueError(f"unknown backend {backend!r}; expected one of {BACKENDS}")
     args = [(stage_dir, j.name, seg.subset(j.keep), env, w, _seeded(p_cfg, j.replicate), T, report, conditioning) for j in jobs]
     bar = tqdm(total=len(jobs), desc="proxies (pi_k, pi_c, controls)", disable=not progress)
-    if workers == 1 or len(jobs) == 1:
+    stage = cache.Stage.at(stage_dir)
+    if backend == "ray":
+        _train_ray([a for j, a in zip(jobs, args) if not _done(stage, j.name)], stage, workers, ray_address, bar)
+    elif workers == 1 or len(jobs) == 1:
         for a in args:
             _train_one(*a, progress=progress)
             bar.update(1)
@@ -94,7 +109,6 @@ def train_all(
                 fut.result()
                 bar.update(1)
     bar.close()
-    stage = cache.Stage.at(stage_dir)
     models = {j.name: MODT.from_checkpoint(artifacts.load_checkpoint(stage.path(f"{j.name}.pt"))) for j in jobs}
     returns = {j.name: artifacts.load_arrays(Returns, stage.path(f"{j.name}_returns.npz")) for j in jobs}
     return models, returns
@@ -106,6 +120,45 @@ def require(jobs: list[ProxyJob], stage: cache.Stage) -> None:
         for item in (f"{j.name}.pt", f"{j.name}_returns.npz"):
             if not stage.valid(item):
                 raise cache.NotComputed(f"{stage.path(item)} was not computed (or is damaged)")
+
+
+def _done(stage: cache.Stage, name: str) -> bool:
+    return all(stage.path(f"{item}.sha256").exists() for item in (f"{name}.pt", f"{name}_returns.npz"))
+
+
+#: the files a proxy job leaves in its stage folder
+_JOB_FILES = ("{}.pt", "{}_returns.npz", "{}.json")
+
+
+def _ray_job(*args) -> dict[str, bytes]:
+    """A Ray task: one proxy trained in a scratch folder of its node; returns its files' bytes."""
+    import tempfile
+
+    torch.set_num_threads(1)
+    with tempfile.TemporaryDirectory() as tmp:
+        _train_one(Path(tmp), *args[1:])
+        return {f.format(args[1]): (Path(tmp) / f.format(args[1])).read_bytes() for f in _JOB_FILES}
+
+
+def _train_ray(args: list, stage: cache.Stage, workers: int, address: str | None, bar) -> None:
+    try:
+        import ray
+    except ImportError as e:
+        raise ImportError("--backend ray needs Ray: pip install 'trex-core[ray]'") from e
+    address = address or os.environ.get("RAY_ADDRESS")
+    if not ray.is_initialized():
+        kw = {"address": address} if address else {"num_cpus": workers}
+        ray.init(**kw, include_dashboard=False, log_to_driver=False, configure_logging=False)
+    task = ray.remote(num_cpus=1)(_ray_job)
+    pending = [task.remote(*a) for a in args]
+    bar.update(bar.total - len(pending))
+    while pending:
+        done, pending = ray.wait(pending, num_returns=1)
+        for name, data in ray.get(done[0]).items():
+            artifacts.atomic_write(stage.path(name), lambda f, data=data: f.write(data))
+            if not name.endswith(".json"):
+                stage.seal(name)
+        bar.update(1)
 
 
 def _seeded(p_cfg: TrainConfig, replicate: int) -> TrainConfig:
