@@ -164,8 +164,19 @@ def stage_tree(dest: Path) -> Path:
     return dest / "book"
 
 
+def backend() -> tuple[str, str | None]:
+    """The proxies' backend and Ray address a notebook uses: ``$TREX_BACKEND`` (process or ray), ``$RAY_ADDRESS``."""
+    return os.environ.get("TREX_BACKEND", "process"), os.environ.get("RAY_ADDRESS")
+
+
 def run(
-    profile: str | None = None, only: list[str] | None = None, force: bool = False, book_dir: Path | None = None, workers: int = 1
+    profile: str | None = None,
+    only: list[str] | None = None,
+    force: bool = False,
+    book_dir: Path | None = None,
+    workers: int = 1,
+    backend: str = "process",
+    ray_address: str | None = None,
 ) -> None:
     """Execute the notebooks with papermill into book/, skipping those already done with the same inputs.
 
@@ -194,7 +205,9 @@ def run(
     if not todo:
         print(f"[book] every notebook in {book_dir} is up to date; `python -m trex_core.book --force` re-runs them")
         return
-    env = {**os.environ, "TREX_PROFILE": profile, "MUJOCO_GL": os.environ.get("MUJOCO_GL", "egl")}
+    env = {**os.environ, "TREX_PROFILE": profile, "MUJOCO_GL": os.environ.get("MUJOCO_GL", "egl"), "TREX_BACKEND": backend}
+    if ray_address:
+        env["RAY_ADDRESS"] = ray_address
     if workers > 1:
         env["OMP_NUM_THREADS"], env["TREX_PROXY_WORKERS"] = "1", "1"
     # the cells, and the chapters that do not read them, first; then the chapters that summarise the cells
@@ -282,12 +295,14 @@ def main(argv=None) -> int:
         "--workers", type=int, default=None,
         help="cells run in parallel, one torch thread each (default: one per CPU for the quick profile, else 1)",
     )  # fmt: skip
+    p.add_argument("--backend", choices=("process", "ray"), default="process", help="where the cells' proxies train")
+    p.add_argument("--ray-address", default=None, help="a running Ray cluster (default: $RAY_ADDRESS, else a local Ray)")
     a = p.parse_args(argv)
     tree = a.tree or (default_tree(a.profile) if a.book_dir is None else None)
     book_dir = stage_tree(tree) if tree else a.book_dir
     if tree:
         print(f"[book] profile {profile_name(a.profile)}: notebooks go to {book_dir} (build: jupyter-book build {tree})")
-    run(a.profile, a.only, a.force, book_dir, cell_workers(a.profile, a.workers))
+    run(a.profile, a.only, a.force, book_dir, cell_workers(a.profile, a.workers), a.backend, a.ray_address)
     return 0
 
 
