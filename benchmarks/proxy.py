@@ -1,0 +1,57 @@
+"""Benchmark one proxy policy (run by hand, not in CI): where its time goes and what the levers give.
+
+    python benchmarks/proxy.py [--env halfcheetah] [--preference 0.5 0.5] [--steps 1000]
+
+Samples D_k from the shipped expert at the paper's parameters (m=25, T=500, l=20, α=5), then trains the
+default proxy (2 x 64, 1000 steps) and each variant side by side in this run, on one torch thread: dropout 0
+instead of 0.1, and a batch of 128 for half the steps (the same number of windows seen). Prints each one's
+wall time, its ratio to the default, and π_k's w·R on the report seeds, so a lever that costs quality shows.
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+from dataclasses import replace
+
+import numpy as np
+import torch
+
+from trex_core import experts, policies, sampling, segments
+from trex_core.modt import MODTActor
+from trex_core.policies import TrainConfig
+
+
+def main() -> None:
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--env", default="halfcheetah")
+    p.add_argument("--preference", type=float, nargs="+", default=[0.5, 0.5])
+    p.add_argument("--steps", type=int, default=TrainConfig.steps)
+    p.add_argument("--report-episodes", type=int, default=10)
+    args = p.parse_args()
+    torch.set_num_threads(1)
+    w = np.asarray(args.preference, np.float32)
+    expert = experts.load(experts.default_path(args.env), args.env)
+    eps = sampling.sample(MODTActor(expert), args.env, w, sampling.SampleConfig(), progress=False)
+    seg = segments.split(eps, segments.SegmentConfig())
+    data = policies.Trajectories.from_segments(seg)
+    base = TrainConfig(steps=args.steps, eval_every=args.steps // 4)
+    variants = {
+        "default (dropout 0.1, batch 64)": base,
+        "dropout 0": replace(base, dropout=0.0),
+        "batch 128, half the steps": replace(base, batch=128, steps=args.steps // 2, eval_every=args.steps // 8),
+    }
+    report = [200_000 + j for j in range(args.report_episodes)]
+    print(f"D_k: {len(seg)} sub-trajectories of {args.env} at ω = {tuple(args.preference)}")
+    first = None
+    for name, cfg in variants.items():
+        t0 = time.time()
+        model, log = policies.train(data, args.env, cfg, [w], progress=False)
+        wall = time.time() - t0
+        first = first or wall
+        wr = float(policies.evaluate(model, args.env, w, report).scalarised.mean())
+        print(f"{name:34s} {wall:7.1f} s  ({wall / first:.2f} of the default)  π_k w·R {wr:8.1f}  best step {log['best_step']}")
+
+
+if __name__ == "__main__":
+    main()
