@@ -23,6 +23,10 @@ import torch
 T = TypeVar("T")
 
 
+_UMASK = os.umask(0)
+os.umask(_UMASK)
+
+
 class ArtifactError(RuntimeError):
     """A stage output or checkpoint is missing, truncated or of the wrong kind."""
 
@@ -32,6 +36,7 @@ def atomic_write(path: Path, write) -> Path:
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    os.chmod(tmp, 0o666 & ~_UMASK)  # mkstemp makes it private; the result is an ordinary file
     try:
         with os.fdopen(fd, "wb") as f:
             write(f)

@@ -46,7 +46,8 @@ def experts_block(cards: dict[str, dict] | None = None) -> str:
     table = bar[["env", "preference", "R1", "R2", "w·R", "paper w·R", "% of paper w·R", "% of paper R1", "meets bar"]]
     lines = [
         f"The bar: at each of the paper's preferences, w·R at least {report.BAR_WR:.0%} of the paper's expert's and "
-        f"R1 at least {report.BAR_R1:.0%} of its R1 (`report.expert_bar`); evaluation episodes per preference: "
+        f"R1 at least {report.BAR_R1:.0%} of its R1, and a front monotone in ω (R1 rising and R2 falling across the "
+        "three preferences by more than two standard errors; `report.expert_bar`); evaluation episodes per preference: "
         + ", ".join(f"{report.ENV_NAMES.get(e, e)} {c['recipe']['eval_episodes']}" for e, c in cards.items())
         + ".",
         "",
@@ -57,7 +58,8 @@ def experts_block(cards: dict[str, dict] | None = None) -> str:
     for env, card in cards.items():
         wall = card.get("training", {}).get("wall_s", {})
         body = card.get("body")
-        body_text = f"{sorted(set(body['actuator_gear']))}, {body['reset_noise_scale']:g}" if body else "not recorded"
+        gears = " ".join(f"{g:g}" for g in body["actuator_gear"]) if body else ""
+        body_text = f"gear {gears}, noise {body['reset_noise_scale']:g}" if body else "not recorded"
         minutes = ", ".join(f"{wall[k] / 60:.1f}" for k in ("behaviour_s", "dataset_s", "modt_s") if k in wall)
         rows.append(
             {

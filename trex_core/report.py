@@ -340,15 +340,17 @@ PEDA_HYPERVOLUME = {"halfcheetah": 5.73e6, "ant": 6.21e6, "swimmer": 3.15e4}
 
 def expert_bar(cards: dict[str, dict]) -> pd.DataFrame:
     """:func:`expert_quality` with the shares of the paper's expert's w·R and R1 and whether each row meets the bar
-    (w·R >= BAR_WR and R1 >= BAR_R1 of the paper's expert's, and the expert responds to ω: :func:`preference_response`)."""
+    (w·R >= BAR_WR and R1 >= BAR_R1 of the paper's expert's, and the front moves monotonically with ω: R1 rises and
+    R2 falls across the paper's three preferences by more than 2 standard errors, :func:`preference_response` without
+    its 10% size threshold)."""
     q = expert_quality(cards)
     q = q.assign(w1=q.preference.str.split(";").str[0].astype(float)).sort_values(["env", "w1"]).drop(columns="w1")
     q = q.reset_index(drop=True)
     q["% of paper w·R"] = q["% of paper"]
     q["% of paper R1"] = 100 * q.R1 / q["paper R1"]
-    responds = preference_response(cards).set_index("env")["responds to ω"]
-    q["responds to ω"] = q.env.map(responds)
-    q["meets bar"] = (q["% of paper w·R"] >= 100 * BAR_WR) & (q["% of paper R1"] >= 100 * BAR_R1) & q["responds to ω"]
+    monotone = preference_response(cards, min_change=0.0).set_index("env")["responds to ω"]
+    q["front monotone in ω"] = q.env.map(monotone)
+    q["meets bar"] = (q["% of paper w·R"] >= 100 * BAR_WR) & (q["% of paper R1"] >= 100 * BAR_R1) & q["front monotone in ω"]
     return q
 
 
