@@ -15,15 +15,20 @@ def test_unknown_learner_is_named():
         BehaviourConfig(learner="dqn")
 
 
-def test_capql_key_is_unchanged_by_the_ars_fields():
-    # dataset and MODT cache keys of CAPQL runs made before the ARS learner existed stay valid
+def test_capql_key_is_unchanged_by_the_ars_fields_and_names_the_body():
+    # a CAPQL run's key holds its own settings and the body (a run on another body is another run)
     key = BehaviourConfig(env="ant", grid=5, ars_delta_std=0.5).key()
-    assert set(key) == {"env", "steps", "gamma", "alpha", "net_arch", "learning_starts", "batch_size", "chunk", "seed"}
+    assert set(key) == {"env", "steps", "gamma", "alpha", "net_arch", "learning_starts", "batch_size", "chunk", "seed", "body"}
+    assert key["body"]["actuator_gear"] == [100.0] * 8
     ars = BehaviourConfig(env="swimmer", learner="ars").key()
     assert ars["learner"] == "ars" and "gamma" not in ars and ars["grid"] == 11
     assert not any(k.startswith("ppo_") for k in ars)
     ppo = BehaviourConfig(env="ant", learner="ppo").key()
     assert ppo["gamma"] == 0.99 and "grid" not in ppo and "alpha" not in ppo and ppo["ppo_n_envs"] == 8
+    assert "ppo_curriculum" not in ppo  # runs without a curriculum keep their keys
+    cur = BehaviourConfig(env="halfcheetah", learner="ppo", steps=1000, ppo_curriculum=0.5)
+    assert cur.key()["ppo_curriculum"] == 0.5
+    assert cur.concentration(0) == 20.0 and cur.concentration(250) == pytest.approx(20**0.5) and cur.concentration(900) == 1.0
 
 
 def test_population_policy_acts_with_the_policy_best_for_the_preference():
@@ -136,3 +141,14 @@ def _norm(run_dir):
     norm = VecNormalize(DummyVecEnv([lambda: PreferenceConditioned(envs.make("ant"))]))
     behaviour._load_norm(run_dir / "ppo_norm.npz", norm)
     return norm
+
+
+def test_the_curriculum_concentrates_the_preferences_at_the_centre():
+    from trex_core import envs
+
+    env = behaviour.PreferenceConditioned(envs.make("swimmer"), seed=0)
+    env.concentration = 20.0
+    near = [env.reset(seed=i)[0][-2] for i in range(200)]
+    env.concentration = 1.0
+    uniform = [env.reset(seed=i)[0][-2] for i in range(200)]
+    assert np.std(near) < 0.1 < np.std(uniform) and abs(np.mean(near) - 0.5) < 0.03
