@@ -17,7 +17,7 @@ import numpy as np
 import pytest
 import torch
 
-from trex_core import attribution, cache, clustering, encoding, envs, policies, sampling, segments
+from trex_core import attribution, cache, clustering, encoding, envs, policies, proxies, sampling, segments
 from trex_core.modt import MODT, ModelConfig, MODTActor
 
 RECORD = Path(__file__).with_name("fingerprints.json")
@@ -59,11 +59,27 @@ def outputs():
     out["clustering"] = cl
     out["evaluation"] = policies.evaluate(model, "halfcheetah", W, [200_000, 200_001], T=30)
     cfg = policies.TrainConfig(n_layer=1, n_embd=16, context=10, steps=6, eval_every=3, select_episodes=1, warmup=2)
-    pi, log = policies.train(policies.Trajectories.from_segments(seg), "halfcheetah", cfg, [W], T=30, progress=False)
-    out["policies"] = {"state": pi.state_dict(), "best_step": log["best_step"]}
-    R_k = np.array([1000.0, 800.0])
-    comp = {0: np.array([900.0, 850.0]), 1: np.array([1010.0, 700.0])}
-    out["attribution"] = attribution.table(W, R_k, R_k, comp).drop(columns=["preference", "policy"]).to_dict("list")
+    data = policies.Trajectories.from_segments(seg)
+    jobs, _ = proxies.plan(cl.labels, seeds=2, controls=1, cell_seed=0, min_train=2)
+    shared = policies.Conditioning.fit(data)
+    pi, log = policies.train(
+        policies.Trajectories.from_segments(seg.subset(jobs[-1].keep)),
+        "halfcheetah",
+        cfg,
+        [W],
+        T=30,
+        progress=False,
+        conditioning=shared,
+    )
+    out["policies"] = {"jobs": [(j.name, j.keep) for j in jobs], "state": pi.state_dict(), "best_step": log["best_step"]}
+    rng = np.random.default_rng(0)
+    returns = {
+        name: policies.Returns(np.asarray(m) + rng.standard_normal((5, 2)), np.arange(5), W)
+        for name, m in [("original.s0", [1000, 800]), ("original.s1", [1005, 795]), ("c0.s0", [900, 850]),
+                        ("c0.s1", [910, 845]), ("c0.control0", [990, 805])]
+    }  # fmt: skip
+    table = attribution.attribute(W, returns["original.s0"], returns, k=1, seed=0)
+    out["attribution"] = table.drop(columns=["preference", "policy"]).to_dict("list")
     return {name: _digest(v) for name, v in out.items()}
 
 
