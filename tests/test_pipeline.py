@@ -19,12 +19,15 @@ def _cfg(tmp_path, expert, **kw):
     base = dict(env="halfcheetah", preference=(0.5, 0.5), expert=str(expert), runs=str(tmp_path / "runs"),
                 sample=SampleConfig(m=3, T=40), segment=SegmentConfig(l=10, alpha=2),
                 cluster=ClusterConfig(k_min=2, k_max=3, n_init=2), proxy=PROXY, report_episodes=2,
-                min_train_segments=2, proxy_seeds=2, controls=1)  # fmt: skip
+                min_train_segments=2, proxy_seeds=1, controls=0)  # fmt: skip
     return CellConfig(**{**base, **kw})
 
 
+RIGOUR = dict(proxy_seeds=2, controls=1)  # the tests that need seed replicates and controls
+
+
 def test_cell_end_to_end_and_resume(tmp_path, tiny_expert):
-    cfg = _cfg(tmp_path, tiny_expert)
+    cfg = _cfg(tmp_path, tiny_expert, **RIGOUR)
     res = pipeline.run_cell(cfg, progress=False)
     k = res.clusters.k
     assert list(res.table.policy) == ["expert", "original"] + [f"c{c}" for c in range(k)]
@@ -59,7 +62,7 @@ def test_interrupted_cell_resumes(tmp_path, tiny_expert):
     res = pipeline.run_cell(cfg, progress=False)
     pol = res.directory / "policies"
     # simulate a kill during the last complementary policy: its files are gone, and a stage output is truncated
-    last = f"c{res.clusters.k - 1}.s1"
+    last = f"c{res.clusters.k - 1}.s0"
     (pol / f"{last}.pt").unlink()
     (pol / f"{last}_returns.npz").unlink()
     keep = {p: p.stat().st_mtime_ns for p in pol.glob("*.pt")}
@@ -150,6 +153,11 @@ pipeline.run_cell(_cfg(__import__("pathlib").Path({tmp!r}), {expert!r}), progres
 """
 
 
+@pytest.fixture(scope="module")
+def uninterrupted(tmp_path_factory, tiny_expert):
+    return pipeline.run_cell(_cfg(tmp_path_factory.mktemp("fresh"), tiny_expert), progress=False).table
+
+
 @pytest.mark.parametrize(
     "module, function, after",
     [
@@ -162,7 +170,7 @@ pipeline.run_cell(_cfg(__import__("pathlib").Path({tmp!r}), {expert!r}), progres
         ("policies", "evaluate", 3),  # pi_k and its returns finished, a pi_c's evaluation killed
     ],
 )
-def test_a_killed_cell_resumes_with_what_it_finished(tmp_path, tiny_expert, module, function, after):
+def test_a_killed_cell_resumes_with_what_it_finished(tmp_path, tiny_expert, uninterrupted, module, function, after):
     import subprocess
     import sys
     from pathlib import Path
@@ -177,28 +185,30 @@ def test_a_killed_cell_resumes_with_what_it_finished(tmp_path, tiny_expert, modu
         assert root / "policies" / "original.s0.pt.sha256" in finished
     resumed = pipeline.run_cell(_cfg(tmp_path / "killed", tiny_expert), progress=False)
     assert {p: p.stat().st_mtime_ns for p in finished} == finished  # nothing finished was computed again
-    fresh = pipeline.run_cell(_cfg(tmp_path / "fresh", tiny_expert), progress=False)
-    pd.testing.assert_frame_equal(resumed.table, fresh.table)
+    pd.testing.assert_frame_equal(resumed.table, uninterrupted)
 
 
-@pytest.mark.parametrize(
-    "item", ["sampling/episodes.npz", "clustering/clusters.npz", "policies/original.s0.pt", "policies/c0.control0_returns.npz"]
-)
 @pytest.mark.parametrize("damage", ["truncate", "flip"])
-def test_damaged_artifacts_are_detected_and_recomputed(tmp_path, tiny_expert, item, damage):
-    cfg = _cfg(tmp_path, tiny_expert)
+def test_damaged_artifacts_are_detected_and_recomputed(tmp_path, tiny_expert, damage):
+    cfg = _cfg(tmp_path, tiny_expert, **RIGOUR)
     res = pipeline.run_cell(cfg, progress=False)
-    path = res.directory / item
-    data = bytearray(path.read_bytes())
-    if damage == "truncate":
-        data = data[: len(data) // 2]
-    else:  # one flipped bit in the middle: the file may still load; its digest no longer matches
-        data[len(data) // 2] ^= 0x01
-    path.write_bytes(bytes(data))
-    with pytest.warns(UserWarning, match=f"{path.name} does not match its recorded digest"):
+    items = ["sampling/episodes.npz", "clustering/clusters.npz", "policies/original.s0.pt", "policies/c0.control0_returns.npz"]
+    for item in items:
+        path = res.directory / item
+        data = bytearray(path.read_bytes())
+        if damage == "truncate":
+            data = data[: len(data) // 2]
+        else:  # one flipped bit in the middle: the file may still load; its digest no longer matches
+            data[len(data) // 2] ^= 0x01
+        path.write_bytes(bytes(data))
+    with pytest.warns(UserWarning) as caught:
         again = pipeline.run_cell(cfg, progress=False)
+    for item in items:
+        name = item.split("/")[1]
+        assert any(f"{name} does not match its recorded digest" in str(w.message) for w in caught), name
+        path = res.directory / item
+        assert (path.parent / (path.name + ".sha256")).read_text() == cache.sha256(path)
     pd.testing.assert_frame_equal(again.table, res.table)
-    assert (path.parent / (path.name + ".sha256")).read_text() == cache.sha256(path)
 
 
 def test_a_damaged_key_file_reopens_the_stage(tmp_path, tiny_expert):
@@ -243,18 +253,18 @@ def test_load_cell_reads_a_run_cell_and_names_a_missing_one(tmp_path, tiny_exper
     assert not (tmp_path / "runs").exists()  # nothing written
     res = pipeline.run_cell(cfg, progress=False)
     pd.testing.assert_frame_equal(pipeline.load_cell(cfg).table, res.table)
-    (res.directory / "policies" / "c0.s1.pt").unlink()
-    with pytest.raises(cache.NotComputed, match="c0.s1.pt was not computed"):
+    (res.directory / "policies" / "c0.s0.pt").unlink()
+    with pytest.raises(cache.NotComputed, match="c0.s0.pt was not computed"):
         pipeline.load_cell(cfg)
-    assert not (res.directory / "policies" / "c0.s1.pt").exists()  # not retrained
+    assert not (res.directory / "policies" / "c0.s0.pt").exists()  # not retrained
 
 
 def test_ray_backend_gives_the_process_pool_table(tmp_path, tiny_expert):
     """A smoke cell with a local Ray (2 CPUs) equals the process pool's, up to floating-point noise."""
     ray = pytest.importorskip("ray")
-    pool = pipeline.run_cell(_cfg(tmp_path / "pool", tiny_expert), progress=False, workers=2)
+    pool = pipeline.run_cell(_cfg(tmp_path / "pool", tiny_expert, **RIGOUR), progress=False, workers=2)
     try:
-        on_ray = pipeline.run_cell(_cfg(tmp_path / "ray", tiny_expert), progress=False, workers=2, backend="ray")
+        on_ray = pipeline.run_cell(_cfg(tmp_path / "ray", tiny_expert, **RIGOUR), progress=False, workers=2, backend="ray")
     finally:
         ray.shutdown()
     cols = ["R1", "R2", "dR1", "dR2", "dR", "RAS", "dR control"]
