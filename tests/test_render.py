@@ -71,4 +71,4 @@ def test_body_share_counts_robot_pixels_and_the_border():
 def test_label_writes_the_time_step():
     frames = np.full((2, 40, 80, 3), 128, np.uint8)
     out = render.label(frames, [450, 451])
-    assert out.shape == frames.shape and (out[:, :14, :58] != 128).any() and (out[:, 20:] == 128).all()
+    assert out.shape == frames.shape and (out[:, :14, :58] != 128).any() and (out[:, 25:] == 128).all()

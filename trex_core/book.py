@@ -4,8 +4,8 @@ Profiles fix the budget of every cell:
 
 * ``full``: the paper's parameters (m=25, ε=0.05, T=500, l=20, α=5, k in 3..10)
   and the default proxy budget, seeds and controls (``CellConfig``); the committed book is built with it;
-* ``quick``: the same pipeline at a small budget (m=10, k in 3..4, 150 proxy steps, 2 proxy seeds,
-  1 control per cluster; the nine cells run two at a time);
+* ``quick``: the same pipeline at a small budget (m=10, k in 3..4, 150 proxy steps, 3 proxy seeds,
+  1 control per cluster; the nine cells run two at a time; the stability chapter re-samples the clusters only);
 * ``smoke``: tiny budgets for CI (seconds per cell).
 
 The batch is resumable: an executed notebook records the hash of its
@@ -41,7 +41,7 @@ PROFILES: dict[str, dict] = {
         "cluster": ClusterConfig(k_min=3, k_max=4, n_init=4),
         "proxy": TrainConfig(steps=150, eval_every=75, select_episodes=1, warmup=50),
         "report_episodes": 4,
-        "proxy_seeds": 2,
+        "proxy_seeds": 3,
         "controls": 1,
     },
     "smoke": {
@@ -111,7 +111,7 @@ def cell_config(env: str, preference, profile: str | None = None, seed: int = 0,
 
 #: per profile: extra sampling seeds of the stability chapter's re-sampling, and of its whole attributions
 #: (the (0.5, 0.5) cells)
-STABILITY = {"full": (4, 2), "quick": (2, 1), "smoke": (1, 1)}
+STABILITY = {"full": (4, 2), "quick": (2, 0), "smoke": (1, 1)}
 
 
 def load_cell(env: str, preference, profile: str | None = None):
@@ -164,6 +164,20 @@ def stage_tree(dest: Path) -> Path:
     return dest / "book"
 
 
+def keys(profile: str | None = None) -> list[str]:
+    """The key of every notebook of :func:`jobs` for ``profile``: its parameters, the profile's settings, its
+    template, the shipped experts it reads and the stages' versions."""
+    profile = profile_name(profile)
+    shipped = {p.stem: artifacts.file_digest(p) for p in sorted((ROOT / "trex_core" / "experts").glob("*.pt"))}
+    out = []
+    for template, _, params in jobs():
+        params = {**params, "profile": profile}
+        experts_id = shipped.get(params["env"]) if "env" in params else shipped  # a cell depends on its own expert
+        notebook_id = artifacts.file_digest(ROOT / "notebooks" / template)
+        out.append(artifacts.digest(params, repr(PROFILES[profile]), notebook_id, experts_id, cache.VERSIONS))
+    return out
+
+
 def backend() -> tuple[str, str | None]:
     """The proxies' backend and Ray address a notebook uses: ``$TREX_BACKEND`` (process or ray), ``$RAY_ADDRESS``."""
     return os.environ.get("TREX_BACKEND", "process"), os.environ.get("RAY_ADDRESS")
@@ -189,15 +203,11 @@ def run(
 
     profile = profile_name(profile)
     book_dir = Path(book_dir or ROOT / "book")
-    shipped = {p.stem: artifacts.file_digest(p) for p in sorted((ROOT / "trex_core" / "experts").glob("*.pt"))}
     todo = []
-    for template, rel, params in jobs():
+    for (template, rel, params), key in zip(jobs(), keys(profile)):
         if only and not any(o in str(rel) for o in only):
             continue
         params = {**params, "profile": profile}
-        experts_id = shipped.get(params["env"]) if "env" in params else shipped  # a cell depends on its own expert
-        notebook_id = artifacts.file_digest(ROOT / "notebooks" / template)
-        key = artifacts.digest(params, repr(PROFILES[profile]), notebook_id, experts_id, cache.VERSIONS)
         if not force and (book_dir / rel).exists() and _recorded_key(book_dir / rel) == key:
             print(f"[book] {rel}: up to date, skipped")
             continue

@@ -108,15 +108,20 @@ def segment_frames(episodes: Episodes, episode: int, start: int, length: int, si
 
 
 def label(frames: np.ndarray, steps) -> np.ndarray:
-    """The frames with their time step written in the top-left corner (Pillow's default font)."""
-    from PIL import Image, ImageDraw
+    """The frames with their time step written in the top-left corner (Pillow's default font, a tenth of the
+    frame's height, so that it stays readable when the strip is shown small)."""
+    from PIL import Image, ImageDraw, ImageFont
 
+    size = max(10, frames.shape[1] // 10)
+    font = ImageFont.load_default(size=size)
     out = []
     for f, t in zip(frames, steps, strict=True):
         img = Image.fromarray(f)
         draw = ImageDraw.Draw(img)
-        draw.rectangle([0, 0, 58, 14], fill=(255, 255, 255))
-        draw.text((3, 2), f"t = {int(t)}", fill=(0, 0, 0))
+        text = f"t = {int(t)}"
+        box = draw.textbbox((4, 2), text, font=font)
+        draw.rectangle([0, 0, box[2] + 4, box[3] + 3], fill=(255, 255, 255))
+        draw.text((4, 2), text, fill=(0, 0, 0), font=font)
         out.append(np.asarray(img))
     return np.stack(out)
 

@@ -247,7 +247,8 @@ def bold_max(df: pd.DataFrame, cols=("dR", "RAS")):
 def interval_table(table: pd.DataFrame, digits: int = 3) -> pd.DataFrame:
     """A cell's table for reading: each quantity as "mean [lo, hi]" (95% interval), the controls and the verdict."""
     n = sum(1 for c in table.columns if re.fullmatch(r"R\d+", c))
-    out = table[["policy", "size", "seeds"]].copy() if "seeds" in table else table[["policy", "size"]].copy()
+    out = table[["policy"]].copy()
+    out["size"] = table["size"].map(lambda v: "" if pd.isna(v) else f"{int(v)}")
     names = [f"R{i}" for i in range(1, n + 1)] + [f"dR{i}" for i in range(1, n + 1)] + ["dR", "RAS"]
     for name in names:
         if name not in table:
@@ -284,6 +285,15 @@ def _verdict(r) -> str:
     return ", ".join(parts) if parts else "no"
 
 
+#: table style of the book's wide tables: no wrapping inside a cell, a smaller font
+COMPACT = [{"selector": "td, th", "props": "white-space: nowrap; font-size: 0.8em; padding: 2px 5px"}]
+
+
+def compact(df: pd.DataFrame, precision: int = 3):
+    """A Styler of a wide table for the book: no index, cells that do not wrap, a smaller font."""
+    return df.style.format(precision=precision, na_rep="").hide(axis="index").set_table_styles(COMPACT)
+
+
 def bold_beyond_control(display: pd.DataFrame, table: pd.DataFrame):
     """A Styler of :func:`interval_table` with ΔR(c) in bold where the cluster is beyond control (RAS likewise);
     tables without the control fall back to the paper's rule (the largest in bold)."""
@@ -294,7 +304,8 @@ def bold_beyond_control(display: pd.DataFrame, table: pd.DataFrame):
         flag = {"dR": "beyond control", "RAS": "RAS beyond control"}[col.name]
         return ["font-weight: bold" if table.loc[i, flag] is True else "" for i in col.index]
 
-    return display.style.apply(col_style, subset=[c for c in ("dR", "RAS") if c in display]).hide(axis="index")
+    styler = display.style.apply(col_style, subset=[c for c in ("dR", "RAS") if c in display]).hide(axis="index")
+    return styler.set_table_styles(COMPACT)
 
 
 def describe_control(table: pd.DataFrame) -> str:
