@@ -94,10 +94,10 @@ def notebooks(book_dir: Path | None = None) -> pd.DataFrame:
         machine = meta.get("machine", {})
         rows.append({
             "notebook": str(p.relative_to(book_dir)), "profile": meta.get("profile", "?"), "wall (s)": meta.get("wall_s", np.nan),
-            "key": meta.get("key", "?"),
-            "up to date": "yes" if expected.get(str(p.relative_to(book_dir))) == meta.get("key") else "**no**: inputs changed",
+            "up to date": "yes" if expected.get(str(p.relative_to(book_dir))) == meta.get("key") else "**no**",
             "executed": meta.get("executed", "not recorded"),
             "machine": f"{machine['cpu']}, {machine['cores']} cores" if machine else "not recorded",
+            "key": meta.get("key", "?"),
             "versions": meta.get("versions"),
         })  # fmt: skip
     return pd.DataFrame(rows)
