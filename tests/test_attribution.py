@@ -77,3 +77,22 @@ def test_attribute_intervals_and_control():
     np.testing.assert_allclose(c0.R1, np.mean([returns[f"c0.s{s}"].per_episode[:, 0].mean() for s in range(3)]))
     with pytest.raises(ValueError, match="needs the returns of pi_k"):
         attribution.attribute([0.5, 0.5], _returns(rng, [1.0, 1.0]), {"c0.s0": returns["c0.s0"]}, k=1)
+
+
+def test_action_deviation_values():
+    a_k = np.ones((4, 3, 2))
+    a_c = a_k.copy()
+    a_c[:2] += np.array([3.0, 4.0])  # the first two segments' actions moved by 5
+    labels = np.array([0, 0, 1, 1])
+    d = attribution.action_deviation(a_k, a_c, labels, 0)
+    assert d == {"ΔA": 2.5, "ΔA(in c)": 5.0, "ΔA(rest)": 0.0}
+    assert np.isnan(attribution.action_deviation(a_k, a_c, labels, 2)["ΔA(in c)"])
+
+
+def test_attribute_keeps_the_clusters_after_a_skipped_one():
+    rng = np.random.default_rng(1)
+    returns = {f"original.s{s}": _returns(rng, [100.0, 100.0]) for s in range(2)}
+    returns |= {f"c2.s{s}": _returns(rng, [90.0, 100.0]) for s in range(2)}  # c0 and c1 were not trained
+    returns |= {"c2.control0": _returns(rng, [99.0, 100.0])}
+    t = attribution.attribute([0.5, 0.5], _returns(rng, [100.0, 100.0]), returns, k=3)
+    assert list(t.policy) == ["expert", "original", "c2"] and np.isfinite(t["dR control"].iloc[2])

@@ -63,3 +63,33 @@ def test_control_rule():
     assert out["dR1 beyond control"] and out["dR2 beyond control"]  # above the controls / below them
     assert out["dR control"] == pytest.approx(0.035)
     assert statistics.control(row, [], 2)["beyond control"] is None
+
+
+def test_two_seeds_use_the_seed_means_and_one_episode_has_no_spread():
+    a, b = np.array([[10.0, 1.0], [12.0, 3.0]]), np.array([[20.0, 2.0], [22.0, 4.0]])
+    est = statistics.estimate([a, b])
+    assert est.seeds == 2 and est.dof == 1
+    np.testing.assert_allclose(est.mean, [16.0, 2.5])
+    np.testing.assert_allclose(est.cov, np.cov(np.stack([a.mean(0), b.mean(0)]).T) / 2)
+    one = statistics.estimate([np.array([[5.0, 6.0]])])
+    np.testing.assert_array_equal(one.mean, [5.0, 6.0])
+    assert one.seeds == 1 and one.dof == 1 and (one.cov == 0).all()
+
+
+def test_welch_dof():
+    a = statistics.Estimate(np.zeros(1), np.array([[4.0]]), 2, 3)
+    b = statistics.Estimate(np.zeros(1), np.array([[1.0]]), 4, 5)
+    assert statistics.welch_dof(a, b) == pytest.approx(25 / (16 / 2 + 1 / 4))
+    zero = statistics.Estimate(np.zeros(1), np.zeros((1, 1)), 2, 3)
+    assert statistics.welch_dof(zero, zero) == 4.0
+
+
+def test_control_columns_and_the_ras_rule():
+    row = {"dR lo": 0.01, "RAS lo": 0.05, "dR1 lo": -0.09, "dR1 hi": -0.05, "dR2 lo": 0.0, "dR2 hi": 0.0}
+    controls = [{"dR": 0.02, "RAS": 0.04, "dR1": -0.05, "dR2": 0.0}, {"dR": 0.03, "RAS": 0.01, "dR1": 0.01, "dR2": 0.0}]
+    out = statistics.control(row, controls, 2)
+    assert not out["beyond control"] and out["RAS beyond control"]
+    assert not out["dR1 beyond control"]  # its interval touches the controls' smallest ΔR^1
+    assert not out["dR2 beyond control"]  # equal to the controls is not beyond them
+    assert out["dR1 control"] == pytest.approx(-0.02) and out["RAS control"] == pytest.approx(0.025)
+    assert set(statistics.control(row, [], 2)) == {"dR control", "RAS control", "beyond control"}
