@@ -68,3 +68,11 @@ def test_epsilon_fraction_and_seeding(tiny_expert):
 def test_bad_preference(w, msg):
     with pytest.raises(ValueError, match=msg):
         sampling.check_preference(w, 2)
+
+
+@pytest.mark.parametrize("kw", [{"m": 0}, {"T": 0}, {"epsilon": 1.5}, {"epsilon": -0.1}])
+def test_each_bad_sample_setting_alone_is_an_error(kw):
+    actor = sampling.FunctionActor(lambda o, w: np.zeros((o.shape[0], 6)))
+    cfg = sampling.SampleConfig(**{"m": 2, "T": 5, **kw})
+    with pytest.raises(ValueError, match="expected m>=1, T>=1, 0<=epsilon<=1"):
+        sampling.sample(actor, "halfcheetah", [0.5, 0.5], cfg, progress=False)
