@@ -23,7 +23,7 @@ import time
 from dataclasses import replace
 from pathlib import Path
 
-from . import artifacts, cache
+from . import artifacts, cache, envs
 from .clustering import ClusterConfig
 from .experts import PAPER_PREFERENCES
 from .pipeline import CellConfig
@@ -32,7 +32,7 @@ from .sampling import SampleConfig
 from .segments import SegmentConfig
 
 ROOT = Path(__file__).resolve().parents[1]
-PAPER_ENVS = ["halfcheetah", "ant", "swimmer"]
+PAPER_ENVS = list(envs.PAPER_ENVS)  # the nine cells' environments, in the book's order
 
 PROFILES: dict[str, dict] = {
     "full": {},

@@ -17,11 +17,12 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from . import attribution
+from . import attribution, envs
 
 ROOT = Path(__file__).resolve().parents[1]
 PAPER_CSV = ROOT / "book" / "data" / "paper_tables.csv"
-ENV_NAMES = {"halfcheetah": "MO-HalfCheetah", "ant": "MO-Ant", "swimmer": "MO-Swimmer"}
+#: the paper's display name of each paper environment (from :data:`trex_core.envs.PAPER_ENVS`)
+ENV_NAMES = {name: display for name, (_, _, display) in envs.PAPER_ENVS.items()}
 
 
 def paper_table(env: str | None = None) -> pd.DataFrame:
