@@ -47,3 +47,13 @@ def test_compare_matches_two_attributions(tmp_path, tiny_expert):
     a, b = pipeline.run_cell(cfg, progress=False), pipeline.run_cell(replace(cfg, seed=1), progress=False)
     t = stability.compare(a, b)
     assert len(t) == min(a.clusters.k, b.clusters.k) and {"dR", "dR (seed 0)", "beyond control"} <= set(t.columns)
+
+
+def test_summary_per_cell():
+    import pandas as pd
+
+    rows = pd.DataFrame({"env": ["a"] * 3, "preference": ["p"] * 3, "k": [3, 3, 4], "largest share": [0.5, 0.6, 0.7],
+                         "ARI vs seed 0": [1.0, 0.8, 0.4]})  # fmt: skip
+    s = stability.summary(rows).iloc[0]
+    assert s.k == "3, 3, 4" and s.k_same_as_seed0 == "1 of 2" and s.largest_share == "50%-70%"
+    assert s.ARI_min == 0.4 and s.ARI_median == pytest.approx(0.6)

@@ -114,9 +114,10 @@ def digest(*parts: Any) -> str:
     return hashlib.sha256(json.dumps(norm, sort_keys=True, default=_jsonable).encode()).hexdigest()[:12]
 
 
-def file_digest(path: Path) -> str:
+def file_digest(path: Path, length: int | None = 12) -> str:
+    """The sha256 of a file's bytes, hex, its first ``length`` characters (None: all of it)."""
     h = hashlib.sha256()
     with open(path, "rb") as f:
         for chunk in iter(lambda: f.read(1 << 20), b""):
             h.update(chunk)
-    return h.hexdigest()[:12]
+    return h.hexdigest()[:length]

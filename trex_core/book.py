@@ -110,8 +110,8 @@ def cell_config(env: str, preference, profile: str | None = None, seed: int = 0,
 
 
 #: per profile: extra sampling seeds of the stability chapter's re-sampling, and of its whole attributions
-#: (the (0.5, 0.5) cells)
-STABILITY = {"full": (4, 2), "quick": (2, 0), "smoke": (1, 1)}
+#: (the (0.5, 0.5) cells; the full profile's come with the book's full re-execution: each costs a whole cell)
+STABILITY = {"full": (4, 0), "quick": (2, 0), "smoke": (1, 1)}
 
 
 def load_cell(env: str, preference, profile: str | None = None):
@@ -174,7 +174,8 @@ def keys(profile: str | None = None) -> list[str]:
         params = {**params, "profile": profile}
         experts_id = shipped.get(params["env"]) if "env" in params else shipped  # a cell depends on its own expert
         notebook_id = artifacts.file_digest(ROOT / "notebooks" / template)
-        out.append(artifacts.digest(params, repr(PROFILES[profile]), notebook_id, experts_id, cache.VERSIONS))
+        settings = repr(PROFILES[profile]), STABILITY[profile]
+        out.append(artifacts.digest(params, *settings, notebook_id, experts_id, cache.VERSIONS))
     return out
 
 

@@ -32,7 +32,6 @@ the stage before it).
 
 from __future__ import annotations
 
-import hashlib
 import shutil
 import warnings
 from collections.abc import Callable
@@ -56,11 +55,8 @@ VERSIONS = {
 
 
 def sha256(path: Path) -> str:
-    h = hashlib.sha256()
-    with open(path, "rb") as f:
-        for chunk in iter(lambda: f.read(1 << 20), b""):
-            h.update(chunk)
-    return h.hexdigest()
+    """The full sha256 of an item's file (what its ``.sha256`` sidecar records)."""
+    return artifacts.file_digest(path, length=None)
 
 
 class NotComputed(RuntimeError):
@@ -119,6 +115,10 @@ class Stage:
         """Record the digest of item ``name``, just written."""
         path = self.path(name)
         artifacts.atomic_write(self.path(name + ".sha256"), lambda f: f.write(sha256(path).encode()))
+
+    def sealed(self, *names: str) -> bool:
+        """Whether every one of the items was written to the end (its digest recorded); not checked against it."""
+        return all(self.path(n + ".sha256").exists() for n in names)
 
     def forget(self, name: str) -> None:
         self.path(name + ".sha256").unlink(missing_ok=True)

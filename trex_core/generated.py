@@ -54,25 +54,7 @@ def experts_block(cards: dict[str, dict] | None = None) -> str:
         _md(table.assign(**{"meets bar": table["meets bar"].map({True: "yes", False: "**no**"})})),
         "",
     ]
-    rows = []
-    for env, card in cards.items():
-        wall = card.get("training", {}).get("wall_s", {})
-        body = card.get("body")
-        gears = " ".join(f"{g:g}" for g in body["actuator_gear"]) if body else ""
-        body_text = f"gear {gears}, noise {body['reset_noise_scale']:g}" if body else "not recorded"
-        minutes = ", ".join(f"{wall[k] / 60:.1f}" for k in ("behaviour_s", "dataset_s", "modt_s") if k in wall)
-        rows.append(
-            {
-                "env": report.ENV_NAMES.get(env, env),
-                "behaviour learner": report.learner_name(card),
-                "behaviour steps": card.get("training", {}).get("behaviour_steps"),
-                "body: gear, reset noise": body_text,
-                "hypervolume": card["hypervolume"]["expert"],
-                "PEDA's MODT(P)": report.PEDA_HYPERVOLUME.get(env, np.nan),
-                "behaviour, dataset, MODT(P) (min)": minutes,
-            }
-        )
-    lines += [_md(pd.DataFrame(rows), floatfmt=".4g"), ""]
+    lines += [_md(report.expert_overview(cards), floatfmt=".4g"), ""]
     lines.append(
         "Hypervolumes with reference point (0, 0) over the 11-point evaluation grid; "
         "PEDA's are its MODT(P) on D4MORL expert data."

@@ -197,7 +197,7 @@ def run_cell(
     po = cache.Stage(root, "policies", cs.key, p_cfg, report, cfg.min_train_segments, readonly=readonly)
     conditioning = policies.Conditioning.fit(policies.Trajectories.from_segments(seg))  # shared by every proxy
     t0 = time.time()
-    trained = any(not po.path(f"{j.name}_returns.npz.sha256").exists() for j in jobs)
+    trained = not all(proxies.done(po, j.name) for j in jobs)
     if readonly:
         proxies.require(jobs, po)
     models, proxy_returns = proxies.train_all(

@@ -96,7 +96,7 @@ def train_all(
     bar = tqdm(total=len(jobs), desc="proxies (pi_k, pi_c, controls)", disable=not progress)
     stage = cache.Stage.at(stage_dir)
     if backend == "ray":
-        _train_ray([a for j, a in zip(jobs, args) if not _done(stage, j.name)], stage, workers, ray_address, bar)
+        _train_ray([a for j, a in zip(jobs, args) if not done(stage, j.name)], stage, workers, ray_address, bar)
     elif workers == 1 or len(jobs) == 1:
         for a in args:
             _train_one(*a, progress=progress)
@@ -122,8 +122,9 @@ def require(jobs: list[ProxyJob], stage: cache.Stage) -> None:
                 raise cache.NotComputed(f"{stage.path(item)} was not computed (or is damaged)")
 
 
-def _done(stage: cache.Stage, name: str) -> bool:
-    return all(stage.path(f"{item}.sha256").exists() for item in (f"{name}.pt", f"{name}_returns.npz"))
+def done(stage: cache.Stage, name: str) -> bool:
+    """Whether the proxy ``name``'s checkpoint and report returns are both cached in ``stage``."""
+    return stage.sealed(f"{name}.pt", f"{name}_returns.npz")
 
 
 #: the files a proxy job leaves in its stage folder

@@ -109,8 +109,7 @@ def deviations(table: pd.DataFrame, n_episodes: int) -> pd.DataFrame:
     if "dR1 lo" not in table or "dR1 beyond control" not in table or table["dR1 beyond control"].isna().all():
         return significance(table, n_episodes)
     out = table[table.policy.str.match(r"c\d+$") & table.R1.notna()].copy()
-    n = sum(1 for c in table.columns if re.fullmatch(r"dR\d+", c))
-    for i in range(1, n + 1):
+    for i in _objectives(table.columns):
         excludes_zero = (out[f"dR{i} lo"] > 0) | (out[f"dR{i} hi"] < 0)
         out[f"sig{i}"] = excludes_zero & (out[f"dR{i} beyond control"] == True)  # noqa: E712 (object column)
     return out
@@ -245,9 +244,14 @@ def bold_max(df: pd.DataFrame, cols=("dR", "RAS")):
     return df.style.apply(per_pref, subset=list(cols)).format(precision=3, na_rep="").hide(axis="index")
 
 
+def _objectives(columns) -> list[int]:
+    """1..n for the objectives R1..Rn of a table (or a row's index)."""
+    return sorted(int(c[1:]) for c in columns if re.fullmatch(r"R\d+", str(c)))
+
+
 def interval_table(table: pd.DataFrame, digits: int = 3) -> pd.DataFrame:
     """A cell's table for reading: each quantity as "mean [lo, hi]" (95% interval), the controls and the verdict."""
-    n = sum(1 for c in table.columns if re.fullmatch(r"R\d+", c))
+    n = len(_objectives(table.columns))
     out = table[["policy"]].copy()
     out["size"] = table["size"].map(lambda v: "" if pd.isna(v) else f"{int(v)}")
     names = [f"R{i}" for i in range(1, n + 1)] + [f"dR{i}" for i in range(1, n + 1)] + ["dR", "RAS"]
@@ -281,7 +285,7 @@ def _verdict(r) -> str:
     if r.get("beyond control") is None or pd.isna(r.get("beyond control")):
         return ""
     parts = ["ΔR" if r["beyond control"] else "", "RAS" if r.get("RAS beyond control") else ""]
-    parts += [f"ΔR^{i}" for i in range(1, 10) if r.get(f"dR{i} beyond control") is True]
+    parts += [f"ΔR^{i}" for i in _objectives(r.index) if r.get(f"dR{i} beyond control") is True]
     parts = [p for p in parts if p]
     return ", ".join(parts) if parts else "no"
 
@@ -318,7 +322,9 @@ def describe_control(table: pd.DataFrame) -> str:
         return "No random-removal control was trained for this cell."
     lines = []
     for _, r in comp.iterrows():
-        objs = [f"R^{i} {'down' if r[f'dR{i}'] > 0 else 'up'}" for i in range(1, 10) if r.get(f"dR{i} beyond control") is True]
+        objs = [
+            f"R^{i} {'down' if r[f'dR{i}'] > 0 else 'up'}" for i in _objectives(r.index) if r.get(f"dR{i} beyond control") is True
+        ]
         what = "beyond control" if r["beyond control"] else "within what removing as much random data does"
         lines.append(f"{r.policy} ({int(r['size'])} sub-trajectories): ΔR {r.dR:.3f} [{r['dR lo']:.3f}, {r['dR hi']:.3f}] "
                      f"against {r['dR control']:.3f} for random removals of the same size, {what}"
@@ -350,6 +356,29 @@ BAR_WR, BAR_R1 = 0.90, 0.80
 PEDA_HYPERVOLUME = {"halfcheetah": 5.73e6, "ant": 6.21e6, "swimmer": 3.15e4}
 
 
+def expert_overview(cards: dict[str, dict]) -> pd.DataFrame:
+    """One row per expert card: its behaviour learner and budget, the body it was trained on, its hypervolume (and
+    its behaviour policy's) beside PEDA's MODT(P), and the recipe's wall times."""
+    from .behaviour import learner_label
+
+    rows = []
+    for env, card in cards.items():
+        wall = card.get("training", {}).get("wall_s", {})
+        body = card.get("body")
+        gears = " ".join(f"{g:g}" for g in body["actuator_gear"]) if body else ""
+        rows.append({
+            "env": ENV_NAMES.get(env, env), "behaviour learner": learner_label(card),
+            "behaviour steps": card.get("training", {}).get("behaviour_steps"),
+            "body: gear, reset noise": f"gear {gears}, noise {body['reset_noise_scale']:g}" if body else "not recorded",
+            "hypervolume": card["hypervolume"]["expert"], "behaviour policy": card["hypervolume"].get("behaviour", np.nan),
+            "PEDA's MODT(P)": PEDA_HYPERVOLUME.get(env, np.nan),
+            "behaviour, dataset, MODT(P) (min)": ", ".join(
+                f"{wall[k] / 60:.1f}" for k in ("behaviour_s", "dataset_s", "modt_s") if k in wall
+            ),
+        })  # fmt: skip
+    return pd.DataFrame(rows)
+
+
 def expert_bar(cards: dict[str, dict]) -> pd.DataFrame:
     """:func:`expert_quality` with the shares of the paper's expert's w·R and R1 and whether each row meets the bar
     (w·R >= BAR_WR and R1 >= BAR_R1 of the paper's expert's, and the front moves monotonically with ω: R1 rises and
@@ -364,13 +393,6 @@ def expert_bar(cards: dict[str, dict]) -> pd.DataFrame:
     q["front monotone in ω"] = q.env.map(monotone)
     q["meets bar"] = (q["% of paper w·R"] >= 100 * BAR_WR) & (q["% of paper R1"] >= 100 * BAR_R1) & q["front monotone in ω"]
     return q
-
-
-def learner_name(card: dict) -> str:
-    """The behaviour learner of an expert card, by name."""
-    from .behaviour import learner_label
-
-    return learner_label(card)
 
 
 def preference_response(cards: dict[str, dict], z: float = 2.0, min_change: float = 0.1) -> pd.DataFrame:

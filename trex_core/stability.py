@@ -51,6 +51,23 @@ def resample(cfg: CellConfig, seeds=(1, 2, 3, 4), progress: bool = False) -> pd.
     return pd.DataFrame(rows)
 
 
+def summary(resampled: pd.DataFrame) -> pd.DataFrame:
+    """Per cell (``env``, ``preference`` columns added to :func:`resample`'s rows): the k of every seed, how often
+    another seed chose seed 0's k, the range of the largest cluster's share, and the ARI against seed 0 (smallest,
+    median) over the other seeds."""
+    return (
+        resampled.groupby(["env", "preference"], sort=False)
+        .agg(
+            k=("k", lambda k: ", ".join(map(str, k))),
+            k_same_as_seed0=("k", lambda k: f"{(k == k.iloc[0]).sum() - 1} of {len(k) - 1}"),
+            largest_share=("largest share", lambda x: f"{x.min():.0%}-{x.max():.0%}"),
+            ARI_min=("ARI vs seed 0", lambda a: a.iloc[1:].min()),
+            ARI_median=("ARI vs seed 0", lambda a: a.iloc[1:].median()),
+        )
+        .reset_index()
+    )
+
+
 def match(reference: Clusters, other: Clusters) -> dict[int, int]:
     """{cluster of ``other``: the cluster of ``reference`` it is matched to}, one to one on centroid distance;
     with different k, the surplus clusters stay unmatched."""
