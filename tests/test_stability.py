@@ -57,3 +57,17 @@ def test_summary_per_cell():
     s = stability.summary(rows).iloc[0]
     assert s.k == "3, 3, 4" and s.k_same_as_seed0 == "1 of 2" and s.largest_share == "50%-70%"
     assert s.ARI_min == 0.4 and s.ARI_median == pytest.approx(0.6)
+
+
+def test_claims_persist_reads_only_the_claims_of_the_cell():
+    from test_report import _interval_results
+
+    seed0 = _interval_results(effect=20, control_effect=0)
+    other = _interval_results(effect=0, control_effect=0)[("halfcheetah", "0.5;0.5")]
+    p = stability.claims_persist(seed0, ("halfcheetah", "0.5;0.5"), other, n_episodes=10)
+    assert len(p) == 1 and p["claim"][0].startswith("HalfCheetah at (0.5,0.5)")
+    assert (p["seed 0"][0], p["other seed"][0], bool(p["persists"][0])) == ("reproduced", "not reproduced", False)
+    same = stability.claims_persist(seed0, ("ant", "0.5;0.5"), seed0[("ant", "0.5;0.5")], n_episodes=10)
+    assert len(same) == 1 and same["claim"][0].startswith("Ant") and same["persists"].all()
+    with pytest.raises(ValueError, match="hopper"):
+        stability.claims_persist(seed0, ("hopper", "0.5;0.5"), other, n_episodes=10)

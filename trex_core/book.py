@@ -110,8 +110,8 @@ def cell_config(env: str, preference, profile: str | None = None, seed: int = 0,
 
 
 #: per profile: extra sampling seeds of the stability chapter's re-sampling, and of its whole attributions
-#: (the (0.5, 0.5) cells; the full profile's come with the book's full re-execution: each costs a whole cell)
-STABILITY = {"full": (4, 0), "quick": (2, 0), "smoke": (1, 1)}
+#: (the (0.5, 0.5) cells; each whole attribution costs as much as a cell)
+STABILITY = {"full": (4, 2), "quick": (2, 0), "smoke": (1, 1)}
 
 
 def load_cell(env: str, preference, profile: str | None = None):
@@ -120,6 +120,12 @@ def load_cell(env: str, preference, profile: str | None = None):
     from .pipeline import load_cell as _load
 
     return _load(cell_config(env, preference, profile))
+
+
+def load_cells(profile: str | None = None) -> dict:
+    """The nine cells of the book, read only: {(env, "w1;w2"): CellResult}, in the book's order (the key is
+    the form the tables' ``preference`` column and :func:`trex_core.report.claims` use)."""
+    return {(env, ";".join(f"{x:g}" for x in w)): load_cell(env, w, profile) for env in PAPER_ENVS for w in PAPER_PREFERENCES}
 
 
 def pref_tag(w) -> str:

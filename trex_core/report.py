@@ -97,6 +97,8 @@ class Claim:
     text: str
     verdict: str
     why: str
+    cells: tuple = ()
+    """The (env, "w1;w2") cells whose tables the claim reads."""
 
 
 def deviations(table: pd.DataFrame, n_episodes: int) -> pd.DataFrame:
@@ -156,13 +158,13 @@ def claims(results: dict[tuple[str, str], pd.DataFrame], n_episodes: int, gap_li
         have = [(k, results[k]) for k in cells if k in results]
         if len(have) < len(cells):
             missing = [f"{e} {p}" for e, p in cells if (e, p) not in results]
-            out.append(Claim(text, "inconclusive", f"cells not run: {', '.join(missing)}"))
+            out.append(Claim(text, "inconclusive", f"cells not run: {', '.join(missing)}", tuple(cells)))
             return
         bad = [f"{e} {p} ({gap(df):.0%})" for (e, p), df in have if gap(df) > gap_limit]
         verdict, why = test({k: deviations(df, n_episodes) for k, df in have})
         if bad and verdict != "reproduced":
             verdict, why = "inconclusive", why + f"; the proxy pi_k is far from the expert in {', '.join(bad)}"
-        out.append(Claim(text, verdict, why))
+        out.append(Claim(text, verdict, why, tuple(cells)))
 
     def contrary(sig):
         df = sig[("halfcheetah", "0.5;0.5")]
