@@ -1,12 +1,11 @@
-from pathlib import Path
 
 import numpy as np
 import pandas as pd
 import pytest
 
-from trex_core import attribution
+from trex_core import attribution, paper
 
-PAPER = Path(__file__).parents[1] / "book" / "data" / "paper_tables.csv"
+PAPER = paper.tables_path()
 
 
 def test_formulas_two_objectives():

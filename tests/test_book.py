@@ -8,7 +8,7 @@ from pathlib import Path
 import pandas as pd
 import pytest
 
-from trex_core import book, checkbook
+from trex_core import book, checkbook, paper
 
 
 @pytest.fixture(scope="module")
@@ -35,7 +35,7 @@ def test_every_notebook_ran_without_error(tree):
 
 
 def test_cells_recorded_their_tables(tree):  # the smoke batch wrote them
-    for env in book.PAPER_ENVS:
+    for env in paper.ENVS:
         for w in ((0.25, 0.75), (0.5, 0.5), (0.75, 0.25)):
             cfg = book.cell_config(env, w, "smoke")
             t = pd.read_csv(cfg.directory / "attribution" / "table.csv")

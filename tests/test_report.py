@@ -4,7 +4,8 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from trex_core import attribution, book, report
+from trex_core import attribution, audit, book, claims, paper, report
+from trex_core.experts import quality
 
 
 def _table(pref, rows, std=1.0):
@@ -32,9 +33,9 @@ def _results(hc_mid, swim_energy=(100, 100), ant_both=False):
 
 
 def test_claims_reproduced_and_not():
-    v = {c.text[:20]: c.verdict for c in report.claims(_results(hc_mid=(130, 85), ant_both=True), n_episodes=10)}
+    v = {c.text[:20]: c.verdict for c in claims.check(_results(hc_mid=(130, 85), ant_both=True), n_episodes=10)}
     assert list(v.values()) == ["reproduced", "reproduced", "reproduced", "reproduced"]
-    v = [c.verdict for c in report.claims(_results(hc_mid=(100, 100), swim_energy=(100, 80)), n_episodes=10)]
+    v = [c.verdict for c in claims.check(_results(hc_mid=(100, 100), swim_energy=(100, 80)), n_episodes=10)]
     # Swimmer's energy now moves by 20%: claim 3 fails, and so does claim 2 (Swimmer at (0.75,0.25) deviates)
     assert v == ["not reproduced", "not reproduced", "not reproduced", "not reproduced"]
 
@@ -44,17 +45,17 @@ def test_claims_are_not_fooled_by_noise():
     res = _results(hc_mid=(103, 98))
     res[("halfcheetah", "0.5;0.5")] = _table("0.5;0.5", {"expert": (100, 100), "original": (100, 100), "c0": (103, 98),
                                                          "c1": (100, 100)}, std=20.0)  # fmt: skip
-    assert report.claims(res, n_episodes=5)[0].verdict == "not reproduced"
+    assert claims.check(res, n_episodes=5)[0].verdict == "not reproduced"
 
 
 def test_missing_cells_are_inconclusive():
     res = _results(hc_mid=(130, 85))
     del res[("ant", "0.5;0.5")]
-    assert report.claims(res, 10)[3].verdict == "inconclusive"
+    assert claims.check(res, 10)[3].verdict == "inconclusive"
 
 
 def test_audit_finds_the_halfcheetah_ras_unweighted():
-    a = report.audit()
+    a = audit.audit()
     hc = a[a.env == "MO-HalfCheetah"]
     assert (hc["dR1 ok"] & hc["dR2 ok"] & hc["dR ok"]).all()
     assert hc["RAS matches"].str.contains("unweighted").all()
@@ -83,7 +84,7 @@ def test_bold_max_marks_the_largest_per_preference():
 def test_expert_quality_against_the_paper():
     card = {"evaluation": [{"w1": 0.5, "w2": 0.5, "R1": 1975.156, "R2": 2237.225, "w.R": 2106.1905, "paper": True},
                            {"w1": 0.0, "w2": 1.0, "R1": 0.0, "R2": 1.0, "w.R": 1.0, "paper": False}]}  # fmt: skip
-    q = report.expert_quality({"halfcheetah": card})
+    q = quality.quality({"halfcheetah": card})
     assert len(q) == 1 and q["% of paper"].iloc[0] == pytest.approx(100.0, abs=1e-3)  # the paper's own expert row
 
 
@@ -111,11 +112,11 @@ def _card(r1, r2, std=10.0):
 
 def test_preference_response():
     cards = {"halfcheetah": _card((2400, 900, 1900), (1700, 2400, 2100)), "swimmer": _card((34, 30, 29), (142, 146, 146))}
-    resp = report.preference_response(cards).set_index("env")
+    resp = quality.preference_response(cards).set_index("env")
     assert resp.loc["MO-HalfCheetah", "responds to ω"]
     assert list(resp.filter(like="R1 at").loc["MO-HalfCheetah"]) == [900, 1900, 2400]
     assert not resp.loc["MO-Swimmer", "R1 rises"]  # not monotone, and the change is inside the noise
-    text = report.describe_response(report.preference_response(cards))
+    text = quality.describe_response(quality.preference_response(cards))
     assert "HalfCheetah expert trades" in text and "Swimmer expert does not respond" in text
 
 
@@ -129,10 +130,10 @@ def test_population_table_names_the_policy_used_at_each_paper_preference():
     pop = [{"w": [0.0, 1.0], "best_R": [0.0, 150.0], "best_score": 150.0, "best_step": 0},
            {"w": [0.5, 0.5], "best_R": [90.0, 130.0], "best_score": 110.0, "best_step": 20000},
            {"w": [1.0, 0.0], "best_R": [60.0, 30.0], "best_score": 60.0, "best_step": 5000}]  # fmt: skip
-    t = report.population({"training": {"behaviour_population": pop}})
+    t = quality.population({"training": {"behaviour_population": pop}})
     # (0.25, 0.75): 112.5 vs 120 -> the ω=(0.5, 0.5) policy; the one trained at (1, 0) is never used
     assert list(t["acts at the paper's ω"]) == ["", "(0.25, 0.75), (0.5, 0.5), (0.75, 0.25)", ""]
-    assert report.population({"training": {"behaviour_population": None}}) is None
+    assert quality.population({"training": {"behaviour_population": None}}) is None
 
 
 def test_interval_table_and_control_sentences():
@@ -182,10 +183,10 @@ def _interval_results(effect, control_effect):
 
 
 def test_claims_on_interval_tables_need_the_control():
-    first = report.claims(_interval_results(effect=20, control_effect=0), n_episodes=10)[0]
+    first = claims.check(_interval_results(effect=20, control_effect=0), n_episodes=10)[0]
     assert first.verdict == "reproduced"
     # the same move, but removing as much random data moves the objectives as much: not a behaviour's effect
-    assert report.claims(_interval_results(effect=20, control_effect=20), n_episodes=10)[0].verdict == "not reproduced"
+    assert claims.check(_interval_results(effect=20, control_effect=20), n_episodes=10)[0].verdict == "not reproduced"
 
 
 def test_no_effect_is_rarely_called_a_deviation():
@@ -208,4 +209,20 @@ def test_no_effect_is_rarely_called_a_deviation():
 
 
 def test_the_gap_limit_is_the_papers_largest_gap():
-    assert 0.10 < report.paper_gap_limit() < 0.11
+    assert 0.10 < paper.proxy_gap_limit() < 0.11
+
+
+def test_the_papers_tables_are_package_data():
+    """A non-editable install finds the tables: they lie inside the package and pyproject ships them."""
+    import fnmatch
+    import tomllib
+    from pathlib import Path
+
+    import trex_core
+
+    pkg = Path(trex_core.__file__).parent
+    rel = Path(str(paper.tables_path())).relative_to(pkg).as_posix()
+    shipped = tomllib.loads((pkg.parent / "pyproject.toml").read_text())["tool"]["setuptools"]["package-data"]["trex_core"]
+    assert any(fnmatch.fnmatch(rel, pattern) for pattern in shipped)
+    t = paper.table("ant")
+    assert set(t.preference) == {paper.tag(w) for w in paper.PREFERENCES} and (t.env == paper.NAMES["ant"]).all()

@@ -23,16 +23,14 @@ import time
 from dataclasses import replace
 from pathlib import Path
 
-from . import artifacts, cache, envs
+from . import artifacts, cache, paper
 from .clustering import ClusterConfig
-from .experts import PAPER_PREFERENCES
 from .pipeline import CellConfig
 from .policies import TrainConfig
 from .sampling import SampleConfig
 from .segments import SegmentConfig
 
 ROOT = Path(__file__).resolve().parents[1]
-PAPER_ENVS = list(envs.PAPER_ENVS)  # the nine cells' environments, in the book's order
 
 PROFILES: dict[str, dict] = {
     "full": {},
@@ -124,8 +122,8 @@ def load_cell(env: str, preference, profile: str | None = None):
 
 def load_cells(profile: str | None = None) -> dict:
     """The nine cells of the book, read only: {(env, "w1;w2"): CellResult}, in the book's order (the key is
-    the form the tables' ``preference`` column and :func:`trex_core.report.claims` use)."""
-    return {(env, ";".join(f"{x:g}" for x in w)): load_cell(env, w, profile) for env in PAPER_ENVS for w in PAPER_PREFERENCES}
+    the form the tables' ``preference`` column and :func:`trex_core.claims.check` use)."""
+    return {(env, paper.tag(w)): load_cell(env, w, profile) for env in paper.ENVS for w in paper.PREFERENCES}
 
 
 def pref_tag(w) -> str:
@@ -135,8 +133,8 @@ def pref_tag(w) -> str:
 def jobs() -> list[tuple[str, Path, dict]]:
     """(template, output, parameters) of every notebook of the book, in the order they must run."""
     out = []
-    for env in PAPER_ENVS:
-        for w in PAPER_PREFERENCES:
+    for env in paper.ENVS:
+        for w in paper.PREFERENCES:
             out.append(("pla.ipynb", Path(f"cells/{env}_{pref_tag(w)}.ipynb"), {"env": env, "preference": list(w)}))
     for nb in ("experts.ipynb", "tables.ipynb", "clusters.ipynb", "paper_audit.ipynb", "claims.ipynb", "stability.ipynb"):
         out.append((nb, Path(nb), {}))

@@ -21,7 +21,8 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from . import artifacts, report
+from . import artifacts, paper
+from .experts import quality
 
 ROOT = Path(__file__).resolve().parents[1]
 README = ROOT / "README.md"
@@ -42,19 +43,19 @@ def _md(df: pd.DataFrame, floatfmt: str = ".1f", **kw) -> str:
 def experts_block(cards: dict[str, dict] | None = None) -> str:
     """The shipped experts against the paper's expert and the bar, their hypervolumes, bodies and wall times."""
     cards = _cards() if cards is None else cards
-    bar = report.expert_bar(cards)
+    bar = quality.bar(cards)
     table = bar[["env", "preference", "R1", "R2", "w·R", "paper w·R", "% of paper w·R", "% of paper R1", "meets bar"]]
     lines = [
-        f"The bar: at each of the paper's preferences, w·R at least {report.BAR_WR:.0%} of the paper's expert's and "
-        f"R1 at least {report.BAR_R1:.0%} of its R1, and a front monotone in ω (R1 rising and R2 falling across the "
-        "three preferences by more than two standard errors; `report.expert_bar`); evaluation episodes per preference: "
-        + ", ".join(f"{report.ENV_NAMES.get(e, e)} {c['recipe']['eval_episodes']}" for e, c in cards.items())
+        f"The bar: at each of the paper's preferences, w·R at least {quality.BAR_WR:.0%} of the paper's expert's and "
+        f"R1 at least {quality.BAR_R1:.0%} of its R1, and a front monotone in ω (R1 rising and R2 falling across the "
+        "three preferences by more than two standard errors; `experts.quality.bar`); evaluation episodes per preference: "
+        + ", ".join(f"{paper.NAMES.get(e, e)} {c['recipe']['eval_episodes']}" for e, c in cards.items())
         + ".",
         "",
         _md(table.assign(**{"meets bar": table["meets bar"].map({True: "yes", False: "**no**"})})),
         "",
     ]
-    lines += [_md(report.expert_overview(cards), floatfmt=".4g"), ""]
+    lines += [_md(quality.overview(cards), floatfmt=".4g"), ""]
     lines.append(
         "Hypervolumes with reference point (0, 0) over the 11-point evaluation grid; "
         "PEDA's are its MODT(P) on D4MORL expert data."

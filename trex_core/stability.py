@@ -110,13 +110,13 @@ def top_persists(reference, other) -> bool:
 def claims_persist(results: dict, cell: tuple[str, str], table: pd.DataFrame, n_episodes: int) -> pd.DataFrame:
     """The paper's claims that read ``cell`` (``(env, "0.5;0.5")``), judged on ``results`` (seed 0's tables) and
     again with that cell's table replaced by ``table`` (another sampling seed's): one row per claim with both
-    verdicts and whether the verdict persists (:func:`trex_core.report.claims`)."""
-    from . import report
+    verdicts and whether the verdict persists (:func:`trex_core.claims.check`)."""
+    from . import claims
 
     if cell not in results:
         raise ValueError(f"cell {cell} is not among the results {sorted(results)}")
-    before = report.claims(results, n_episodes)
-    after = report.claims({**results, cell: table}, n_episodes)
+    before = claims.check(results, n_episodes)
+    after = claims.check({**results, cell: table}, n_episodes)
     rows = [
         {"claim": a.text, "seed 0": a.verdict, "other seed": b.verdict, "persists": a.verdict == b.verdict}
         for a, b in zip(before, after)

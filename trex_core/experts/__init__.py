@@ -30,7 +30,7 @@ import numpy as np
 import pandas as pd
 from tqdm import tqdm
 
-from .. import artifacts, envs
+from .. import artifacts, envs, paper
 from .. import behaviour as _behaviour
 from ..behaviour import BehaviourConfig, BehaviourPolicy, GaussianPolicy, PopulationPolicy, collector, train_behaviour
 from ..modt import MODT
@@ -38,7 +38,6 @@ from ..policies import TrainConfig, Trajectories, evaluate, train
 from ..sampling import FunctionActor, check_preference, rollout, simplex_grid
 
 HERE = Path(__file__).parent
-PAPER_PREFERENCES = [(0.25, 0.75), (0.5, 0.5), (0.75, 0.25)]
 D4MORL_KEYS = ("observations", "actions", "next_observations", "raw_rewards", "preference", "terminals")
 
 
@@ -237,7 +236,7 @@ def eval_grid(cfg: ExpertConfig, preferences=None) -> list[tuple[float, ...]]:
     n_obj = envs.spec(cfg.env)["n_obj"]
     base = [check_preference(w, n_obj) for w in preferences] if preferences else simplex_grid(cfg.eval_points)
     grid = [tuple(round(float(x), 6) for x in w) for w in base]
-    return grid + [w for w in PAPER_PREFERENCES if w not in grid]
+    return grid + [w for w in paper.PREFERENCES if w not in grid]
 
 
 def evaluate_expert(model: MODT, cfg: ExpertConfig, progress: bool = True, preferences=None) -> pd.DataFrame:
@@ -248,7 +247,7 @@ def evaluate_expert(model: MODT, cfg: ExpertConfig, progress: bool = True, prefe
     for w in tqdm(grid, desc="evaluating expert", disable=not progress):
         r = evaluate(model, cfg.env, w, seeds, cfg.T)
         rows.append({"w1": w[0], "w2": w[1], "R1": r.mean[0], "R2": r.mean[1], "R1 std": r.std[0], "R2 std": r.std[1],
-                     "w.R": float(r.scalarised.mean()), "paper": w in PAPER_PREFERENCES})  # fmt: skip
+                     "w.R": float(r.scalarised.mean()), "paper": w in paper.PREFERENCES})  # fmt: skip
     return pd.DataFrame(rows)
 
 
@@ -261,7 +260,7 @@ def evaluate_behaviour(policy: BehaviourPolicy | PopulationPolicy | GaussianPoli
         ep = rollout(actor, envs.resolve(cfg.env), w, seeds, cfg.T)
         R = ep.returns
         rows.append({"w1": w[0], "w2": w[1], "R1": R[:, 0].mean(), "R2": R[:, 1].mean(),
-                     "w.R": float((R @ np.asarray(w)).mean()), "paper": w in PAPER_PREFERENCES})  # fmt: skip
+                     "w.R": float((R @ np.asarray(w)).mean()), "paper": w in paper.PREFERENCES})  # fmt: skip
     return pd.DataFrame(rows)
 
 
@@ -320,7 +319,7 @@ def train_expert(cfg: ExpertConfig, workdir: Path, progress: bool = True, datase
     if ckpt.get("recipe_key") == modt_key:
         model, log = MODT.from_checkpoint(ckpt), ckpt["train_log"]
     else:
-        model, log = train(data, cfg.env, cfg.modt, PAPER_PREFERENCES, cfg.T, workdir / "modt_resume.pt", desc="training MODT(P)")
+        model, log = train(data, cfg.env, cfg.modt, paper.PREFERENCES, cfg.T, workdir / "modt_resume.pt", desc="training MODT(P)")
         log = {k: log[k] for k in ("best_step", "best_score", "wall_s", "evals")}
         artifacts.save_checkpoint(model_path, model.checkpoint(recipe_key=modt_key, train_log=log, body=envs.body(cfg.env)))
     wall["modt_s"] = log["wall_s"]

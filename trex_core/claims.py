@@ -1,0 +1,105 @@
+"""The paper's qualitative claims, each checked as a pattern of our cells' tables, with a verdict and why.
+
+A claim reads one or more cells; it is *reproduced* when the pattern holds beyond the bar of
+:func:`trex_core.report.deviations` (with intervals and controls: ΔR^i's 95% interval excludes 0 and the move is
+beyond the size-matched random removals; on a single run: 2 standard errors, the paper's kind of evidence),
+*not reproduced* when it does not, and *inconclusive* when a cell is missing or its proxy π_k is further from the
+expert than the paper's furthest π_k was (:func:`trex_core.paper.proxy_gap_limit`). The patterns do not depend on
+how clusters are numbered. No other threshold is typed.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import pandas as pd
+
+from . import paper
+from .report import deviations
+
+
+@dataclass
+class Claim:
+    text: str
+    verdict: str
+    why: str
+    cells: tuple = ()
+    """The (env, "w1;w2") cells whose tables the claim reads."""
+
+
+
+def check(results: dict[tuple[str, str], pd.DataFrame], n_episodes: int, gap_limit: float | None = None) -> list[Claim]:
+    """Check the paper's qualitative claims against our tables, with :func:`deviations` as the bar.
+
+    ``results``: {(env short name, "0.5;0.5"): attribution table}. A claim whose cells are missing, or whose
+    proxy gap (|w·R_k - w·R_E| / |w·R_E|) exceeds ``gap_limit`` (default :func:`trex_core.paper.proxy_gap_limit`), is
+    inconclusive. No other threshold: a deviation is what :func:`deviations` says.
+    """
+    gap_limit = paper.proxy_gap_limit() if gap_limit is None else gap_limit
+    out = []
+
+    def gap(df):
+        w = paper.weights(df.preference.iloc[0])
+        e, o = (df[df.policy == p][["R1", "R2"]].values[0] @ w for p in ("expert", "original"))
+        return abs(o - e) / abs(e)
+
+    def check(text, cells, test):
+        have = [(k, results[k]) for k in cells if k in results]
+        if len(have) < len(cells):
+            missing = [f"{e} {p}" for e, p in cells if (e, p) not in results]
+            out.append(Claim(text, "inconclusive", f"cells not run: {', '.join(missing)}", tuple(cells)))
+            return
+        bad = [f"{e} {p} ({gap(df):.0%})" for (e, p), df in have if gap(df) > gap_limit]
+        verdict, why = test({k: deviations(df, n_episodes) for k, df in have})
+        if bad and verdict != "reproduced":
+            verdict, why = "inconclusive", why + f"; the proxy pi_k is far from the expert in {', '.join(bad)}"
+        out.append(Claim(text, verdict, why, tuple(cells)))
+
+    def contrary(sig):
+        df = sig[("halfcheetah", "0.5;0.5")]
+        hit = df[df.sig1 & df.sig2 & (np.sign(df.dR1) != np.sign(df.dR2))]
+        if len(hit):
+            names = ", ".join(f"{r.policy} (ΔR1={r.dR1:+.3f}, ΔR2={r.dR2:+.3f})" for _, r in hit.iterrows())
+            return (
+                "reproduced",
+                f"clusters whose removal moves the objectives in opposite directions, both deviations real: {names}",
+            )
+        return "not reproduced", f"no cluster moves R1 and R2 in opposite directions beyond the bar (max ΔR(c) {df.dR.max():.3f})"
+
+    check("HalfCheetah at (0.5,0.5): some clusters cause contrary deviations (one objective up, the other down).",
+          [("halfcheetah", "0.5;0.5")], contrary)  # fmt: skip
+
+    def flat(sig):
+        parts, sig_any = [], False
+        for (e, p), df in sig.items():
+            s = df[df.sig1 | df.sig2]
+            sig_any |= bool(len(s))
+            parts.append(f"{e} {p}: max ΔR(c) {df.dR.max():.3f}, {len(s)} of {len(df)} clusters deviate")
+        return ("not reproduced" if sig_any else "reproduced"), "; ".join(parts)
+
+    check("At (0.75,0.25) no cluster deviates significantly in HalfCheetah and Swimmer.",
+          [("halfcheetah", "0.75;0.25"), ("swimmer", "0.75;0.25")], flat)  # fmt: skip
+
+    def insensitive(sig):
+        m = max(float(df.dR2.abs().max()) for df in sig.values())
+        hits = sum(int(df.sig2.sum()) for df in sig.values())
+        verdict = "reproduced" if hits == 0 else "not reproduced"
+        return verdict, f"{hits} Swimmer clusters move R^2 beyond the bar; largest |ΔR^2| {m:.3f}"
+
+    check("Swimmer's second objective (energy) is insensitive to removing any cluster.",
+          [("swimmer", p) for p in ("0.25;0.75", "0.5;0.5", "0.75;0.25")], insensitive)  # fmt: skip
+
+    def both_down(sig):
+        hits = [
+            f"{p} {r.policy} (ΔR1={r.dR1:+.3f}, ΔR2={r.dR2:+.3f})"
+            for (_, p), df in sig.items() for _, r in df.iterrows() if r.sig1 and r.sig2 and r.dR1 > 0 and r.dR2 > 0
+        ]  # fmt: skip
+        if hits:
+            return "reproduced", "clusters whose removal lowers both objectives beyond the bar: " + "; ".join(hits)
+        return "not reproduced", "no Ant cluster lowers both objectives beyond the bar"
+
+    check("Ant: there are clusters whose removal lowers both objectives (a sign of data quality, not trade-off).",
+          [("ant", p) for p in ("0.25;0.75", "0.5;0.5", "0.75;0.25")], both_down)  # fmt: skip
+    return out
+

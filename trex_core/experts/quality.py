@@ -1,0 +1,136 @@
+"""How good a shipped expert is, from its card: its returns at the paper's preferences against the paper's
+expert, the bar it must meet, its front's response to ω, its hypervolume beside PEDA's, and an ARS population.
+
+The experts chapter and the README's expert table are built from these (:mod:`trex_core.generated`).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pandas as pd
+
+from .. import paper
+
+
+def quality(cards: dict[str, dict]) -> pd.DataFrame:
+    """Our experts' returns at the paper's preferences against the paper's expert rows (w·R and % of it)."""
+    rows = []
+    for env, card in cards.items():
+        ev = pd.DataFrame(card["evaluation"])
+        table = paper.table(env)
+        for _, r in ev[ev.paper].iterrows():
+            pref = f"{r.w1:g};{r.w2:g}"
+            p = table[(table.preference == pref) & (table.policy == "expert")].iloc[0]
+            paper_wr = float(np.array([r.w1, r.w2]) @ [p.R1, p.R2])
+            rows.append({"env": paper.NAMES.get(env, env), "preference": pref, "R1": r.R1, "R2": r.R2, "paper R1": p.R1,
+                         "paper R2": p.R2, "w·R": r["w.R"], "paper w·R": paper_wr,
+                         "% of paper": 100 * r["w.R"] / paper_wr})  # fmt: skip
+    return pd.DataFrame(rows)
+
+
+
+#: the bar a shipped expert meets at each of the paper's preferences: w·R and R1 (speed) as shares of the paper's expert's
+BAR_WR, BAR_R1 = 0.90, 0.80
+
+
+def overview(cards: dict[str, dict]) -> pd.DataFrame:
+    """One row per expert card: its behaviour learner and budget, the body it was trained on, its hypervolume (and
+    its behaviour policy's) beside PEDA's MODT(P), and the recipe's wall times."""
+    from ..behaviour import learner_label
+
+    rows = []
+    for env, card in cards.items():
+        wall = card.get("training", {}).get("wall_s", {})
+        body = card.get("body")
+        gears = " ".join(f"{g:g}" for g in body["actuator_gear"]) if body else ""
+        rows.append({
+            "env": paper.NAMES.get(env, env), "behaviour learner": learner_label(card),
+            "behaviour steps": card.get("training", {}).get("behaviour_steps"),
+            "body: gear, reset noise": f"gear {gears}, noise {body['reset_noise_scale']:g}" if body else "not recorded",
+            "hypervolume": card["hypervolume"]["expert"], "behaviour policy": card["hypervolume"].get("behaviour", np.nan),
+            "PEDA's MODT(P)": paper.PEDA_HYPERVOLUME.get(env, np.nan),
+            "behaviour, dataset, MODT(P) (min)": ", ".join(
+                f"{wall[k] / 60:.1f}" for k in ("behaviour_s", "dataset_s", "modt_s") if k in wall
+            ),
+        })  # fmt: skip
+    return pd.DataFrame(rows)
+
+
+def bar(cards: dict[str, dict]) -> pd.DataFrame:
+    """the :func:`quality` table with the shares of the paper's expert's w·R and R1 and whether each row meets the bar
+    (w·R >= BAR_WR and R1 >= BAR_R1 of the paper's expert's, and the front moves monotonically with ω: R1 rises and
+    R2 falls across the paper's three preferences by more than 2 standard errors, :func:`preference_response` without
+    its 10% size threshold)."""
+    q = quality(cards)
+    q = q.assign(w1=q.preference.str.split(";").str[0].astype(float)).sort_values(["env", "w1"]).drop(columns="w1")
+    q = q.reset_index(drop=True)
+    q["% of paper w·R"] = q["% of paper"]
+    q["% of paper R1"] = 100 * q.R1 / q["paper R1"]
+    monotone = preference_response(cards, min_change=0.0).set_index("env")["responds to ω"]
+    q["front monotone in ω"] = q.env.map(monotone)
+    q["meets bar"] = (q["% of paper w·R"] >= 100 * BAR_WR) & (q["% of paper R1"] >= 100 * BAR_R1) & q["front monotone in ω"]
+    return q
+
+
+def preference_response(cards: dict[str, dict], z: float = 2.0, min_change: float = 0.1) -> pd.DataFrame:
+    """Does each expert's behaviour change with ω? Its returns at the paper's three preferences (by w_1).
+
+    "R1 rises" / "R2 falls": monotone across the three, and the change from the first to the last is larger
+    than z standard errors of the difference (the card's evaluation episodes) and than ``min_change`` of |R^i|.
+    """
+    rows = []
+    for env, card in cards.items():
+        ev = pd.DataFrame(card["evaluation"])
+        ev = ev[ev.paper].sort_values("w1")
+        n = card.get("recipe", {}).get("eval_episodes", 1)
+        row = {"env": paper.NAMES.get(env, env)}
+        for i, sign in ((1, 1), (2, -1)):
+            r, sd = ev[f"R{i}"].to_numpy(), ev[f"R{i} std"].to_numpy()
+            for w1, v in zip(ev.w1, r):
+                row[f"R{i} at w1={w1:g}"] = v
+            se = np.sqrt((sd[0] ** 2 + sd[-1] ** 2) / n)
+            row[f"R{i} {'rises' if sign > 0 else 'falls'}"] = bool(
+                np.all(sign * np.diff(r) > 0) and sign * (r[-1] - r[0]) > max(z * se, min_change * np.abs(r).mean(), 1e-9)
+            )
+        row["responds to ω"] = row["R1 rises"] and row["R2 falls"]
+        rows.append(row)
+    return pd.DataFrame(rows)
+
+
+def describe_response(resp: pd.DataFrame) -> str:
+    """One sentence per expert from :func:`preference_response`."""
+    out = []
+    for _, r in resp.iterrows():
+        r1 = [v for k, v in r.items() if str(k).startswith("R1 at")]
+        if r["responds to ω"]:
+            out.append(f"the {r.env} expert trades objective 2 for objective 1 as w_1 grows (R^1 {r1[0]:.0f} → {r1[-1]:.0f})")
+        else:
+            what = [w for w, ok in (("R^1 does not rise", r["R1 rises"]), ("R^2 does not fall", r["R2 falls"])) if not ok]
+            what[-1] += " by 10% beyond noise"
+            why = " and ".join(what)
+            how = "does not respond to ω" if len(what) == 2 else "responds to ω on one objective only"
+            out.append(f"the {r.env} expert {how} ({why}; R^1 {r1[0]:.0f} → {r1[-1]:.0f})")
+    return "Across ω = (0.25, 0.75), (0.5, 0.5), (0.75, 0.25): " + "; ".join(out) + "."
+
+
+def population(card: dict) -> pd.DataFrame | None:
+    """An ARS expert's behaviour population, one row per grid policy π_j: the preference ω_j it was trained
+    at, its probe return R_j, ω_j·R_j, the chunk that was kept, and the preferences of the paper at which
+    the population acts with π_j (its best ω·R_j); None for a CAPQL expert."""
+    pop = card.get("training", {}).get("behaviour_population")
+    if not pop:
+        return None
+    R = np.array([p["best_R"] for p in pop])
+    chosen = {j: [] for j in range(len(pop))}
+    for w in paper.PREFERENCES:
+        chosen[int(np.argmax(R @ np.array(w)))].append(f"({w[0]:g}, {w[1]:g})")
+    return pd.DataFrame(
+        {
+            "trained at w1": [p["w"][0] for p in pop],
+            "R1": R[:, 0],
+            "R2": R[:, 1],
+            "ω_j·R_j": [p["best_score"] for p in pop],
+            "kept step": [p["best_step"] for p in pop],
+            "acts at the paper's ω": [", ".join(chosen[j]) for j in range(len(pop))],
+        }
+    )
