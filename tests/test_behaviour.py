@@ -3,11 +3,22 @@ import pytest
 import torch
 
 from trex_core import artifacts, behaviour, envs
-from trex_core.behaviour import BehaviourConfig, GaussianPolicy, PopulationPolicy, PreferenceConditioned
+from trex_core.behaviour import (
+    ARSConfig,
+    BehaviourConfig,
+    GaussianPolicy,
+    PopulationPolicy,
+    PPOConfig,
+    PreferenceConditioned,
+)  # fmt: skip
+from trex_core.behaviour import ars as ars_learner
+from trex_core.behaviour import ppo as ppo_learner
 
-TINY_ARS = BehaviourConfig(env="swimmer", learner="ars", steps=900, chunk=150, grid=3)
-TINY_PPO = BehaviourConfig(env="ant", learner="ppo", steps=512, chunk=256, net_arch=(16,), ppo_n_envs=2, ppo_n_steps=64,
-                           ppo_batch_size=64, ppo_epochs=2)  # fmt: skip
+TINY_ARS = BehaviourConfig(env="swimmer", learner="ars", ars=ARSConfig(steps=900, chunk=150, grid=3))
+TINY_PPO = BehaviourConfig(
+    env="ant", learner="ppo",
+    ppo=PPOConfig(steps=512, chunk=256, net_arch=(16,), n_envs=2, n_steps=64, batch_size=64, epochs=2),
+)  # fmt: skip
 
 
 def test_unknown_learner_is_named():
@@ -15,20 +26,23 @@ def test_unknown_learner_is_named():
         BehaviourConfig(learner="dqn")
 
 
-def test_capql_key_is_unchanged_by_the_ars_fields_and_names_the_body():
-    # a CAPQL run's key holds its own settings and the body (a run on another body is another run)
-    key = BehaviourConfig(env="ant", grid=5, ars_delta_std=0.5).key()
-    assert set(key) == {"env", "steps", "gamma", "alpha", "net_arch", "learning_starts", "batch_size", "chunk", "seed", "body"}
+def test_a_runs_key_holds_its_learners_settings_only_and_names_the_body():
+    # a run's key holds its own learner's settings and the body (a run on another body is another run)
+    key = BehaviourConfig(env="ant", learner="capql", ars=ARSConfig(grid=5, delta_std=0.5)).key()
+    assert set(key) == {"env", "learner", "seed", "capql", "body"}
+    assert set(key["capql"]) == {"steps", "chunk", "gamma", "alpha", "net_arch", "learning_starts", "batch_size"}
     assert key["body"]["actuator_gear"] == [100.0] * 8
     ars = BehaviourConfig(env="swimmer", learner="ars").key()
-    assert ars["learner"] == "ars" and "gamma" not in ars and ars["grid"] == 11
-    assert not any(k.startswith("ppo_") for k in ars)
+    assert ars["learner"] == "ars" and set(ars) == {"env", "learner", "seed", "ars", "body"} and ars["ars"]["grid"] == 11
     ppo = BehaviourConfig(env="ant", learner="ppo").key()
-    assert ppo["gamma"] == 0.99 and "grid" not in ppo and "alpha" not in ppo and ppo["ppo_n_envs"] == 8
-    assert "ppo_curriculum" not in ppo  # runs without a curriculum keep their keys
-    cur = BehaviourConfig(env="halfcheetah", learner="ppo", steps=1000, ppo_curriculum=0.5)
-    assert cur.key()["ppo_curriculum"] == 0.5
+    assert ppo["ppo"]["gamma"] == 0.99 and ppo["ppo"]["n_envs"] == 8 and ppo["ppo"]["net_arch"] == [256, 256]
+    cur = PPOConfig(steps=1000, curriculum=0.5)
+    assert BehaviourConfig(env="halfcheetah", ppo=cur).key()["ppo"]["curriculum"] == 0.5
     assert cur.concentration(0) == 20.0 and cur.concentration(250) == pytest.approx(20**0.5) and cur.concentration(900) == 1.0
+    assert PPOConfig().concentration(10) == 1.0
+    # a dict (as read from a card) rebuilds the nested settings
+    again = BehaviourConfig(**{"env": "ant", "learner": "ppo", "ppo": {"n_envs": 2, "net_arch": [16]}})
+    assert again.ppo == PPOConfig(n_envs=2, net_arch=(16,))
 
 
 def test_population_policy_acts_with_the_policy_best_for_the_preference():
@@ -49,11 +63,11 @@ def test_population_policy_acts_with_the_policy_best_for_the_preference():
 
 
 def test_ars_population_trains_resumes_and_refuses_other_settings(tmp_path):
-    pop = behaviour.train_behaviour(TINY_ARS, tmp_path)
+    pop = behaviour.train(TINY_ARS, tmp_path)
     meta = artifacts.load_json(tmp_path / "behaviour.json")
     assert meta["step"] == 900 and [p["w"] for p in meta["policies"]] == [[0.0, 1.0], [0.5, 0.5], [1.0, 0.0]]
     assert len(meta["chunks"]) == 1 and len(meta["chunks"][0]["probe_R"]) == 3
-    assert behaviour.collector(meta) == behaviour.ARS_COLLECTOR
+    assert behaviour.collector(meta) == ars_learner.COLLECTOR
     # each kept policy is at least as good as ARS's zero initial policy at its own preference
     assert all(p["best_score"] >= p["initial_score"] for p in meta["policies"])
     # and the exported population acts, at each ω, with the policy whose probe return is best for ω
@@ -67,16 +81,16 @@ def test_ars_population_trains_resumes_and_refuses_other_settings(tmp_path):
     (tmp_path / "policy_02.pt").unlink()
     meta["policies"], meta["step"] = meta["policies"][:2], 600
     artifacts.save_json(tmp_path / "behaviour.json", meta)
-    again = behaviour.train_behaviour(TINY_ARS, tmp_path)
+    again = behaviour.train(TINY_ARS, tmp_path)
     torch.testing.assert_close(again.W[:2], pop.W[:2])
     assert artifacts.load_json(tmp_path / "behaviour.json")["step"] == 900
     with pytest.raises(ValueError, match="holds an ARS run"):
-        behaviour.train_behaviour(BehaviourConfig(env="swimmer", learner="ars", steps=900, chunk=150, grid=5), tmp_path)
+        behaviour.train(BehaviourConfig(env="swimmer", learner="ars", ars=ARSConfig(steps=900, chunk=150, grid=5)), tmp_path)
 
 
 def test_ars_population_needs_two_objectives():
     with pytest.raises(ValueError, match="grid must be >= 2"):
-        behaviour._ars_grid(BehaviourConfig(env="swimmer", learner="ars", grid=1))
+        ars_learner.grid("swimmer", ARSConfig(grid=1))
 
 
 def test_preference_conditioned_env_appends_the_preference_and_scalarises():
@@ -106,18 +120,18 @@ def test_preference_conditioned_env_appends_the_preference_and_scalarises():
 
 
 def test_ppo_trains_exports_resumes_and_refuses_other_settings(tmp_path):
-    policy = behaviour.train_behaviour(TINY_PPO, tmp_path)
+    policy = behaviour.train(TINY_PPO, tmp_path)
     assert isinstance(policy, GaussianPolicy)
     meta = artifacts.load_json(tmp_path / "behaviour.json")
     assert meta["step"] == 512 and [c["step"] for c in meta["chunks"]] == [256, 512]
-    assert behaviour.collector(meta) == behaviour.PPO_COLLECTOR
+    assert behaviour.collector(meta) == ppo_learner.COLLECTOR
     best = int(np.argmax([c["probe_score"] for c in meta["chunks"]]))
     assert meta["exported_step"] == meta["chunks"][best]["step"]
     # the exported torch policy is PPO's: same deterministic action on the normalised s ⊕ ω
     from stable_baselines3 import PPO
 
     model = PPO.load(str(tmp_path / "ppo_resume.zip"), device="cpu")
-    last = behaviour._ppo_export(model, _norm(tmp_path), TINY_PPO)
+    last = ppo_learner.export(model, _norm(tmp_path), "ant", TINY_PPO.ppo)
     rng = np.random.default_rng(0)
     obs, w = rng.normal(size=(5, 27)).astype(np.float32), np.array([0.3, 0.7], np.float32)
     x = np.concatenate([obs, np.tile(w, (5, 1))], 1)
@@ -128,25 +142,26 @@ def test_ppo_trains_exports_resumes_and_refuses_other_settings(tmp_path):
     assert isinstance(q, GaussianPolicy)
     np.testing.assert_allclose(q(obs, w), policy(obs, w))
     # a longer budget resumes from the last chunk; other settings are refused
-    longer = BehaviourConfig(**{**TINY_PPO.__dict__, "steps": 768})
-    behaviour.train_behaviour(longer, tmp_path)
+    longer = BehaviourConfig(env="ant", learner="ppo", ppo=PPOConfig(**{**TINY_PPO.ppo.__dict__, "steps": 768}))
+    behaviour.train(longer, tmp_path)
     assert [c["step"] for c in artifacts.load_json(tmp_path / "behaviour.json")["chunks"]] == [256, 512, 768]
     with pytest.raises(ValueError, match="holds a PPO run"):
-        behaviour.train_behaviour(BehaviourConfig(**{**TINY_PPO.__dict__, "ppo_epochs": 3}), tmp_path)
+        other = PPOConfig(**{**TINY_PPO.ppo.__dict__, "epochs": 3})
+        behaviour.train(BehaviourConfig(env="ant", learner="ppo", ppo=other), tmp_path)
 
 
 def _norm(run_dir):
     from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
 
     norm = VecNormalize(DummyVecEnv([lambda: PreferenceConditioned(envs.make("ant"))]))
-    behaviour._load_norm(run_dir / "ppo_norm.npz", norm)
+    ppo_learner.load_norm(run_dir / "ppo_norm.npz", norm)
     return norm
 
 
 def test_the_curriculum_concentrates_the_preferences_at_the_centre():
     from trex_core import envs
 
-    env = behaviour.PreferenceConditioned(envs.make("swimmer"), seed=0)
+    env = PreferenceConditioned(envs.make("swimmer"), seed=0)
     env.concentration = 20.0
     near = [env.reset(seed=i)[0][-2] for i in range(200)]
     env.concentration = 1.0

@@ -104,13 +104,13 @@ def test_expert_train_rejects_a_bad_dataset(tmp_path, capsys):
 
 def test_expert_train_tiny_budget(tmp_path, capsys):
     # Swimmer's default behaviour learner is the ARS population
-    rc = cli.main(["expert", "train", "--env", "swimmer", "--workdir", str(tmp_path), "--behaviour-steps", "600",
-                   "--behaviour-chunk", "100", "--behaviour-grid", "3", "--n-trajectories", "2",
+    rc = cli.main(["expert", "train", "--env", "swimmer", "--workdir", str(tmp_path), "--behaviour-ars-steps", "600",
+                   "--behaviour-ars-chunk", "100", "--behaviour-ars-grid", "3", "--n-trajectories", "2",
                    "--T", "20", "--modt-n-layer", "1", "--modt-n-embd", "16", "--modt-context", "5", "--modt-steps", "4",
                    "--modt-eval-every", "2", "--eval-points", "2", "--eval-episodes", "1"])  # fmt: skip
     assert rc == 0 and "hypervolume" in capsys.readouterr().out
     card = json.loads((tmp_path / "card.json").read_text())
-    assert card["recipe"]["behaviour"]["learner"] == "ars" and card["recipe"]["behaviour"]["grid"] == 3
+    assert card["recipe"]["behaviour"]["learner"] == "ars" and card["recipe"]["behaviour"]["ars"]["grid"] == 3
     assert card["training"]["behaviour_collector"].startswith("sb3-contrib ARS")
     assert len(card["training"]["behaviour_probes"]) == 1
     assert [p["w"][0] for p in card["training"]["behaviour_population"]] == [0.0, 0.5, 1.0]
@@ -118,15 +118,15 @@ def test_expert_train_tiny_budget(tmp_path, capsys):
 
 def test_expert_train_tiny_budget_ppo(tmp_path, capsys):
     # Ant's default behaviour learner is PPO
-    rc = cli.main(["expert", "train", "--env", "ant", "--workdir", str(tmp_path), "--behaviour-steps", "256",
-                   "--behaviour-chunk", "128", "--behaviour-ppo-n-envs", "2", "--behaviour-ppo-n-steps", "64",
-                   "--behaviour-ppo-batch-size", "64", "--behaviour-ppo-epochs", "1", "--behaviour-net-arch", "16",
+    rc = cli.main(["expert", "train", "--env", "ant", "--workdir", str(tmp_path), "--behaviour-ppo-steps", "256",
+                   "--behaviour-ppo-chunk", "128", "--behaviour-ppo-n-envs", "2", "--behaviour-ppo-n-steps", "64",
+                   "--behaviour-ppo-batch-size", "64", "--behaviour-ppo-epochs", "1", "--behaviour-ppo-net-arch", "16",
                    "--n-trajectories", "2", "--T", "20", "--modt-n-layer", "1", "--modt-n-embd", "16", "--modt-context", "5",
                    "--modt-steps", "4", "--modt-eval-every", "2", "--eval-points", "2", "--eval-episodes", "1"])  # fmt: skip
     assert rc == 0 and "hypervolume" in capsys.readouterr().out
     card = json.loads((tmp_path / "card.json").read_text())
     b = card["recipe"]["behaviour"]
-    assert (b["learner"], b["net_arch"], b["chunk"]) == ("ppo", [16], 128)
+    assert (b["learner"], b["ppo"]["net_arch"], b["ppo"]["chunk"]) == ("ppo", [16], 128)
     assert card["training"]["behaviour_collector"].startswith("stable-baselines3 PPO")
     assert len(card["training"]["behaviour_probes"]) == 2 and card["training"]["behaviour_exported_step"] in (128, 256)
 
@@ -137,14 +137,16 @@ def test_expert_train_rejects_an_unknown_learner(tmp_path, capsys):
 
 
 def test_expert_train_learner_defaults_per_environment():
+    from trex_core import experts
     from trex_core.cli import _expert_config, build_parser
 
-    for env, learner, gamma in (("swimmer", "ars", 0.9999), ("ant", "ppo", 0.99), ("halfcheetah", "capql", 0.99)):
+    for env, learner in (("swimmer", "ars"), ("ant", "ppo"), ("halfcheetah", "ppo"), ("mo-hopper-v5", "ppo")):
         cfg = _expert_config(build_parser().parse_args(["expert", "train", "--env", env]))
-        assert (cfg.behaviour.learner, cfg.behaviour.gamma) == (learner, gamma)
+        assert cfg.behaviour.learner == learner and cfg == experts.default_config(env)
+    assert experts.default_config("halfcheetah").behaviour.ppo.curriculum == 0.5  # the shipped expert's recipe
     cfg = _expert_config(build_parser().parse_args(["expert", "train", "--env", "swimmer", "--behaviour-learner", "capql"]))
-    assert cfg.behaviour.learner == "capql" and cfg.behaviour.steps == 100_000  # the learner's budget, not ARS's
-    assert cfg.behaviour.chunk == 10_000
-    args = ["expert", "train", "--env", "halfcheetah", "--behaviour-learner", "ppo", "--behaviour-net-arch", "64", "64"]
+    assert cfg.behaviour.learner == "capql" and cfg.behaviour.settings.steps == 100_000  # the learner's budget
+    assert (cfg.behaviour.settings.chunk, cfg.behaviour.capql.gamma) == (10_000, 0.9999)  # Swimmer's recipe
+    args = ["expert", "train", "--env", "ant", "--behaviour-ppo-net-arch", "64", "64", "--behaviour-ppo-curriculum", "0.3"]
     cfg = _expert_config(build_parser().parse_args(args))
-    assert (cfg.behaviour.steps, cfg.behaviour.chunk, cfg.behaviour.net_arch) == (2_048_000, 204_800, (64, 64))
+    assert (cfg.behaviour.ppo.steps, cfg.behaviour.ppo.net_arch, cfg.behaviour.ppo.curriculum) == (2_048_000, (64, 64), 0.3)

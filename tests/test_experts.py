@@ -4,13 +4,16 @@ import numpy as np
 import pytest
 
 from trex_core import artifacts, behaviour, experts
-from trex_core.behaviour import BehaviourConfig
+from trex_core.behaviour import BehaviourConfig, CAPQLConfig
 from trex_core.experts import ExpertConfig
 from trex_core.policies import TrainConfig
 
 TINY_RECIPE = ExpertConfig(
     env="halfcheetah",
-    behaviour=BehaviourConfig(env="halfcheetah", steps=300, learning_starts=100, chunk=150, batch_size=32, net_arch=(32, 32)),
+    behaviour=BehaviourConfig(
+        env="halfcheetah", learner="capql",
+        capql=CAPQLConfig(steps=300, learning_starts=100, chunk=150, batch_size=32, net_arch=(32, 32)),
+    ),
     n_trajectories=3, T=30,
     modt=TrainConfig(n_layer=1, n_embd=16, context=10, steps=10, eval_every=5, select_episodes=1, warmup=2),
     eval_points=3, eval_episodes=1,
@@ -73,7 +76,7 @@ def test_tiny_recipe_end_to_end_and_resume(tmp_path):
     # the preference -> return regression of the target returns was fitted on the dataset
     assert model.return_intercept.abs().sum() > 0
     # the card says how CAPQL collected its data, and the probe of each chunk (2 chunks of 150 steps)
-    assert info["training"]["behaviour_collector"] == behaviour.COLLECTOR
+    assert info["training"]["behaviour_collector"] == behaviour.capql.COLLECTOR
     assert [p["step"] for p in info["training"]["behaviour_probes"]] == [150, 300]
     assert info["training"]["behaviour_exported_step"] in (150, 300)
     stamp = (tmp_path / "expert.pt").stat().st_mtime_ns
@@ -81,8 +84,11 @@ def test_tiny_recipe_end_to_end_and_resume(tmp_path):
     assert (tmp_path / "expert.pt").stat().st_mtime_ns == stamp
     # a resume checkpoint written with another configuration is refused
     (tmp_path / "behaviour" / "behaviour.pt").unlink()
-    other = ExpertConfig(**{**TINY_RECIPE.__dict__, "behaviour": BehaviourConfig(env="halfcheetah", steps=600, chunk=150)})
-    with pytest.raises(ValueError, match="resume checkpoint .* was written with"):
+    other_capql = CAPQLConfig(steps=600, chunk=150)
+    other = ExpertConfig(
+        **{**TINY_RECIPE.__dict__, "behaviour": BehaviourConfig(env="halfcheetah", learner="capql", capql=other_capql)}
+    )
+    with pytest.raises(ValueError, match="holds a CAPQL run with"):
         experts.train_expert(other, tmp_path, progress=False)
 
 
@@ -112,3 +118,22 @@ def test_d4morl_loader_refuses_a_crafted_pickle(tmp_path, monkeypatch):
     with pytest.raises(artifacts.ArtifactError, match=r"cannot read dataset .*evil.pkl: refused global (posix|os)\.system"):
         experts.load_d4morl(p)
     assert not (tmp_path / "pwned_by_d4morl").exists()
+
+
+@pytest.mark.parametrize("env", ["halfcheetah", "ant", "swimmer"])
+def test_the_recipe_table_is_the_shipped_experts_recipe(env):
+    """`trex expert train --env <env>` starts from the recipe the shipped expert was trained with (its card)."""
+    from dataclasses import asdict
+
+    assert asdict(ExpertConfig(**experts.card(env)["recipe"])) == asdict(experts.default_config(env))
+
+
+def test_dataset_reset_seeds_are_apart_from_every_other_kind(tmp_path):
+    from trex_core import seeding
+
+    first = seeding.seeds("dataset", TINY_RECIPE.dataset_seed)
+    data = experts.recipe.collect_dataset(lambda o, w, **kw: np.zeros((len(o), 6)), TINY_RECIPE, tmp_path / "d.pkl")
+    assert len(data) == TINY_RECIPE.n_trajectories
+    dataset = range(first, first + TINY_RECIPE.n_trajectories)
+    kinds = {k: range(seeding.seeds(k), seeding.seeds(k) + 1000) for k in seeding.BASES if k != "dataset"}
+    seeding.check_disjoint({"dataset": dataset, **kinds})

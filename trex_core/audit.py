@@ -49,4 +49,3 @@ def audit(t: pd.DataFrame | None = None, tol: float = 0.0015) -> pd.DataFrame:
             ) or "none"  # fmt: skip
             rows.append(row)
     return pd.DataFrame(rows)
-

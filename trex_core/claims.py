@@ -28,7 +28,6 @@ class Claim:
     """The (env, "w1;w2") cells whose tables the claim reads."""
 
 
-
 def check(results: dict[tuple[str, str], pd.DataFrame], n_episodes: int, gap_limit: float | None = None) -> list[Claim]:
     """Check the paper's qualitative claims against our tables, with :func:`deviations` as the bar.
 
@@ -102,4 +101,3 @@ def check(results: dict[tuple[str, str], pd.DataFrame], n_episodes: int, gap_lim
     check("Ant: there are clusters whose removal lowers both objectives (a sign of data quality, not trade-off).",
           [("ant", p) for p in ("0.25;0.75", "0.5;0.5", "0.75;0.25")], both_down)  # fmt: skip
     return out
-

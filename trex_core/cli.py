@@ -31,14 +31,14 @@ def field_docs(cls) -> dict[str, str]:
     return docs
 
 
-def add_fields(parser, cls, prefix: str = "", skip=(), defaults=None):
-    """One ``--prefix-field`` option per scalar field of a settings dataclass (defaults from ``defaults`` if given)."""
+def add_fields(parser, cls, prefix: str = "", skip=(), defaults=None, recipe: bool = False):
+    """One ``--prefix-field`` option per scalar field of a settings dataclass (defaults from ``defaults`` if given;
+    ``recipe``: no default on the command line, the environment's recipe decides)."""
     docs = field_docs(cls)
     group = parser.add_argument_group(f"{cls.__name__} ({cls.__doc__.strip().splitlines()[0]})")
     for f in dataclasses.fields(cls):
-        if f.name in skip or dataclasses.is_dataclass(
-            f.default_factory if f.default_factory is not dataclasses.MISSING else None
-        ):
+        nested = f.default_factory if f.default_factory is not dataclasses.MISSING else None
+        if f.name in skip or dataclasses.is_dataclass(nested):
             continue
         default = f.default if f.default is not dataclasses.MISSING else None
         if defaults is not None:
@@ -46,11 +46,15 @@ def add_fields(parser, cls, prefix: str = "", skip=(), defaults=None):
         kind = {"int": int, "float": float, "str": str, "bool": _bool, "tuple[int, ...]": int}.get(str(f.type).split(" |")[0])
         if kind is None:
             continue
+        shown = f"the environment's recipe (experts.recipe.RECIPES), else {default}" if recipe else default
         group.add_argument(
-            f"--{prefix}{f.name.replace('_', '-')}", dest=f"{prefix.replace('-', '_')}{f.name}", type=kind,
-            nargs="+" if str(f.type).startswith("tuple") else None, default=default,
-            help=f"{docs.get(f.name, '')} (default: {default})",
-        )  # fmt: skip
+            f"--{prefix}{f.name.replace('_', '-')}",
+            dest=f"{prefix.replace('-', '_')}{f.name}",
+            type=kind,
+            nargs="+" if str(f.type).startswith("tuple") else None,
+            default=None if recipe else default,
+            help=f"{docs.get(f.name, '')} (default: {shown})",
+        )
 
 
 def _bool(s: str) -> bool:
@@ -69,7 +73,7 @@ def collect(args, cls, prefix: str = "", **overrides):
 
 
 def build_parser() -> argparse.ArgumentParser:
-    from .behaviour import DEFAULT_ALPHA, DEFAULT_GAMMA, DEFAULT_LEARNER, DEFAULT_STEPS, BehaviourConfig
+    from .behaviour import ARSConfig, BehaviourConfig, CAPQLConfig, PPOConfig
     from .clustering import ClusterConfig
     from .experts import ExpertConfig, default_config
     from .pipeline import CellConfig
@@ -122,14 +126,9 @@ def build_parser() -> argparse.ArgumentParser:
     tr.add_argument("--ship", action="store_true", help="copy the result into trex_core/experts as the default expert")
     tr.add_argument("--dataset", default=None, help="train MODT(P) on this D4MORL-layout file instead of collecting one")
     add_fields(tr, ExpertConfig, skip=("env",))
-    add_fields(tr, BehaviourConfig, prefix="behaviour-", skip=("env",))
-    per_env = {"behaviour_steps": DEFAULT_STEPS, "behaviour_gamma": DEFAULT_GAMMA, "behaviour_alpha": DEFAULT_ALPHA,
-               "behaviour_learner": DEFAULT_LEARNER}  # fmt: skip
-    for action in tr._actions:  # these default per environment (behaviour.DEFAULT_STEPS / _GAMMA / _ALPHA / _LEARNER)
-        if action.dest in per_env:
-            action.default = None
-            table = per_env[action.dest]
-            action.help = action.help.rsplit("(default:", 1)[0] + f"(default: per environment, {table})"
+    add_fields(tr, BehaviourConfig, prefix="behaviour-", skip=("env",), recipe=True)
+    for name, cls in (("capql", CAPQLConfig), ("ars", ARSConfig), ("ppo", PPOConfig)):
+        add_fields(tr, cls, prefix=f"behaviour-{name}-", recipe=True)
     add_fields(tr, TrainConfig, prefix="modt-", defaults=default_config("halfcheetah").modt)
     ev = exs.add_parser("eval", help="evaluate an expert across preferences: returns, Pareto-front plot, hypervolume")
     ev.add_argument("--env", default="halfcheetah", help="short name or gymnasium id (default: halfcheetah)")
@@ -194,18 +193,21 @@ def _pla(args) -> int:
 
 
 def _expert_config(args):
-    from .behaviour import LEARNER_STEPS, BehaviourConfig
+    """The environment's recipe (:data:`trex_core.experts.recipe.RECIPES`) with what the command line gives."""
+    from .behaviour import BehaviourConfig
     from .experts import ExpertConfig, default_config
     from .policies import TrainConfig
 
-    base = default_config(args.env)
-    given = {n: getattr(args, f"behaviour_{n}") for n in ("gamma", "alpha", "steps", "learner")}
-    # not given on the command line: the environment's default
-    defaults = {n: getattr(base.behaviour, n) for n, v in given.items() if v is None}
-    learner = given["learner"] or base.behaviour.learner
-    if given["steps"] is None and learner != base.behaviour.learner:
-        defaults["steps"] = LEARNER_STEPS[learner] if learner in LEARNER_STEPS else base.behaviour.steps
-    behaviour = collect(args, BehaviourConfig, "behaviour_", env=args.env, **defaults)
+    base = default_config(args.env).behaviour
+
+    def given(prefix: str, cls) -> dict:
+        out = {f.name: getattr(args, f"{prefix}{f.name}", None) for f in dataclasses.fields(cls)}
+        return {k: tuple(v) if isinstance(v, list) else v for k, v in out.items() if v is not None}
+
+    parts = {n: dataclasses.replace(getattr(base, n), **given(f"behaviour_{n}_", type(getattr(base, n))))
+             for n in ("capql", "ars", "ppo")}  # fmt: skip
+    top = {"learner": base.learner, "seed": base.seed, **given("behaviour_", BehaviourConfig)}
+    behaviour = BehaviourConfig(**{**top, "env": args.env, **parts})
     modt = collect(args, TrainConfig, "modt_")
     return collect(args, ExpertConfig, env=args.env, behaviour=behaviour, modt=modt)
 

@@ -17,7 +17,20 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from . import artifacts, attribution, cache, clustering, encoding, envs, experts, policies, proxies, sampling, segments
+from . import (
+    artifacts,
+    attribution,
+    cache,
+    clustering,
+    encoding,
+    envs,
+    experts,
+    policies,
+    proxies,
+    sampling,
+    seeding,
+    segments,
+)
 from .clustering import ClusterConfig, Clusters
 from .encoding import Embeddings
 from .modt import MODTActor
@@ -94,6 +107,7 @@ class CellConfig:
             raise ValueError(
                 f"proxy_seeds={self.proxy_seeds}, controls={self.controls}; expected proxy_seeds >= 1 and controls >= 0"
             )
+        seeding.check_disjoint(seeding.cell_ranges(self))
         return spec
 
 
@@ -166,7 +180,8 @@ def run_cell(
         return run
 
     # 1. sampling
-    s_cfg = SampleConfig(**{**asdict(cfg.sample), "seed": cfg.sample.seed + 1000 * cfg.seed})
+    seeds = seeding.cell_ranges(cfg)
+    s_cfg = SampleConfig(**{**asdict(cfg.sample), "seed": seeds["D_k"].start})
     st = cache.Stage(root, "sampling", expert_id, spec["env_id"], cfg.preference, s_cfg, readonly=readonly)
     sample = timed(
         "sampling", lambda: sampling.sample(MODTActor(expert), cfg.env, w, s_cfg, progress=progress, workers=sample_workers)
@@ -188,7 +203,7 @@ def run_cell(
     if until == "clustering":
         return CellResult(cfg, episodes, seg, emb, cl, {}, None, timings, {}, root)
     # 5. the expert, pi_k and every pi_c, evaluated on the report seeds
-    report = [cfg.report_seed + j for j in range(cfg.report_episodes)]
+    report = list(seeds["report"])
     ev = cache.Stage(root, "evaluation", expert_id, spec["env_id"], cfg.preference, report, cfg.sample.T, readonly=readonly)
     evaluate_expert = timed("expert evaluation", lambda: policies.evaluate(expert, cfg.env, w, report, cfg.sample.T))
     returns = {"expert": ev.arrays("expert.npz", Returns, evaluate_expert)}

@@ -55,6 +55,7 @@ def deviations(table: pd.DataFrame, n_episodes: int) -> pd.DataFrame:
         out[f"sig{i}"] = excludes_zero & (out[f"dR{i} beyond control"] == True)  # noqa: E712 (object column)
     return out
 
+
 def single_run_table(res) -> pd.DataFrame:
     """A cell's table from its first training run only (replicate 0 of π_k and of each π_c), as the paper reports:
     the evidence the paper's own bar rests on."""

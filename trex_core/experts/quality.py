@@ -28,7 +28,6 @@ def quality(cards: dict[str, dict]) -> pd.DataFrame:
     return pd.DataFrame(rows)
 
 
-
 #: the bar a shipped expert meets at each of the paper's preferences: w·R and R1 (speed) as shares of the paper's expert's
 BAR_WR, BAR_R1 = 0.90, 0.80
 

@@ -1,0 +1,86 @@
+"""What every behaviour learner shares: the probe of each chunk, the best-chunk export, the resume check and
+the layout of the exported policies' checkpoints.
+
+A learner trains in chunks of environment steps; after every chunk its deterministic policy is rolled out once
+at each of the paper's three preferences (:func:`probe`, on seeds apart from training) and the chunk with the
+best mean w·R is kept (:func:`log_chunk`); at the end that chunk becomes the run's ``behaviour.pt``
+(:func:`export_best`). A behaviour learner on a short budget can collapse late in training (CAPQL to standing
+still, PPO to a worse gait); the best chunk guards against it. An exported policy's checkpoint is
+``{"model": state_dict, "config": {"kind": learner, sizes...}}`` and rebuilds with torch alone.
+"""
+
+from __future__ import annotations
+
+import time
+from pathlib import Path
+
+import numpy as np
+import torch.nn as nn
+
+from .. import artifacts, envs, sampling
+from ..seeding import seeds
+
+#: the preferences at which every chunk's probe rolls the policy out (the paper's three)
+PROBE_PREFERENCES = ((0.25, 0.75), (0.5, 0.5), (0.75, 0.25))
+
+
+def mlp(d: int, net_arch, activation) -> tuple[nn.Sequential, int]:
+    """Linear + activation per hidden layer of ``net_arch`` (stable-baselines3's layout), and its output width."""
+    layers = []
+    for h in net_arch:
+        layers += [nn.Linear(d, h), activation()]
+        d = h
+    return nn.Sequential(*layers), d
+
+
+def probe(act, env_id: str, seed: int) -> list[list[float]]:
+    """Deterministic returns R of ``act(obs, w) -> actions`` at each probe preference, one episode each, on the
+    probe seeds of training seed ``seed`` (:func:`trex_core.seeding.seeds`)."""
+    T = envs.spec(env_id)["max_steps"]
+    first = seeds("probe", seed)
+    return [
+        sampling.rollout(sampling.FunctionActor(act), env_id, w, [first + i], T=T).returns[0].tolist()
+        for i, w in enumerate(PROBE_PREFERENCES)
+    ]
+
+
+def score(returns: list[list[float]]) -> float:
+    """Mean scalarised return w·R over the probe preferences."""
+    return float(np.mean([np.dot(w, R) for w, R in zip(PROBE_PREFERENCES, returns)]))
+
+
+def log_chunk(meta: dict, act, export, env_id: str, seed: int, n: int, t0: float, best_path: Path) -> dict:
+    """After a chunk of n steps begun at ``t0``: probe ``act``, log the chunk in ``meta``, and save
+    ``export()`` (the policy's checkpoint) in ``best_path`` when its probe is the best so far."""
+    R = probe(act, env_id, seed)
+    chunk = {"step": meta["step"], "steps_per_s": n / (time.time() - t0), "probe_R": R, "probe_score": score(R)}
+    meta["chunks"].append(chunk)
+    if chunk["probe_score"] >= max(c.get("probe_score", -np.inf) for c in meta["chunks"]):
+        artifacts.save_checkpoint(best_path, {**export().checkpoint(), "step": meta["step"]})
+    return chunk
+
+
+def export_best(meta: dict, best_path: Path, final: Path, log_path: Path) -> dict:
+    """The best chunk's checkpoint becomes the run's ``behaviour.pt``; its step is logged as exported."""
+    best = artifacts.load_checkpoint(best_path)
+    meta["exported_step"] = int(best.pop("step"))
+    artifacts.save_checkpoint(final, best)
+    artifacts.save_json(log_path, meta)
+    return best
+
+
+def check_resume(old: dict, key: dict, steps: int, where: Path, learner: str) -> None:
+    """A run resumed in ``where`` must have the settings it was started with, except a budget ``steps`` at least
+    the step it reached; anything else is a clear error naming both."""
+    budget_free = [_without_steps(c) for c in (old["config"], key)]
+    if budget_free[0] != budget_free[1] or old["step"] > steps:
+        raise ValueError(
+            f"{where} holds a {learner} run with {old['config']} (at step {old['step']}); this run asks for "
+            f"{key} (only a budget 'steps' >= the step reached may differ)"
+        )
+
+
+def _without_steps(d):
+    if isinstance(d, dict):
+        return {k: _without_steps(v) for k, v in d.items() if k != "steps"}
+    return d

@@ -1,0 +1,85 @@
+"""The behaviour learners by name, the settings that pick one, and what an expert card says about them.
+
+A :class:`BehaviourConfig` names the environment, the learner and its training seed, and holds each learner's
+own settings (:class:`~.capql.CAPQLConfig`, :class:`~.ars.ARSConfig`, :class:`~.ppo.PPOConfig`); only the
+chosen learner's enter the run's key (:meth:`BehaviourConfig.key`), with the body it trains on.
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+from .. import envs
+from . import ars, capql, ppo
+
+#: each learner's module: its settings, its exported policy and its ``train``
+LEARNERS = {"capql": capql, "ars": ars, "ppo": ppo}
+#: short names of the learners, as the cards and the book print them
+LABELS = {"capql": "CAPQL", "ars": "ARS population", "ppo": "PPO"}
+
+
+@dataclass
+class BehaviourConfig:
+    """Behaviour-policy settings for one environment: which learner, its seed, and every learner's settings."""
+
+    env: str = "halfcheetah"
+    """Short name or gymnasium id."""
+    learner: str = "ppo"
+    """'capql' (one preference-conditioned SAC), 'ars' (one linear ARS policy per grid preference) or
+    'ppo' (one preference-conditioned PPO policy)."""
+    seed: int = 0
+    """Seed of networks, environment and preference sampling."""
+    capql: capql.CAPQLConfig = field(default_factory=capql.CAPQLConfig)
+    """CAPQL's settings."""
+    ars: ars.ARSConfig = field(default_factory=ars.ARSConfig)
+    """ARS's settings."""
+    ppo: ppo.PPOConfig = field(default_factory=ppo.PPOConfig)
+    """PPO's settings."""
+
+    def __post_init__(self):
+        if self.learner not in LEARNERS:
+            raise ValueError(f"unknown behaviour learner {self.learner!r}; expected one of {tuple(LEARNERS)}")
+        for name, cls in (("capql", capql.CAPQLConfig), ("ars", ars.ARSConfig), ("ppo", ppo.PPOConfig)):
+            v = getattr(self, name)
+            if isinstance(v, dict):
+                v = cls(**v)
+            if hasattr(v, "net_arch"):
+                v.net_arch = tuple(v.net_arch)
+            setattr(self, name, v)
+
+    @property
+    def settings(self):
+        """The chosen learner's settings."""
+        return getattr(self, self.learner)
+
+    def key(self) -> dict:
+        """What defines the run: the environment, the learner, its seed and settings, and the body."""
+        s = {k: list(v) if isinstance(v, tuple) else v for k, v in asdict(self.settings).items()}
+        return {"env": self.env, "learner": self.learner, "seed": self.seed, self.learner: s, "body": envs.body(self.env)}
+
+
+def train(cfg: BehaviourConfig, out_dir: Path):
+    """Train (or resume) the behaviour policy of ``cfg.learner`` in ``out_dir``; returns the exported policy."""
+    return LEARNERS[cfg.learner].train(cfg.env, cfg.settings, cfg.seed, cfg.key(), Path(out_dir))
+
+
+def load_policy(ckpt: dict) -> capql.CAPQLPolicy | ars.PopulationPolicy | ppo.GaussianPolicy:
+    """Rebuild an exported behaviour policy of any learner from its checkpoint (``config["kind"]``; none: CAPQL)."""
+    kind = ckpt["config"].get("kind", "capql")
+    cls = {"capql": capql.CAPQLPolicy, "ars": ars.PopulationPolicy, "ppo": ppo.GaussianPolicy}[kind]
+    return cls.from_checkpoint(ckpt)
+
+
+def learner_label(card: dict) -> str:
+    """Short name of the learner of an expert card's behaviour policy (cards before the ARS learner: CAPQL)."""
+    return LABELS[card.get("recipe", {}).get("behaviour", {}).get("learner", "capql")]
+
+
+def collector(meta: dict) -> str:
+    """How the behaviour policy logged in ``meta`` (a behaviour.json) collected its data (CAPQL runs that predate
+    trex's own collection loop have no probes)."""
+    learner = meta.get("config", {}).get("learner", "capql")
+    if learner in ("ars", "ppo"):
+        return LEARNERS[learner].COLLECTOR
+    return capql.COLLECTOR if any("probe_R" in c for c in meta.get("chunks", [])) else capql.LEGACY_COLLECTOR

@@ -1,0 +1,236 @@
+"""PPO: one preference-conditioned stochastic policy trained by stable-baselines3's PPO.
+
+ω ~ Dirichlet is drawn at every reset and appended to the observation, the reward is ω·r
+(:class:`PreferenceConditioned`), over ``n_envs`` environments with observations and rewards normalised by
+stable-baselines3's ``VecNormalize``. PPO's cheap updates let it run many more environment steps per CPU-second
+than SAC, which is what a walking Ant needs. Training-time episodes end when the body is unhealthy (MuJoCo's
+``is_healthy``: the Ant's torso leaves z ∈ [0.2, 1]), the usual shaping for Ant; the dataset and every
+evaluation use the PEDA environment unchanged. Every ``chunk`` steps the agent and its normalisation statistics
+are saved and the policy is probed; the best chunk is exported (:class:`GaussianPolicy`).
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import gymnasium as gym
+import numpy as np
+import torch
+import torch.nn as nn
+from tqdm import tqdm
+
+from .. import artifacts, envs
+from ..seeding import seed_everything
+from .common import check_resume, export_best, log_chunk, mlp
+
+#: how PPO's data are collected (stated in the expert's card)
+COLLECTOR = "stable-baselines3 PPO: ω ~ Uniform(simplex) per episode appended to the observation, reward ω·r"
+
+
+@dataclass
+class PPOConfig:
+    """PPO's settings (stable-baselines3's names) and the preference curriculum."""
+
+    steps: int = 2_048_000
+    """Environment steps of online training."""
+    chunk: int = 204_800
+    """Environment steps between checkpoints and probes (rounded up to whole rollouts of n_envs x n_steps)."""
+    gamma: float = 0.99
+    """Discount."""
+    net_arch: tuple[int, ...] = (256, 256)
+    """Hidden layers of the actor and the critic."""
+    n_envs: int = 8
+    """Environments stepped together."""
+    n_steps: int = 256
+    """Steps per environment per rollout (a rollout is n_envs x n_steps transitions)."""
+    batch_size: int = 512
+    """Minibatch of each gradient step."""
+    epochs: int = 10
+    """Passes over each rollout."""
+    learning_rate: float = 3e-4
+    """Adam step size."""
+    gae_lambda: float = 0.95
+    """λ of generalised advantage estimation."""
+    log_std_init: float = -1.0
+    """Initial log standard deviation of the Gaussian policy."""
+    terminate_unhealthy: bool = True
+    """End training episodes when the body is unhealthy (environments with ``is_healthy``: Ant)."""
+    curriculum: float = 0.0
+    """A preference curriculum from the centre of the simplex outwards: over this fraction of the budget the
+    concentration of ω ~ Dirichlet(c, ..., c) falls geometrically, chunk by chunk, from
+    ``curriculum_concentration`` to 1 (uniform), so gaits are learnt where both objectives count before the
+    policy meets the preferences where standing still is a local optimum (HalfCheetah at w1 <= 0.3).
+    0: uniform from the start."""
+    curriculum_concentration: float = 20.0
+    """The Dirichlet concentration c at the start of the curriculum (20: w1 within 0.5 ± 0.08 for 2 objectives)."""
+
+    def concentration(self, step: int) -> float:
+        """The Dirichlet concentration of the preference curriculum at training step ``step`` (1: uniform)."""
+        if not self.curriculum:
+            return 1.0
+        frac = min(1.0, step / (self.curriculum * self.steps))
+        return float(self.curriculum_concentration ** (1.0 - frac))
+
+
+class GaussianPolicy(nn.Module):
+    """PPO's actor rebuilt with torch alone: a = clip(μ(norm(s) ⊕ ω)) (deterministic) or clip(μ + σ ε)
+    (stochastic), where norm(s) is the running observation normalisation PPO trained with (clipped to ±10)
+    and σ the learned state-independent standard deviation."""
+
+    def __init__(self, obs_dim: int, n_obj: int, act_dim: int, net_arch=(256, 256), low=None, high=None):
+        super().__init__()
+        self.policy_net, d = mlp(obs_dim + n_obj, net_arch, nn.Tanh)
+        self.action_net = nn.Linear(d, act_dim)
+        self.log_std = nn.Parameter(torch.zeros(act_dim))
+        self.register_buffer("obs_mean", torch.zeros(obs_dim + n_obj))
+        self.register_buffer("obs_var", torch.ones(obs_dim + n_obj))
+        low = -np.ones(act_dim) if low is None else np.asarray(low)
+        high = np.ones(act_dim) if high is None else np.asarray(high)
+        self.register_buffer("low", torch.as_tensor(low, dtype=torch.float32))
+        self.register_buffer("high", torch.as_tensor(high, dtype=torch.float32))
+        self.dims = {
+            "kind": "ppo", "obs_dim": obs_dim, "n_obj": n_obj, "act_dim": act_dim, "net_arch": list(net_arch),
+            "low": low.tolist(), "high": high.tolist(),
+        }  # fmt: skip
+
+    @torch.no_grad()
+    def forward(self, obs: np.ndarray, w: np.ndarray, stochastic: bool = False, generator=None) -> np.ndarray:
+        obs = torch.as_tensor(obs, dtype=torch.float32)
+        x = torch.cat([obs, torch.as_tensor(w, dtype=torch.float32).expand(obs.shape[0], -1)], -1)
+        x = ((x - self.obs_mean) / torch.sqrt(self.obs_var + 1e-8)).clamp(-10, 10)
+        a = self.action_net(self.policy_net(x))
+        if stochastic:
+            a = a + self.log_std.exp() * torch.randn(a.shape, generator=generator)
+        return torch.maximum(torch.minimum(a, self.high), self.low).numpy()
+
+    def checkpoint(self) -> dict:
+        return {"model": self.state_dict(), "config": self.dims}
+
+    @classmethod
+    def from_checkpoint(cls, ckpt: dict) -> GaussianPolicy:
+        p = cls(**{k: v for k, v in ckpt["config"].items() if k != "kind"})
+        p.load_state_dict(ckpt["model"])
+        return p.eval()
+
+
+class PreferenceConditioned(gym.Wrapper):
+    """A multi-objective environment as the single-objective one PPO trains on: at every reset a preference
+    ω ~ Dirichlet(concentration) (uniform on the simplex at 1) is drawn (seeded); the observation is s ⊕ ω and
+    the reward ω·r. With ``terminate_unhealthy``, an episode also ends when the body is unhealthy
+    (``unwrapped.is_healthy``), for training only."""
+
+    def __init__(self, env: gym.Env, seed=0, terminate_unhealthy: bool = True):
+        super().__init__(env)
+        self.n_obj = env.unwrapped.reward_space.shape[0]
+        space = env.observation_space
+        lo, hi = np.zeros(self.n_obj, space.dtype), np.ones(self.n_obj, space.dtype)
+        self.observation_space = gym.spaces.Box(np.concatenate([space.low, lo]), np.concatenate([space.high, hi]))
+        self.rng = np.random.default_rng(seed)
+        self.terminate_unhealthy = terminate_unhealthy and hasattr(env.unwrapped, "is_healthy")
+        self.concentration = 1.0
+        self.w = self.rng.dirichlet(np.ones(self.n_obj)).astype(np.float32)
+
+    def reset(self, **kwargs):
+        obs, info = self.env.reset(**kwargs)
+        self.w = self.rng.dirichlet(np.full(self.n_obj, self.concentration)).astype(np.float32)
+        return np.concatenate([obs, self.w]).astype(np.float32), info
+
+    def step(self, action):
+        obs, r, terminated, truncated, info = self.env.step(action)
+        if self.terminate_unhealthy and not self.env.unwrapped.is_healthy:
+            terminated = True
+        return np.concatenate([obs, self.w]).astype(np.float32), float(self.w @ r), terminated, truncated, info
+
+
+def train(env: str, s: PPOConfig, seed: int, key: dict, out_dir: Path) -> GaussianPolicy:
+    """Train (or resume) the policy in ``out_dir``: ``ppo_resume.zip`` (+ its observation and return
+    normalisation in ``ppo_norm.npz``) every chunk, ``behaviour.pt`` at the end. A resumed run must have the same
+    settings (``key``) except for a budget ``steps`` >= the step reached."""
+    try:
+        from stable_baselines3 import PPO
+        from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
+    except ImportError as e:  # pragma: no cover - depends on the optional extra
+        raise ImportError("training a PPO behaviour policy needs stable-baselines3: pip install '.[experts]'") from e
+    out_dir.mkdir(parents=True, exist_ok=True)
+    final, resume, norm_path = out_dir / "behaviour.pt", out_dir / "ppo_resume.zip", out_dir / "ppo_norm.npz"
+    log_path, best_path = out_dir / "behaviour.json", out_dir / "behaviour_best.pt"
+    meta = {"config": key, "step": 0, "wall_s": 0.0, "chunks": []}
+    if log_path.exists():
+        old = artifacts.load_json(log_path)
+        check_resume(old, key, s.steps, out_dir, "PPO")
+        if final.exists() and old["step"] == s.steps:
+            return GaussianPolicy.from_checkpoint(artifacts.load_checkpoint(final))
+        if resume.exists():
+            meta = {**old, "config": key}
+    seed_everything(seed + meta["step"])
+    make = [
+        lambda i=i: PreferenceConditioned(envs.make(env), [seed, meta["step"], i], s.terminate_unhealthy) for i in range(s.n_envs)
+    ]
+    norm = VecNormalize(DummyVecEnv(make), gamma=s.gamma)
+    norm.seed(seed + meta["step"])
+    kwargs = dict(
+        n_steps=s.n_steps, batch_size=s.batch_size, n_epochs=s.epochs, learning_rate=s.learning_rate, gamma=s.gamma,
+        gae_lambda=s.gae_lambda, seed=seed + meta["step"], device="cpu",
+    )  # fmt: skip
+    if meta["step"]:
+        load_norm(norm_path, norm)
+        model = PPO.load(str(resume), env=norm, **kwargs)
+    else:
+        policy_kwargs = {"net_arch": list(s.net_arch), "log_std_init": s.log_std_init}
+        model = PPO("MlpPolicy", norm, policy_kwargs=policy_kwargs, **kwargs)
+    rollout = s.n_envs * s.n_steps
+    chunk = -(-s.chunk // rollout) * rollout
+    env_id = envs.resolve(env)
+    bar = tqdm(total=s.steps, initial=meta["step"], desc=f"PPO {env_id}", unit="step")
+    while meta["step"] < s.steps:
+        n = min(chunk, s.steps - meta["step"])
+        t0 = time.time()
+        for e in norm.venv.envs:
+            e.concentration = s.concentration(meta["step"])
+        model.learn(n, reset_num_timesteps=False)
+        meta["step"] += n
+        meta["wall_s"] += time.time() - t0
+        policy = export(model, norm, env, s)
+        chunk_log = log_chunk(meta, policy, lambda: policy, env_id, seed, n, t0, best_path)
+        _save_norm(norm_path, norm)
+        tmp = out_dir / ".ppo_resume.tmp.zip"
+        model.save(str(tmp))
+        tmp.replace(resume)
+        artifacts.save_json(log_path, meta)
+        bar.update(n)
+        bar.set_postfix(score=f"{chunk_log['probe_score']:.0f}")
+    bar.close()
+    return GaussianPolicy.from_checkpoint(export_best(meta, best_path, final, log_path))
+
+
+def export(model, norm, env: str, s: PPOConfig) -> GaussianPolicy:
+    """stable-baselines3's PPO actor and its observation normalisation as a :class:`GaussianPolicy`."""
+    spec, space = envs.spec(env), envs.make(env).action_space
+    policy = GaussianPolicy(spec["obs_dim"], spec["n_obj"], spec["act_dim"], s.net_arch, space.low, space.high)
+    sd = model.policy.state_dict()
+
+    def part(prefix):
+        return {k[len(prefix) :]: v for k, v in sd.items() if k.startswith(prefix)}
+
+    policy.policy_net.load_state_dict(part("mlp_extractor.policy_net."))
+    policy.action_net.load_state_dict(part("action_net."))
+    policy.log_std.data.copy_(sd["log_std"])
+    policy.obs_mean.copy_(torch.as_tensor(norm.obs_rms.mean))
+    policy.obs_var.copy_(torch.as_tensor(norm.obs_rms.var))
+    return policy.eval()
+
+
+def _save_norm(path: Path, norm) -> None:
+    rms = {"obs": norm.obs_rms, "ret": norm.ret_rms}
+    stats = {f"{name}_{k}": np.asarray(getattr(r, k)) for name, r in rms.items() for k in ("mean", "var", "count")}
+    artifacts.atomic_write(path, lambda f: np.savez(f, **stats))
+
+
+def load_norm(path: Path, norm) -> None:
+    """Restore ``VecNormalize`` statistics saved with a chunk."""
+    with np.load(path, allow_pickle=False) as f:
+        z = dict(f)
+    norm.obs_rms.mean, norm.obs_rms.var, norm.obs_rms.count = z["obs_mean"], z["obs_var"], float(z["obs_count"])
+    norm.ret_rms.mean, norm.ret_rms.var, norm.ret_rms.count = z["ret_mean"], z["ret_var"], float(z["ret_count"])

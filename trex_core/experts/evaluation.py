@@ -1,0 +1,78 @@
+"""An expert's (or a behaviour policy's) returns across preferences, and the hypervolume of its front.
+
+The evaluation grid is ``eval_points`` evenly spaced preferences of the simplex plus the paper's three, each
+rolled out for ``eval_episodes`` episodes on the expert-evaluation seeds (:mod:`trex_core.seeding`).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pandas as pd
+from tqdm import tqdm
+
+from .. import envs, paper
+from ..modt import MODT
+from ..policies import evaluate
+from ..sampling import FunctionActor, check_preference, rollout, simplex_grid
+
+
+def grid(cfg, preferences=None) -> list[tuple[float, ...]]:
+    """The evaluated preferences of an :class:`~.recipe.ExpertConfig`: ``preferences`` (each checked to lie on
+    the simplex), else the evenly spaced grid of ``cfg.eval_points``; the paper's three are always added."""
+    n_obj = envs.spec(cfg.env)["n_obj"]
+    base = [check_preference(w, n_obj) for w in preferences] if preferences else simplex_grid(cfg.eval_points)
+    points = [tuple(round(float(x), 6) for x in w) for w in base]
+    return points + [w for w in paper.PREFERENCES if w not in points]
+
+
+def evaluate_expert(model: MODT, cfg, progress: bool = True, preferences=None) -> pd.DataFrame:
+    """Returns at the evaluation grid and the paper's preferences, ``eval_episodes`` each."""
+    seeds = [cfg.eval_seed + j for j in range(cfg.eval_episodes)]
+    rows = []
+    for w in tqdm(grid(cfg, preferences), desc="evaluating expert", disable=not progress):
+        r = evaluate(model, cfg.env, w, seeds, cfg.T)
+        rows.append({
+            "w1": w[0], "w2": w[1], "R1": r.mean[0], "R2": r.mean[1], "R1 std": r.std[0], "R2 std": r.std[1],
+            "w.R": float(r.scalarised.mean()), "paper": w in paper.PREFERENCES,
+        })  # fmt: skip
+    return pd.DataFrame(rows)
+
+
+def evaluate_behaviour(policy, cfg) -> pd.DataFrame:
+    """The deterministic behaviour policy's returns on the same grid and seeds as the expert's."""
+    seeds = [cfg.eval_seed + j for j in range(cfg.eval_episodes)]
+    actor = FunctionActor(lambda o, w: policy(o, w))
+    rows = []
+    for w in grid(cfg):
+        R = rollout(actor, envs.resolve(cfg.env), w, seeds, cfg.T).returns
+        rows.append({
+            "w1": w[0], "w2": w[1], "R1": R[:, 0].mean(), "R2": R[:, 1].mean(),
+            "w.R": float((R @ np.asarray(w)).mean()), "paper": w in paper.PREFERENCES,
+        })  # fmt: skip
+    return pd.DataFrame(rows)
+
+
+def reference_point(env: str, points: np.ndarray) -> np.ndarray:
+    """The documented default reference point of the hypervolume: the origin for the paper's environments (PEDA's
+    choice, so our numbers compare with its), else each objective's minimum over ``points`` minus 10% of its range
+    (MO-Gymnasium's energy objectives are negative, where the origin would give a hypervolume of 0)."""
+    P = np.asarray(points, float)
+    if envs.short_name(env) in paper.ENVS:
+        return np.zeros(P.shape[1])
+    lo, hi = P.min(0), P.max(0)
+    return lo - 0.1 * np.maximum(hi - lo, 1e-9)
+
+
+def hypervolume(points: np.ndarray, ref=None) -> float:
+    """Hypervolume dominated by ``points`` (maximisation, any number of objectives; moocore) above ``ref``
+    (default: the origin). A reference point of another dimension than the points is an error."""
+    import moocore
+
+    P = np.asarray(points, float)
+    if P.ndim != 2 or len(P) == 0:
+        raise ValueError(f"hypervolume needs a (points, objectives) array; got shape {P.shape}")
+    ref = np.zeros(P.shape[1]) if ref is None else np.asarray(ref, float)
+    if ref.shape != (P.shape[1],):
+        raise ValueError(f"reference point {ref.tolist()} has {ref.size} entries; the points have {P.shape[1]} objectives")
+    P = P[(P > ref).all(1)]
+    return float(moocore.hypervolume(P, ref=ref, maximise=True)) if len(P) else 0.0

@@ -1,0 +1,186 @@
+"""Experts from scratch: behaviour policy (CAPQL, ARS or PPO) -> D4MORL-style dataset -> MODT(P).
+
+The paper's expert is PEDA's MODT(P) trained on D4MORL, which cannot be obtained; this recipe rebuilds one:
+
+1. a preference-conditioned behaviour policy trained online (:mod:`trex_core.behaviour`);
+2. a dataset of trajectories collected with it, stochastically, at preferences drawn uniformly on the simplex,
+   written in the D4MORL layout (:mod:`.d4morl`), so PEDA's real files can be used instead;
+3. MODT(P) trained on it with the pipeline's trainer; the preference -> return regression of the target returns
+   is fitted on the dataset;
+4. an evaluation across the simplex and at the paper's three preferences (:mod:`.evaluation`).
+
+:data:`RECIPES` is the recipe of each shipped expert (what differs from the settings' defaults); the command
+line starts from it (``trex expert train --env ant``) and changes only what it is given.
+"""
+
+from __future__ import annotations
+
+import copy
+import time
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+import numpy as np
+from tqdm import tqdm
+
+from .. import artifacts, envs, paper
+from ..behaviour import BehaviourConfig, collector
+from ..behaviour import train as train_behaviour
+from ..modt import MODT
+from ..policies import TrainConfig, train
+from ..sampling import FunctionActor, rollout
+from ..seeding import seeds
+from . import d4morl
+from .evaluation import evaluate_behaviour, evaluate_expert, hypervolume, reference_point
+
+
+def _modt() -> TrainConfig:
+    """MODT(P) of the shipped experts: 3 layers as PEDA, width 64 (PEDA: 512; a 4x cheaper forward pass is what
+    makes sampling D_k and encoding fast on a CPU)."""
+    return TrainConfig(n_layer=3, n_embd=64, steps=3000, eval_every=500, select_episodes=1, warmup=150, lr=3e-4)
+
+
+@dataclass
+class ExpertConfig:
+    """The whole recipe for one environment."""
+
+    env: str = "halfcheetah"
+    """Short name or gymnasium id."""
+    behaviour: BehaviourConfig = field(default_factory=BehaviourConfig)
+    """Behaviour-policy settings (env is copied from above)."""
+    n_trajectories: int = 200
+    """Trajectories in the dataset."""
+    T: int = 500
+    """Episode length of the dataset and of evaluations."""
+    dataset_seed: int = 1
+    """Seed of the dataset's preferences, action noise and reset seeds (:mod:`trex_core.seeding`)."""
+    modt: TrainConfig = field(default_factory=_modt)
+    """MODT(P) size and budget."""
+    eval_points: int = 11
+    """Evenly spaced preferences of the evaluation (plus the paper's three)."""
+    eval_episodes: int = 5
+    """Episodes per evaluated preference."""
+    eval_seed: int = 300_000
+    """First seed of the evaluation episodes."""
+
+    def __post_init__(self):
+        if isinstance(self.behaviour, dict):
+            self.behaviour = BehaviourConfig(**self.behaviour)
+        if isinstance(self.modt, dict):
+            self.modt = TrainConfig(**self.modt)
+        self.behaviour.env = self.env
+
+
+#: each shipped expert's recipe: the behaviour learner and what differs from its settings' defaults
+RECIPES: dict[str, dict] = {
+    "halfcheetah": {"learner": "ppo", "ppo": {"curriculum": 0.5}},
+    "ant": {"learner": "ppo"},
+    "swimmer": {"learner": "ars", "capql": {"gamma": 0.9999}, "ppo": {"gamma": 0.9999}},
+}
+#: the behaviour of an environment without a shipped expert
+DEFAULT_RECIPE: dict = {"learner": "ppo"}
+
+
+def default_config(env: str) -> ExpertConfig:
+    """The recipe of ``env``'s shipped expert (:data:`RECIPES`), else :data:`DEFAULT_RECIPE`."""
+    behaviour = copy.deepcopy(RECIPES.get(envs.short_name(env), DEFAULT_RECIPE))
+    return ExpertConfig(env=env, behaviour=BehaviourConfig(env=env, **behaviour))
+
+
+def collect_dataset(policy, cfg: ExpertConfig, path: Path) -> list[dict]:
+    """Roll the (stochastic) behaviour policy out at ω ~ Uniform(simplex); write the D4MORL layout."""
+    import torch
+
+    n_obj = envs.spec(cfg.env)["n_obj"]
+    rng = np.random.default_rng(cfg.dataset_seed)
+    gen = torch.Generator().manual_seed(cfg.dataset_seed)
+    prefs = rng.dirichlet(np.ones(n_obj), size=cfg.n_trajectories).astype(np.float32)
+    prefs /= prefs.sum(1, keepdims=True)
+    actor = FunctionActor(lambda o, w: policy(o, w, stochastic=True, generator=gen))
+    first, data = seeds("dataset", cfg.dataset_seed), []
+    for i, w in enumerate(tqdm(prefs, desc="collecting dataset")):
+        ep = rollout(actor, envs.resolve(cfg.env), w, [first + i], T=cfg.T)
+        n = int(ep.lengths[0])
+        data.append(d4morl.trajectory(ep.obs[0, :n], ep.actions[0, :n], ep.rewards[0, :n], w))
+    d4morl.save(data, path)
+    return data
+
+
+def train_expert(cfg: ExpertConfig, workdir: Path, progress: bool = True, dataset: str | None = None) -> tuple[MODT, dict]:
+    """Run (or resume) the whole recipe in ``workdir``; returns the expert and its card.
+
+    With ``dataset`` (a D4MORL-layout file, e.g. PEDA's own) steps 1-2 are skipped.
+    """
+    workdir = Path(workdir)
+    wall, behaviour, blog = {}, None, {}
+    if dataset is None:
+        behaviour = train_behaviour(cfg.behaviour, workdir / "behaviour")
+        blog = artifacts.load_json(workdir / "behaviour" / "behaviour.json")
+        wall["behaviour_s"] = blog["wall_s"]
+        ds_path = workdir / "dataset.pkl"
+        ds_key = artifacts.digest(cfg.behaviour.key(), cfg.n_trajectories, cfg.T, cfg.dataset_seed)  # key has the body
+        key_file = workdir / "dataset.key.json"
+        if ds_path.exists() and key_file.exists() and artifacts.load_json(key_file).get("key") == ds_key:
+            data = d4morl.load(ds_path)
+        else:
+            t0 = time.time()
+            data = d4morl.load(collect_dataset(behaviour, cfg, ds_path))
+            artifacts.save_json(key_file, {"key": ds_key, "wall_s": time.time() - t0})
+        wall["dataset_s"] = artifacts.load_json(key_file)["wall_s"]
+    else:
+        data, ds_key = d4morl.load(dataset), artifacts.file_digest(dataset)
+    model_path = workdir / "expert.pt"
+    modt_key = artifacts.digest(ds_key, cfg.modt, envs.body(cfg.env))
+    ckpt = artifacts.load_checkpoint(model_path) if model_path.exists() else {}
+    if ckpt.get("recipe_key") == modt_key:
+        model, log = MODT.from_checkpoint(ckpt), ckpt["train_log"]
+    else:
+        resume = workdir / "modt_resume.pt"
+        model, log = train(data, cfg.env, cfg.modt, paper.PREFERENCES, cfg.T, resume, desc="training MODT(P)")
+        log = {k: log[k] for k in ("best_step", "best_score", "wall_s", "evals")}
+        artifacts.save_checkpoint(model_path, model.checkpoint(recipe_key=modt_key, train_log=log, body=envs.body(cfg.env)))
+    wall["modt_s"] = log["wall_s"]
+    table = evaluate_expert(model, cfg, progress)
+    table.to_csv(workdir / "evaluation.csv", index=False)
+    front = table[~table.paper][["R1", "R2"]].values
+    ref = reference_point(cfg.env, front)
+    first = seeds("dataset", cfg.dataset_seed)
+    info = {
+        "env": envs.resolve(cfg.env),
+        "body": envs.body(cfg.env),
+        "recipe": asdict(cfg),
+        "dataset_file": str(dataset) if dataset else "collected by the recipe",
+        "model": asdict(model.cfg),
+        "n_params": model.n_params(),
+        "dataset": {
+            "trajectories": int(len(data.lengths)),
+            "transitions": int(data.lengths.sum()),
+            "reset_seeds": [first, first + cfg.n_trajectories - 1] if dataset is None else None,
+            "returns": data.returns.tolist(),
+            "preferences": data.preference.tolist(),
+        },
+        "training": {
+            "behaviour_steps": cfg.behaviour.settings.steps if dataset is None else None,
+            "behaviour_collector": collector(blog) if dataset is None else None,
+            "behaviour_exported_step": blog.get("exported_step", blog.get("step")) if dataset is None else None,
+            "behaviour_probes": [
+                {k: c[k] for k in ("step", "probe_R", "probe_score")} for c in blog.get("chunks", []) if "probe_R" in c
+            ],
+            # an ARS population: each grid policy's preference, kept chunk and probe return R_j
+            "behaviour_population": blog.get("policies"),
+            "modt_steps": cfg.modt.steps,
+            "modt_best_step": log["best_step"],
+            "modt_evals": log["evals"],
+            "wall_s": wall,
+        },
+        "hypervolume": {"expert": hypervolume(front, ref)},
+        "hypervolume_reference": [float(x) for x in ref],
+        "evaluation": table.to_dict(orient="records"),
+    }
+    if behaviour is not None:
+        btable = evaluate_behaviour(behaviour, cfg)
+        btable.to_csv(workdir / "behaviour_evaluation.csv", index=False)
+        info["hypervolume"]["behaviour"] = hypervolume(btable[~btable.paper][["R1", "R2"]].values, ref)
+        info["behaviour_evaluation"] = btable.to_dict(orient="records")
+    artifacts.save_json(workdir / "card.json", info)
+    return model, info

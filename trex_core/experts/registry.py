@@ -1,0 +1,68 @@
+"""The shipped experts: where each one is, loading one (with its sizes and body checked), its card, shipping one.
+
+The experts shipped with the package sit beside this file as ``<env>.pt`` (loaded with torch alone, ``{"model",
+"config", "body"}``) and ``<env>.json`` (their card: recipe, dataset, training log, evaluation).
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from .. import artifacts, envs
+from ..modt import MODT
+
+HERE = Path(__file__).parent
+
+
+def default_path(env: str) -> Path:
+    """The shipped expert of an environment; a clear error naming the shipped ones when there is none."""
+    name = envs.short_name(env)
+    p = HERE / f"{name}.pt"
+    if not p.exists():
+        shipped = sorted(q.stem for q in HERE.glob("*.pt"))
+        raise FileNotFoundError(f"no expert is shipped for {env!r} (shipped: {shipped}); pass --expert PATH")
+    return p
+
+
+def recorded_body(path: Path, ckpt: dict | None = None) -> dict | None:
+    """The body an expert checkpoint was trained on: its own ``body`` entry, else its card's (``<stem>.json``
+    beside it); None when neither records one."""
+    path = Path(path)
+    ckpt = artifacts.load_checkpoint(path) if ckpt is None else ckpt
+    if "body" in ckpt:
+        return ckpt["body"]
+    card_path = path.with_suffix(".json")
+    return artifacts.load_json(card_path).get("body") if card_path.exists() else None
+
+
+def load(path: Path, env: str | None = None, check_body: bool = True) -> MODT:
+    """Load an expert checkpoint; with ``env``, check its sizes match the environment's and (``check_body``)
+    that it was trained on the environment's body (:func:`envs.check_body`): a clear error otherwise."""
+    ckpt = artifacts.load_checkpoint(path)
+    model = MODT.from_checkpoint(ckpt)
+    if env is not None:
+        s = envs.spec(env)
+        have = (model.cfg.state_dim, model.cfg.act_dim, model.cfg.n_obj)
+        want = (s["obs_dim"], s["act_dim"], s["n_obj"])
+        if have != want:
+            raise ValueError(
+                f"checkpoint {path} has (state, action, objective) sizes {have}; environment {s['env_id']} has {want}"
+            )
+        if check_body:
+            envs.check_body(recorded_body(path, ckpt), env, f"expert {path}")
+    return model
+
+
+def card(env: str) -> dict:
+    """The card of the expert shipped for ``env``."""
+    return artifacts.load_json(HERE / f"{envs.short_name(env)}.json")
+
+
+def ship(workdir: Path, env: str) -> Path:
+    """Copy a trained expert and its card next to this file, making it the default for env."""
+    name = envs.short_name(env)
+    ckpt = artifacts.load_checkpoint(Path(workdir) / "expert.pt")
+    ckpt = {"model": ckpt["model"], "config": ckpt["config"], "body": ckpt["body"]}
+    artifacts.save_checkpoint(HERE / f"{name}.pt", ckpt)
+    artifacts.save_json(HERE / f"{name}.json", artifacts.load_json(Path(workdir) / "card.json"))
+    return HERE / f"{name}.pt"
