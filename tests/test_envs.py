@@ -68,7 +68,7 @@ def test_swimmer_objectives():
 def test_registered_ids_and_mo_gymnasium_ids():
     assert envs.resolve("halfcheetah") == "trex/MO-HalfCheetah-v0"
     assert "trex/MO-Swimmer-v0" in gym.registry
-    assert envs.spec("mo-halfcheetah-v5")["n_obj"] == 2
+    assert envs.spec("mo-halfcheetah-v5").n_obj == 2
 
 
 def test_unknown_env_lists_known():
@@ -146,3 +146,12 @@ def test_no_passive_checker_warning_about_vector_rewards():
         env.reset(seed=0)
         env.step(np.zeros(6))
     assert not [w for w in caught if "must be a float" in str(w.message)]
+
+
+def test_an_env_spec_is_resolved_once_and_accepted_everywhere():
+    s = envs.spec("ant")
+    assert isinstance(s, envs.EnvSpec) and (s.env_id, s.obs_dim, s.act_dim, s.n_obj) == ("trex/MO-Ant-v0", 27, 8, 2)
+    assert envs.spec(s) is s and envs.spec("trex/MO-Ant-v0") is s  # cached per id
+    assert envs.resolve(s) == "trex/MO-Ant-v0" and envs.short_name(s) == "ant" and envs.display_name(s) == "MO-Ant"
+    assert envs.body(s) == envs.body("ant")
+    assert envs.make(s).unwrapped.reward_space.shape == (2,)

@@ -47,7 +47,7 @@ def outputs():
     """Every stage once, on a fixed untrained MODT(P) (seeded initialisation) and tiny budgets."""
     torch.manual_seed(0)
     spec = envs.spec("halfcheetah")
-    model = MODT(ModelConfig(spec["obs_dim"], spec["act_dim"], spec["n_obj"], context=10, n_layer=1, n_embd=16)).eval()
+    model = MODT(ModelConfig(spec.obs_dim, spec.act_dim, spec.n_obj, context=10, n_layer=1, n_embd=16)).eval()
     out = {}
     eps = sampling.sample(MODTActor(model), "halfcheetah", W, sampling.SampleConfig(m=3, T=40, seed=7), progress=False)
     out["sampling"] = eps

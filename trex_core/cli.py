@@ -235,7 +235,7 @@ def _expert_eval(args) -> int:
     from . import artifacts, envs, experts, plots
     from .behaviour import learner_label
 
-    n_obj = envs.spec(args.env)["n_obj"]
+    n_obj = envs.spec(args.env).n_obj
     if args.hv_ref is not None and len(args.hv_ref) != n_obj:
         raise ValueError(
             f"--hv-ref {args.hv_ref} has {len(args.hv_ref)} entries; {envs.resolve(args.env)} has {n_obj} objectives"

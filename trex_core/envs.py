@@ -37,7 +37,9 @@ continuous action space (``mo-halfcheetah-v5`` ...).
 
 from __future__ import annotations
 
+import functools
 import warnings
+from dataclasses import dataclass
 
 import gymnasium as gym
 import mujoco
@@ -190,11 +192,26 @@ def _mo_gymnasium_ids() -> list[str]:
     return sorted(i for i in gym.registry if i.startswith("mo-"))
 
 
-def resolve(env: str) -> str:
-    """Map a short name (``halfcheetah``) or a registered id to a gymnasium id.
+@dataclass(frozen=True)
+class EnvSpec:
+    """An environment resolved once: its gymnasium id and sizes. Every function that takes an environment takes
+    a short name, an id or an EnvSpec; a cell resolves its environment once (:meth:`CellConfig.validate`) and
+    passes the spec along (to worker processes too), so nothing builds an environment just to read its sizes."""
+
+    env_id: str
+    obs_dim: int
+    act_dim: int
+    n_obj: int
+    max_steps: int
+
+
+def resolve(env: str | EnvSpec) -> str:
+    """Map a short name (``halfcheetah``), a registered id or an :class:`EnvSpec` to a gymnasium id.
 
     Raises a ValueError naming the unknown value and listing the known ones.
     """
+    if isinstance(env, EnvSpec):
+        return env.env_id
     if env in PAPER_ENVS:
         return PAPER_ENVS[env][0]
     if env in gym.registry:
@@ -208,7 +225,7 @@ def resolve(env: str) -> str:
     )
 
 
-def short_name(env: str) -> str:
+def short_name(env: str | EnvSpec) -> str:
     """A file-system friendly name: ``halfcheetah`` for the paper's envs, else the id with '/' replaced."""
     env_id = resolve(env)
     for name, (pid, _, _) in PAPER_ENVS.items():
@@ -217,7 +234,7 @@ def short_name(env: str) -> str:
     return env_id.replace("/", "_")
 
 
-def display_name(env: str) -> str:
+def display_name(env: str | EnvSpec) -> str:
     """The paper's name (``MO-HalfCheetah``) or the id itself."""
     env_id = resolve(env)
     for pid, _, display in PAPER_ENVS.values():
@@ -226,8 +243,8 @@ def display_name(env: str) -> str:
     return env_id
 
 
-def make(env: str, **kwargs) -> gym.Env:
-    """Build an environment by short name or id; checks it has vector rewards and continuous actions."""
+def make(env: str | EnvSpec, **kwargs) -> gym.Env:
+    """Build an environment by short name, id or spec; checks it has vector rewards and continuous actions."""
     env_id = resolve(env)
     e = gym.make(env_id, **kwargs)
     if not isinstance(e.action_space, Box):
@@ -237,16 +254,21 @@ def make(env: str, **kwargs) -> gym.Env:
     return e
 
 
-def spec(env: str) -> dict:
-    """Sizes of an environment: obs_dim, act_dim, n_obj, max_steps."""
-    e = make(env)
-    out = {
-        "env_id": resolve(env),
-        "obs_dim": int(np.prod(e.observation_space.shape)),
-        "act_dim": int(np.prod(e.action_space.shape)),
-        "n_obj": int(np.prod(e.unwrapped.reward_space.shape)),
-        "max_steps": int(e.spec.max_episode_steps or MAX_EPISODE_STEPS),
-    }
+def spec(env: str | EnvSpec) -> EnvSpec:
+    """The :class:`EnvSpec` of an environment (built once per id and process)."""
+    return env if isinstance(env, EnvSpec) else _spec(resolve(env))
+
+
+@functools.cache
+def _spec(env_id: str) -> EnvSpec:
+    e = make(env_id)
+    out = EnvSpec(
+        env_id=env_id,
+        obs_dim=int(np.prod(e.observation_space.shape)),
+        act_dim=int(np.prod(e.action_space.shape)),
+        n_obj=int(np.prod(e.unwrapped.reward_space.shape)),
+        max_steps=int(e.spec.max_episode_steps or MAX_EPISODE_STEPS),
+    )
     e.close()
     return out
 
@@ -254,7 +276,8 @@ def spec(env: str) -> dict:
 def body(env: str | gym.Env, **kwargs) -> dict:
     """What an expert is trained and evaluated on, read back from a built environment: the actuator gears of
     the compiled model, the reset noise scale, the frame skip and the model's timestep."""
-    e = make(env, **kwargs) if isinstance(env, str) else env
+    built = isinstance(env, (str, EnvSpec))
+    e = make(env, **kwargs) if built else env
     u = e.unwrapped
     out = {
         "actuator_gear": [round(float(g), 6) for g in u.model.actuator_gear[:, 0]],
@@ -262,7 +285,7 @@ def body(env: str | gym.Env, **kwargs) -> dict:
         "frame_skip": int(u.frame_skip),
         "timestep": float(u.model.opt.timestep),
     }
-    if isinstance(env, str):
+    if built:
         e.close()
     return out
 

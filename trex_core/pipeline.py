@@ -93,9 +93,9 @@ class CellConfig:
         return Path(self.runs) / envs.short_name(self.env) / pref / f"seed{self.seed}"
 
     def validate(self) -> dict:
-        """Check every setting before any work starts; returns the environment's sizes."""
+        """Check every setting before any work starts; returns the environment resolved once (:class:`envs.EnvSpec`)."""
         spec = envs.spec(self.env)
-        sampling.check_preference(self.preference, spec["n_obj"])
+        sampling.check_preference(self.preference, spec.n_obj)
         segments.check_config(self.segment, self.sample.T)
         if self.encoder not in ENCODERS:
             raise ValueError(f"unknown encoder {self.encoder!r}; expected one of {sorted(ENCODERS)}")
@@ -158,7 +158,7 @@ def run_cell(
         raise ValueError(f"workers={workers}, sample_workers={sample_workers}; expected at least 1 each")
     spec = cfg.validate()
     expert_path = Path(cfg.expert) if cfg.expert else experts.default_path(cfg.env)
-    expert = experts.load(expert_path, cfg.env)
+    expert = experts.load(expert_path, spec)
     w = np.asarray(cfg.preference, np.float32)
     root = cfg.directory
     if not readonly:
@@ -182,9 +182,9 @@ def run_cell(
     # 1. sampling
     seeds = seeding.cell_ranges(cfg)
     s_cfg = SampleConfig(**{**asdict(cfg.sample), "seed": seeds["D_k"].start})
-    st = cache.Stage(root, "sampling", expert_id, spec["env_id"], cfg.preference, s_cfg, readonly=readonly)
+    st = cache.Stage(root, "sampling", expert_id, spec.env_id, cfg.preference, s_cfg, readonly=readonly)
     sample = timed(
-        "sampling", lambda: sampling.sample(MODTActor(expert), cfg.env, w, s_cfg, progress=progress, workers=sample_workers)
+        "sampling", lambda: sampling.sample(MODTActor(expert), spec, w, s_cfg, progress=progress, workers=sample_workers)
     )
     episodes = st.arrays("episodes.npz", Episodes, sample)
     # 2. segmentation
@@ -204,8 +204,8 @@ def run_cell(
         return CellResult(cfg, episodes, seg, emb, cl, {}, None, timings, {}, root)
     # 5. the expert, pi_k and every pi_c, evaluated on the report seeds
     report = list(seeds["report"])
-    ev = cache.Stage(root, "evaluation", expert_id, spec["env_id"], cfg.preference, report, cfg.sample.T, readonly=readonly)
-    evaluate_expert = timed("expert evaluation", lambda: policies.evaluate(expert, cfg.env, w, report, cfg.sample.T))
+    ev = cache.Stage(root, "evaluation", expert_id, spec.env_id, cfg.preference, report, cfg.sample.T, readonly=readonly)
+    evaluate_expert = timed("expert evaluation", lambda: policies.evaluate(expert, spec, w, report, cfg.sample.T))
     returns = {"expert": ev.arrays("expert.npz", Returns, evaluate_expert)}
     p_cfg = TrainConfig(**{**asdict(cfg.proxy), "seed": cfg.proxy.seed + cfg.seed})
     jobs, skipped = proxies.plan(cl.labels, cfg.proxy_seeds, cfg.controls, cfg.seed, cfg.min_train_segments)
@@ -216,7 +216,7 @@ def run_cell(
     if readonly:
         proxies.require(jobs, po)
     models, proxy_returns = proxies.train_all(
-        jobs, po.dir, seg, cfg.env, w, p_cfg, cfg.sample.T, report, conditioning, workers, progress, backend, ray_address
+        jobs, po.dir, seg, spec, w, p_cfg, cfg.sample.T, report, conditioning, workers, progress, backend, ray_address
     )
     returns |= proxy_returns
     if trained:

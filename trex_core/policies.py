@@ -134,12 +134,12 @@ class Conditioning:
 def build_model(cfg: TrainConfig, data: Trajectories, env_spec: dict, conditioning: Conditioning | None = None) -> MODT:
     """A fresh MODT(P) sized for the environment, conditioned with ``conditioning`` (default: fitted on data)."""
     sizes = (data.obs.shape[-1], data.actions.shape[-1], data.rtg.shape[-1])
-    want = (env_spec["obs_dim"], env_spec["act_dim"], env_spec["n_obj"])
+    want = (env_spec.obs_dim, env_spec.act_dim, env_spec.n_obj)
     if sizes != want:
         raise ValueError(f"training data has (obs, act, obj) sizes {sizes}; environment {env_spec['env_id']} has {want}")
     mcfg = ModelConfig(
         state_dim=sizes[0], act_dim=sizes[1], n_obj=sizes[2], context=cfg.context, n_layer=cfg.n_layer,
-        n_embd=cfg.n_embd, n_head=cfg.n_head, dropout=cfg.dropout, max_ep_len=max(env_spec["max_steps"], 1),
+        n_embd=cfg.n_embd, n_head=cfg.n_head, dropout=cfg.dropout, max_ep_len=max(env_spec.max_steps, 1),
     )  # fmt: skip
     model = MODT(mcfg)
     c = Conditioning.fit(data) if conditioning is None else conditioning

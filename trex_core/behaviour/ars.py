@@ -93,7 +93,7 @@ def grid(env: str, s: ARSConfig) -> np.ndarray:
     """The population's preferences ω_j: ``s.grid`` evenly spaced points of the simplex."""
     if s.grid < 2:
         raise ValueError(f"grid must be >= 2 preferences, got {s.grid}")
-    return sampling.simplex_grid(s.grid, envs.spec(env)["n_obj"])
+    return sampling.simplex_grid(s.grid, envs.spec(env).n_obj)
 
 
 def train(env: str, s: ARSConfig, seed: int, key: dict, out_dir: Path) -> PopulationPolicy:
@@ -121,7 +121,7 @@ def train(env: str, s: ARSConfig, seed: int, key: dict, out_dir: Path) -> Popula
         meta = old
     env_id, spec, ws = envs.resolve(env), envs.spec(env), grid(env, s)
     space = envs.make(env).action_space
-    population = PopulationPolicy(spec["obs_dim"], spec["n_obj"], spec["act_dim"], ws, space.low, space.high, s.action_noise)
+    population = PopulationPolicy(spec.obs_dim, spec.n_obj, spec.act_dim, ws, space.low, space.high, s.action_noise)
     per_policy = s.steps // s.grid
     probe_seed = seeds("probe", seed)
     bar = tqdm(total=per_policy * s.grid, initial=meta["step"], desc=f"ARS {env_id}", unit="step")
@@ -144,7 +144,7 @@ def train(env: str, s: ARSConfig, seed: int, key: dict, out_dir: Path) -> Popula
                 return np.clip(net(torch.as_tensor(obs, dtype=torch.float32)).numpy(), space.low, space.high)
 
         def probe_j():
-            R = sampling.rollout(sampling.FunctionActor(act), env_id, w, [probe_seed + j], T=spec["max_steps"]).returns[0]
+            R = sampling.rollout(sampling.FunctionActor(act), env_id, w, [probe_seed + j], T=spec.max_steps).returns[0]
             return float(w @ R), R.tolist()
 
         best_score, best_R = initial = probe_j()

@@ -174,6 +174,6 @@ def _run_chunk(agent, s: CAPQLConfig, seed: int, start: int, n: int) -> None:
 
 def _export(agent, env: str, s: CAPQLConfig) -> CAPQLPolicy:
     spec = envs.spec(env)
-    policy = CAPQLPolicy(spec["obs_dim"], spec["n_obj"], spec["act_dim"], s.net_arch)
+    policy = CAPQLPolicy(spec.obs_dim, spec.n_obj, spec.act_dim, s.net_arch)
     policy.load_state_dict({k: v for k, v in agent.policy.state_dict().items() if not k.startswith("action_")})
     return policy.eval()

@@ -36,7 +36,7 @@ def mlp(d: int, net_arch, activation) -> tuple[nn.Sequential, int]:
 def probe(act, env_id: str, seed: int) -> list[list[float]]:
     """Deterministic returns R of ``act(obs, w) -> actions`` at each probe preference, one episode each, on the
     probe seeds of training seed ``seed`` (:func:`trex_core.seeding.seeds`)."""
-    T = envs.spec(env_id)["max_steps"]
+    T = envs.spec(env_id).max_steps
     first = seeds("probe", seed)
     return [
         sampling.rollout(sampling.FunctionActor(act), env_id, w, [first + i], T=T).returns[0].tolist()

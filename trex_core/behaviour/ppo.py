@@ -208,7 +208,7 @@ def train(env: str, s: PPOConfig, seed: int, key: dict, out_dir: Path) -> Gaussi
 def export(model, norm, env: str, s: PPOConfig) -> GaussianPolicy:
     """stable-baselines3's PPO actor and its observation normalisation as a :class:`GaussianPolicy`."""
     spec, space = envs.spec(env), envs.make(env).action_space
-    policy = GaussianPolicy(spec["obs_dim"], spec["n_obj"], spec["act_dim"], s.net_arch, space.low, space.high)
+    policy = GaussianPolicy(spec.obs_dim, spec.n_obj, spec.act_dim, s.net_arch, space.low, space.high)
     sd = model.policy.state_dict()
 
     def part(prefix):

@@ -19,7 +19,7 @@ from ..sampling import FunctionActor, check_preference, rollout, simplex_grid
 def grid(cfg, preferences=None) -> list[tuple[float, ...]]:
     """The evaluated preferences of an :class:`~.recipe.ExpertConfig`: ``preferences`` (each checked to lie on
     the simplex), else the evenly spaced grid of ``cfg.eval_points``; the paper's three are always added."""
-    n_obj = envs.spec(cfg.env)["n_obj"]
+    n_obj = envs.spec(cfg.env).n_obj
     base = [check_preference(w, n_obj) for w in preferences] if preferences else simplex_grid(cfg.eval_points)
     points = [tuple(round(float(x), 6) for x in w) for w in base]
     return points + [w for w in paper.PREFERENCES if w not in points]

@@ -91,7 +91,7 @@ def collect_dataset(policy, cfg: ExpertConfig, path: Path) -> list[dict]:
     """Roll the (stochastic) behaviour policy out at ω ~ Uniform(simplex); write the D4MORL layout."""
     import torch
 
-    n_obj = envs.spec(cfg.env)["n_obj"]
+    n_obj = envs.spec(cfg.env).n_obj
     rng = np.random.default_rng(cfg.dataset_seed)
     gen = torch.Generator().manual_seed(cfg.dataset_seed)
     prefs = rng.dirichlet(np.ones(n_obj), size=cfg.n_trajectories).astype(np.float32)
