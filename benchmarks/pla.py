@@ -51,7 +51,8 @@ def main() -> None:
     t_single = time.perf_counter() - t0
     print(
         f"sampling m={cfg.sample.m} x T={cfg.sample.T}: batched {t_batched:.1f} s, batched in 2 worker processes "
-        f"{t_parallel:.1f} s, one at a time {t_single:.1f} s; ratio one at a time / batched {t_single / t_batched:.1f}x, "
+        f"{t_parallel:.1f} s, one at a time {t_single:.1f} s; "
+        f"ratio one at a time / batched {t_single / t_batched:.1f}x, "
         f"/ 2 workers {t_single / t_parallel:.1f}x (mean returns {batched.returns.mean(0).round(1)}, "
         f"{parallel.returns.mean(0).round(1)}, {single.returns.mean(0).round(1)})"
     )

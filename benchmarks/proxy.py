@@ -50,7 +50,10 @@ def main() -> None:
         wall = time.time() - t0
         first = first or wall
         wr = float(policies.evaluate(model, args.env, w, report).scalarised.mean())
-        print(f"{name:34s} {wall:7.1f} s  ({wall / first:.2f} of the default)  π_k w·R {wr:8.1f}  best step {log['best_step']}")
+        print(
+            f"{name:34s} {wall:7.1f} s  ({wall / first:.2f} of the default)  "
+            f"π_k w·R {wr:8.1f}  best step {log['best_step']}"
+        )
 
 
 if __name__ == "__main__":

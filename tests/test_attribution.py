@@ -41,11 +41,15 @@ def test_action_deviation_in_and_out_of_cluster():
     a_c = a_k.copy()
     a_c[:2] = 1.0  # differs on the first two segments (cluster 0)
     d = attribution.action_deviation(a_k, a_c, np.array([0, 0, 1, 1]), 0)
-    assert d["ΔA(in c)"] == pytest.approx(np.sqrt(2)) and d["ΔA(rest)"] == 0 and d["ΔA"] == pytest.approx(np.sqrt(2) / 2)
+    assert (
+        d["ΔA(in c)"] == pytest.approx(np.sqrt(2)) and d["ΔA(rest)"] == 0 and d["ΔA"] == pytest.approx(np.sqrt(2) / 2)
+    )
 
 
 def test_table_columns():
-    df = attribution.table([0.5, 0.5], np.array([10, 10]), np.array([9, 11]), {0: np.array([8, 12]), 1: np.array([9, 11])})
+    df = attribution.table(
+        [0.5, 0.5], np.array([10, 10]), np.array([9, 11]), {0: np.array([8, 12]), 1: np.array([9, 11])}
+    )
     assert list(df.policy) == ["expert", "original", "c0", "c1"]
     assert {"R1", "R2", "dR1", "dR2", "dR", "RAS"} <= set(df.columns)
     assert df.loc[3, "dR"] == 0

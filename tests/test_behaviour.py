@@ -10,15 +10,16 @@ from trex_core.behaviour import (
     PopulationPolicy,
     PPOConfig,
     PreferenceConditioned,
-)  # fmt: skip
+)
 from trex_core.behaviour import ars as ars_learner
 from trex_core.behaviour import ppo as ppo_learner
 
 TINY_ARS = BehaviourConfig(env="swimmer", learner="ars", ars=ARSConfig(steps=900, chunk=150, grid=3))
 TINY_PPO = BehaviourConfig(
-    env="ant", learner="ppo",
+    env="ant",
+    learner="ppo",
     ppo=PPOConfig(steps=512, chunk=256, net_arch=(16,), n_envs=2, n_steps=64, batch_size=64, epochs=2),
-)  # fmt: skip
+)
 
 
 def test_unknown_learner_is_named():
@@ -33,12 +34,18 @@ def test_a_runs_key_holds_its_learners_settings_only_and_names_the_body():
     assert set(key["capql"]) == {"steps", "chunk", "gamma", "alpha", "net_arch", "learning_starts", "batch_size"}
     assert key["body"]["actuator_gear"] == [100.0] * 8
     ars = BehaviourConfig(env="swimmer", learner="ars").key()
-    assert ars["learner"] == "ars" and set(ars) == {"env", "learner", "seed", "ars", "body"} and ars["ars"]["grid"] == 11
+    assert (
+        ars["learner"] == "ars" and set(ars) == {"env", "learner", "seed", "ars", "body"} and ars["ars"]["grid"] == 11
+    )
     ppo = BehaviourConfig(env="ant", learner="ppo").key()
     assert ppo["ppo"]["gamma"] == 0.99 and ppo["ppo"]["n_envs"] == 8 and ppo["ppo"]["net_arch"] == [256, 256]
     cur = PPOConfig(steps=1000, curriculum=0.5)
     assert BehaviourConfig(env="halfcheetah", ppo=cur).key()["ppo"]["curriculum"] == 0.5
-    assert cur.concentration(0) == 20.0 and cur.concentration(250) == pytest.approx(20**0.5) and cur.concentration(900) == 1.0
+    assert (
+        cur.concentration(0) == 20.0
+        and cur.concentration(250) == pytest.approx(20**0.5)
+        and cur.concentration(900) == 1.0
+    )
     assert PPOConfig().concentration(10) == 1.0
     # a dict (as read from a card) rebuilds the nested settings
     again = BehaviourConfig(**{"env": "ant", "learner": "ppo", "ppo": {"n_envs": 2, "net_arch": [16]}})
@@ -85,7 +92,9 @@ def test_ars_population_trains_resumes_and_refuses_other_settings(tmp_path):
     torch.testing.assert_close(again.W[:2], pop.W[:2])
     assert artifacts.load_json(tmp_path / "behaviour.json")["step"] == 900
     with pytest.raises(ValueError, match="holds an ARS run"):
-        behaviour.train(BehaviourConfig(env="swimmer", learner="ars", ars=ARSConfig(steps=900, chunk=150, grid=5)), tmp_path)
+        behaviour.train(
+            BehaviourConfig(env="swimmer", learner="ars", ars=ARSConfig(steps=900, chunk=150, grid=5)), tmp_path
+        )
 
 
 def test_ars_population_needs_two_objectives():

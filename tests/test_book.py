@@ -1,4 +1,5 @@
-"""The book end to end at the smoke profile: papermill batch -> recorded results -> Jupyter Book -> headless Chromium."""
+"""The book end to end at the smoke profile: papermill batch -> recorded results -> Jupyter Book -> headless
+Chromium."""
 
 import json
 import subprocess

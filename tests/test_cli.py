@@ -5,24 +5,74 @@ import pytest
 
 from trex_core import cli
 
-SMALL = ["--m", "3", "--T", "40", "--l", "10", "--alpha", "2", "--cluster-k-max", "3", "--cluster-n-init", "2",
-         "--proxy-n-layer", "1", "--proxy-n-embd", "16", "--proxy-context", "10", "--proxy-steps", "6",
-         "--proxy-eval-every", "3", "--proxy-select-episodes", "1", "--report-episodes", "2",
-         "--min-train-segments", "2", "--quiet"]  # fmt: skip
+SMALL = [
+    "--m",
+    "3",
+    "--T",
+    "40",
+    "--l",
+    "10",
+    "--alpha",
+    "2",
+    "--cluster-k-max",
+    "3",
+    "--cluster-n-init",
+    "2",
+    "--proxy-n-layer",
+    "1",
+    "--proxy-n-embd",
+    "16",
+    "--proxy-context",
+    "10",
+    "--proxy-steps",
+    "6",
+    "--proxy-eval-every",
+    "3",
+    "--proxy-select-episodes",
+    "1",
+    "--report-episodes",
+    "2",
+    "--min-train-segments",
+    "2",
+    "--quiet",
+]
 
 
 def test_help_documents_every_option(capsys):
     with pytest.raises(SystemExit):
         cli.main(["pla", "--help"])
     out = capsys.readouterr().out
-    for opt in ("--preference", "--m", "--epsilon", "--T", "--l", "--alpha", "--cluster-k-min", "--proxy-steps", "--seed"):
+    for opt in (
+        "--preference",
+        "--m",
+        "--epsilon",
+        "--T",
+        "--l",
+        "--alpha",
+        "--cluster-k-min",
+        "--proxy-steps",
+        "--seed",
+    ):
         assert opt in out
     assert "Probability of a uniformly random action" in out and "(default: 0.05)" in out
 
 
 def test_pla_writes_table_and_figures(tmp_path, tiny_expert, capsys):
-    rc = cli.main(["pla", "--env", "halfcheetah", "--preference", "0.25", "0.75", "--expert", str(tiny_expert),
-                   "--runs", str(tmp_path), *SMALL])  # fmt: skip
+    rc = cli.main(
+        [
+            "pla",
+            "--env",
+            "halfcheetah",
+            "--preference",
+            "0.25",
+            "0.75",
+            "--expert",
+            str(tiny_expert),
+            "--runs",
+            str(tmp_path),
+            *SMALL,
+        ]
+    )
     assert rc == 0
     out = tmp_path / "halfcheetah" / "0.25-0.75" / "seed0" / "attribution"
     for f in ("table.csv", "pca.png", "silhouette.png", "tradeoff.png"):
@@ -48,8 +98,24 @@ def test_bad_input_is_a_clear_error(tmp_path, tiny_expert, capsys, args, msg):
 
 
 def test_expert_eval(tmp_path, tiny_expert, capsys):
-    rc = cli.main(["expert", "eval", "--env", "halfcheetah", "--expert", str(tiny_expert), "--out", str(tmp_path),
-                   "--eval-points", "3", "--eval-episodes", "1", "--T", "20"])  # fmt: skip
+    rc = cli.main(
+        [
+            "expert",
+            "eval",
+            "--env",
+            "halfcheetah",
+            "--expert",
+            str(tiny_expert),
+            "--out",
+            str(tmp_path),
+            "--eval-points",
+            "3",
+            "--eval-episodes",
+            "1",
+            "--T",
+            "20",
+        ]
+    )
     assert rc == 0 and (tmp_path / "front.png").exists()
     assert len(pd.read_csv(tmp_path / "evaluation.csv")) == 5  # (0,1), (0.5,0.5), (1,0) + the paper's other two
     assert "hypervolume" in capsys.readouterr().out
@@ -62,7 +128,8 @@ def test_expert_eval_reference_point_and_body_warning(tmp_path, tiny_expert, cap
 
     rc = cli.main(["expert", "eval", "--expert", str(tiny_expert), "--out", str(tmp_path), "--hv-ref", "0", "0", "0"])
     assert (
-        rc == 2 and "--hv-ref [0.0, 0.0, 0.0] has 3 entries; trex/MO-HalfCheetah-v0 has 2 objectives" in capsys.readouterr().err
+        rc == 2
+        and "--hv-ref [0.0, 0.0, 0.0] has 3 entries; trex/MO-HalfCheetah-v0 has 2 objectives" in capsys.readouterr().err
     )
     other = tmp_path / "other_body.pt"
     ckpt = torch.load(tiny_expert, weights_only=True)
@@ -91,7 +158,9 @@ def test_pla_refuses_an_expert_of_another_body(tmp_path, tiny_expert, capsys):
 
 
 def test_expert_eval_rejects_a_grid_off_the_simplex(tmp_path, tiny_expert, capsys):
-    rc = cli.main(["expert", "eval", "--expert", str(tiny_expert), "--out", str(tmp_path), "--preferences", "0.5,0.5", "0.5,0.6"])
+    rc = cli.main(
+        ["expert", "eval", "--expert", str(tiny_expert), "--out", str(tmp_path), "--preferences", "0.5,0.5", "0.5,0.6"]
+    )
     assert rc == 2 and "[0.5, 0.6] sums to 1.1" in capsys.readouterr().err
 
 
@@ -104,10 +173,40 @@ def test_expert_train_rejects_a_bad_dataset(tmp_path, capsys):
 
 def test_expert_train_tiny_budget(tmp_path, capsys):
     # Swimmer's default behaviour learner is the ARS population
-    rc = cli.main(["expert", "train", "--env", "swimmer", "--workdir", str(tmp_path), "--behaviour-ars-steps", "600",
-                   "--behaviour-ars-chunk", "100", "--behaviour-ars-grid", "3", "--n-trajectories", "2",
-                   "--T", "20", "--modt-n-layer", "1", "--modt-n-embd", "16", "--modt-context", "5", "--modt-steps", "4",
-                   "--modt-eval-every", "2", "--eval-points", "2", "--eval-episodes", "1"])  # fmt: skip
+    rc = cli.main(
+        [
+            "expert",
+            "train",
+            "--env",
+            "swimmer",
+            "--workdir",
+            str(tmp_path),
+            "--behaviour-ars-steps",
+            "600",
+            "--behaviour-ars-chunk",
+            "100",
+            "--behaviour-ars-grid",
+            "3",
+            "--n-trajectories",
+            "2",
+            "--T",
+            "20",
+            "--modt-n-layer",
+            "1",
+            "--modt-n-embd",
+            "16",
+            "--modt-context",
+            "5",
+            "--modt-steps",
+            "4",
+            "--modt-eval-every",
+            "2",
+            "--eval-points",
+            "2",
+            "--eval-episodes",
+            "1",
+        ]
+    )
     assert rc == 0 and "hypervolume" in capsys.readouterr().out
     card = json.loads((tmp_path / "card.json").read_text())
     assert card["recipe"]["behaviour"]["learner"] == "ars" and card["recipe"]["behaviour"]["ars"]["grid"] == 3
@@ -118,11 +217,48 @@ def test_expert_train_tiny_budget(tmp_path, capsys):
 
 def test_expert_train_tiny_budget_ppo(tmp_path, capsys):
     # Ant's default behaviour learner is PPO
-    rc = cli.main(["expert", "train", "--env", "ant", "--workdir", str(tmp_path), "--behaviour-ppo-steps", "256",
-                   "--behaviour-ppo-chunk", "128", "--behaviour-ppo-n-envs", "2", "--behaviour-ppo-n-steps", "64",
-                   "--behaviour-ppo-batch-size", "64", "--behaviour-ppo-epochs", "1", "--behaviour-ppo-net-arch", "16",
-                   "--n-trajectories", "2", "--T", "20", "--modt-n-layer", "1", "--modt-n-embd", "16", "--modt-context", "5",
-                   "--modt-steps", "4", "--modt-eval-every", "2", "--eval-points", "2", "--eval-episodes", "1"])  # fmt: skip
+    rc = cli.main(
+        [
+            "expert",
+            "train",
+            "--env",
+            "ant",
+            "--workdir",
+            str(tmp_path),
+            "--behaviour-ppo-steps",
+            "256",
+            "--behaviour-ppo-chunk",
+            "128",
+            "--behaviour-ppo-n-envs",
+            "2",
+            "--behaviour-ppo-n-steps",
+            "64",
+            "--behaviour-ppo-batch-size",
+            "64",
+            "--behaviour-ppo-epochs",
+            "1",
+            "--behaviour-ppo-net-arch",
+            "16",
+            "--n-trajectories",
+            "2",
+            "--T",
+            "20",
+            "--modt-n-layer",
+            "1",
+            "--modt-n-embd",
+            "16",
+            "--modt-context",
+            "5",
+            "--modt-steps",
+            "4",
+            "--modt-eval-every",
+            "2",
+            "--eval-points",
+            "2",
+            "--eval-episodes",
+            "1",
+        ]
+    )
     assert rc == 0 and "hypervolume" in capsys.readouterr().out
     card = json.loads((tmp_path / "card.json").read_text())
     b = card["recipe"]["behaviour"]
@@ -144,9 +280,25 @@ def test_expert_train_learner_defaults_per_environment():
         cfg = _expert_config(build_parser().parse_args(["expert", "train", "--env", env]))
         assert cfg.behaviour.learner == learner and cfg == experts.default_config(env)
     assert experts.default_config("halfcheetah").behaviour.ppo.curriculum == 0.5  # the shipped expert's recipe
-    cfg = _expert_config(build_parser().parse_args(["expert", "train", "--env", "swimmer", "--behaviour-learner", "capql"]))
+    cfg = _expert_config(
+        build_parser().parse_args(["expert", "train", "--env", "swimmer", "--behaviour-learner", "capql"])
+    )
     assert cfg.behaviour.learner == "capql" and cfg.behaviour.settings.steps == 100_000  # the learner's budget
     assert (cfg.behaviour.settings.chunk, cfg.behaviour.capql.gamma) == (10_000, 0.9999)  # Swimmer's recipe
-    args = ["expert", "train", "--env", "ant", "--behaviour-ppo-net-arch", "64", "64", "--behaviour-ppo-curriculum", "0.3"]
+    args = [
+        "expert",
+        "train",
+        "--env",
+        "ant",
+        "--behaviour-ppo-net-arch",
+        "64",
+        "64",
+        "--behaviour-ppo-curriculum",
+        "0.3",
+    ]
     cfg = _expert_config(build_parser().parse_args(args))
-    assert (cfg.behaviour.ppo.steps, cfg.behaviour.ppo.net_arch, cfg.behaviour.ppo.curriculum) == (2_048_000, (64, 64), 0.3)
+    assert (cfg.behaviour.ppo.steps, cfg.behaviour.ppo.net_arch, cfg.behaviour.ppo.curriculum) == (
+        2_048_000,
+        (64, 64),
+        0.3,
+    )

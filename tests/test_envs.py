@@ -76,7 +76,7 @@ def test_unknown_env_lists_known():
         envs.resolve("cheetah")
 
 
-# -- the paper's bodies (PEDA's gears and reset noise, SPEC section 3) ----------------------------------------
+# -- the paper's bodies (PEDA's gears and reset noise) ----------------------------------------
 
 PEDA_BODIES = {  # PEDA's assets/*.xml and reset_model, read by hand from its repository
     "halfcheetah": ([120, 90, 60, 120, 60, 30], 1e-3),

@@ -11,13 +11,16 @@ from trex_core.policies import TrainConfig
 TINY_RECIPE = ExpertConfig(
     env="halfcheetah",
     behaviour=BehaviourConfig(
-        env="halfcheetah", learner="capql",
+        env="halfcheetah",
+        learner="capql",
         capql=CAPQLConfig(steps=300, learning_starts=100, chunk=150, batch_size=32, net_arch=(32, 32)),
     ),
-    n_trajectories=3, T=30,
+    n_trajectories=3,
+    T=30,
     modt=TrainConfig(n_layer=1, n_embd=16, context=10, steps=10, eval_every=5, select_episodes=1, warmup=2),
-    eval_points=3, eval_episodes=1,
-)  # fmt: skip
+    eval_points=3,
+    eval_episodes=1,
+)
 
 
 def _d4morl(n=3, T=25, obs=17, act=6):
@@ -25,9 +28,16 @@ def _d4morl(n=3, T=25, obs=17, act=6):
     out = []
     for _ in range(n):
         w = rng.dirichlet([1, 1])
-        out.append({"observations": rng.normal(size=(T, obs)), "actions": rng.uniform(-1, 1, (T, act)),
-                    "next_observations": rng.normal(size=(T, obs)), "raw_rewards": rng.uniform(0, 1, (T, 2)),
-                    "preference": np.tile(w, (T, 1)), "terminals": np.arange(T) == T - 1})  # fmt: skip
+        out.append(
+            {
+                "observations": rng.normal(size=(T, obs)),
+                "actions": rng.uniform(-1, 1, (T, act)),
+                "next_observations": rng.normal(size=(T, obs)),
+                "raw_rewards": rng.uniform(0, 1, (T, 2)),
+                "preference": np.tile(w, (T, 1)),
+                "terminals": np.arange(T) == T - 1,
+            }
+        )
     return out
 
 
@@ -115,7 +125,9 @@ def test_d4morl_loader_refuses_a_crafted_pickle(tmp_path, monkeypatch):
     monkeypatch.chdir(tmp_path)
     p = tmp_path / "evil.pkl"
     p.write_bytes(pickle.dumps([{"observations": _Exploit()}]))
-    with pytest.raises(artifacts.ArtifactError, match=r"cannot read dataset .*evil.pkl: refused global (posix|os)\.system"):
+    with pytest.raises(
+        artifacts.ArtifactError, match=r"cannot read dataset .*evil.pkl: refused global (posix|os)\.system"
+    ):
         experts.load_d4morl(p)
     assert not (tmp_path / "pwned_by_d4morl").exists()
 

@@ -71,13 +71,22 @@ def outputs():
         progress=False,
         conditioning=shared,
     )
-    out["policies"] = {"jobs": [(j.name, j.keep) for j in jobs], "state": pi.state_dict(), "best_step": log["best_step"]}
+    out["policies"] = {
+        "jobs": [(j.name, j.keep) for j in jobs],
+        "state": pi.state_dict(),
+        "best_step": log["best_step"],
+    }
     rng = np.random.default_rng(0)
     returns = {
         name: policies.Returns(np.asarray(m) + rng.standard_normal((5, 2)), np.arange(5), W)
-        for name, m in [("original.s0", [1000, 800]), ("original.s1", [1005, 795]), ("c0.s0", [900, 850]),
-                        ("c0.s1", [910, 845]), ("c0.control0", [990, 805])]
-    }  # fmt: skip
+        for name, m in [
+            ("original.s0", [1000, 800]),
+            ("original.s1", [1005, 795]),
+            ("c0.s0", [900, 850]),
+            ("c0.s1", [910, 845]),
+            ("c0.control0", [990, 805]),
+        ]
+    }
     table = attribution.attribute(W, returns["original.s0"], returns, k=1, seed=0)
     out["attribution"] = table.drop(columns=["preference", "policy"]).to_dict("list")
     return {name: _digest(v) for name, v in out.items()}

@@ -19,3 +19,23 @@ def test_the_bar_is_read_from_the_cards():
     block = generated.experts_block(cards)
     for card in cards.values():
         assert f"{card['hypervolume']['expert']:.4g}" in block
+
+
+def test_the_readme_layout_table_names_every_module_and_only_modules_that_exist():
+    import re
+    from pathlib import Path
+
+    root = Path(__file__).parents[1]
+    text = (root / "README.md").read_text()
+    table = text[text.index("## Layout of the code") :].split("\n## ")[0]
+    named = set()
+    for head, alternatives in re.findall(r"`(trex_core\.[\w.]*?)(?:\{([\w,]+)\})?`", table):
+        named |= {head + a for a in alternatives.split(",")} if alternatives else {head}
+    package = root / "trex_core"
+    modules = {
+        "trex_core." + ".".join(p.relative_to(package).with_suffix("").parts)
+        for p in package.rglob("*.py")
+        if p.name != "__init__.py"
+    }
+    assert not modules - named, f"README's layout table does not name {sorted(modules - named)}"
+    assert not named - modules, f"README's layout table names modules that do not exist: {sorted(named - modules)}"

@@ -14,8 +14,13 @@ def _model(**kw):
 
 def _batch(B=4, L=6):
     g = torch.Generator().manual_seed(1)
-    return (torch.randn(B, L, 5, generator=g), torch.rand(B, L, 3, generator=g) * 2 - 1, torch.rand(B, L, 2, generator=g) * 100,
-            torch.arange(L).expand(B, L), torch.tensor([[0.3, 0.7]]).expand(B, 2))  # fmt: skip
+    return (
+        torch.randn(B, L, 5, generator=g),
+        torch.rand(B, L, 3, generator=g) * 2 - 1,
+        torch.rand(B, L, 2, generator=g) * 100,
+        torch.arange(L).expand(B, L),
+        torch.tensor([[0.3, 0.7]]).expand(B, 2),
+    )
 
 
 def test_shapes_and_tanh_range():

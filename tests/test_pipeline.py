@@ -16,10 +16,20 @@ PROXY = TrainConfig(n_layer=1, n_embd=16, context=10, steps=10, eval_every=5, se
 
 
 def _cfg(tmp_path, expert, **kw):
-    base = dict(env="halfcheetah", preference=(0.5, 0.5), expert=str(expert), runs=str(tmp_path / "runs"),
-                sample=SampleConfig(m=3, T=40), segment=SegmentConfig(l=10, alpha=2),
-                cluster=ClusterConfig(k_min=2, k_max=3, n_init=2), proxy=PROXY, report_episodes=2,
-                min_train_segments=2, proxy_seeds=1, controls=0)  # fmt: skip
+    base = dict(
+        env="halfcheetah",
+        preference=(0.5, 0.5),
+        expert=str(expert),
+        runs=str(tmp_path / "runs"),
+        sample=SampleConfig(m=3, T=40),
+        segment=SegmentConfig(l=10, alpha=2),
+        cluster=ClusterConfig(k_min=2, k_max=3, n_init=2),
+        proxy=PROXY,
+        report_episodes=2,
+        min_train_segments=2,
+        proxy_seeds=1,
+        controls=0,
+    )
     return CellConfig(**{**base, **kw})
 
 
@@ -175,8 +185,14 @@ def test_a_killed_cell_resumes_with_what_it_finished(tmp_path, tiny_expert, unin
     import sys
     from pathlib import Path
 
-    code = _KILLER.format(tests=str(Path(__file__).parent), module=module, function=function, after=after,
-                          tmp=str(tmp_path / "killed"), expert=str(tiny_expert))  # fmt: skip
+    code = _KILLER.format(
+        tests=str(Path(__file__).parent),
+        module=module,
+        function=function,
+        after=after,
+        tmp=str(tmp_path / "killed"),
+        expert=str(tiny_expert),
+    )
     proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
     assert proc.returncode == -9, proc.stderr[-2000:]
     root = _cfg(tmp_path / "killed", tiny_expert).directory
@@ -192,7 +208,12 @@ def test_a_killed_cell_resumes_with_what_it_finished(tmp_path, tiny_expert, unin
 def test_damaged_artifacts_are_detected_and_recomputed(tmp_path, tiny_expert, damage):
     cfg = _cfg(tmp_path, tiny_expert, **RIGOUR)
     res = pipeline.run_cell(cfg, progress=False)
-    items = ["sampling/episodes.npz", "clustering/clusters.npz", "policies/original.s0.pt", "policies/c0.control0_returns.npz"]
+    items = [
+        "sampling/episodes.npz",
+        "clustering/clusters.npz",
+        "policies/original.s0.pt",
+        "policies/c0.control0_returns.npz",
+    ]
     for item in items:
         path = res.directory / item
         data = bytearray(path.read_bytes())
@@ -248,7 +269,9 @@ def test_selection_report_and_sampling_seeds_never_overlap(tmp_path, tiny_expert
 
 def test_load_cell_reads_a_run_cell_and_names_a_missing_one(tmp_path, tiny_expert):
     cfg = _cfg(tmp_path, tiny_expert)
-    with pytest.raises(cache.NotComputed, match=r"cell halfcheetah at ω = \(0.5, 0.5\) \(seed 0\) was not run: .*sampling"):
+    with pytest.raises(
+        cache.NotComputed, match=r"cell halfcheetah at ω = \(0.5, 0.5\) \(seed 0\) was not run: .*sampling"
+    ):
         pipeline.load_cell(cfg)
     assert not (tmp_path / "runs").exists()  # nothing written
     res = pipeline.run_cell(cfg, progress=False)
@@ -264,11 +287,15 @@ def test_ray_backend_gives_the_process_pool_table(tmp_path, tiny_expert):
     ray = pytest.importorskip("ray")
     pool = pipeline.run_cell(_cfg(tmp_path / "pool", tiny_expert, **RIGOUR), progress=False, workers=2)
     try:
-        on_ray = pipeline.run_cell(_cfg(tmp_path / "ray", tiny_expert, **RIGOUR), progress=False, workers=2, backend="ray")
+        on_ray = pipeline.run_cell(
+            _cfg(tmp_path / "ray", tiny_expert, **RIGOUR), progress=False, workers=2, backend="ray"
+        )
     finally:
         ray.shutdown()
     cols = ["R1", "R2", "dR1", "dR2", "dR", "RAS", "dR control"]
     np.testing.assert_allclose(on_ray.table[cols].values, pool.table[cols].values, rtol=1e-3, atol=1e-3)
-    assert (tmp_path / "ray" / "runs" / "halfcheetah" / "0.5-0.5" / "seed0" / "policies" / "original.s1.pt.sha256").exists()
+    assert (
+        tmp_path / "ray" / "runs" / "halfcheetah" / "0.5-0.5" / "seed0" / "policies" / "original.s1.pt.sha256"
+    ).exists()
     with pytest.raises(ValueError, match="unknown backend 'spark'"):
         pipeline.run_cell(_cfg(tmp_path / "x", tiny_expert), progress=False, backend="spark")

@@ -4,8 +4,16 @@ from trex_core import plots
 
 
 def test_training_curve_marks_the_exported_chunk_and_the_paper():
-    card = {"training": {"behaviour_exported_step": 20, "behaviour_probes": [
-        {"step": 10, "probe_score": 1.0}, {"step": 20, "probe_score": 3.0}, {"step": 30, "probe_score": 2.0}]}}  # fmt: skip
+    card = {
+        "training": {
+            "behaviour_exported_step": 20,
+            "behaviour_probes": [
+                {"step": 10, "probe_score": 1.0},
+                {"step": 20, "probe_score": 3.0},
+                {"step": 30, "probe_score": 2.0},
+            ],
+        }
+    }
     fig = plots.training(card, paper_score=2.5)
     ax = fig.axes[0]
     np.testing.assert_array_equal(ax.lines[0].get_xdata(), [10, 20, 30])

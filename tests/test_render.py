@@ -38,7 +38,9 @@ def test_late_frames_show_the_whole_body(env):
     """The last 20 steps of a 500-step moving episode: the robot covers >= 2% of every frame, inside the border."""
     from trex_core import envs, sampling
 
-    ep = sampling.rollout(sampling.FunctionActor(_gait(ACT_DIM[env])), envs.resolve(env), np.array([0.5, 0.5]), [3], T=500)
+    ep = sampling.rollout(
+        sampling.FunctionActor(_gait(ACT_DIM[env])), envs.resolve(env), np.array([0.5, 0.5]), [3], T=500
+    )
     assert ep.lengths[0] == 500
     seg = render.replay(ep, 0, 480, 20, size=(120, 160), segmentation=True)
     assert seg.shape == (20, 120, 160)

@@ -43,8 +43,9 @@ def test_claims_reproduced_and_not():
 def test_claims_are_not_fooled_by_noise():
     """The same contrary deviation inside the evaluation noise does not count."""
     res = _results(hc_mid=(103, 98))
-    res[("halfcheetah", "0.5;0.5")] = _table("0.5;0.5", {"expert": (100, 100), "original": (100, 100), "c0": (103, 98),
-                                                         "c1": (100, 100)}, std=20.0)  # fmt: skip
+    res[("halfcheetah", "0.5;0.5")] = _table(
+        "0.5;0.5", {"expert": (100, 100), "original": (100, 100), "c0": (103, 98), "c1": (100, 100)}, std=20.0
+    )
     assert claims.check(res, n_episodes=5)[0].verdict == "not reproduced"
 
 
@@ -64,7 +65,13 @@ def test_audit_finds_the_halfcheetah_ras_unweighted():
 
 def test_cell_config_profiles_and_overrides():
     full = book.cell_config("swimmer", (0.25, 0.75), "full")
-    assert (full.sample.m, full.sample.epsilon, full.sample.T, full.segment.l, full.segment.alpha) == (25, 0.05, 500, 20, 5)
+    assert (full.sample.m, full.sample.epsilon, full.sample.T, full.segment.l, full.segment.alpha) == (
+        25,
+        0.05,
+        500,
+        20,
+        5,
+    )
     smoke = book.cell_config("swimmer", (0.25, 0.75), "smoke", m=4, proxy_steps=3, l=None)
     assert smoke.sample.m == 4 and smoke.proxy.steps == 3 and smoke.segment.l == 10
     with pytest.raises(ValueError, match="unknown cell setting 'mm'"):
@@ -82,15 +89,21 @@ def test_bold_max_marks_the_largest_per_preference():
 
 
 def test_expert_quality_against_the_paper():
-    card = {"evaluation": [{"w1": 0.5, "w2": 0.5, "R1": 1975.156, "R2": 2237.225, "w.R": 2106.1905, "paper": True},
-                           {"w1": 0.0, "w2": 1.0, "R1": 0.0, "R2": 1.0, "w.R": 1.0, "paper": False}]}  # fmt: skip
+    card = {
+        "evaluation": [
+            {"w1": 0.5, "w2": 0.5, "R1": 1975.156, "R2": 2237.225, "w.R": 2106.1905, "paper": True},
+            {"w1": 0.0, "w2": 1.0, "R1": 0.0, "R2": 1.0, "w.R": 1.0, "paper": False},
+        ]
+    }
     q = quality.quality({"halfcheetah": card})
     assert len(q) == 1 and q["% of paper"].iloc[0] == pytest.approx(100.0, abs=1e-3)  # the paper's own expert row
 
 
 def test_beyond_noise_names_the_moved_objectives():
     t = _table("0.5;0.5", {"expert": (100, 100), "original": (100, 100), "c0": (130, 100), "c1": (100, 80)})
-    assert report.beyond_noise(t, n_episodes=10) == "Beyond noise (|R_k − R_c| > 2 standard errors): c0 on R^1, c1 on R^2."
+    assert (
+        report.beyond_noise(t, n_episodes=10) == "Beyond noise (|R_k − R_c| > 2 standard errors): c0 on R^1, c1 on R^2."
+    )
     quiet = _table("0.5;0.5", {"expert": (100, 100), "original": (100, 100), "c0": (101, 99)}, std=20.0)
     assert report.beyond_noise(quiet, n_episodes=10).endswith(": none.")
 
@@ -105,13 +118,18 @@ def test_proxy_workers(monkeypatch):
 
 
 def _card(r1, r2, std=10.0):
-    ev = [{"w1": w, "w2": 1 - w, "R1": a, "R2": b, "R1 std": std, "R2 std": std, "paper": True}
-          for w, a, b in zip((0.75, 0.25, 0.5), r1, r2)]  # fmt: skip
+    ev = [
+        {"w1": w, "w2": 1 - w, "R1": a, "R2": b, "R1 std": std, "R2 std": std, "paper": True}
+        for w, a, b in zip((0.75, 0.25, 0.5), r1, r2)
+    ]
     return {"evaluation": ev, "recipe": {"eval_episodes": 5}}
 
 
 def test_preference_response():
-    cards = {"halfcheetah": _card((2400, 900, 1900), (1700, 2400, 2100)), "swimmer": _card((34, 30, 29), (142, 146, 146))}
+    cards = {
+        "halfcheetah": _card((2400, 900, 1900), (1700, 2400, 2100)),
+        "swimmer": _card((34, 30, 29), (142, 146, 146)),
+    }
     resp = quality.preference_response(cards).set_index("env")
     assert resp.loc["MO-HalfCheetah", "responds to ω"]
     assert list(resp.filter(like="R1 at").loc["MO-HalfCheetah"]) == [900, 1900, 2400]
@@ -127,9 +145,11 @@ def test_cell_workers_per_profile(monkeypatch):
 
 
 def test_population_table_names_the_policy_used_at_each_paper_preference():
-    pop = [{"w": [0.0, 1.0], "best_R": [0.0, 150.0], "best_score": 150.0, "best_step": 0},
-           {"w": [0.5, 0.5], "best_R": [90.0, 130.0], "best_score": 110.0, "best_step": 20000},
-           {"w": [1.0, 0.0], "best_R": [60.0, 30.0], "best_score": 60.0, "best_step": 5000}]  # fmt: skip
+    pop = [
+        {"w": [0.0, 1.0], "best_R": [0.0, 150.0], "best_score": 150.0, "best_step": 0},
+        {"w": [0.5, 0.5], "best_R": [90.0, 130.0], "best_score": 110.0, "best_step": 20000},
+        {"w": [1.0, 0.0], "best_R": [60.0, 30.0], "best_score": 60.0, "best_step": 5000},
+    ]
     t = quality.population({"training": {"behaviour_population": pop}})
     # (0.25, 0.75): 112.5 vs 120 -> the ω=(0.5, 0.5) policy; the one trained at (1, 0) is never used
     assert list(t["acts at the paper's ω"]) == ["", "(0.25, 0.75), (0.5, 0.5), (0.75, 0.25)", ""]
@@ -147,14 +167,18 @@ def test_interval_table_and_control_sentences():
     def ret(m):
         return Returns(np.asarray(m) + rng.standard_normal((8, 2)), np.arange(8), np.array([0.5, 0.5]))
 
-    returns = {f"original.s{s}": ret([100.0, 80.0]) for s in range(2)} | {f"c0.s{s}": ret([60.0, 90.0]) for s in range(2)}
+    returns = {f"original.s{s}": ret([100.0, 80.0]) for s in range(2)} | {
+        f"c0.s{s}": ret([60.0, 90.0]) for s in range(2)
+    }
     returns |= {"c0.control0": ret([99.0, 80.0])}
     t = attribution.attribute([0.5, 0.5], ret([100.0, 80.0]), returns, k=1)
     t.insert(2, "size", [np.nan, 20, 5])
     shown = report.interval_table(t)
     assert shown.loc[2, "R1"].startswith("60 [") and shown.loc[2, "beyond control"].startswith("ΔR")
     assert shown.loc[2, "RAS"].count(".") == 3  # three decimals, with its interval
-    assert "c0 (5 sub-trajectories): ΔR" in report.describe_control(t) and "beyond control" in report.describe_control(t)
+    assert "c0 (5 sub-trajectories): ΔR" in report.describe_control(t) and "beyond control" in report.describe_control(
+        t
+    )
     styled = report.bold_beyond_control(shown, t).to_html()
     assert "font-weight: bold" in styled
 
@@ -175,7 +199,9 @@ def _interval_results(effect, control_effect):
             hit = (env, pref) == ("halfcheetah", "0.5;0.5")
             e, ce = (effect, control_effect) if hit else (0.0, 0.0)
             r = {f"original.s{s}": ret([100, 100]) for s in range(3)}
-            r |= {f"c0.s{s}": ret([100 + e, 100 - e]) for s in range(3)} | {f"c1.s{s}": ret([100, 100]) for s in range(3)}
+            r |= {f"c0.s{s}": ret([100 + e, 100 - e]) for s in range(3)} | {
+                f"c1.s{s}": ret([100, 100]) for s in range(3)
+            }
             r |= {f"c{c}.control{j}": ret([100 + ce, 100 - ce]) for c in (0, 1) for j in range(3)}
             w = [float(x) for x in pref.split(";")]
             res[(env, pref)] = attribution.attribute(w, ret([100, 100]), r, k=2)
@@ -222,7 +248,9 @@ def test_the_papers_tables_are_package_data():
 
     pkg = Path(trex_core.__file__).parent
     rel = Path(str(paper.tables_path())).relative_to(pkg).as_posix()
-    shipped = tomllib.loads((pkg.parent / "pyproject.toml").read_text())["tool"]["setuptools"]["package-data"]["trex_core"]
+    shipped = tomllib.loads((pkg.parent / "pyproject.toml").read_text())["tool"]["setuptools"]["package-data"][
+        "trex_core"
+    ]
     assert any(fnmatch.fnmatch(rel, pattern) for pattern in shipped)
     t = paper.table("ant")
     assert set(t.preference) == {paper.tag(w) for w in paper.PREFERENCES} and (t.env == paper.NAMES["ant"]).all()

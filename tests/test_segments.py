@@ -13,8 +13,16 @@ def _episodes(lengths, T):
     obs[..., 0] = np.arange(E)[:, None]  # episode id
     obs[..., 1] = np.arange(T)  # timestep
     rew = np.ones((E, T, 2), np.float32) * (np.arange(T) < np.array(lengths)[:, None])[..., None]
-    return Episodes(obs, np.zeros((E, T, 1), np.float32), rew, np.zeros((E, T), bool), np.array(lengths),
-                    np.array([0.5, 0.5], np.float32), np.arange(E), "trex/MO-HalfCheetah-v0")  # fmt: skip
+    return Episodes(
+        obs,
+        np.zeros((E, T, 1), np.float32),
+        rew,
+        np.zeros((E, T), bool),
+        np.array(lengths),
+        np.array([0.5, 0.5], np.float32),
+        np.arange(E),
+        "trex/MO-HalfCheetah-v0",
+    )
 
 
 @settings(max_examples=60, deadline=None)

@@ -9,7 +9,13 @@ def _clusters(centroids, labels):
     c = np.asarray(centroids, np.float32)
     k = len(c)
     return Clusters(
-        np.asarray(labels), c, np.array([k]), np.array([0.5]), np.arange(k), np.zeros((len(labels), 2)), np.zeros((k, 2))
+        np.asarray(labels),
+        c,
+        np.array([k]),
+        np.array([0.5]),
+        np.arange(k),
+        np.zeros((len(labels), 2)),
+        np.zeros((k, 2)),
     )
 
 
@@ -52,8 +58,15 @@ def test_compare_matches_two_attributions(tmp_path, tiny_expert):
 def test_summary_per_cell():
     import pandas as pd
 
-    rows = pd.DataFrame({"env": ["a"] * 3, "preference": ["p"] * 3, "k": [3, 3, 4], "largest share": [0.5, 0.6, 0.7],
-                         "ARI vs seed 0": [1.0, 0.8, 0.4]})  # fmt: skip
+    rows = pd.DataFrame(
+        {
+            "env": ["a"] * 3,
+            "preference": ["p"] * 3,
+            "k": [3, 3, 4],
+            "largest share": [0.5, 0.6, 0.7],
+            "ARI vs seed 0": [1.0, 0.8, 0.4],
+        }
+    )
     s = stability.summary(rows).iloc[0]
     assert s.k == "3, 3, 4" and s.k_same_as_seed0 == "1 of 2" and s.largest_share == "50%-70%"
     assert s.ARI_min == 0.4 and s.ARI_median == pytest.approx(0.6)

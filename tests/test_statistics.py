@@ -57,7 +57,9 @@ def test_estimate_names_bad_input():
 
 def test_control_rule():
     row = {"dR lo": 0.06, "RAS lo": 0.01, "dR1 lo": 0.02, "dR1 hi": 0.05, "dR2 lo": -0.04, "dR2 hi": -0.01}
-    controls = [{"dR": d, "RAS": r, "dR1": a, "dR2": b} for d, r, a, b in [(0.02, 0.02, 0.01, 0.0), (0.05, 0.03, 0.0, 0.01)]]
+    controls = [
+        {"dR": d, "RAS": r, "dR1": a, "dR2": b} for d, r, a, b in [(0.02, 0.02, 0.01, 0.0), (0.05, 0.03, 0.0, 0.01)]
+    ]
     out = statistics.control(row, controls, 2)
     assert out["beyond control"] and not out["RAS beyond control"]
     assert out["dR1 beyond control"] and out["dR2 beyond control"]  # above the controls / below them

@@ -56,10 +56,13 @@ def predict_actions(model: MODT, seg: Segments, batch: int = 512) -> np.ndarray:
         s = torch.as_tensor(seg.obs[sl])
         out.append(
             model(
-                s, torch.as_tensor(seg.actions[sl]), torch.as_tensor(seg.rtg[sl]),
-                torch.as_tensor(seg.timesteps[sl]).long(), w.expand(s.shape[0], -1),
+                s,
+                torch.as_tensor(seg.actions[sl]),
+                torch.as_tensor(seg.rtg[sl]),
+                torch.as_tensor(seg.timesteps[sl]).long(),
+                w.expand(s.shape[0], -1),
             ).numpy()
-        )  # fmt: skip
+        )
     return np.concatenate(out)
 
 
@@ -127,7 +130,9 @@ def attribute(w, expert, returns: dict, k: int, seed: int = 0, actions: dict | N
     pref = ";".join(f"{x:g}" for x in w)
     group: dict[str, list] = {}
     for name in sorted(returns):
-        group.setdefault(name.rsplit(".s", 1)[0] if ".control" not in name else name, []).append(returns[name].per_episode)
+        group.setdefault(name.rsplit(".s", 1)[0] if ".control" not in name else name, []).append(
+            returns[name].per_episode
+        )
     if "original" not in group:
         raise ValueError(f"attribute needs the returns of pi_k ('original.s<s>'); got {sorted(returns)}")
 
@@ -136,8 +141,11 @@ def attribute(w, expert, returns: dict, k: int, seed: int = 0, actions: dict | N
         r = {"preference": pref, "policy": policy, "seeds": est.seeds}
         r |= {f"R{i + 1}": float(est.mean[i]) for i in range(n)}
         r |= {f"R{i + 1} std": float(pooled[:, i].std()) for i in range(n)}
-        r |= {f"R{i + 1} {end}": v for i, (lo, hi) in enumerate(statistics.return_intervals(est, rng).values())
-              for end, v in (("lo", lo), ("hi", hi))}  # fmt: skip
+        r |= {
+            f"R{i + 1} {end}": v
+            for i, (lo, hi) in enumerate(statistics.return_intervals(est, rng).values())
+            for end, v in (("lo", lo), ("hi", hi))
+        }
         return r
 
     e = statistics.estimate([expert.per_episode])

@@ -28,24 +28,36 @@ def audit(t: pd.DataFrame | None = None, tol: float = 0.0015) -> pd.DataFrame:
             printed = r[["dR1", "dR2"]].values.astype(float)
             ras = float(attribution.ras(w, dR))
             row = {
-                "env": env, "preference": pref, "policy": r.policy,
-                "dR1 printed": r.dR1, "dR1 formula": dR[0], "dR2 printed": r.dR2, "dR2 formula": dR[1],
-                "dR printed": r.dR, "dR formula": float(attribution.delta_r_norm(dR)),
-                "RAS printed": r.RAS, "RAS formula": ras,
+                "env": env,
+                "preference": pref,
+                "policy": r.policy,
+                "dR1 printed": r.dR1,
+                "dR1 formula": dR[0],
+                "dR2 printed": r.dR2,
+                "dR2 formula": dR[1],
+                "dR printed": r.dR,
+                "dR formula": float(attribution.delta_r_norm(dR)),
+                "RAS printed": r.RAS,
+                "RAS formula": ras,
                 "RAS typo (w1ΔR1-w2ΔR1)": abs(w[0] * dR[0] - w[1] * dR[0]),
                 "RAS from printed ΔR": float(attribution.ras(w, printed)),
-            }  # fmt: skip
+            }
             row["dR1 ok"] = abs(row["dR1 printed"] - row["dR1 formula"]) <= tol
             row["dR2 ok"] = abs(row["dR2 printed"] - row["dR2 formula"]) <= tol
             row["dR ok"] = abs(row["dR printed"] - row["dR formula"]) <= tol
             row["RAS ok"] = abs(row["RAS printed"] - ras) <= tol
-            row["RAS matches"] = ", ".join(
-                name
-                for name, v in (
-                    ("formula", ras), ("typo", row["RAS typo (w1ΔR1-w2ΔR1)"]),
-                    ("unweighted |ΔR1-ΔR2|", abs(dR[0] - dR[1])), ("sum |w_i ΔR^i|", float(np.abs(w * dR).sum())),
+            row["RAS matches"] = (
+                ", ".join(
+                    name
+                    for name, v in (
+                        ("formula", ras),
+                        ("typo", row["RAS typo (w1ΔR1-w2ΔR1)"]),
+                        ("unweighted |ΔR1-ΔR2|", abs(dR[0] - dR[1])),
+                        ("sum |w_i ΔR^i|", float(np.abs(w * dR).sum())),
+                    )
+                    if abs(r.RAS - v) <= tol
                 )
-                if abs(r.RAS - v) <= tol
-            ) or "none"  # fmt: skip
+                or "none"
+            )
             rows.append(row)
     return pd.DataFrame(rows)

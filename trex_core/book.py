@@ -136,7 +136,14 @@ def jobs() -> list[tuple[str, Path, dict]]:
     for env in paper.ENVS:
         for w in paper.PREFERENCES:
             out.append(("pla.ipynb", Path(f"cells/{env}_{pref_tag(w)}.ipynb"), {"env": env, "preference": list(w)}))
-    for nb in ("experts.ipynb", "tables.ipynb", "clusters.ipynb", "paper_audit.ipynb", "claims.ipynb", "stability.ipynb"):
+    for nb in (
+        "experts.ipynb",
+        "tables.ipynb",
+        "clusters.ipynb",
+        "paper_audit.ipynb",
+        "claims.ipynb",
+        "stability.ipynb",
+    ):
         out.append((nb, Path(nb), {}))
     return out
 
@@ -220,7 +227,12 @@ def run(
     if not todo:
         print(f"[book] every notebook in {book_dir} is up to date; `python -m trex_core.book --force` re-runs them")
         return
-    env = {**os.environ, "TREX_PROFILE": profile, "MUJOCO_GL": os.environ.get("MUJOCO_GL", "egl"), "TREX_BACKEND": backend}
+    env = {
+        **os.environ,
+        "TREX_PROFILE": profile,
+        "MUJOCO_GL": os.environ.get("MUJOCO_GL", "egl"),
+        "TREX_BACKEND": backend,
+    }
     if ray_address:
         env["RAY_ADDRESS"] = ray_address
     if workers > 1:
@@ -240,16 +252,34 @@ def _execute(template: str, target: Path, params: dict, key: str, env: dict) -> 
     tmp = target.with_name(f".{target.stem}.running.ipynb")
     t0 = time.time()
     print(f"[book] {target.name}: running {template} with {params}", flush=True)
-    cmd = [sys.executable, "-m", "papermill", str(ROOT / "notebooks" / template), str(tmp), "-y", json.dumps(params),
-           "-k", "python3", "--cwd", str(ROOT / "notebooks"), "--no-progress-bar", "--log-level", "ERROR"]  # fmt: skip
+    cmd = [
+        sys.executable,
+        "-m",
+        "papermill",
+        str(ROOT / "notebooks" / template),
+        str(tmp),
+        "-y",
+        json.dumps(params),
+        "-k",
+        "python3",
+        "--cwd",
+        str(ROOT / "notebooks"),
+        "--no-progress-bar",
+        "--log-level",
+        "ERROR",
+    ]
     out = subprocess.run(cmd, env=env, capture_output=True, text=True)
     if out.returncode != 0:
         raise RuntimeError(f"[book] {target.name} FAILED (partial notebook: {tmp}):\n{out.stderr[-3000:]}")
     nb = json.loads(tmp.read_text())
     nb["metadata"]["trex"] = {
-        "key": key, "profile": params["profile"], "wall_s": round(time.time() - t0, 1),
-        "executed": time.strftime("%Y-%m-%d"), "machine": machine(), "versions": versions(),
-    }  # fmt: skip
+        "key": key,
+        "profile": params["profile"],
+        "wall_s": round(time.time() - t0, 1),
+        "executed": time.strftime("%Y-%m-%d"),
+        "machine": machine(),
+        "versions": versions(),
+    }
     tmp.write_text(json.dumps(nb, indent=1))
     os.replace(tmp, target)
     print(f"[book] {target.name}: done in {time.time() - t0:.0f} s", flush=True)
@@ -302,21 +332,28 @@ def main(argv=None) -> int:
     p.add_argument("--force", action="store_true", help="re-run even when up to date")
     p.add_argument("--book-dir", default=None, help="where executed notebooks go (default: book/ for the full profile)")
     p.add_argument(
-        "--tree", default=None,
+        "--tree",
+        default=None,
         help="build a separate book tree here (config, pages and notebooks); implies --book-dir "
         "(default for profiles other than full: runs/book-<profile>, so the committed book is never replaced)",
-    )  # fmt: skip
+    )
     p.add_argument(
-        "--workers", type=int, default=None,
+        "--workers",
+        type=int,
+        default=None,
         help="cells run in parallel, one torch thread each (default: one per CPU for the quick profile, else 1)",
-    )  # fmt: skip
+    )
     p.add_argument("--backend", choices=("process", "ray"), default="process", help="where the cells' proxies train")
-    p.add_argument("--ray-address", default=None, help="a running Ray cluster (default: $RAY_ADDRESS, else a local Ray)")
+    p.add_argument(
+        "--ray-address", default=None, help="a running Ray cluster (default: $RAY_ADDRESS, else a local Ray)"
+    )
     a = p.parse_args(argv)
     tree = a.tree or (default_tree(a.profile) if a.book_dir is None else None)
     book_dir = stage_tree(tree) if tree else a.book_dir
     if tree:
-        print(f"[book] profile {profile_name(a.profile)}: notebooks go to {book_dir} (build: jupyter-book build {tree})")
+        print(
+            f"[book] profile {profile_name(a.profile)}: notebooks go to {book_dir} (build: jupyter-book build {tree})"
+        )
     run(a.profile, a.only, a.force, book_dir, cell_workers(a.profile, a.workers), a.backend, a.ray_address)
     return 0
 

@@ -104,7 +104,9 @@ class Stage:
         if not path.exists():
             return False
         if not sidecar.exists():
-            warnings.warn(f"{path} has no recorded digest (interrupted while written?); computing it again", stacklevel=3)
+            warnings.warn(
+                f"{path} has no recorded digest (interrupted while written?); computing it again", stacklevel=3
+            )
             return False
         if sidecar.read_text().strip() != sha256(path):
             warnings.warn(f"{path} does not match its recorded digest (damaged); computing it again", stacklevel=3)
@@ -124,7 +126,9 @@ class Stage:
         self.path(name + ".sha256").unlink(missing_ok=True)
         self.path(name).unlink(missing_ok=True)
 
-    def item(self, name: str, load: Callable[[Path], T], compute: Callable[[], T], save: Callable[[Path, T], object]) -> T:
+    def item(
+        self, name: str, load: Callable[[Path], T], compute: Callable[[], T], save: Callable[[Path, T], object]
+    ) -> T:
         """The item ``name``: loaded when valid, else ``compute()`` saved with ``save(path, value)`` and sealed."""
         if self.valid(name):
             try:

@@ -37,9 +37,16 @@ document.getElementById("f").onload = function () {{
 </script></body></html>"""
 
 CHROMIUM_FLAGS = [
-    "--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--disable-background-networking",
-    "--disable-component-update", "--disable-sync", "--no-first-run", "--virtual-time-budget=8000",
-]  # fmt: skip
+    "--headless",
+    "--no-sandbox",
+    "--disable-gpu",
+    "--disable-quic",
+    "--disable-background-networking",
+    "--disable-component-update",
+    "--disable-sync",
+    "--no-first-run",
+    "--virtual-time-budget=8000",
+]
 
 
 def chromium() -> str:
@@ -65,9 +72,17 @@ def check_pages(html_dir: Path, pages: list[str]) -> dict[str, dict]:
             probe.write_text(PROBE.format(page="/" + page))
             with tempfile.TemporaryDirectory() as profile:
                 out = subprocess.run(
-                    [chromium(), *CHROMIUM_FLAGS, f"--user-data-dir={profile}", "--dump-dom", f"http://127.0.0.1:{port}/{probe.name}"],
-                    capture_output=True, text=True, timeout=90,
-                )  # fmt: skip
+                    [
+                        chromium(),
+                        *CHROMIUM_FLAGS,
+                        f"--user-data-dir={profile}",
+                        "--dump-dom",
+                        f"http://127.0.0.1:{port}/{probe.name}",
+                    ],
+                    capture_output=True,
+                    text=True,
+                    timeout=90,
+                )
             probe.unlink()
             m = re.search(r"RESULT(.*?)END", out.stdout, re.S)
             results[page] = json.loads(m.group(1)) if m else {"error": "page did not load", "stderr": out.stderr[-500:]}
@@ -84,8 +99,12 @@ class _QuietHandler(http.server.SimpleHTTPRequestHandler):
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("html_dir")
-    p.add_argument("--pages", nargs="*", default=None, help="pages relative to html_dir (default: every book/**/*.html)")
-    p.add_argument("--min-images", type=int, default=0, help="fail a page under book/cells/ with fewer images than this")
+    p.add_argument(
+        "--pages", nargs="*", default=None, help="pages relative to html_dir (default: every book/**/*.html)"
+    )
+    p.add_argument(
+        "--min-images", type=int, default=0, help="fail a page under book/cells/ with fewer images than this"
+    )
     a = p.parse_args(argv)
     root = Path(a.html_dir)
     pages = a.pages or sorted(str(q.relative_to(root)) for q in (root / "book").rglob("*.html"))

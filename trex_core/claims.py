@@ -64,10 +64,16 @@ def check(results: dict[tuple[str, str], pd.DataFrame], n_episodes: int, gap_lim
                 "reproduced",
                 f"clusters whose removal moves the objectives in opposite directions, both deviations real: {names}",
             )
-        return "not reproduced", f"no cluster moves R1 and R2 in opposite directions beyond the bar (max ΔR(c) {df.dR.max():.3f})"
+        return (
+            "not reproduced",
+            f"no cluster moves R1 and R2 in opposite directions beyond the bar (max ΔR(c) {df.dR.max():.3f})",
+        )
 
-    check("HalfCheetah at (0.5,0.5): some clusters cause contrary deviations (one objective up, the other down).",
-          [("halfcheetah", "0.5;0.5")], contrary)  # fmt: skip
+    check(
+        "HalfCheetah at (0.5,0.5): some clusters cause contrary deviations (one objective up, the other down).",
+        [("halfcheetah", "0.5;0.5")],
+        contrary,
+    )
 
     def flat(sig):
         parts, sig_any = [], False
@@ -77,8 +83,11 @@ def check(results: dict[tuple[str, str], pd.DataFrame], n_episodes: int, gap_lim
             parts.append(f"{e} {p}: max ΔR(c) {df.dR.max():.3f}, {len(s)} of {len(df)} clusters deviate")
         return ("not reproduced" if sig_any else "reproduced"), "; ".join(parts)
 
-    check("At (0.75,0.25) no cluster deviates significantly in HalfCheetah and Swimmer.",
-          [("halfcheetah", "0.75;0.25"), ("swimmer", "0.75;0.25")], flat)  # fmt: skip
+    check(
+        "At (0.75,0.25) no cluster deviates significantly in HalfCheetah and Swimmer.",
+        [("halfcheetah", "0.75;0.25"), ("swimmer", "0.75;0.25")],
+        flat,
+    )
 
     def insensitive(sig):
         m = max(float(df.dR2.abs().max()) for df in sig.values())
@@ -86,18 +95,26 @@ def check(results: dict[tuple[str, str], pd.DataFrame], n_episodes: int, gap_lim
         verdict = "reproduced" if hits == 0 else "not reproduced"
         return verdict, f"{hits} Swimmer clusters move R^2 beyond the bar; largest |ΔR^2| {m:.3f}"
 
-    check("Swimmer's second objective (energy) is insensitive to removing any cluster.",
-          [("swimmer", p) for p in ("0.25;0.75", "0.5;0.5", "0.75;0.25")], insensitive)  # fmt: skip
+    check(
+        "Swimmer's second objective (energy) is insensitive to removing any cluster.",
+        [("swimmer", p) for p in ("0.25;0.75", "0.5;0.5", "0.75;0.25")],
+        insensitive,
+    )
 
     def both_down(sig):
         hits = [
             f"{p} {r.policy} (ΔR1={r.dR1:+.3f}, ΔR2={r.dR2:+.3f})"
-            for (_, p), df in sig.items() for _, r in df.iterrows() if r.sig1 and r.sig2 and r.dR1 > 0 and r.dR2 > 0
-        ]  # fmt: skip
+            for (_, p), df in sig.items()
+            for _, r in df.iterrows()
+            if r.sig1 and r.sig2 and r.dR1 > 0 and r.dR2 > 0
+        ]
         if hits:
             return "reproduced", "clusters whose removal lowers both objectives beyond the bar: " + "; ".join(hits)
         return "not reproduced", "no Ant cluster lowers both objectives beyond the bar"
 
-    check("Ant: there are clusters whose removal lowers both objectives (a sign of data quality, not trade-off).",
-          [("ant", p) for p in ("0.25;0.75", "0.5;0.5", "0.75;0.25")], both_down)  # fmt: skip
+    check(
+        "Ant: there are clusters whose removal lowers both objectives (a sign of data quality, not trade-off).",
+        [("ant", p) for p in ("0.25;0.75", "0.5;0.5", "0.75;0.25")],
+        both_down,
+    )
     return out

@@ -43,7 +43,9 @@ def add_fields(parser, cls, prefix: str = "", skip=(), defaults=None, recipe: bo
         default = f.default if f.default is not dataclasses.MISSING else None
         if defaults is not None:
             default = getattr(defaults, f.name)
-        kind = {"int": int, "float": float, "str": str, "bool": _bool, "tuple[int, ...]": int}.get(str(f.type).split(" |")[0])
+        kind = {"int": int, "float": float, "str": str, "bool": _bool, "tuple[int, ...]": int}.get(
+            str(f.type).split(" |")[0]
+        )
         if kind is None:
             continue
         shown = f"the environment's recipe (experts.recipe.RECIPES), else {default}" if recipe else default
@@ -88,43 +90,57 @@ def build_parser() -> argparse.ArgumentParser:
     sub = p.add_subparsers(dest="command", required=True)
 
     pla = sub.add_parser(
-        "pla", help="run the preference-level analysis of one environment at one preference",
+        "pla",
+        help="run the preference-level analysis of one environment at one preference",
         description="Sample D_k from the expert, cluster its sub-trajectories, train pi_k and every pi_c, "
         "print the attribution table and write CSV + figures. Stages are cached under --runs.",
-    )  # fmt: skip
+    )
     add_fields(pla, CellConfig, skip=("preference", "sample", "segment", "cluster", "proxy"))
-    pla.add_argument("--preference", type=float, nargs="+", default=[0.5, 0.5], help="ω_k, e.g. 0.5 0.5 (default: 0.5 0.5)")
+    pla.add_argument(
+        "--preference", type=float, nargs="+", default=[0.5, 0.5], help="ω_k, e.g. 0.5 0.5 (default: 0.5 0.5)"
+    )
     add_fields(pla, SampleConfig, skip=("seed",))
     add_fields(pla, SegmentConfig)
     add_fields(pla, ClusterConfig, prefix="cluster-")
     add_fields(pla, TrainConfig, prefix="proxy-")
     pla.add_argument("--quiet", action="store_true", help="no progress bars")
     pla.add_argument(
-        "--workers", type=int, default=os.cpu_count() or 1,
-        help="proxies (pi_k, pi_c) trained at once, one process and one torch thread each (default: the CPU count, %(default)s)",
-    )  # fmt: skip
+        "--workers",
+        type=int,
+        default=os.cpu_count() or 1,
+        help="proxies (pi_k, pi_c) trained at once, one process and one torch thread each "
+        "(default: the CPU count, %(default)s)",
+    )
     pla.add_argument(
-        "--sample-workers", type=int, default=1,
+        "--sample-workers",
+        type=int,
+        default=1,
         help="processes that sample D_k, each stepping its share of the m episodes in lockstep (default: 1; D_k is "
-             "the same up to floating-point noise, which the dynamics can grow)",
-    )  # fmt: skip
+        "the same up to floating-point noise, which the dynamics can grow)",
+    )
     pla.add_argument(
-        "--backend", choices=("process", "ray"), default="process",
+        "--backend",
+        choices=("process", "ray"),
+        default="process",
         help="where the proxies train: local processes (default) or Ray tasks (pip install 'trex-core[ray]')",
-    )  # fmt: skip
+    )
     pla.add_argument(
         "--ray-address",
         default=None,
         help="address of a running Ray cluster (default: $RAY_ADDRESS, else a local Ray with --workers CPUs)",
     )
 
-    ex = sub.add_parser("expert", help="train or evaluate an expert (CAPQL, ARS or PPO -> D4MORL-style data -> MODT(P))")
+    ex = sub.add_parser(
+        "expert", help="train or evaluate an expert (CAPQL, ARS or PPO -> D4MORL-style data -> MODT(P))"
+    )
     exs = ex.add_subparsers(dest="expert_command", required=True)
     tr = exs.add_parser("train", help="run (or resume) the expert recipe for one environment")
     tr.add_argument("--env", default="halfcheetah", help="short name or gymnasium id (default: halfcheetah)")
     tr.add_argument("--workdir", default=None, help="run directory (default: runs/experts/<env>)")
     tr.add_argument("--ship", action="store_true", help="copy the result into trex_core/experts as the default expert")
-    tr.add_argument("--dataset", default=None, help="train MODT(P) on this D4MORL-layout file instead of collecting one")
+    tr.add_argument(
+        "--dataset", default=None, help="train MODT(P) on this D4MORL-layout file instead of collecting one"
+    )
     add_fields(tr, ExpertConfig, skip=("env",))
     add_fields(tr, BehaviourConfig, prefix="behaviour-", skip=("env",), recipe=True)
     for name, cls in (("capql", CAPQLConfig), ("ars", ARSConfig), ("ppo", PPOConfig)):
@@ -134,13 +150,22 @@ def build_parser() -> argparse.ArgumentParser:
     ev.add_argument("--env", default="halfcheetah", help="short name or gymnasium id (default: halfcheetah)")
     ev.add_argument("--expert", default=None, help="checkpoint (default: the shipped expert of --env)")
     ev.add_argument("--out", default=None, help="output folder (default: runs/experts/<env>/eval)")
-    ev.add_argument("--preferences", nargs="+", default=None, metavar="W1,W2",
-                    help="preferences to evaluate, e.g. 0.1,0.9 0.3,0.7 (default: --eval-points evenly spaced)")  # fmt: skip
     ev.add_argument(
-        "--hv-ref", nargs="+", type=float, default=None, metavar="R",
+        "--preferences",
+        nargs="+",
+        default=None,
+        metavar="W1,W2",
+        help="preferences to evaluate, e.g. 0.1,0.9 0.3,0.7 (default: --eval-points evenly spaced)",
+    )
+    ev.add_argument(
+        "--hv-ref",
+        nargs="+",
+        type=float,
+        default=None,
+        metavar="R",
         help="reference point of the hypervolume, one value per objective (default: the origin for the paper's "
         "environments, as PEDA; else each objective's minimum over the evaluated returns minus 10%% of its range)",
-    )  # fmt: skip
+    )
     add_fields(ev, ExpertConfig, skip=("env", "n_trajectories", "dataset_seed"))
     return p
 
@@ -172,13 +197,23 @@ def _pla(args) -> int:
     from .segments import SegmentConfig
 
     cfg = collect(
-        args, CellConfig, preference=tuple(args.preference), sample=collect(args, SampleConfig),
-        segment=collect(args, SegmentConfig), cluster=collect(args, ClusterConfig, "cluster_"),
+        args,
+        CellConfig,
+        preference=tuple(args.preference),
+        sample=collect(args, SampleConfig),
+        segment=collect(args, SegmentConfig),
+        cluster=collect(args, ClusterConfig, "cluster_"),
         proxy=collect(args, TrainConfig, "proxy_"),
-    )  # fmt: skip
+    )
     cfg.validate()
-    res = run_cell(cfg, progress=not args.quiet, workers=args.workers, sample_workers=args.sample_workers,
-                   backend=args.backend, ray_address=args.ray_address)  # fmt: skip
+    res = run_cell(
+        cfg,
+        progress=not args.quiet,
+        workers=args.workers,
+        sample_workers=args.sample_workers,
+        backend=args.backend,
+        ray_address=args.ray_address,
+    )
     out = res.directory / "attribution"
     plots.pca(res.clusters).savefig(out / "pca.png", dpi=120)
     plots.silhouette(res.clusters).savefig(out / "silhouette.png", dpi=120)
@@ -204,8 +239,10 @@ def _expert_config(args):
         out = {f.name: getattr(args, f"{prefix}{f.name}", None) for f in dataclasses.fields(cls)}
         return {k: tuple(v) if isinstance(v, list) else v for k, v in out.items() if v is not None}
 
-    parts = {n: dataclasses.replace(getattr(base, n), **given(f"behaviour_{n}_", type(getattr(base, n))))
-             for n in ("capql", "ars", "ppo")}  # fmt: skip
+    parts = {
+        n: dataclasses.replace(getattr(base, n), **given(f"behaviour_{n}_", type(getattr(base, n))))
+        for n in ("capql", "ars", "ppo")
+    }
     top = {"learner": base.learner, "seed": base.seed, **given("behaviour_", BehaviourConfig)}
     behaviour = BehaviourConfig(**{**top, "env": args.env, **parts})
     modt = collect(args, TrainConfig, "modt_")
@@ -269,7 +306,8 @@ def _expert_eval(args) -> int:
     plots.front(points, title=title).savefig(out / "front.png", dpi=120)
     print(table.to_string(index=False, float_format="{:.2f}".format))
     print(
-        f"hypervolume (reference point {[round(float(x), 3) for x in ref]}): {hv:.6g}; wrote {out}/evaluation.csv and front.png"
+        f"hypervolume (reference point {[round(float(x), 3) for x in ref]}): {hv:.6g}; "
+        f"wrote {out}/evaluation.csv and front.png"
     )
     return 0
 

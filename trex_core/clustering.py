@@ -77,12 +77,19 @@ def cluster(vectors: np.ndarray, cfg: ClusterConfig) -> Clusters:
         fits.append(km)
     best = fits[int(np.argmax(scores))]
     d = np.linalg.norm(X[:, None, :] - best.cluster_centers_[None], axis=-1)  # (S, k)
-    rep = np.array([np.flatnonzero(best.labels_ == c)[np.argmin(d[best.labels_ == c, c])] for c in range(best.n_clusters)])
+    rep = np.array(
+        [np.flatnonzero(best.labels_ == c)[np.argmin(d[best.labels_ == c, c])] for c in range(best.n_clusters)]
+    )
     pca = PCA(n_components=2, random_state=cfg.random_state).fit(X)
     return Clusters(
-        best.labels_.astype(np.int64), best.cluster_centers_.astype(np.float32), ks, np.asarray(scores), rep,
-        pca.transform(X).astype(np.float32), pca.transform(best.cluster_centers_).astype(np.float32),
-    )  # fmt: skip
+        best.labels_.astype(np.int64),
+        best.cluster_centers_.astype(np.float32),
+        ks,
+        np.asarray(scores),
+        rep,
+        pca.transform(X).astype(np.float32),
+        pca.transform(best.cluster_centers_).astype(np.float32),
+    )
 
 
 def nearest(vectors: np.ndarray, clusters: Clusters, c: int, n: int = 3) -> np.ndarray:

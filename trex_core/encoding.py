@@ -50,10 +50,13 @@ class TransformerEncoder:
             s = torch.as_tensor(seg.obs[sl])
             out.append(
                 self.model.embed(
-                    s, torch.as_tensor(seg.actions[sl]), torch.as_tensor(seg.rtg[sl]),
-                    torch.as_tensor(seg.timesteps[sl]).long(), w.expand(s.shape[0], -1),
+                    s,
+                    torch.as_tensor(seg.actions[sl]),
+                    torch.as_tensor(seg.rtg[sl]),
+                    torch.as_tensor(seg.timesteps[sl]).long(),
+                    w.expand(s.shape[0], -1),
                 ).numpy()
-            )  # fmt: skip
+            )
         return np.concatenate(out) if out else np.zeros((0, self.model.cfg.n_embd), np.float32)
 
 

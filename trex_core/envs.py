@@ -96,12 +96,27 @@ class PedaBody:
         model.vis.global_.offheight = max(model.vis.global_.offheight, self.height)
         return model, mujoco.MjData(model)
 
+    def _advance(self, action) -> tuple[np.ndarray, float]:
+        """Clip the action to [-1, 1], simulate one step; returns the clipped action and the x velocity of qpos[0]."""
+        action = np.clip(action, -1.0, 1.0)
+        x_before = self.data.qpos[0]
+        self.do_simulation(action, self.frame_skip)
+        return action, float((self.data.qpos[0] - x_before) / self.dt)
+
+    def _done(self, obs, reward, terminated: bool, info: dict):
+        """The step's tuple (after a frame for ``render_mode="human"``)."""
+        if self.render_mode == "human":
+            self.render()
+        return obs, reward, terminated, False, info
+
 
 class MOHalfCheetah(PedaBody, HalfCheetahEnv):
     """HalfCheetah with PEDA's objectives: running speed (capped at 4) and energy; PEDA's body (gymnasium's
     gears) and reset noise."""
 
-    def __init__(self, gear: float | None = PEDA_GEAR["halfcheetah"], reset_noise_scale: float = PEDA_RESET_NOISE, **kwargs):
+    def __init__(
+        self, gear: float | None = PEDA_GEAR["halfcheetah"], reset_noise_scale: float = PEDA_RESET_NOISE, **kwargs
+    ):
         super().__init__(frame_skip=5, **self._set_body(gear, reset_noise_scale), **kwargs)
         self.reward_space = Box(
             low=np.array([-np.inf, -np.inf], np.float32), high=np.array([5.0, 5.0], np.float32), dtype=np.float32
@@ -109,16 +124,10 @@ class MOHalfCheetah(PedaBody, HalfCheetahEnv):
         self.reward_dim = 2
 
     def step(self, action):
-        action = np.clip(action, -1.0, 1.0)
-        x_before = self.data.qpos[0]
-        self.do_simulation(action, self.frame_skip)
-        velocity = (self.data.qpos[0] - x_before) / self.dt
-        obs = self._get_obs()
+        action, velocity = self._advance(action)
         reward = np.array([min(4.0, velocity) + 1.0, 4.0 - float(np.sum(action**2)) + 1.0], dtype=np.float32)
         terminated = bool(abs(self.data.qpos[2]) >= np.deg2rad(50))
-        if self.render_mode == "human":
-            self.render()
-        return obs, reward, terminated, False, {"x_velocity": velocity}
+        return self._done(self._get_obs(), reward, terminated, {"x_velocity": velocity})
 
 
 class MOAnt(PedaBody, AntEnv):
@@ -145,16 +154,16 @@ class MOAnt(PedaBody, AntEnv):
         obs = self._get_obs()
         reward = np.array([vx + other, vy + other], dtype=np.float32)
         terminated = not bool(np.isfinite(self.state_vector()).all())
-        if self.render_mode == "human":
-            self.render()
-        return obs, reward, terminated, False, {"x_velocity": vx, "y_velocity": vy}
+        return self._done(obs, reward, terminated, {"x_velocity": vx, "y_velocity": vy})
 
 
 class MOSwimmer(PedaBody, SwimmerEnv):
     """Swimmer with PEDA's objectives: forward speed and energy; PEDA's body (gear 300 on both motors;
     gymnasium's 150) and reset noise."""
 
-    def __init__(self, gear: float | None = PEDA_GEAR["swimmer"], reset_noise_scale: float = PEDA_RESET_NOISE, **kwargs):
+    def __init__(
+        self, gear: float | None = PEDA_GEAR["swimmer"], reset_noise_scale: float = PEDA_RESET_NOISE, **kwargs
+    ):
         super().__init__(frame_skip=4, **self._set_body(gear, reset_noise_scale), **kwargs)
         self.reward_space = Box(
             low=np.array([-np.inf, -np.inf], np.float32), high=np.array([np.inf, 0.3], np.float32), dtype=np.float32
@@ -162,15 +171,9 @@ class MOSwimmer(PedaBody, SwimmerEnv):
         self.reward_dim = 2
 
     def step(self, action):
-        action = np.clip(action, -1.0, 1.0)
-        x_before = self.data.qpos[0]
-        self.do_simulation(action, self.frame_skip)
-        velocity = (self.data.qpos[0] - x_before) / self.dt
-        obs = self._get_obs()
+        action, velocity = self._advance(action)
         reward = np.array([velocity, 0.3 - 0.15 * float(np.sum(action**2))], dtype=np.float32)
-        if self.render_mode == "human":
-            self.render()
-        return obs, reward, False, False, {"x_velocity": velocity}
+        return self._done(self._get_obs(), reward, False, {"x_velocity": velocity})
 
 
 #: short name -> (gymnasium id, entry point, the paper's display name)
@@ -182,7 +185,8 @@ PAPER_ENVS = {
 
 for _id, _cls, _ in PAPER_ENVS.values():
     if _id not in gym.registry:
-        # vector rewards: gymnasium's passive checker would warn "the reward must be a float" (MO-Gymnasium drops it too)
+        # vector rewards: gymnasium's passive checker would warn "the reward must be a float"
+        # (MO-Gymnasium drops the checker too)
         gym.register(id=_id, entry_point=_cls, max_episode_steps=MAX_EPISODE_STEPS, disable_env_checker=True)
 
 
@@ -298,6 +302,8 @@ def check_body(recorded: dict | None, env: str, what: str) -> None:
             f"trex 0.3 and cannot be checked against {resolve(env)}: retrain it with `trex expert train`"
         )
     have = body(env)
-    diff = [f"{k}: {recorded.get(k)!r} there, {have[k]!r} in {resolve(env)}" for k in have if recorded.get(k) != have[k]]
+    diff = [
+        f"{k}: {recorded.get(k)!r} there, {have[k]!r} in {resolve(env)}" for k in have if recorded.get(k) != have[k]
+    ]
     if diff:
         raise ValueError(f"{what} was trained on another body than {resolve(env)}'s: " + "; ".join(diff))

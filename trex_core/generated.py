@@ -29,7 +29,9 @@ README = ROOT / "README.md"
 PROVENANCE = ROOT / "book" / "provenance.md"
 METHOD = ROOT / "book" / "method.md"
 EXPERTS = ROOT / "trex_core" / "experts"
-BLOCK = re.compile(r"(<!-- BEGIN generated:(?P<name>[\w-]+) -->\n)(?P<body>.*?)(<!-- END generated:(?P=name) -->)", re.S)
+BLOCK = re.compile(
+    r"(<!-- BEGIN generated:(?P<name>[\w-]+) -->\n)(?P<body>.*?)(<!-- END generated:(?P=name) -->)", re.S
+)
 
 
 def _cards() -> dict[str, dict]:
@@ -48,7 +50,8 @@ def experts_block(cards: dict[str, dict] | None = None) -> str:
     lines = [
         f"The bar: at each of the paper's preferences, w·R at least {quality.BAR_WR:.0%} of the paper's expert's and "
         f"R1 at least {quality.BAR_R1:.0%} of its R1, and a front monotone in ω (R1 rising and R2 falling across the "
-        "three preferences by more than two standard errors; `experts.quality.bar`); evaluation episodes per preference: "
+        "three preferences by more than two standard errors; `experts.quality.bar`); "
+        "evaluation episodes per preference: "
         + ", ".join(f"{paper.NAMES.get(e, e)} {c['recipe']['eval_episodes']}" for e, c in cards.items())
         + ".",
         "",
@@ -75,14 +78,18 @@ def notebooks(book_dir: Path | None = None) -> pd.DataFrame:
             continue
         meta = json.loads(p.read_text())["metadata"].get("trex", {})
         machine = meta.get("machine", {})
-        rows.append({
-            "notebook": str(p.relative_to(book_dir)), "profile": meta.get("profile", "?"), "wall (s)": meta.get("wall_s", np.nan),
-            "up to date": "yes" if expected.get(str(p.relative_to(book_dir))) == meta.get("key") else "**no**",
-            "executed": meta.get("executed", "not recorded"),
-            "machine": f"{machine['cpu']}, {machine['cores']} cores" if machine else "not recorded",
-            "key": meta.get("key", "?"),
-            "versions": meta.get("versions"),
-        })  # fmt: skip
+        rows.append(
+            {
+                "notebook": str(p.relative_to(book_dir)),
+                "profile": meta.get("profile", "?"),
+                "wall (s)": meta.get("wall_s", np.nan),
+                "up to date": "yes" if expected.get(str(p.relative_to(book_dir))) == meta.get("key") else "**no**",
+                "executed": meta.get("executed", "not recorded"),
+                "machine": f"{machine['cpu']}, {machine['cores']} cores" if machine else "not recorded",
+                "key": meta.get("key", "?"),
+                "versions": meta.get("versions"),
+            }
+        )
     return pd.DataFrame(rows)
 
 
@@ -90,10 +97,13 @@ def book_block(book_dir: Path | None = None) -> str:
     nb = notebooks(book_dir)
     cells = nb[nb.notebook.str.startswith("cells/")]
     stale = int((nb["up to date"] != "yes").sum())
-    note = f" **{stale} of {len(nb)} notebooks are not up to date** with the committed code and experts." if stale else ""
+    note = (
+        f" **{stale} of {len(nb)} notebooks are not up to date** with the committed code and experts." if stale else ""
+    )
     return (
         f"{len(nb)} executed notebooks ({len(cells)} cells), profiles {sorted(set(nb.profile))}; papermill wall time "
-        f"{nb['wall (s)'].sum() / 60:.1f} min in all (cells {cells['wall (s)'].min():.0f}-{cells['wall (s)'].max():.0f} s each). "
+        f"{nb['wall (s)'].sum() / 60:.1f} min in all "
+        f"(cells {cells['wall (s)'].min():.0f}-{cells['wall (s)'].max():.0f} s each). "
         f"Per notebook: the book's page *How this book was made*.{note}\n"
     )
 
@@ -104,11 +114,14 @@ def provenance_page(book_dir: Path | None = None) -> str:
     nb = notebooks(book_dir)
     experts = pd.DataFrame(
         [
-            {"expert": p.name, "sha256 (12)": artifacts.file_digest(p),
-             "body": json.dumps(_cards().get(p.stem, {}).get("body")) if p.stem in _cards() else "no card"}
+            {
+                "expert": p.name,
+                "sha256 (12)": artifacts.file_digest(p),
+                "body": json.dumps(_cards().get(p.stem, {}).get("body")) if p.stem in _cards() else "no card",
+            }
             for p in sorted(EXPERTS.glob("*.pt"))
         ]
-    )  # fmt: skip
+    )
     versions = sorted({json.dumps(v, sort_keys=True) for v in nb.versions if v})
     out = [
         "# How this book was made",
@@ -146,12 +159,18 @@ def bodies_block() -> str:
     rows = []
     for name, (env_id, _, display) in envs.PAPER_ENVS.items():
         ours, gym_body = envs.body(name), envs.body(name, gear=None, reset_noise_scale=0.1)
-        rows.append({
-            "env": display, "id": f"`{env_id}`", "actuator gear": " ".join(f"{g:g}" for g in ours["actuator_gear"]),
-            "gymnasium v5 gear": " ".join(f"{g:g}" for g in gym_body["actuator_gear"]),
-            "reset noise c": f"{ours['reset_noise_scale']:g}", "gymnasium v5 c": f"{gym_body['reset_noise_scale']:g}",
-            "frame skip": str(ours["frame_skip"]), "timestep": f"{ours['timestep']:g}",
-        })  # fmt: skip
+        rows.append(
+            {
+                "env": display,
+                "id": f"`{env_id}`",
+                "actuator gear": " ".join(f"{g:g}" for g in ours["actuator_gear"]),
+                "gymnasium v5 gear": " ".join(f"{g:g}" for g in gym_body["actuator_gear"]),
+                "reset noise c": f"{ours['reset_noise_scale']:g}",
+                "gymnasium v5 c": f"{gym_body['reset_noise_scale']:g}",
+                "frame skip": str(ours["frame_skip"]),
+                "timestep": f"{ours['timestep']:g}",
+            }
+        )
     return _md(pd.DataFrame(rows), disable_numparse=True) + "\n"
 
 
@@ -171,14 +190,18 @@ def main(argv=None) -> int:
     import argparse
 
     p = argparse.ArgumentParser(prog="python -m trex_core.generated", description=__doc__.splitlines()[0])
-    p.add_argument("--check", action="store_true", help="only check that README.md and book/provenance.md are up to date")
+    p.add_argument(
+        "--check", action="store_true", help="only check that README.md and book/provenance.md are up to date"
+    )
     a = p.parse_args(argv)
     targets = {
         README: render_readme(README.read_text()),
         METHOD: render_readme(METHOD.read_text()),
         PROVENANCE: provenance_page(),
     }
-    stale = [str(path.relative_to(ROOT)) for path, text in targets.items() if not path.exists() or path.read_text() != text]
+    stale = [
+        str(path.relative_to(ROOT)) for path, text in targets.items() if not path.exists() or path.read_text() != text
+    ]
     if a.check:
         if stale:
             print(f"stale: {stale}; run `python -m trex_core.generated`", file=sys.stderr)

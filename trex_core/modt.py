@@ -75,7 +75,10 @@ class Block(nn.Module):
         self.ln1, self.ln2 = nn.LayerNorm(cfg.n_embd), nn.LayerNorm(cfg.n_embd)
         self.attn = CausalSelfAttention(cfg)
         self.mlp = nn.Sequential(
-            nn.Linear(cfg.n_embd, 4 * cfg.n_embd), nn.GELU(), nn.Linear(4 * cfg.n_embd, cfg.n_embd), nn.Dropout(cfg.dropout)
+            nn.Linear(cfg.n_embd, 4 * cfg.n_embd),
+            nn.GELU(),
+            nn.Linear(4 * cfg.n_embd, cfg.n_embd),
+            nn.Dropout(cfg.dropout),
         )
 
     def forward(self, x, last_only: bool = False):
@@ -129,7 +132,8 @@ class MODT(nn.Module):
         s = torch.cat([s, preference[:, None, :].expand(B, L, -1)], dim=-1)
         t = self.embed_timestep(timesteps.clamp(max=self.cfg.max_ep_len))
         tokens = torch.stack(
-            [self.embed_rtg(rtg / self.cfg.rtg_scale) + t, self.embed_state(s) + t, self.embed_action(actions) + t], dim=2
+            [self.embed_rtg(rtg / self.cfg.rtg_scale) + t, self.embed_state(s) + t, self.embed_action(actions) + t],
+            dim=2,
         ).reshape(B, 3 * L, -1)
         x = self.drop(self.ln_in(tokens[:, :-1] if last_state else tokens))
         for i, block in enumerate(self.blocks):

@@ -184,7 +184,8 @@ def run_cell(
     s_cfg = SampleConfig(**{**asdict(cfg.sample), "seed": seeds["D_k"].start})
     st = cache.Stage(root, "sampling", expert_id, spec.env_id, cfg.preference, s_cfg, readonly=readonly)
     sample = timed(
-        "sampling", lambda: sampling.sample(MODTActor(expert), spec, w, s_cfg, progress=progress, workers=sample_workers)
+        "sampling",
+        lambda: sampling.sample(MODTActor(expert), spec, w, s_cfg, progress=progress, workers=sample_workers),
     )
     episodes = st.arrays("episodes.npz", Episodes, sample)
     # 2. segmentation
@@ -204,7 +205,9 @@ def run_cell(
         return CellResult(cfg, episodes, seg, emb, cl, {}, None, timings, {}, root)
     # 5. the expert, pi_k and every pi_c, evaluated on the report seeds
     report = list(seeds["report"])
-    ev = cache.Stage(root, "evaluation", expert_id, spec.env_id, cfg.preference, report, cfg.sample.T, readonly=readonly)
+    ev = cache.Stage(
+        root, "evaluation", expert_id, spec.env_id, cfg.preference, report, cfg.sample.T, readonly=readonly
+    )
     evaluate_expert = timed("expert evaluation", lambda: policies.evaluate(expert, spec, w, report, cfg.sample.T))
     returns = {"expert": ev.arrays("expert.npz", Returns, evaluate_expert)}
     p_cfg = TrainConfig(**{**asdict(cfg.proxy), "seed": cfg.proxy.seed + cfg.seed})
@@ -226,18 +229,22 @@ def run_cell(
     a_k = attribution.predict_actions(models["original.s0"], seg)
     actions = {
         c: attribution.action_deviation(a_k, attribution.predict_actions(models[f"c{c}.s0"], seg), cl.labels, c)
-        for c in range(cl.k) if f"c{c}.s0" in models
-    }  # fmt: skip
+        for c in range(cl.k)
+        if f"c{c}.s0" in models
+    }
     df = attribution.attribute(w, returns["expert"], proxy_returns, cl.k, seed=cfg.seed, actions=actions)
     trained_clusters = [int(p[1:]) for p in df.policy[2:]]
     df.insert(2, "size", [np.nan, len(seg)] + [int(cl.sizes[c]) for c in trained_clusters])
     df["note"] = ""
     skipped_rows = [
-        {"preference": df.preference[0], "policy": f"c{c}", "size": int(cl.sizes[c]), "note": why} for c, why in skipped.items()
+        {"preference": df.preference[0], "policy": f"c{c}", "size": int(cl.sizes[c]), "note": why}
+        for c, why in skipped.items()
     ]
     df = pd.concat([df, pd.DataFrame(skipped_rows)], ignore_index=True) if skipped_rows else df
     if readonly:
-        return CellResult(cfg, episodes, seg, emb, cl, returns, df, artifacts.load_json(root / "timings.json"), skipped, root)
+        return CellResult(
+            cfg, episodes, seg, emb, cl, returns, df, artifacts.load_json(root / "timings.json"), skipped, root
+        )
     _csv(df, root / "attribution" / "table.csv")
     timings["attribution"] = time.time() - t0
     try:  # every stage keeps the wall time of its last computation

@@ -83,7 +83,9 @@ class Trajectories:
     @classmethod
     def from_episodes(cls, ep: Episodes) -> Trajectories:
         n = len(ep.lengths)
-        return cls(ep.obs, ep.actions, ep.rtg(), np.array(ep.timesteps), np.tile(ep.preference, (n, 1)), ep.lengths, ep.returns)
+        return cls(
+            ep.obs, ep.actions, ep.rtg(), np.array(ep.timesteps), np.tile(ep.preference, (n, 1)), ep.lengths, ep.returns
+        )
 
 
 @dataclass
@@ -111,7 +113,7 @@ class Returns:
 @dataclass
 class Conditioning:
     """What a MODT(P) is conditioned with besides its weights: the state normalisation and the preference -> return
-    regression of its target returns (SPEC section 4).
+    regression of its target returns, as in PEDA's MODT(P).
 
     The paper's reference code fits both once per cell, on all of D_k, for π_k and every π_c; refitting them on
     each π_c's subset would make removing a cluster also change the proxy's conditioning (its target return is
@@ -136,11 +138,20 @@ def build_model(cfg: TrainConfig, data: Trajectories, env_spec: dict, conditioni
     sizes = (data.obs.shape[-1], data.actions.shape[-1], data.rtg.shape[-1])
     want = (env_spec.obs_dim, env_spec.act_dim, env_spec.n_obj)
     if sizes != want:
-        raise ValueError(f"training data has (obs, act, obj) sizes {sizes}; environment {env_spec['env_id']} has {want}")
+        raise ValueError(
+            f"training data has (obs, act, obj) sizes {sizes}; environment {env_spec['env_id']} has {want}"
+        )
     mcfg = ModelConfig(
-        state_dim=sizes[0], act_dim=sizes[1], n_obj=sizes[2], context=cfg.context, n_layer=cfg.n_layer,
-        n_embd=cfg.n_embd, n_head=cfg.n_head, dropout=cfg.dropout, max_ep_len=max(env_spec.max_steps, 1),
-    )  # fmt: skip
+        state_dim=sizes[0],
+        act_dim=sizes[1],
+        n_obj=sizes[2],
+        context=cfg.context,
+        n_layer=cfg.n_layer,
+        n_embd=cfg.n_embd,
+        n_head=cfg.n_head,
+        dropout=cfg.dropout,
+        max_ep_len=max(env_spec.max_steps, 1),
+    )
     model = MODT(mcfg)
     c = Conditioning.fit(data) if conditioning is None else conditioning
     model.state_mean.copy_(torch.as_tensor(c.state_mean))
@@ -212,7 +223,8 @@ def train(
         state = artifacts.load_checkpoint(resume_path)
         if state["train_config"] != asdict(cfg):
             raise ValueError(
-                f"resume checkpoint {resume_path} was written with {state['train_config']}; this run asks for {asdict(cfg)}"
+                f"resume checkpoint {resume_path} was written with {state['train_config']}; "
+                f"this run asks for {asdict(cfg)}"
             )
         model.load_state_dict(state["model"])
         opt.load_state_dict(state["optimizer"])
@@ -230,9 +242,16 @@ def train(
         artifacts.save_json(Path(resume_path).with_suffix(".json"), log)
         artifacts.save_checkpoint(
             resume_path,
-            {"model": model.state_dict(), "config": asdict(model.cfg), "optimizer": opt.state_dict(),
-             "scheduler": sched.state_dict(), "step": step, "best_model": best_state, "train_config": asdict(cfg)},
-        )  # fmt: skip
+            {
+                "model": model.state_dict(),
+                "config": asdict(model.cfg),
+                "optimizer": opt.state_dict(),
+                "scheduler": sched.state_dict(),
+                "step": step,
+                "best_model": best_state,
+                "train_config": asdict(cfg),
+            },
+        )
 
     t0, last_save = time.time() - log["wall_s"], time.time()
     bar = tqdm(total=cfg.steps, initial=step, desc=desc, leave=False, disable=not progress)

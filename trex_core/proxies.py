@@ -85,14 +85,27 @@ BACKENDS = ("process", "ray")
 
 
 def train_all(
-    jobs: list[ProxyJob], stage_dir: Path, seg: Segments, env: str, w, p_cfg: TrainConfig, T: int, report,
-    conditioning: Conditioning, workers: int = 1, progress: bool = True, backend: str = "process",
+    jobs: list[ProxyJob],
+    stage_dir: Path,
+    seg: Segments,
+    env: str,
+    w,
+    p_cfg: TrainConfig,
+    T: int,
+    report,
+    conditioning: Conditioning,
+    workers: int = 1,
+    progress: bool = True,
+    backend: str = "process",
     ray_address: str | None = None,
-) -> tuple[dict[str, MODT], dict[str, Returns]]:  # fmt: skip
+) -> tuple[dict[str, MODT], dict[str, Returns]]:
     """Train (or load) every job, ``workers`` at a time; returns the models and their report returns by name."""
     if backend not in BACKENDS:
         raise ValueError(f"unknown backend {backend!r}; expected one of {BACKENDS}")
-    args = [(stage_dir, j.name, seg.subset(j.keep), env, w, _seeded(p_cfg, j.replicate), T, report, conditioning) for j in jobs]
+    args = [
+        (stage_dir, j.name, seg.subset(j.keep), env, w, _seeded(p_cfg, j.replicate), T, report, conditioning)
+        for j in jobs
+    ]
     bar = tqdm(total=len(jobs), desc="proxies (pi_k, pi_c, controls)", disable=not progress)
     stage = cache.Stage.at(stage_dir)
     if backend == "ray":
@@ -104,7 +117,9 @@ def train_all(
     else:
         threads = max(1, (os.cpu_count() or 1) // workers)
         ctx = multiprocessing.get_context("spawn")
-        with ProcessPoolExecutor(workers, mp_context=ctx, initializer=torch.set_num_threads, initargs=(threads,)) as pool:
+        with ProcessPoolExecutor(
+            workers, mp_context=ctx, initializer=torch.set_num_threads, initargs=(threads,)
+        ) as pool:
             for fut in as_completed([pool.submit(_train_one, *a) for a in args]):
                 fut.result()
                 bar.update(1)
@@ -166,16 +181,25 @@ def _seeded(p_cfg: TrainConfig, replicate: int) -> TrainConfig:
     return TrainConfig(**{**asdict(p_cfg), "seed": p_cfg.seed + SEED_STRIDE * replicate})
 
 
-def _train_one(stage_dir, name, seg: Segments, env, w, p_cfg: TrainConfig, T, report, conditioning, progress=False) -> None:
+def _train_one(
+    stage_dir, name, seg: Segments, env, w, p_cfg: TrainConfig, T, report, conditioning, progress=False
+) -> None:
     """Train one proxy unless its checkpoint is cached, then evaluate it on the report seeds (a worker's job)."""
     stage, best = cache.Stage.at(stage_dir), {}
 
     def fit() -> MODT:
         resume = stage.path(f"{name}.resume.pt")
         model, log = policies.train(
-            policies.Trajectories.from_segments(seg), env, p_cfg, [w], T, resume_path=resume, desc=f"training {name}",
-            progress=progress, conditioning=conditioning,
-        )  # fmt: skip
+            policies.Trajectories.from_segments(seg),
+            env,
+            p_cfg,
+            [w],
+            T,
+            resume_path=resume,
+            desc=f"training {name}",
+            progress=progress,
+            conditioning=conditioning,
+        )
         artifacts.save_json(stage.path(f"{name}.json"), log)
         best["step"] = log["best_step"]
         resume.unlink(missing_ok=True)

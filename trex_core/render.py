@@ -83,7 +83,13 @@ def body_share(body_ids: np.ndarray) -> tuple[float, bool]:
 
 
 def replay(
-    episodes: Episodes, episode: int, start: int, length: int, size=(240, 320), every: int = 1, segmentation: bool = False
+    episodes: Episodes,
+    episode: int,
+    start: int,
+    length: int,
+    size=(240, 320),
+    every: int = 1,
+    segmentation: bool = False,
 ) -> np.ndarray:
     """Frames of steps [start, start + length) of one episode of D_k: RGB (n, H, W, 3), or with ``segmentation``
     the body id of every pixel (n, H, W). Raises a RuntimeError if the replay leaves the recorded episode."""
@@ -102,7 +108,9 @@ def replay(
     return np.stack(frames)
 
 
-def segment_frames(episodes: Episodes, episode: int, start: int, length: int, size=(240, 320), every: int = 1) -> np.ndarray:
+def segment_frames(
+    episodes: Episodes, episode: int, start: int, length: int, size=(240, 320), every: int = 1
+) -> np.ndarray:
     """RGB frames (n, H, W, 3) of steps [start, start + length) of one episode of D_k."""
     return replay(episodes, episode, start, length, size, every)
 

@@ -35,7 +35,9 @@ def beyond_noise(table: pd.DataFrame, n_episodes: int, z: float = 2.0) -> str:
     """One sentence: which pi_c moved which objective by more than z standard errors (see :func:`significance`)."""
     sig = significance(table, n_episodes, z)
     moved = [
-        f"{r.policy} on " + " and ".join(f"R^{i}" for i in (1, 2) if r[f"sig{i}"]) for _, r in sig.iterrows() if r.sig1 or r.sig2
+        f"{r.policy} on " + " and ".join(f"R^{i}" for i in (1, 2) if r[f"sig{i}"])
+        for _, r in sig.iterrows()
+        if r.sig1 or r.sig2
     ]
     return f"Beyond noise (|R_k − R_c| > {z:g} standard errors): {', '.join(moved) or 'none'}."
 
@@ -177,12 +179,17 @@ def describe_control(table: pd.DataFrame) -> str:
     lines = []
     for _, r in comp.iterrows():
         objs = [
-            f"R^{i} {'down' if r[f'dR{i}'] > 0 else 'up'}" for i in _objectives(r.index) if r.get(f"dR{i} beyond control") is True
+            f"R^{i} {'down' if r[f'dR{i}'] > 0 else 'up'}"
+            for i in _objectives(r.index)
+            if r.get(f"dR{i} beyond control") is True
         ]
         what = "beyond control" if r["beyond control"] else "within what removing as much random data does"
-        lines.append(f"{r.policy} ({int(r['size'])} sub-trajectories): ΔR {r.dR:.3f} [{r['dR lo']:.3f}, {r['dR hi']:.3f}] "
-                     f"against {r['dR control']:.3f} for random removals of the same size, {what}"
-                     + (f"; per objective beyond control: {', '.join(objs)}" if objs else "") + ".")  # fmt: skip
+        lines.append(
+            f"{r.policy} ({int(r['size'])} sub-trajectories): ΔR {r.dR:.3f} [{r['dR lo']:.3f}, {r['dR hi']:.3f}] "
+            f"against {r['dR control']:.3f} for random removals of the same size, {what}"
+            + (f"; per objective beyond control: {', '.join(objs)}" if objs else "")
+            + "."
+        )
     seeds = int(comp.seeds.iloc[0]) if "seeds" in comp else 1
     note = "" if seeds > 1 else " With one proxy seed, training-seed variation is not in the intervals."
     return " ".join(lines) + note

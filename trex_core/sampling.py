@@ -190,7 +190,9 @@ def sample(
     """
     env_id = envs.resolve(env)
     if cfg.m < 1 or cfg.T < 1 or not 0 <= cfg.epsilon <= 1:
-        raise ValueError(f"SampleConfig m={cfg.m}, T={cfg.T}, epsilon={cfg.epsilon}: expected m>=1, T>=1, 0<=epsilon<=1")
+        raise ValueError(
+            f"SampleConfig m={cfg.m}, T={cfg.T}, epsilon={cfg.epsilon}: expected m>=1, T>=1, 0<=epsilon<=1"
+        )
     if workers < 1:
         raise ValueError(f"workers={workers}; expected at least 1")
     seeds = cfg.seed + np.arange(cfg.m)
@@ -206,7 +208,10 @@ def sample(
         try:
             ctx = multiprocessing.get_context("fork")
             with ProcessPoolExecutor(len(cohorts), mp_context=ctx, initializer=_one_thread) as pool:
-                futures = [pool.submit(_cohort, env_id, preference, seeds[c], cfg.T, cfg.epsilon, explore[:, c]) for c in cohorts]
+                futures = [
+                    pool.submit(_cohort, env_id, preference, seeds[c], cfg.T, cfg.epsilon, explore[:, c])
+                    for c in cohorts
+                ]
                 desc = f"sampling D_k ({len(cohorts)} workers)"
                 parts = [f.result() for f in tqdm(futures, desc=desc, disable=not progress)]
         finally:

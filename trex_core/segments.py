@@ -47,9 +47,15 @@ class Segments:
     def subset(self, mask: np.ndarray) -> Segments:
         m = np.asarray(mask)
         return Segments(
-            self.episode[m], self.start[m], self.obs[m], self.actions[m], self.rewards[m], self.rtg[m],
-            self.episode_return[m], self.preference,
-        )  # fmt: skip
+            self.episode[m],
+            self.start[m],
+            self.obs[m],
+            self.actions[m],
+            self.rewards[m],
+            self.rtg[m],
+            self.episode_return[m],
+            self.preference,
+        )
 
 
 def check_config(cfg: SegmentConfig, T: int) -> None:
@@ -71,6 +77,12 @@ def split(episodes: Episodes, cfg: SegmentConfig) -> Segments:
     idx = st[:, None] + np.arange(cfg.l)
     rtg = episodes.rtg()
     return Segments(
-        ep, st, episodes.obs[ep[:, None], idx], episodes.actions[ep[:, None], idx],
-        episodes.rewards[ep[:, None], idx], rtg[ep[:, None], idx], episodes.returns[ep], episodes.preference,
-    )  # fmt: skip
+        ep,
+        st,
+        episodes.obs[ep[:, None], idx],
+        episodes.actions[ep[:, None], idx],
+        episodes.rewards[ep[:, None], idx],
+        rtg[ep[:, None], idx],
+        episodes.returns[ep],
+        episodes.preference,
+    )

@@ -42,12 +42,17 @@ def resample(cfg: CellConfig, seeds=(1, 2, 3, 4), progress: bool = False) -> pd.
         res = base if s == 0 else run_cell(replace(cfg, seed=s), progress=progress, until="clustering")
         cl = res.clusters
         ari = adjusted_rand_score(assign(res.embeddings.vectors, base.clusters), cl.labels)
-        rows.append({
-            "seed": s, "sub-trajectories": len(res.segments), "k": cl.k,
-            "sizes": " / ".join(str(int(n)) for n in sorted(cl.sizes, reverse=True)),
-            "largest share": float(cl.sizes.max() / cl.sizes.sum()), "silhouette": float(cl.silhouette.max()),
-            "ARI vs seed 0": float(ari),
-        })  # fmt: skip
+        rows.append(
+            {
+                "seed": s,
+                "sub-trajectories": len(res.segments),
+                "k": cl.k,
+                "sizes": " / ".join(str(int(n)) for n in sorted(cl.sizes, reverse=True)),
+                "largest share": float(cl.sizes.max() / cl.sizes.sum()),
+                "silhouette": float(cl.silhouette.max()),
+                "ARI vs seed 0": float(ari),
+            }
+        )
     return pd.DataFrame(rows)
 
 

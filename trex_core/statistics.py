@@ -59,7 +59,9 @@ def estimate(per_seed: list[np.ndarray]) -> Estimate:
     """From the report returns of each training seed, ``per_seed[s]`` of shape (episodes, n_obj)."""
     per_seed = [np.asarray(x, float) for x in per_seed]
     if not per_seed or any(x.ndim != 2 or len(x) == 0 for x in per_seed):
-        raise ValueError(f"estimate needs one (episodes, n_obj) array per seed; got shapes {[np.shape(x) for x in per_seed]}")
+        raise ValueError(
+            f"estimate needs one (episodes, n_obj) array per seed; got shapes {[np.shape(x) for x in per_seed]}"
+        )
     means = np.stack([x.mean(0) for x in per_seed])
     if len(means) >= 2:
         return Estimate(means.mean(0), np.atleast_2d(np.cov(means.T)) / len(means), len(means) - 1, len(means))

@@ -16,6 +16,17 @@ from .learners import LEARNERS, BehaviourConfig, collector, learner_label, load_
 from .ppo import GaussianPolicy, PPOConfig, PreferenceConditioned
 
 __all__ = [
-    "LEARNERS", "ARSConfig", "BehaviourConfig", "CAPQLConfig", "CAPQLPolicy", "GaussianPolicy", "PPOConfig",
-    "PopulationPolicy", "PreferenceConditioned", "collector", "learner_label", "load_policy", "train",
-]  # fmt: skip
+    "LEARNERS",
+    "ARSConfig",
+    "BehaviourConfig",
+    "CAPQLConfig",
+    "CAPQLPolicy",
+    "GaussianPolicy",
+    "PPOConfig",
+    "PopulationPolicy",
+    "PreferenceConditioned",
+    "collector",
+    "learner_label",
+    "load_policy",
+    "train",
+]

@@ -2,8 +2,9 @@
 Augmented Random Search (Mania et al., 2018) on the scalarised reward ω·r (MO-Gymnasium's ``LinearReward``).
 
 Acting at ω uses the population's policy whose return is best for ω (:class:`PopulationPolicy`), the way a
-policy set (PGMORL's, for instance) covers the front. CAPQL does not learn to swim in MO-Swimmer on a budget
-this machine affords (SAC needs ~1M steps), while linear ARS policies do, which is why Swimmer's recipe uses it.
+policy set (PGMORL's, for instance) covers the front. CAPQL (a SAC) needs far more environment steps than a CPU
+budget affords to swim in MO-Swimmer, while linear ARS policies learn it within one, which is why Swimmer's
+recipe uses ARS.
 Each finished grid policy is saved, so a killed run resumes from the next one.
 """
 
@@ -15,15 +16,16 @@ from pathlib import Path
 
 import numpy as np
 import torch
-import torch.nn as nn
 from tqdm import tqdm
 
 from .. import artifacts, envs, sampling
 from ..seeding import seed_everything, seeds
-from .common import probe, score
+from .common import ExportedPolicy, probe, score
 
 #: how the ARS population is trained (stated in the expert's card)
-COLLECTOR = "sb3-contrib ARS: one linear policy per grid ω on the scalarised reward ω·r; at ω, the policy with the best ω·R"
+COLLECTOR = (
+    "sb3-contrib ARS: one linear policy per grid ω on the scalarised reward ω·r; at ω, the policy with the best ω·R"
+)
 
 
 @dataclass
@@ -46,7 +48,7 @@ class ARSConfig:
     """Standard deviation of the Gaussian action noise of the stochastic (dataset-collecting) policy."""
 
 
-class PopulationPolicy(nn.Module):
+class PopulationPolicy(ExportedPolicy):
     """ARS's population as one preference-conditioned policy: at ω, the linear policy π_j whose return R_j
     is best for ω (j = argmax_j ω·R_j, the population's convex coverage set), a = clip(W_j s) (deterministic),
     plus Gaussian noise of std ``noise`` before clipping (stochastic). A linear policy ignores ω, so R_j
@@ -61,10 +63,15 @@ class PopulationPolicy(nn.Module):
         self.register_buffer("high", torch.as_tensor(np.asarray(high, np.float32)))
         self.noise = noise
         self.dims = {
-            "kind": "ars", "obs_dim": obs_dim, "n_obj": n_obj, "act_dim": act_dim,
-            "preferences": np.asarray(preferences).tolist(), "low": np.asarray(low).tolist(),
-            "high": np.asarray(high).tolist(), "noise": noise,
-        }  # fmt: skip
+            "kind": "ars",
+            "obs_dim": obs_dim,
+            "n_obj": n_obj,
+            "act_dim": act_dim,
+            "preferences": np.asarray(preferences).tolist(),
+            "low": np.asarray(low).tolist(),
+            "high": np.asarray(high).tolist(),
+            "noise": noise,
+        }
 
     def select(self, w: torch.Tensor) -> torch.Tensor:
         """Index j of the population's policy with the best scalarised return ω·R_j, for each row of ω."""
@@ -78,15 +85,6 @@ class PopulationPolicy(nn.Module):
         if stochastic:
             a = a + self.noise * torch.randn(a.shape, generator=generator)
         return torch.maximum(torch.minimum(a, self.high), self.low).numpy()
-
-    def checkpoint(self) -> dict:
-        return {"model": self.state_dict(), "config": self.dims}
-
-    @classmethod
-    def from_checkpoint(cls, ckpt: dict) -> PopulationPolicy:
-        p = cls(**{k: v for k, v in ckpt["config"].items() if k != "kind"})
-        p.load_state_dict(ckpt["model"])
-        return p.eval()
 
 
 def grid(env: str, s: ARSConfig) -> np.ndarray:
@@ -134,9 +132,13 @@ def train(env: str, s: ARSConfig, seed: int, key: dict, out_dir: Path) -> Popula
         t0 = time.time()
         seed_everything(seed + j)
         model = ARS(
-            "LinearPolicy", LinearReward(envs.make(env), weight=w.astype(np.float64)), n_delta=s.n_delta,
-            learning_rate=s.learning_rate, delta_std=s.delta_std, seed=seed + j,
-        )  # fmt: skip
+            "LinearPolicy",
+            LinearReward(envs.make(env), weight=w.astype(np.float64)),
+            n_delta=s.n_delta,
+            learning_rate=s.learning_rate,
+            delta_std=s.delta_std,
+            seed=seed + j,
+        )
         net = model.policy.action_net[0]
 
         def act(obs, _w, net=net):
@@ -163,7 +165,13 @@ def train(env: str, s: ARSConfig, seed: int, key: dict, out_dir: Path) -> Popula
         meta["step"] += per_policy
         meta["wall_s"] += time.time() - t0
         meta["policies"].append(
-            {"w": w.tolist(), "best_step": best_step, "best_R": best_R, "best_score": best_score, "initial_score": initial[0]}
+            {
+                "w": w.tolist(),
+                "best_step": best_step,
+                "best_R": best_R,
+                "best_score": best_score,
+                "initial_score": initial[0],
+            }
         )
         artifacts.save_json(log_path, meta)
     bar.close()

@@ -24,7 +24,7 @@ from tqdm import tqdm
 
 from .. import artifacts, envs
 from ..seeding import seed_everything
-from .common import check_resume, export_best, log_chunk, mlp
+from .common import ExportedPolicy, check_resume, export_best, log_chunk, mlp
 
 #: how the data of CAPQL's updates are collected (stated in the expert's card)
 COLLECTOR = "trex: ω ~ Uniform(simplex) held per episode, actions sampled from the SAC policy"
@@ -52,7 +52,7 @@ class CAPQLConfig:
     """Replay minibatch."""
 
 
-class CAPQLPolicy(nn.Module):
+class CAPQLPolicy(ExportedPolicy):
     """CAPQL's actor rebuilt with torch alone: tanh(mean(obs ⊕ ω)) (deterministic) or a tanh-Gaussian sample."""
 
     def __init__(self, obs_dim: int, n_obj: int, act_dim: int, net_arch=(256, 256)):
@@ -72,15 +72,6 @@ class CAPQLPolicy(nn.Module):
             std = self.log_std_linear(h).clamp(-20, 2).exp()
             mean = mean + std * torch.randn(mean.shape, generator=generator)
         return torch.tanh(mean).numpy()
-
-    def checkpoint(self) -> dict:
-        return {"model": self.state_dict(), "config": self.dims}
-
-    @classmethod
-    def from_checkpoint(cls, ckpt: dict) -> CAPQLPolicy:
-        p = cls(**{k: v for k, v in ckpt["config"].items() if k != "kind"})
-        p.load_state_dict(ckpt["model"])
-        return p.eval()
 
 
 def train(env: str, s: CAPQLConfig, seed: int, key: dict, out_dir: Path) -> CAPQLPolicy:
@@ -130,9 +121,16 @@ def _agent(env: str, s: CAPQLConfig, seed: int):
     except ImportError as e:  # pragma: no cover - depends on the optional extra
         raise ImportError("training a behaviour policy needs morl-baselines: pip install '.[experts]'") from e
     return CAPQL(
-        envs.make(env), gamma=s.gamma, alpha=s.alpha, net_arch=list(s.net_arch), learning_starts=s.learning_starts,
-        batch_size=s.batch_size, seed=seed, device="cpu", log=False,
-    )  # fmt: skip
+        envs.make(env),
+        gamma=s.gamma,
+        alpha=s.alpha,
+        net_arch=list(s.net_arch),
+        learning_starts=s.learning_starts,
+        batch_size=s.batch_size,
+        seed=seed,
+        device="cpu",
+        log=False,
+    )
 
 
 def _act(agent):
@@ -159,7 +157,9 @@ def _run_chunk(agent, s: CAPQLConfig, seed: int, start: int, n: int) -> None:
             action = env.action_space.sample()
         else:
             with torch.no_grad():
-                action = agent.policy.sample(torch.as_tensor(obs, dtype=torch.float32)[None], torch.as_tensor(w)[None])[0]
+                action = agent.policy.sample(torch.as_tensor(obs, dtype=torch.float32)[None], torch.as_tensor(w)[None])[
+                    0
+                ]
             action = action[0].numpy()
         next_obs, r, terminated, truncated, _ = env.step(action)
         agent.replay_buffer.push(obs, action, w, r, next_obs, terminated)

@@ -24,6 +24,22 @@ from ..seeding import seeds
 PROBE_PREFERENCES = ((0.25, 0.75), (0.5, 0.5), (0.75, 0.25))
 
 
+class ExportedPolicy(nn.Module):
+    """Base of the exported behaviour policies: ``forward(obs, w, stochastic=False, generator=None) -> actions``;
+    the checkpoint is ``{"model": state_dict, "config": self.dims}`` and rebuilds the policy from its config."""
+
+    dims: dict
+
+    def checkpoint(self) -> dict:
+        return {"model": self.state_dict(), "config": self.dims}
+
+    @classmethod
+    def from_checkpoint(cls, ckpt: dict):
+        p = cls(**{k: v for k, v in ckpt["config"].items() if k != "kind"})
+        p.load_state_dict(ckpt["model"])
+        return p.eval()
+
+
 def mlp(d: int, net_arch, activation) -> tuple[nn.Sequential, int]:
     """Linear + activation per hidden layer of ``net_arch`` (stable-baselines3's layout), and its output width."""
     layers = []

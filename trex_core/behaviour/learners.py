@@ -56,7 +56,13 @@ class BehaviourConfig:
     def key(self) -> dict:
         """What defines the run: the environment, the learner, its seed and settings, and the body."""
         s = {k: list(v) if isinstance(v, tuple) else v for k, v in asdict(self.settings).items()}
-        return {"env": self.env, "learner": self.learner, "seed": self.seed, self.learner: s, "body": envs.body(self.env)}
+        return {
+            "env": self.env,
+            "learner": self.learner,
+            "seed": self.seed,
+            self.learner: s,
+            "body": envs.body(self.env),
+        }
 
 
 def train(cfg: BehaviourConfig, out_dir: Path):

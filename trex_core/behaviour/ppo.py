@@ -23,7 +23,7 @@ from tqdm import tqdm
 
 from .. import artifacts, envs
 from ..seeding import seed_everything
-from .common import check_resume, export_best, log_chunk, mlp
+from .common import ExportedPolicy, check_resume, export_best, log_chunk, mlp
 
 #: how PPO's data are collected (stated in the expert's card)
 COLLECTOR = "stable-baselines3 PPO: ω ~ Uniform(simplex) per episode appended to the observation, reward ω·r"
@@ -74,7 +74,7 @@ class PPOConfig:
         return float(self.curriculum_concentration ** (1.0 - frac))
 
 
-class GaussianPolicy(nn.Module):
+class GaussianPolicy(ExportedPolicy):
     """PPO's actor rebuilt with torch alone: a = clip(μ(norm(s) ⊕ ω)) (deterministic) or clip(μ + σ ε)
     (stochastic), where norm(s) is the running observation normalisation PPO trained with (clipped to ±10)
     and σ the learned state-independent standard deviation."""
@@ -91,9 +91,14 @@ class GaussianPolicy(nn.Module):
         self.register_buffer("low", torch.as_tensor(low, dtype=torch.float32))
         self.register_buffer("high", torch.as_tensor(high, dtype=torch.float32))
         self.dims = {
-            "kind": "ppo", "obs_dim": obs_dim, "n_obj": n_obj, "act_dim": act_dim, "net_arch": list(net_arch),
-            "low": low.tolist(), "high": high.tolist(),
-        }  # fmt: skip
+            "kind": "ppo",
+            "obs_dim": obs_dim,
+            "n_obj": n_obj,
+            "act_dim": act_dim,
+            "net_arch": list(net_arch),
+            "low": low.tolist(),
+            "high": high.tolist(),
+        }
 
     @torch.no_grad()
     def forward(self, obs: np.ndarray, w: np.ndarray, stochastic: bool = False, generator=None) -> np.ndarray:
@@ -104,15 +109,6 @@ class GaussianPolicy(nn.Module):
         if stochastic:
             a = a + self.log_std.exp() * torch.randn(a.shape, generator=generator)
         return torch.maximum(torch.minimum(a, self.high), self.low).numpy()
-
-    def checkpoint(self) -> dict:
-        return {"model": self.state_dict(), "config": self.dims}
-
-    @classmethod
-    def from_checkpoint(cls, ckpt: dict) -> GaussianPolicy:
-        p = cls(**{k: v for k, v in ckpt["config"].items() if k != "kind"})
-        p.load_state_dict(ckpt["model"])
-        return p.eval()
 
 
 class PreferenceConditioned(gym.Wrapper):
@@ -166,14 +162,21 @@ def train(env: str, s: PPOConfig, seed: int, key: dict, out_dir: Path) -> Gaussi
             meta = {**old, "config": key}
     seed_everything(seed + meta["step"])
     make = [
-        lambda i=i: PreferenceConditioned(envs.make(env), [seed, meta["step"], i], s.terminate_unhealthy) for i in range(s.n_envs)
+        lambda i=i: PreferenceConditioned(envs.make(env), [seed, meta["step"], i], s.terminate_unhealthy)
+        for i in range(s.n_envs)
     ]
     norm = VecNormalize(DummyVecEnv(make), gamma=s.gamma)
     norm.seed(seed + meta["step"])
     kwargs = dict(
-        n_steps=s.n_steps, batch_size=s.batch_size, n_epochs=s.epochs, learning_rate=s.learning_rate, gamma=s.gamma,
-        gae_lambda=s.gae_lambda, seed=seed + meta["step"], device="cpu",
-    )  # fmt: skip
+        n_steps=s.n_steps,
+        batch_size=s.batch_size,
+        n_epochs=s.epochs,
+        learning_rate=s.learning_rate,
+        gamma=s.gamma,
+        gae_lambda=s.gae_lambda,
+        seed=seed + meta["step"],
+        device="cpu",
+    )
     if meta["step"]:
         load_norm(norm_path, norm)
         model = PPO.load(str(resume), env=norm, **kwargs)

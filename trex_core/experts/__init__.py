@@ -8,6 +8,18 @@ from .recipe import RECIPES, ExpertConfig, default_config, train_expert
 from .registry import card, default_path, load, recorded_body, ship
 
 __all__ = [
-    "RECIPES", "ExpertConfig", "card", "default_config", "default_path", "evaluate_behaviour", "evaluate_expert",
-    "hypervolume", "load", "load_d4morl", "recorded_body", "reference_point", "ship", "train_expert",
-]  # fmt: skip
+    "RECIPES",
+    "ExpertConfig",
+    "card",
+    "default_config",
+    "default_path",
+    "evaluate_behaviour",
+    "evaluate_expert",
+    "hypervolume",
+    "load",
+    "load_d4morl",
+    "recorded_body",
+    "reference_point",
+    "ship",
+    "train_expert",
+]

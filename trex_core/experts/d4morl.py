@@ -35,7 +35,8 @@ class _Unpickler(pickle.Unpickler):
         if (module, name) in _GLOBALS:
             return super().find_class(module, name)
         raise pickle.UnpicklingError(
-            f"refused global {module}.{name}: a D4MORL dataset holds only numpy arrays, lists, dicts, numbers and strings"
+            f"refused global {module}.{name}: "
+            "a D4MORL dataset holds only numpy arrays, lists, dicts, numbers and strings"
         )
 
 
@@ -44,9 +45,13 @@ def trajectory(obs, actions, rewards, w) -> dict:
     last one is repeated (D4MORL marks that step terminal)."""
     n = len(obs)
     return {
-        "observations": obs, "actions": actions, "next_observations": np.concatenate([obs[1:], obs[-1:]]),
-        "raw_rewards": rewards, "preference": np.tile(w, (n, 1)), "terminals": np.arange(n) == n - 1,
-    }  # fmt: skip
+        "observations": obs,
+        "actions": actions,
+        "next_observations": np.concatenate([obs[1:], obs[-1:]]),
+        "raw_rewards": rewards,
+        "preference": np.tile(w, (n, 1)),
+        "terminals": np.arange(n) == n - 1,
+    }
 
 
 def save(data: list[dict], path: Path) -> None:
@@ -79,7 +84,8 @@ def load(path_or_data) -> Trajectories:
                 raise ValueError(f"trajectory {i}: {k} has {len(tr[k])} rows, observations has {n}")
         if np.ndim(tr["raw_rewards"]) != 2 or np.shape(tr["preference"]) != np.shape(tr["raw_rewards"]):
             raise ValueError(
-                f"trajectory {i}: raw_rewards {np.shape(tr['raw_rewards'])} and preference {np.shape(tr['preference'])} "
+                f"trajectory {i}: raw_rewards {np.shape(tr['raw_rewards'])} and "
+                f"preference {np.shape(tr['preference'])} "
                 "must both be (T, n_obj)"
             )
     L = max(len(tr["observations"]) for tr in data)

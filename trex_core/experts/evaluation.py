@@ -31,10 +31,18 @@ def evaluate_expert(model: MODT, cfg, progress: bool = True, preferences=None) -
     rows = []
     for w in tqdm(grid(cfg, preferences), desc="evaluating expert", disable=not progress):
         r = evaluate(model, cfg.env, w, seeds, cfg.T)
-        rows.append({
-            "w1": w[0], "w2": w[1], "R1": r.mean[0], "R2": r.mean[1], "R1 std": r.std[0], "R2 std": r.std[1],
-            "w.R": float(r.scalarised.mean()), "paper": w in paper.PREFERENCES,
-        })  # fmt: skip
+        rows.append(
+            {
+                "w1": w[0],
+                "w2": w[1],
+                "R1": r.mean[0],
+                "R2": r.mean[1],
+                "R1 std": r.std[0],
+                "R2 std": r.std[1],
+                "w.R": float(r.scalarised.mean()),
+                "paper": w in paper.PREFERENCES,
+            }
+        )
     return pd.DataFrame(rows)
 
 
@@ -45,10 +53,16 @@ def evaluate_behaviour(policy, cfg) -> pd.DataFrame:
     rows = []
     for w in grid(cfg):
         R = rollout(actor, envs.resolve(cfg.env), w, seeds, cfg.T).returns
-        rows.append({
-            "w1": w[0], "w2": w[1], "R1": R[:, 0].mean(), "R2": R[:, 1].mean(),
-            "w.R": float((R @ np.asarray(w)).mean()), "paper": w in paper.PREFERENCES,
-        })  # fmt: skip
+        rows.append(
+            {
+                "w1": w[0],
+                "w2": w[1],
+                "R1": R[:, 0].mean(),
+                "R2": R[:, 1].mean(),
+                "w.R": float((R @ np.asarray(w)).mean()),
+                "paper": w in paper.PREFERENCES,
+            }
+        )
     return pd.DataFrame(rows)
 
 
@@ -73,6 +87,8 @@ def hypervolume(points: np.ndarray, ref=None) -> float:
         raise ValueError(f"hypervolume needs a (points, objectives) array; got shape {P.shape}")
     ref = np.zeros(P.shape[1]) if ref is None else np.asarray(ref, float)
     if ref.shape != (P.shape[1],):
-        raise ValueError(f"reference point {ref.tolist()} has {ref.size} entries; the points have {P.shape[1]} objectives")
+        raise ValueError(
+            f"reference point {ref.tolist()} has {ref.size} entries; the points have {P.shape[1]} objectives"
+        )
     P = P[(P > ref).all(1)]
     return float(moocore.hypervolume(P, ref=ref, maximise=True)) if len(P) else 0.0

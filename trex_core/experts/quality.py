@@ -22,13 +22,24 @@ def quality(cards: dict[str, dict]) -> pd.DataFrame:
             pref = f"{r.w1:g};{r.w2:g}"
             p = table[(table.preference == pref) & (table.policy == "expert")].iloc[0]
             paper_wr = float(np.array([r.w1, r.w2]) @ [p.R1, p.R2])
-            rows.append({"env": paper.NAMES.get(env, env), "preference": pref, "R1": r.R1, "R2": r.R2, "paper R1": p.R1,
-                         "paper R2": p.R2, "w·R": r["w.R"], "paper w·R": paper_wr,
-                         "% of paper": 100 * r["w.R"] / paper_wr})  # fmt: skip
+            rows.append(
+                {
+                    "env": paper.NAMES.get(env, env),
+                    "preference": pref,
+                    "R1": r.R1,
+                    "R2": r.R2,
+                    "paper R1": p.R1,
+                    "paper R2": p.R2,
+                    "w·R": r["w.R"],
+                    "paper w·R": paper_wr,
+                    "% of paper": 100 * r["w.R"] / paper_wr,
+                }
+            )
     return pd.DataFrame(rows)
 
 
-#: the bar a shipped expert meets at each of the paper's preferences: w·R and R1 (speed) as shares of the paper's expert's
+#: the bar a shipped expert meets at each of the paper's preferences: w·R and R1 (speed) as shares of the
+#: paper's expert's
 BAR_WR, BAR_R1 = 0.90, 0.80
 
 
@@ -42,16 +53,22 @@ def overview(cards: dict[str, dict]) -> pd.DataFrame:
         wall = card.get("training", {}).get("wall_s", {})
         body = card.get("body")
         gears = " ".join(f"{g:g}" for g in body["actuator_gear"]) if body else ""
-        rows.append({
-            "env": paper.NAMES.get(env, env), "behaviour learner": learner_label(card),
-            "behaviour steps": card.get("training", {}).get("behaviour_steps"),
-            "body: gear, reset noise": f"gear {gears}, noise {body['reset_noise_scale']:g}" if body else "not recorded",
-            "hypervolume": card["hypervolume"]["expert"], "behaviour policy": card["hypervolume"].get("behaviour", np.nan),
-            "PEDA's MODT(P)": paper.PEDA_HYPERVOLUME.get(env, np.nan),
-            "behaviour, dataset, MODT(P) (min)": ", ".join(
-                f"{wall[k] / 60:.1f}" for k in ("behaviour_s", "dataset_s", "modt_s") if k in wall
-            ),
-        })  # fmt: skip
+        rows.append(
+            {
+                "env": paper.NAMES.get(env, env),
+                "behaviour learner": learner_label(card),
+                "behaviour steps": card.get("training", {}).get("behaviour_steps"),
+                "body: gear, reset noise": f"gear {gears}, noise {body['reset_noise_scale']:g}"
+                if body
+                else "not recorded",
+                "hypervolume": card["hypervolume"]["expert"],
+                "behaviour policy": card["hypervolume"].get("behaviour", np.nan),
+                "PEDA's MODT(P)": paper.PEDA_HYPERVOLUME.get(env, np.nan),
+                "behaviour, dataset, MODT(P) (min)": ", ".join(
+                    f"{wall[k] / 60:.1f}" for k in ("behaviour_s", "dataset_s", "modt_s") if k in wall
+                ),
+            }
+        )
     return pd.DataFrame(rows)
 
 
@@ -67,7 +84,9 @@ def bar(cards: dict[str, dict]) -> pd.DataFrame:
     q["% of paper R1"] = 100 * q.R1 / q["paper R1"]
     monotone = preference_response(cards, min_change=0.0).set_index("env")["responds to ω"]
     q["front monotone in ω"] = q.env.map(monotone)
-    q["meets bar"] = (q["% of paper w·R"] >= 100 * BAR_WR) & (q["% of paper R1"] >= 100 * BAR_R1) & q["front monotone in ω"]
+    q["meets bar"] = (
+        (q["% of paper w·R"] >= 100 * BAR_WR) & (q["% of paper R1"] >= 100 * BAR_R1) & q["front monotone in ω"]
+    )
     return q
 
 
@@ -89,7 +108,8 @@ def preference_response(cards: dict[str, dict], z: float = 2.0, min_change: floa
                 row[f"R{i} at w1={w1:g}"] = v
             se = np.sqrt((sd[0] ** 2 + sd[-1] ** 2) / n)
             row[f"R{i} {'rises' if sign > 0 else 'falls'}"] = bool(
-                np.all(sign * np.diff(r) > 0) and sign * (r[-1] - r[0]) > max(z * se, min_change * np.abs(r).mean(), 1e-9)
+                np.all(sign * np.diff(r) > 0)
+                and sign * (r[-1] - r[0]) > max(z * se, min_change * np.abs(r).mean(), 1e-9)
             )
         row["responds to ω"] = row["R1 rises"] and row["R2 falls"]
         rows.append(row)
@@ -102,9 +122,13 @@ def describe_response(resp: pd.DataFrame) -> str:
     for _, r in resp.iterrows():
         r1 = [v for k, v in r.items() if str(k).startswith("R1 at")]
         if r["responds to ω"]:
-            out.append(f"the {r.env} expert trades objective 2 for objective 1 as w_1 grows (R^1 {r1[0]:.0f} → {r1[-1]:.0f})")
+            out.append(
+                f"the {r.env} expert trades objective 2 for objective 1 as w_1 grows (R^1 {r1[0]:.0f} → {r1[-1]:.0f})"
+            )
         else:
-            what = [w for w, ok in (("R^1 does not rise", r["R1 rises"]), ("R^2 does not fall", r["R2 falls"])) if not ok]
+            what = [
+                w for w, ok in (("R^1 does not rise", r["R1 rises"]), ("R^2 does not fall", r["R2 falls"])) if not ok
+            ]
             what[-1] += " by 10% beyond noise"
             why = " and ".join(what)
             how = "does not respond to ω" if len(what) == 2 else "responds to ω on one objective only"

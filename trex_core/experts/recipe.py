@@ -35,8 +35,8 @@ from .evaluation import evaluate_behaviour, evaluate_expert, hypervolume, refere
 
 
 def _modt() -> TrainConfig:
-    """MODT(P) of the shipped experts: 3 layers as PEDA, width 64 (PEDA: 512; a 4x cheaper forward pass is what
-    makes sampling D_k and encoding fast on a CPU)."""
+    """MODT(P) of the shipped experts: 3 layers as PEDA, width 64 (PEDA: 512; the narrow model is what makes
+    sampling D_k and encoding fast on a CPU)."""
     return TrainConfig(n_layer=3, n_embd=64, steps=3000, eval_every=500, select_episodes=1, warmup=150, lr=3e-4)
 
 
@@ -106,7 +106,9 @@ def collect_dataset(policy, cfg: ExpertConfig, path: Path) -> list[dict]:
     return data
 
 
-def train_expert(cfg: ExpertConfig, workdir: Path, progress: bool = True, dataset: str | None = None) -> tuple[MODT, dict]:
+def train_expert(
+    cfg: ExpertConfig, workdir: Path, progress: bool = True, dataset: str | None = None
+) -> tuple[MODT, dict]:
     """Run (or resume) the whole recipe in ``workdir``; returns the expert and its card.
 
     With ``dataset`` (a D4MORL-layout file, e.g. PEDA's own) steps 1-2 are skipped.
@@ -138,7 +140,9 @@ def train_expert(cfg: ExpertConfig, workdir: Path, progress: bool = True, datase
         resume = workdir / "modt_resume.pt"
         model, log = train(data, cfg.env, cfg.modt, paper.PREFERENCES, cfg.T, resume, desc="training MODT(P)")
         log = {k: log[k] for k in ("best_step", "best_score", "wall_s", "evals")}
-        artifacts.save_checkpoint(model_path, model.checkpoint(recipe_key=modt_key, train_log=log, body=envs.body(cfg.env)))
+        artifacts.save_checkpoint(
+            model_path, model.checkpoint(recipe_key=modt_key, train_log=log, body=envs.body(cfg.env))
+        )
     wall["modt_s"] = log["wall_s"]
     table = evaluate_expert(model, cfg, progress)
     table.to_csv(workdir / "evaluation.csv", index=False)

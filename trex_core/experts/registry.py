@@ -45,7 +45,9 @@ def load(path: Path, env: str | None = None, check_body: bool = True) -> MODT:
         have = (model.cfg.state_dim, model.cfg.act_dim, model.cfg.n_obj)
         want = (s.obs_dim, s.act_dim, s.n_obj)
         if have != want:
-            raise ValueError(f"checkpoint {path} has (state, action, objective) sizes {have}; environment {s.env_id} has {want}")
+            raise ValueError(
+                f"checkpoint {path} has (state, action, objective) sizes {have}; environment {s.env_id} has {want}"
+            )
         if check_body:
             envs.check_body(recorded_body(path, ckpt), env, f"expert {path}")
     return model
