@@ -98,3 +98,23 @@ def test_attribute_keeps_the_clusters_after_a_skipped_one():
     returns |= {"c2.control0": _returns(rng, [99.0, 100.0])}
     t = attribution.attribute([0.5, 0.5], _returns(rng, [100.0, 100.0]), returns, k=3)
     assert list(t.policy) == ["expert", "original", "c2"] and np.isfinite(t["dR control"].iloc[2])
+
+
+def test_ras_of_a_three_objective_table_is_the_sum_over_pairs():
+    from trex_core.policies import Returns
+
+    w = np.array([0.5, 0.3, 0.2])
+    rng = np.random.default_rng(0)
+
+    def ret(m):
+        return Returns(np.asarray(m, float) + 0.01 * rng.standard_normal((6, 3)), np.arange(6), w)
+
+    returns = {f"original.s{s}": ret([100.0, 50.0, 20.0]) for s in range(3)}
+    returns |= {f"c0.s{s}": ret([80.0, 55.0, 20.0]) for s in range(3)}
+    t = attribution.attribute(w, ret([100.0, 50.0, 20.0]), returns, k=1)
+    row = t[t.policy == "c0"].iloc[0]
+    dR = np.array([row.dR1, row.dR2, row.dR3])
+    np.testing.assert_allclose(dR, [0.2, -0.1, 0.0], atol=1e-3)
+    pairs = abs(w[0] * dR[0] - w[1] * dR[1]) + abs(w[0] * dR[0] - w[2] * dR[2]) + abs(w[1] * dR[1] - w[2] * dR[2])
+    assert row.RAS == pytest.approx(pairs, rel=1e-9) and row.dR == pytest.approx(np.linalg.norm(dR))
+    assert row["RAS lo"] <= row.RAS <= row["RAS hi"]

@@ -302,3 +302,135 @@ def test_expert_train_learner_defaults_per_environment():
         (64, 64),
         0.3,
     )
+
+
+def test_three_objectives_end_to_end_expert_eval_and_pla(tmp_path, capsys):
+    """mo-hopper-v5 (forward, jump, energy): the recipe, its evaluation and a cell, at tiny budgets."""
+    work = tmp_path / "hopper"
+    rc = cli.main(
+        [
+            "expert",
+            "train",
+            "--env",
+            "mo-hopper-v5",
+            "--workdir",
+            str(work),
+            "--behaviour-ppo-steps",
+            "256",
+            "--behaviour-ppo-chunk",
+            "128",
+            "--behaviour-ppo-n-envs",
+            "2",
+            "--behaviour-ppo-n-steps",
+            "64",
+            "--behaviour-ppo-batch-size",
+            "64",
+            "--behaviour-ppo-epochs",
+            "1",
+            "--behaviour-ppo-net-arch",
+            "16",
+            "--n-trajectories",
+            "3",
+            "--T",
+            "20",
+            "--modt-n-layer",
+            "1",
+            "--modt-n-embd",
+            "16",
+            "--modt-context",
+            "5",
+            "--modt-steps",
+            "4",
+            "--modt-eval-every",
+            "2",
+            "--eval-points",
+            "3",
+            "--eval-episodes",
+            "1",
+        ]
+    )
+    assert rc == 0
+    card = json.loads((work / "card.json").read_text())
+    assert len(card["hypervolume_reference"]) == 3 and len(card["evaluation"]) == 6  # the 3-point simplex grid
+    assert {"w3", "R3", "R3 std"} <= set(card["evaluation"][0])
+    rc = cli.main(
+        [
+            "expert",
+            "eval",
+            "--env",
+            "mo-hopper-v5",
+            "--expert",
+            str(work / "expert.pt"),
+            "--out",
+            str(work / "eval"),
+            "--eval-points",
+            "3",
+            "--eval-episodes",
+            "1",
+            "--T",
+            "20",
+            "--preferences",
+            "0.5,0.3,0.2",
+            "--hv-ref",
+            "0",
+            "0",
+            "-100",
+        ]
+    )
+    assert rc == 0 and (work / "eval" / "front.png").exists()
+    rc = cli.main(
+        ["expert", "eval", "--env", "mo-hopper-v5", "--expert", str(work / "expert.pt"), "--preferences", "0.5,0.5"]
+    )
+    assert rc == 2 and "has 2 entries; expected 3" in capsys.readouterr().err
+    rc = cli.main(
+        [
+            "pla",
+            "--env",
+            "mo-hopper-v5",
+            "--expert",
+            str(work / "expert.pt"),
+            "--preference",
+            "0.4",
+            "0.3",
+            "0.3",
+            "--m",
+            "6",
+            "--T",
+            "40",
+            "--l",
+            "10",
+            "--alpha",
+            "2",
+            "--cluster-k-min",
+            "2",
+            "--cluster-k-max",
+            "3",
+            "--proxy-steps",
+            "4",
+            "--proxy-eval-every",
+            "2",
+            "--proxy-n-layer",
+            "1",
+            "--proxy-n-embd",
+            "16",
+            "--proxy-context",
+            "5",
+            "--report-episodes",
+            "2",
+            "--proxy-seeds",
+            "2",
+            "--controls",
+            "1",
+            "--runs",
+            str(tmp_path / "runs"),
+            "--min-train-segments",
+            "3",
+            "--quiet",
+        ]
+    )
+    assert rc == 0
+    out = tmp_path / "runs" / "mo-hopper-v5" / "0.4-0.3-0.3" / "seed0" / "attribution"
+    table = __import__("pandas").read_csv(out / "table.csv")
+    assert {"R3", "dR3", "dR3 lo", "dR3 beyond control"} <= set(table.columns) and (out / "tradeoff.png").exists()
+    rc = cli.main(["pla", "--env", "mo-hopper-v5", "--expert", str(work / "expert.pt"), "--preference", "0.5", "0.5"])
+    assert rc == 2 and "has 2 entries; expected 3" in capsys.readouterr().err

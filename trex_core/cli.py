@@ -217,7 +217,7 @@ def _pla(args) -> int:
     out = res.directory / "attribution"
     plots.pca(res.clusters).savefig(out / "pca.png", dpi=120)
     plots.silhouette(res.clusters).savefig(out / "silhouette.png", dpi=120)
-    plots.tradeoff(res.table).savefig(out / "tradeoff.png", dpi=120)
+    plots.tradeoff_planes(res.table).savefig(out / "tradeoff.png", dpi=120)
     with pd.option_context("display.width", 250, "display.max_columns", 30, "display.max_colwidth", 40):
         print(report.interval_table(res.table).to_string(index=False))
     print("\n" + report.describe_control(res.table))
@@ -271,6 +271,7 @@ def _expert_eval(args) -> int:
     matplotlib.use("Agg")
     from . import artifacts, envs, experts, plots
     from .behaviour import learner_label
+    from .experts.evaluation import objectives
 
     n_obj = envs.spec(args.env).n_obj
     if args.hv_ref is not None and len(args.hv_ref) != n_obj:
@@ -289,10 +290,10 @@ def _expert_eval(args) -> int:
     prefs = [[float(x) for x in p.split(",")] for p in args.preferences] if args.preferences else None
     table = experts.evaluate_expert(model, cfg, preferences=prefs)
     table.to_csv(out / "evaluation.csv", index=False)
-    front = table[~table.paper][["R1", "R2"]].values
+    front = table[~table.paper][objectives(table)].values
     ref = experts.reference_point(args.env, front) if args.hv_ref is None else args.hv_ref
     hv = experts.hypervolume(front, ref)
-    points = {"expert (MODT(P))": table[["R1", "R2"]].values}
+    points = {"expert (MODT(P))": table[objectives(table)].values}
     card_path = path.with_suffix(".json")
     if card_path.exists():  # the expert's card has the behaviour policy and the dataset it was distilled from
         import numpy as np
@@ -301,9 +302,10 @@ def _expert_eval(args) -> int:
         card = artifacts.load_json(card_path)
         points["dataset (behaviour, stochastic)"] = np.array(card["dataset"]["returns"])
         if "behaviour_evaluation" in card:
-            points[f"behaviour {learner_label(card)}"] = pd.DataFrame(card["behaviour_evaluation"])[["R1", "R2"]].values
+            behaviour = pd.DataFrame(card["behaviour_evaluation"])
+            points[f"behaviour {learner_label(card)}"] = behaviour[objectives(behaviour)].values
     title = f"{envs.display_name(args.env)}: hypervolume {hv:.4g}"
-    plots.front(points, title=title).savefig(out / "front.png", dpi=120)
+    plots.front_planes(points, title=title).savefig(out / "front.png", dpi=120)
     print(table.to_string(index=False, float_format="{:.2f}".format))
     print(
         f"hypervolume (reference point {[round(float(x), 3) for x in ref]}): {hv:.6g}; "

@@ -18,6 +18,7 @@ import numpy as np
 import pandas as pd
 
 from . import (
+    actors,
     artifacts,
     attribution,
     cache,
@@ -52,6 +53,9 @@ class CellConfig:
     """Replication seed: seeds sampling, clustering and every proxy training."""
     expert: str | None = None
     """Path of an expert checkpoint; None: the expert shipped for env."""
+    policy: str | None = None
+    """``MODULE:FACTORY``: explain a policy that is not a MODT(P) instead of the expert (:mod:`trex_core.actors`;
+    its cell encodes with the model-free features)."""
     sample: SampleConfig = field(default_factory=SampleConfig)
     """m, ε, T of D_k."""
     segment: SegmentConfig = field(default_factory=SegmentConfig)
@@ -137,6 +141,8 @@ def run_cell(
     until: str | None = None,
     backend: str = "process",
     ray_address: str | None = None,
+    actor=None,
+    actor_id: str | None = None,
 ) -> CellResult:
     """PLA at one preference: sample D_k, split, encode, cluster, train pi_k and every pi_c, attribute.
 
@@ -149,6 +155,10 @@ def run_cell(
     ``readonly=True`` only loads a cell that was run: nothing is computed or written, and a missing stage
     raises :class:`cache.NotComputed` naming it (see :func:`load_cell`). ``until="clustering"`` stops after
     step 3 (D_k, its sub-trajectories, embeddings and clusters; no proxies, ``table`` is None).
+    ``actor`` (with ``actor_id``, a name of the policy and its weights that keys the cache) explains a policy that
+    is not a MODT(P): an actor of the sampler's protocol or a function ``(obs, ω) -> action``, as
+    ``cfg.policy`` does from the command line (:mod:`trex_core.actors`); its cell encodes with the model-free
+    features, since there is no transformer to encode with.
     """
     if backend not in proxies.BACKENDS:
         raise ValueError(f"unknown backend {backend!r}; expected one of {proxies.BACKENDS}")
@@ -157,16 +167,27 @@ def run_cell(
     if workers < 1 or sample_workers < 1:
         raise ValueError(f"workers={workers}, sample_workers={sample_workers}; expected at least 1 each")
     spec = cfg.validate()
-    expert_path = Path(cfg.expert) if cfg.expert else experts.default_path(cfg.env)
-    expert = experts.load(expert_path, spec)
+    if actor is None and cfg.policy:
+        actor, actor_id = actors.load(cfg.policy, spec)
+    if actor is not None:
+        if not actor_id:
+            raise ValueError(
+                "run_cell(actor=...) needs actor_id: a name of the policy and its weights (it keys the cache)"
+            )
+        actor = actors.as_actor(actor, f"actor {actor_id!r}")
+        actors.check(actor, spec, f"actor {actor_id!r}")
+        expert, expert_path, expert_id, encoder = None, None, actor_id, "features"
+    else:
+        expert_path = Path(cfg.expert) if cfg.expert else experts.default_path(cfg.env)
+        expert = experts.load(expert_path, spec)
+        expert_id, encoder, actor = artifacts.file_digest(expert_path), cfg.encoder, MODTActor(expert)
     w = np.asarray(cfg.preference, np.float32)
     root = cfg.directory
     if not readonly:
         root.mkdir(parents=True, exist_ok=True)
-        artifacts.save_json(root / "config.json", {**asdict(cfg), "expert_path": str(expert_path)})
+        artifacts.save_json(root / "config.json", {**asdict(cfg), "expert_path": str(expert_path), "actor": expert_id})
     timings: dict[str, float] = {}
     seed_everything(cfg.seed)
-    expert_id = artifacts.file_digest(expert_path)
 
     def timed(name, compute):
         """``compute`` that records its wall time when it runs (a stage loaded from the cache keeps its old time)."""
@@ -185,7 +206,7 @@ def run_cell(
     st = cache.Stage(root, "sampling", expert_id, spec.env_id, cfg.preference, s_cfg, readonly=readonly)
     sample = timed(
         "sampling",
-        lambda: sampling.sample(MODTActor(expert), spec, w, s_cfg, progress=progress, workers=sample_workers),
+        lambda: sampling.sample(actor, spec, w, s_cfg, progress=progress, workers=sample_workers),
     )
     episodes = st.arrays("episodes.npz", Episodes, sample)
     # 2. segmentation
@@ -193,9 +214,9 @@ def run_cell(
     seg = sg.arrays("segments.npz", Segments, timed("segments", lambda: segments.split(episodes, cfg.segment)))
     # 3. encoding
     en = cache.Stage(
-        root, "encoding", sg.key, cfg.encoder, expert_id if cfg.encoder == "transformer" else None, readonly=readonly
+        root, "encoding", sg.key, encoder, expert_id if encoder == "transformer" else None, readonly=readonly
     )
-    enc = encoding.TransformerEncoder(expert) if cfg.encoder == "transformer" else encoding.FeatureEncoder()
+    enc = encoding.TransformerEncoder(expert) if encoder == "transformer" else encoding.FeatureEncoder()
     emb = en.arrays("embeddings.npz", Embeddings, timed("encoding", lambda: encoding.encode(seg, enc)))
     # 4. clustering
     c_cfg = ClusterConfig(**{**asdict(cfg.cluster), "random_state": cfg.cluster.random_state + cfg.seed})
@@ -208,7 +229,10 @@ def run_cell(
     ev = cache.Stage(
         root, "evaluation", expert_id, spec.env_id, cfg.preference, report, cfg.sample.T, readonly=readonly
     )
-    evaluate_expert = timed("expert evaluation", lambda: policies.evaluate(expert, spec, w, report, cfg.sample.T))
+    evaluate_expert = timed(
+        "expert evaluation",
+        lambda: policies.evaluate(actor if expert is None else expert, spec, w, report, cfg.sample.T),
+    )
     returns = {"expert": ev.arrays("expert.npz", Returns, evaluate_expert)}
     p_cfg = TrainConfig(**{**asdict(cfg.proxy), "seed": cfg.proxy.seed + cfg.seed})
     jobs, skipped = proxies.plan(cl.labels, cfg.proxy_seeds, cfg.controls, cfg.seed, cfg.min_train_segments)

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from itertools import combinations
+
 import matplotlib.pyplot as plt
 import numpy as np
 import pandas as pd
@@ -31,38 +33,66 @@ def pca(cl: Clusters, ax=None, title: str = ""):
     return fig
 
 
-def tradeoff(df: pd.DataFrame, ax=None, title: str = ""):
-    """Every policy at its mean (R^1, R^2) with its 95% interval (tables with intervals) or the spread (±1 std)
-    over the report episodes."""
+def tradeoff(df: pd.DataFrame, ax=None, title: str = "", objectives: tuple[int, int] = (1, 2)):
+    """Every policy at its mean (R^i, R^j) with its 95% interval (tables with intervals) or the spread (±1 std)
+    over the report episodes; ``objectives`` = (i, j), the plane shown."""
     fig, ax = _fig(ax, (5, 4))
+    x, y = (f"R{i}" for i in objectives)
     for _, r in df.iterrows():
         fixed = {"expert": ("k", "s"), "original": ("C7", "D")}
         style = fixed[r["policy"]] if r["policy"] in fixed else (f"C{int(r['policy'][1:])}", "o")
-        if np.isnan(r["R1"]):  # a cluster too large to remove: no policy to plot
+        if np.isnan(r[x]):  # a cluster too large to remove: no policy to plot
             continue
-        if pd.notna(r.get("R1 lo", np.nan)):
-            xerr = [[r["R1"] - r["R1 lo"]], [r["R1 hi"] - r["R1"]]]
-            yerr = [[r["R2"] - r["R2 lo"]], [r["R2 hi"] - r["R2"]]]
+        if pd.notna(r.get(f"{x} lo", np.nan)):
+            xerr = [[r[x] - r[f"{x} lo"]], [r[f"{x} hi"] - r[x]]]
+            yerr = [[r[y] - r[f"{y} lo"]], [r[f"{y} hi"] - r[y]]]
         else:
-            xerr, yerr = r.get("R1 std", np.nan), r.get("R2 std", np.nan)
-        ax.errorbar(r["R1"], r["R2"], xerr=xerr, yerr=yerr, fmt=style[1], color=style[0], capsize=3, label=r["policy"])
+            xerr, yerr = r.get(f"{x} std", np.nan), r.get(f"{y} std", np.nan)
+        ax.errorbar(r[x], r[y], xerr=xerr, yerr=yerr, fmt=style[1], color=style[0], capsize=3, label=r["policy"])
     orig = df[df.policy == "original"].iloc[0]
-    ax.axvline(orig.R1, color="C7", lw=0.6, ls=":")
-    ax.axhline(orig.R2, color="C7", lw=0.6, ls=":")
-    ax.set(xlabel="$R^1$", ylabel="$R^2$", title=title or "Trade-off plane")
+    ax.axvline(orig[x], color="C7", lw=0.6, ls=":")
+    ax.axhline(orig[y], color="C7", lw=0.6, ls=":")
+    ax.set(xlabel=f"$R^{objectives[0]}$", ylabel=f"$R^{objectives[1]}$", title=title or "Trade-off plane")
     ax.legend(fontsize=7)
     return fig
 
 
-def front(points: dict[str, np.ndarray], ax=None, title: str = ""):
-    """Pareto fronts: {label: (N, 2) returns}."""
+def tradeoff_planes(df: pd.DataFrame, title: str = ""):
+    """:func:`tradeoff` in every plane (R^i, R^j), i < j: one plane for two objectives, three for three, ..."""
+    n = sum(1 for c in df.columns if str(c)[0] == "R" and str(c)[1:].isdigit())
+    return _planes(n, lambda ax, ij: tradeoff(df, ax=ax, objectives=ij, title=_plane(ij)), title)
+
+
+def front(points: dict[str, np.ndarray], ax=None, title: str = "", objectives: tuple[int, int] = (1, 2)):
+    """Pareto fronts: {label: (N, n_obj) returns}, in the plane ``objectives`` = (i, j)."""
     fig, ax = _fig(ax, (5, 4))
-    for j, (label, P) in enumerate(points.items()):
+    i, j = (o - 1 for o in objectives)
+    for c, (label, P) in enumerate(points.items()):
         P = np.asarray(P)
         kw = {"s": 4, "alpha": 0.3} if label.startswith("dataset") else {"s": 30}
-        ax.scatter(P[:, 0], P[:, 1], color=f"C{j}", label=label, **kw)
-    ax.set(xlabel="$R^1$", ylabel="$R^2$", title=title or "Returns across preferences")
+        ax.scatter(P[:, i], P[:, j], color=f"C{c}", label=label, **kw)
+    ax.set(xlabel=f"$R^{objectives[0]}$", ylabel=f"$R^{objectives[1]}$", title=title or "Returns across preferences")
     ax.legend(fontsize=8)
+    return fig
+
+
+def front_planes(points: dict[str, np.ndarray], title: str = ""):
+    """:func:`front` in every plane (R^i, R^j), i < j."""
+    n = np.asarray(next(iter(points.values()))).shape[1]
+    return _planes(n, lambda ax, ij: front(points, ax=ax, objectives=ij, title=_plane(ij)), title)
+
+
+def _plane(ij) -> str:
+    return f"$R^{ij[0]}$ against $R^{ij[1]}$"
+
+
+def _planes(n_obj: int, draw, title: str):
+    pairs = list(combinations(range(1, n_obj + 1), 2))
+    fig, axes = plt.subplots(1, len(pairs), figsize=(5 * len(pairs), 4), layout="constrained", squeeze=False)
+    for ax, ij in zip(axes[0], pairs):
+        draw(ax, ij)
+    if title:
+        fig.suptitle(title)
     return fig
 
 

@@ -181,9 +181,11 @@ def _windows(data: Trajectories, W: int, rng: np.random.Generator, batch: int):
     return t(data.obs), t(data.actions), t(data.rtg), t(data.timesteps).long(), torch.as_tensor(data.preference[i])
 
 
-def evaluate(model: MODT, env: str, preference, seeds, T: int = 500, target=None, progress=False) -> Returns:
-    """Roll the policy out greedily at ω, all seeds in lockstep."""
-    ep = rollout(MODTActor(model, target), envs.resolve(env), preference, list(seeds), T=T, progress=progress)
+def evaluate(model, env: str, preference, seeds, T: int = 500, target=None, progress=False) -> Returns:
+    """Roll the policy out greedily at ω, all seeds in lockstep; ``model`` a MODT(P) or any actor of the
+    sampler's protocol (:class:`trex_core.sampling.Actor`)."""
+    actor = MODTActor(model, target) if isinstance(model, MODT) else model
+    ep = rollout(actor, envs.resolve(env), preference, list(seeds), T=T, progress=progress)
     return Returns(ep.returns, np.asarray(seeds), ep.preference)
 
 

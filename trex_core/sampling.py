@@ -99,12 +99,25 @@ def check_preference(w, n_obj: int) -> np.ndarray:
     return w.astype(np.float32)
 
 
+def probe_preferences(n_obj: int) -> list[tuple[float, ...]]:
+    """The preferences at which training checks a policy (a behaviour learner's probe, MODT(P)'s checkpoint
+    selection): the paper's three for two objectives; else the centre of the simplex and, for each objective,
+    a preference that favours it (0.6 on it, the rest shared)."""
+    if n_obj == 2:
+        return [(0.25, 0.75), (0.5, 0.5), (0.75, 0.25)]
+    rest = 0.4 / (n_obj - 1)
+    favour = [tuple(0.6 if j == i else rest for j in range(n_obj)) for i in range(n_obj)]
+    return [tuple(1 / n_obj for _ in range(n_obj)), *favour]
+
+
 def simplex_grid(n_points: int, n_obj: int = 2) -> np.ndarray:
-    """Evenly spaced preferences (two objectives: (0,1), ..., (1,0))."""
-    if n_obj != 2:
-        raise ValueError(f"an evenly spaced grid is built for 2 objectives; got {n_obj}")
-    a = np.linspace(0, 1, n_points)
-    return np.stack([a, 1 - a], 1).astype(np.float32)
+    """Evenly spaced preferences on the simplex: pymoo's Das-Dennis reference directions with ``n_points`` points
+    along each edge (two objectives: (0, 1), (1/(n-1), 1 - 1/(n-1)), ..., (1, 0); three: C(n_points + 1, 2))."""
+    from pymoo.util.ref_dirs import get_reference_directions
+
+    if n_points < 2 or n_obj < 2:
+        raise ValueError(f"a grid needs n_points >= 2 and n_obj >= 2; got n_points={n_points}, n_obj={n_obj}")
+    return get_reference_directions("das-dennis", n_obj, n_partitions=n_points - 1).astype(np.float32)
 
 
 def rollout(

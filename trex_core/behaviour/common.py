@@ -2,11 +2,12 @@
 the layout of the exported policies' checkpoints.
 
 A learner trains in chunks of environment steps; after every chunk its deterministic policy is rolled out once
-at each of the paper's three preferences (:func:`probe`, on seeds apart from training) and the chunk with the
-best mean w·R is kept (:func:`log_chunk`); at the end that chunk becomes the run's ``behaviour.pt``
-(:func:`export_best`). A behaviour learner on a short budget can collapse late in training (CAPQL to standing
-still, PPO to a worse gait); the best chunk guards against it. An exported policy's checkpoint is
-``{"model": state_dict, "config": {"kind": learner, sizes...}}`` and rebuilds with torch alone.
+at each probe preference (:func:`probe`; :func:`trex_core.sampling.probe_preferences`: the paper's three for two
+objectives; on seeds apart from training) and the chunk with the best mean w·R is kept (:func:`log_chunk`); at the
+end that chunk becomes the run's ``behaviour.pt`` (:func:`export_best`). A behaviour learner on a short budget
+can collapse late in training (CAPQL to standing still, PPO to a worse gait); the best chunk guards against it.
+An exported policy's checkpoint is ``{"model": state_dict, "config": {"kind": learner, sizes...}}`` and
+rebuilds with torch alone (:class:`ExportedPolicy`).
 """
 
 from __future__ import annotations
@@ -19,9 +20,6 @@ import torch.nn as nn
 
 from .. import artifacts, envs, sampling
 from ..seeding import seeds
-
-#: the preferences at which every chunk's probe rolls the policy out (the paper's three)
-PROBE_PREFERENCES = ((0.25, 0.75), (0.5, 0.5), (0.75, 0.25))
 
 
 class ExportedPolicy(nn.Module):
@@ -52,17 +50,17 @@ def mlp(d: int, net_arch, activation) -> tuple[nn.Sequential, int]:
 def probe(act, env_id: str, seed: int) -> list[list[float]]:
     """Deterministic returns R of ``act(obs, w) -> actions`` at each probe preference, one episode each, on the
     probe seeds of training seed ``seed`` (:func:`trex_core.seeding.seeds`)."""
-    T = envs.spec(env_id).max_steps
-    first = seeds("probe", seed)
+    spec, first = envs.spec(env_id), seeds("probe", seed)
     return [
-        sampling.rollout(sampling.FunctionActor(act), env_id, w, [first + i], T=T).returns[0].tolist()
-        for i, w in enumerate(PROBE_PREFERENCES)
+        sampling.rollout(sampling.FunctionActor(act), spec.env_id, w, [first + i], T=spec.max_steps).returns[0].tolist()
+        for i, w in enumerate(sampling.probe_preferences(spec.n_obj))
     ]
 
 
 def score(returns: list[list[float]]) -> float:
     """Mean scalarised return w·R over the probe preferences."""
-    return float(np.mean([np.dot(w, R) for w, R in zip(PROBE_PREFERENCES, returns)]))
+    prefs = sampling.probe_preferences(len(returns[0]))
+    return float(np.mean([np.dot(w, R) for w, R in zip(prefs, returns)]))
 
 
 def log_chunk(meta: dict, act, export, env_id: str, seed: int, n: int, t0: float, best_path: Path) -> dict:

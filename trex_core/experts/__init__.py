@@ -5,11 +5,12 @@ paper's (:mod:`.quality`)."""
 from .d4morl import load as load_d4morl
 from .evaluation import evaluate_behaviour, evaluate_expert, hypervolume, reference_point
 from .recipe import RECIPES, ExpertConfig, default_config, train_expert
-from .registry import card, default_path, load, recorded_body, ship
+from .registry import behaviour_policy, card, default_path, load, recorded_body, ship
 
 __all__ = [
     "RECIPES",
     "ExpertConfig",
+    "behaviour_policy",
     "card",
     "default_config",
     "default_path",

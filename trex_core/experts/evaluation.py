@@ -20,9 +20,22 @@ def grid(cfg, preferences=None) -> list[tuple[float, ...]]:
     """The evaluated preferences of an :class:`~.recipe.ExpertConfig`: ``preferences`` (each checked to lie on
     the simplex), else the evenly spaced grid of ``cfg.eval_points``; the paper's three are always added."""
     n_obj = envs.spec(cfg.env).n_obj
-    base = [check_preference(w, n_obj) for w in preferences] if preferences else simplex_grid(cfg.eval_points)
+    base = [check_preference(w, n_obj) for w in preferences] if preferences else simplex_grid(cfg.eval_points, n_obj)
     points = [tuple(round(float(x), 6) for x in w) for w in base]
-    return points + [w for w in paper.PREFERENCES if w not in points]
+    return points + [w for w in paper.PREFERENCES if w not in points and len(w) == n_obj]
+
+
+def _row(w, R: np.ndarray) -> dict:
+    """One evaluated preference: w1..wn, R1..Rn (mean over episodes), their standard deviations, w·R, paper?"""
+    row = {f"w{i + 1}": x for i, x in enumerate(w)}
+    row |= {f"R{i + 1}": float(v) for i, v in enumerate(R.mean(0))}
+    row |= {f"R{i + 1} std": float(v) for i, v in enumerate(R.std(0))}
+    return row | {"w.R": float((R @ np.asarray(w)).mean()), "paper": w in paper.PREFERENCES}
+
+
+def objectives(table: pd.DataFrame) -> list[str]:
+    """The return columns R1..Rn of an evaluation table."""
+    return sorted((c for c in table.columns if c[0] == "R" and c[1:].isdigit()), key=lambda c: int(c[1:]))
 
 
 def evaluate_expert(model: MODT, cfg, progress: bool = True, preferences=None) -> pd.DataFrame:
@@ -30,19 +43,7 @@ def evaluate_expert(model: MODT, cfg, progress: bool = True, preferences=None) -
     seeds = [cfg.eval_seed + j for j in range(cfg.eval_episodes)]
     rows = []
     for w in tqdm(grid(cfg, preferences), desc="evaluating expert", disable=not progress):
-        r = evaluate(model, cfg.env, w, seeds, cfg.T)
-        rows.append(
-            {
-                "w1": w[0],
-                "w2": w[1],
-                "R1": r.mean[0],
-                "R2": r.mean[1],
-                "R1 std": r.std[0],
-                "R2 std": r.std[1],
-                "w.R": float(r.scalarised.mean()),
-                "paper": w in paper.PREFERENCES,
-            }
-        )
+        rows.append(_row(w, evaluate(model, cfg.env, w, seeds, cfg.T).per_episode))
     return pd.DataFrame(rows)
 
 
@@ -52,17 +53,7 @@ def evaluate_behaviour(policy, cfg) -> pd.DataFrame:
     actor = FunctionActor(lambda o, w: policy(o, w))
     rows = []
     for w in grid(cfg):
-        R = rollout(actor, envs.resolve(cfg.env), w, seeds, cfg.T).returns
-        rows.append(
-            {
-                "w1": w[0],
-                "w2": w[1],
-                "R1": R[:, 0].mean(),
-                "R2": R[:, 1].mean(),
-                "w.R": float((R @ np.asarray(w)).mean()),
-                "paper": w in paper.PREFERENCES,
-            }
-        )
+        rows.append(_row(w, rollout(actor, envs.resolve(cfg.env), w, seeds, cfg.T).returns))
     return pd.DataFrame(rows)
 
 

@@ -23,15 +23,15 @@ from pathlib import Path
 import numpy as np
 from tqdm import tqdm
 
-from .. import artifacts, envs, paper
+from .. import artifacts, envs
 from ..behaviour import BehaviourConfig, collector
 from ..behaviour import train as train_behaviour
 from ..modt import MODT
 from ..policies import TrainConfig, train
-from ..sampling import FunctionActor, rollout
+from ..sampling import FunctionActor, probe_preferences, rollout
 from ..seeding import seeds
 from . import d4morl
-from .evaluation import evaluate_behaviour, evaluate_expert, hypervolume, reference_point
+from .evaluation import evaluate_behaviour, evaluate_expert, hypervolume, objectives, reference_point
 
 
 def _modt() -> TrainConfig:
@@ -138,7 +138,8 @@ def train_expert(
         model, log = MODT.from_checkpoint(ckpt), ckpt["train_log"]
     else:
         resume = workdir / "modt_resume.pt"
-        model, log = train(data, cfg.env, cfg.modt, paper.PREFERENCES, cfg.T, resume, desc="training MODT(P)")
+        select = probe_preferences(envs.spec(cfg.env).n_obj)  # two objectives: the paper's three
+        model, log = train(data, cfg.env, cfg.modt, select, cfg.T, resume, desc="training MODT(P)")
         log = {k: log[k] for k in ("best_step", "best_score", "wall_s", "evals")}
         artifacts.save_checkpoint(
             model_path, model.checkpoint(recipe_key=modt_key, train_log=log, body=envs.body(cfg.env))
@@ -146,7 +147,7 @@ def train_expert(
     wall["modt_s"] = log["wall_s"]
     table = evaluate_expert(model, cfg, progress)
     table.to_csv(workdir / "evaluation.csv", index=False)
-    front = table[~table.paper][["R1", "R2"]].values
+    front = table[~table.paper][objectives(table)].values
     ref = reference_point(cfg.env, front)
     first = seeds("dataset", cfg.dataset_seed)
     info = {
@@ -184,7 +185,7 @@ def train_expert(
     if behaviour is not None:
         btable = evaluate_behaviour(behaviour, cfg)
         btable.to_csv(workdir / "behaviour_evaluation.csv", index=False)
-        info["hypervolume"]["behaviour"] = hypervolume(btable[~btable.paper][["R1", "R2"]].values, ref)
+        info["hypervolume"]["behaviour"] = hypervolume(btable[~btable.paper][objectives(btable)].values, ref)
         info["behaviour_evaluation"] = btable.to_dict(orient="records")
     artifacts.save_json(workdir / "card.json", info)
     return model, info

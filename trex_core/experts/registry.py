@@ -1,7 +1,9 @@
 """The shipped experts: where each one is, loading one (with its sizes and body checked), its card, shipping one.
 
 The experts shipped with the package sit beside this file as ``<env>.pt`` (loaded with torch alone, ``{"model",
-"config", "body"}``) and ``<env>.json`` (their card: recipe, dataset, training log, evaluation).
+"config", "body"}``) and ``<env>.json`` (their card: recipe, dataset, training log, evaluation). Some behaviour
+policies they were distilled from are shipped too, in ``behaviour/<env>.pt`` (a policy that is not a MODT(P), to
+explain with ``trex pla --policy trex_core.experts.registry:behaviour_policy``).
 """
 
 from __future__ import annotations
@@ -51,6 +53,19 @@ def load(path: Path, env: str | None = None, check_body: bool = True) -> MODT:
         if check_body:
             envs.check_body(recorded_body(path, ckpt), env, f"expert {path}")
     return model
+
+
+def behaviour_policy(env: str):
+    """The shipped behaviour policy of ``env``'s expert as a function ``(obs, ω) -> action`` (deterministic):
+    a factory for ``--policy``. A clear error naming the shipped ones when there is none."""
+    from ..behaviour import load_policy
+
+    path = HERE / "behaviour" / f"{envs.short_name(env)}.pt"
+    if not path.exists():
+        shipped = sorted(q.stem for q in (HERE / "behaviour").glob("*.pt"))
+        raise FileNotFoundError(f"no behaviour policy is shipped for {env!r} (shipped: {shipped})")
+    policy = load_policy(artifacts.load_checkpoint(path))
+    return lambda obs, w: policy(obs, w)
 
 
 def card(env: str) -> dict:

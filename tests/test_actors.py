@@ -1,0 +1,78 @@
+"""Your own policy: ``--policy MODULE:FACTORY`` and ``run_cell(actor=...)``, and the errors before any work."""
+
+import numpy as np
+import pytest
+
+from trex_core import actors, book, cli, envs, experts, pipeline
+
+
+def _smoke(tmp_path, env="ant", **kw):
+    cfg = book.cell_config(env, (0.5, 0.5), "smoke", m=3, T=30, l=10, alpha=2, k_max=2, proxy_steps=2)
+    return pipeline.CellConfig(**{**cfg.__dict__, "runs": str(tmp_path), "controls": 1, "proxy_seeds": 1, **kw})
+
+
+def test_a_plain_function_from_a_file_explains_end_to_end(tmp_path, monkeypatch):
+    (tmp_path / "mine.py").write_text(
+        "import numpy as np\n\ndef make(env_id):\n    assert env_id == 'trex/MO-Ant-v0'\n"
+        "    return lambda obs, w: np.tanh(obs[:, :8] * w[0])\n"
+    )
+    monkeypatch.chdir(tmp_path)
+    res = pipeline.run_cell(_smoke(tmp_path, policy="mine:make"), progress=False)
+    assert res.embeddings.vectors.shape[0] == len(res.segments)  # model-free features: no transformer
+    assert res.table.policy.tolist()[:2] == ["expert", "original"] and res.table.R1[:2].notna().all()
+    cached = pipeline.run_cell(_smoke(tmp_path, policy=f"{tmp_path / 'mine.py'}:make"), progress=False)
+    assert cached.episodes.obs.shape == res.episodes.obs.shape
+
+
+def test_the_shipped_ppo_behaviour_policy_as_an_actor(tmp_path):
+    """The stable-baselines3 PPO policy the recipe trains (exported to torch), handed over from Python."""
+    fn = experts.behaviour_policy("ant")
+    res = pipeline.run_cell(_smoke(tmp_path), actor=fn, actor_id="ant-ppo-behaviour", progress=False)
+    assert res.table is not None and (res.directory / "encoding" / "key.json").exists()
+    with pytest.raises(ValueError, match="needs actor_id"):
+        pipeline.run_cell(_smoke(tmp_path), actor=fn, progress=False)
+    with pytest.raises(FileNotFoundError, match="no behaviour policy is shipped for 'swimmer'"):
+        experts.behaviour_policy("swimmer")
+
+
+@pytest.mark.parametrize(
+    ("source", "policy", "message"),
+    [
+        ("", "nocolon", "expected MODULE:FACTORY"),
+        ("", "no_such_module_xyz:make", "cannot import 'no_such_module_xyz'"),
+        ("def other(env_id):\n    return None\n", "bad:make", "has no callable 'make'"),
+        ("def make(env_id):\n    return 3\n", "bad:make", "returned int; expected an actor"),
+        (
+            "import numpy as np\ndef make(env_id):\n    return lambda o, w: np.zeros((len(o), 3))\n",
+            "bad:make",
+            r"actions of shape \(2, 3\) for 2 observations; trex/MO-Ant-v0 expects \(2, 8\)",
+        ),
+    ],
+)
+def test_a_bad_policy_is_named_before_any_work(tmp_path, monkeypatch, capsys, source, policy, message):
+    if source:
+        name = f"bad_{abs(hash(source)) % 10**8}"  # a fresh module per case (an imported module stays imported)
+        (tmp_path / f"{name}.py").write_text(source)
+        policy = policy.replace("bad:", f"{name}:")
+    monkeypatch.chdir(tmp_path)
+    with pytest.raises(ValueError, match=message):
+        actors.load(policy, "ant")
+    rc = cli.main(["pla", "--env", "ant", "--policy", policy, "--runs", str(tmp_path / "runs"), "--quiet"])
+    assert rc == 2 and "--policy" in capsys.readouterr().err
+    assert not (tmp_path / "runs").exists()
+
+
+def test_an_actor_of_the_protocol_is_taken_as_it_is():
+    class Zero:
+        def reset(self, n, w):
+            self.n = n
+
+        def act(self, obs):
+            return np.zeros((len(obs), envs.spec("swimmer").act_dim))
+
+        def update(self, actions, rewards):
+            pass
+
+    z = Zero()
+    assert actors.as_actor(z) is z
+    actors.check(z, "swimmer")
