@@ -38,5 +38,10 @@ parts:
       - file: book/paper_audit
       - file: book/claims
       - file: book/stability
+  - caption: Beyond the paper
+    chapters:
+      - file: book/own_policy
+  - caption: About this book
+    chapters:
       - file: book/reproduce
       - file: book/provenance

@@ -76,3 +76,15 @@ def test_an_actor_of_the_protocol_is_taken_as_it_is():
     z = Zero()
     assert actors.as_actor(z) is z
     actors.check(z, "swimmer")
+
+
+def test_a_policy_cell_never_shares_the_expert_cells_folder(tmp_path):
+    cfg = _smoke(tmp_path)
+    res = pipeline.run_cell(
+        cfg, actor=experts.behaviour_policy("ant"), actor_id="ant-ppo@v1", progress=False, until="clustering"
+    )
+    other = pipeline.run_cell(
+        cfg, actor=experts.behaviour_policy("ant"), actor_id="ant-ppo@v2", progress=False, until="clustering"
+    )
+    assert res.directory != other.directory != cfg.directory
+    assert res.directory.parent == cfg.directory.parent and res.directory.name.startswith("seed0-ant-ppo-")

@@ -5,7 +5,9 @@ The factory takes the environment id and returns either an actor (the sampler's 
 ``update(actions, rewards)``) or a function ``(obs, ω) -> action`` (wrapped in a
 :class:`~trex_core.sampling.FunctionActor`). ``MODULE`` is an importable module (the current folder is searched
 first) or a ``.py`` file. :func:`load` checks everything before any work: the import, what the factory returns,
-and the shape of the actions on a batch of reset observations.
+and the shape of the actions on a batch of reset observations. The cache key of such a cell names the factory
+and a digest of its module's file; a factory whose policy loads weights from elsewhere names them in a
+``trex_id`` attribute of what it returns (the shipped behaviour policies do).
 
 A policy that is not a MODT(P) has no transformer to encode sub-trajectories with, so its cell uses the
 model-free encoder (:class:`trex_core.encoding.FeatureEncoder`); the proxies are MODT(P)s trained on its D_k as
@@ -43,7 +45,9 @@ def load(policy: str, env) -> tuple[object, str]:
     actor = as_actor(factory(spec.env_id), f"--policy {policy!r}")
     check(actor, spec, f"--policy {policy!r}")
     source = getattr(module, "__file__", None)
-    return actor, f"{policy}@{artifacts.file_digest(Path(source)) if source else 'builtin'}"
+    weights = getattr(actor, "trex_id", None) or getattr(getattr(actor, "fn", None), "trex_id", None)
+    code = artifacts.file_digest(Path(source)) if source else "builtin"
+    return actor, f"{policy}@{code}" + (f"+{weights}" if weights else "")
 
 
 def as_actor(obj, what: str = "the policy"):

@@ -143,6 +143,7 @@ def jobs() -> list[tuple[str, Path, dict]]:
         "paper_audit.ipynb",
         "claims.ipynb",
         "stability.ipynb",
+        "own_policy.ipynb",
     ):
         out.append((nb, Path(nb), {}))
     return out
@@ -159,7 +160,7 @@ def default_tree(profile: str | None) -> Path | None:
 
 
 def stage_tree(dest: Path) -> Path:
-    """Copy the book's static part (config, toc, markdown pages, data) to ``dest``: a book that builds on its own.
+    """Copy the book's static part (config, toc, markdown pages) to ``dest``: a book that builds on its own.
 
     Used to build a smoke-profile book without touching the committed one; returns ``dest/book``.
     """
@@ -171,7 +172,6 @@ def stage_tree(dest: Path) -> Path:
         shutil.copy(ROOT / f, dest / f)
     for f in (ROOT / "book").glob("*.md"):
         shutil.copy(f, dest / "book" / f.name)
-    shutil.copytree(ROOT / "book" / "data", dest / "book" / "data", dirs_exist_ok=True)
     return dest / "book"
 
 

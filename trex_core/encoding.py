@@ -61,13 +61,18 @@ class TransformerEncoder:
 
 
 class FeatureEncoder:
-    """Model-free: z-scored observations and actions of the sub-trajectory, flattened."""
+    """Model-free: z-scored observations and actions of the sub-trajectory, flattened; z-scored with the data's own
+    statistics, or with those of ``reference`` (to place another D_k in the same space)."""
 
     name = "features"
 
+    def __init__(self, reference: Segments | None = None):
+        self.reference = reference
+
     def encode(self, seg: Segments) -> np.ndarray:
         x = np.concatenate([seg.obs, seg.actions], axis=-1)
-        flat = x.reshape(-1, x.shape[-1])
+        ref = x if self.reference is None else np.concatenate([self.reference.obs, self.reference.actions], axis=-1)
+        flat = ref.reshape(-1, ref.shape[-1])
         z = (x - flat.mean(0)) / safe_std(flat)
         return z.reshape(len(seg), -1).astype(np.float32)
 

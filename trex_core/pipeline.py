@@ -10,6 +10,7 @@ where it stopped and a damaged file is computed again.
 
 from __future__ import annotations
 
+import re
 import time
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
@@ -182,7 +183,7 @@ def run_cell(
         expert = experts.load(expert_path, spec)
         expert_id, encoder, actor = artifacts.file_digest(expert_path), cfg.encoder, MODTActor(expert)
     w = np.asarray(cfg.preference, np.float32)
-    root = cfg.directory
+    root = cfg.directory if expert is not None else cfg.directory.with_name(f"{cfg.directory.name}-{_slug(expert_id)}")
     if not readonly:
         root.mkdir(parents=True, exist_ok=True)
         artifacts.save_json(root / "config.json", {**asdict(cfg), "expert_path": str(expert_path), "actor": expert_id})
@@ -285,6 +286,13 @@ def load_cell(cfg: CellConfig) -> CellResult:
         return run_cell(cfg, progress=False, readonly=True)
     except cache.NotComputed as e:
         raise cache.NotComputed(f"cell {cfg.env} at ω = {cfg.preference} (seed {cfg.seed}) was not run: {e}") from e
+
+
+def _slug(actor_id: str) -> str:
+    """A folder name for a policy that is not the expert: its name's letters and a digest of the whole id, so two
+    policies (or two versions of one) never share a cell's folder."""
+    name = re.sub(r"[^A-Za-z0-9]+", "-", actor_id.split("@")[0]).strip("-")[:40]
+    return f"{name}-{artifacts.digest(actor_id)[:8]}"
 
 
 def _csv(df: pd.DataFrame, path: Path) -> None:

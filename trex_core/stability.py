@@ -73,6 +73,18 @@ def summary(resampled: pd.DataFrame) -> pd.DataFrame:
     )
 
 
+def agreement(policy_cell, expert_cell) -> float:
+    """How alike two cells' clusterings are when they explain different policies at one preference (a policy
+    that is not a MODT(P), encoded with the model-free features, and the MODT(P) expert): the expert cell's
+    sub-trajectories in the policy cell's feature space (z-scored with its statistics), each assigned to the
+    policy cell's nearest centroid, against the expert cell's own clusters (adjusted Rand index; 1: the same
+    partition of the expert's D_k, 0: chance)."""
+    from .encoding import FeatureEncoder
+
+    vectors = FeatureEncoder(reference=policy_cell.segments).encode(expert_cell.segments)
+    return float(adjusted_rand_score(expert_cell.clusters.labels, assign(vectors, policy_cell.clusters)))
+
+
 def match(reference: Clusters, other: Clusters) -> dict[int, int]:
     """{cluster of ``other``: the cluster of ``reference`` it is matched to}, one to one on centroid distance;
     with different k, the surplus clusters stay unmatched."""

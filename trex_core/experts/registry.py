@@ -65,7 +65,12 @@ def behaviour_policy(env: str):
         shipped = sorted(q.stem for q in (HERE / "behaviour").glob("*.pt"))
         raise FileNotFoundError(f"no behaviour policy is shipped for {env!r} (shipped: {shipped})")
     policy = load_policy(artifacts.load_checkpoint(path))
-    return lambda obs, w: policy(obs, w)
+
+    def act(obs, w):
+        return policy(obs, w)
+
+    act.trex_id = artifacts.file_digest(path)  # the weights, in the cache key of a cell on this policy
+    return act
 
 
 def card(env: str) -> dict:
