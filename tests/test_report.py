@@ -254,3 +254,20 @@ def test_the_papers_tables_are_package_data():
     assert any(fnmatch.fnmatch(rel, pattern) for pattern in shipped)
     t = paper.table("ant")
     assert set(t.preference) == {paper.tag(w) for w in paper.PREFERENCES} and (t.env == paper.NAMES["ant"]).all()
+
+
+def test_proxy_gap_with_its_interval():
+    from types import SimpleNamespace
+
+    from trex_core.policies import Returns
+
+    rng = np.random.default_rng(0)
+    w = np.array([0.5, 0.5])
+
+    def ret(m, sd=1.0):
+        return Returns(np.asarray(m, float) + sd * rng.standard_normal((10, 2)), np.arange(10), w)
+
+    returns = {"expert": ret([100.0, 100.0])} | {f"original.s{s}": ret([90.0 + s, 90.0]) for s in range(3)}
+    g = report.proxy_gap(SimpleNamespace(config=SimpleNamespace(preference=(0.5, 0.5)), returns=returns))
+    assert g["gap"] == pytest.approx((g["π_k w·R"] - g["expert w·R"]) / g["expert w·R"])
+    assert g["gap lo"] < g["gap"] < g["gap hi"] < 0 and g["gap"] == pytest.approx(-0.095, abs=0.01)

@@ -68,6 +68,25 @@ def single_run_table(res) -> pd.DataFrame:
     return attribution.table(w, r["expert"].mean, r["original.s0"].mean, comp, None, stds)
 
 
+def proxy_gap(res, seed: int = 0) -> dict:
+    """A cell's proxy gap: π_k's w·R against the expert's, (w·R_k - w·R_E) / |w·R_E|, with its 95% interval over
+    π_k's training seeds and the report episodes (:func:`trex_core.statistics.gap_interval`)."""
+    from . import statistics
+
+    w = np.asarray(res.config.preference, float)
+    seeds = sorted(n for n in res.returns if re.fullmatch(r"original\.s\d+", n))
+    expert = statistics.estimate([res.returns["expert"].per_episode])
+    proxy = statistics.estimate([res.returns[n].per_episode for n in seeds])
+    gap, lo, hi = statistics.gap_interval(w, expert, proxy, np.random.default_rng(seed))
+    return {
+        "expert w·R": float(expert.mean @ w),
+        "π_k w·R": float(proxy.mean @ w),
+        "gap": gap,
+        "gap lo": lo,
+        "gap hi": hi,
+    }
+
+
 def describe(table: pd.DataFrame) -> str:
     """Plain sentences on one cell's table: which removal moves the trade-off most, and how."""
     comp = table[table.policy.str.match(r"c\d") & table.R1.notna()]

@@ -113,6 +113,18 @@ def attribution_intervals(w, k: Estimate, c: Estimate, rng: np.random.Generator)
     return out
 
 
+def gap_interval(w, expert: Estimate, proxy: Estimate, rng: np.random.Generator) -> tuple[float, float, float]:
+    """The proxy gap (w·R_k - w·R_E) / |w·R_E| of π_k against the expert, with its 95% interval (joint draws with
+    one Welch-Satterthwaite t scale, as :func:`attribution_intervals`)."""
+    w = np.asarray(w, float)
+    scale = _t_scale(welch_dof(expert, proxy), rng, DRAWS)
+    e = (expert.mean + _normal(expert, rng, DRAWS) * scale) @ w
+    k = (proxy.mean + _normal(proxy, rng, DRAWS) * scale) @ w
+    lo, hi = interval((k - e) / np.abs(e))
+    gap = float((proxy.mean @ w - expert.mean @ w) / abs(expert.mean @ w))
+    return gap, lo, hi
+
+
 def return_intervals(est: Estimate, rng: np.random.Generator) -> dict[str, tuple[float, float]]:
     R = draws(est, rng)
     return {f"R{i + 1}": interval(R[:, i]) for i in range(R.shape[1])}
