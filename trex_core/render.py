@@ -32,6 +32,7 @@ CAMERA = {
     "halfcheetah": {"distance": 2.8, "elevation": -15.0, "azimuth": 90.0},
     "ant": {"distance": 4.5, "elevation": -30.0, "azimuth": 90.0},
     "swimmer": {"distance": 3.0, "elevation": -70.0, "azimuth": 90.0},
+    "mo-hopper-v5": {"distance": 3.0, "elevation": -10.0, "azimuth": 90.0},
 }
 CAMERA_DEFAULT = {"distance": 5.0, "elevation": -20.0, "azimuth": 90.0}
 

@@ -25,7 +25,7 @@ def significance(table: pd.DataFrame, n_episodes: int, z: float = 2.0) -> pd.Dat
     """For every pi_c row: is |R^i_k - R^i_c| larger than z standard errors of the difference (per objective)?"""
     orig = table[table.policy == "original"].iloc[0]
     out = table[table.policy.str.match(r"c\d") & table.R1.notna()].copy()
-    for i in (1, 2):
+    for i in _objectives(table.columns):
         se = np.sqrt((orig[f"R{i} std"] ** 2 + out[f"R{i} std"] ** 2) / n_episodes)
         out[f"sig{i}"] = (orig[f"R{i}"] - out[f"R{i}"]).abs() > z * np.maximum(se, 1e-9)
     return out
@@ -35,9 +35,9 @@ def beyond_noise(table: pd.DataFrame, n_episodes: int, z: float = 2.0) -> str:
     """One sentence: which pi_c moved which objective by more than z standard errors (see :func:`significance`)."""
     sig = significance(table, n_episodes, z)
     moved = [
-        f"{r.policy} on " + " and ".join(f"R^{i}" for i in (1, 2) if r[f"sig{i}"])
+        f"{r.policy} on " + " and ".join(f"R^{i}" for i in _objectives(table.columns) if r[f"sig{i}"])
         for _, r in sig.iterrows()
-        if r.sig1 or r.sig2
+        if any(r[f"sig{i}"] for i in _objectives(table.columns))
     ]
     return f"Beyond noise (|R_k − R_c| > {z:g} standard errors): {', '.join(moved) or 'none'}."
 
@@ -96,7 +96,9 @@ def describe(table: pd.DataFrame) -> str:
     far = comp.loc[comp.dR.idxmax()]
 
     def move(r):
-        return ", ".join(f"R^{i} {'down' if r[f'dR{i}'] > 0 else 'up'} {abs(r[f'dR{i}']):.1%}" for i in (1, 2))
+        return ", ".join(
+            f"R^{i} {'down' if r[f'dR{i}'] > 0 else 'up'} {abs(r[f'dR{i}']):.1%}" for i in _objectives(table.columns)
+        )
 
     s = f"The largest trade-off shift (RAS) comes from removing {top.policy}: {move(top)} (RAS {top.RAS:.3f})."
     if far.policy != top.policy:
