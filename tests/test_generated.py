@@ -39,3 +39,18 @@ def test_the_readme_layout_table_names_every_module_and_only_modules_that_exist(
     }
     assert not modules - named, f"README's layout table does not name {sorted(modules - named)}"
     assert not named - modules, f"README's layout table names modules that do not exist: {sorted(named - modules)}"
+
+
+def test_the_claims_block_is_generated_from_what_the_notebooks_recorded(tmp_path, monkeypatch):
+    """Without the nine cells recorded the block says so; with them it gives every claim's two verdicts."""
+    from test_report import _interval_results
+
+    from trex_core import paper
+
+    assert generated.claims_block(tmp_path).startswith("Not yet: 0 of the 9 cells")
+    tables = _interval_results(effect=20, control_effect=0)
+    recorded = {k: {"table": t, "single_run_table": t, "timings": {"policies": 60.0}} for k, t in tables.items()}
+    monkeypatch.setattr(generated, "recorded_cells", lambda book_dir=None: recorded)
+    text = generated.claims_block(tmp_path)
+    assert text.count("| ") > 4 and "HalfCheetah at (0.5,0.5)" in text and "reproduced" in text
+    assert f"changes for 0 of {len(paper.PREFERENCES) + 1} claims" in text

@@ -244,6 +244,38 @@ def run(
         for batch in (first, then):
             for f in [pool.submit(_execute, *t, env) for t in batch]:
                 f.result()
+    record(profile, book_dir)
+
+
+def cell_results(env: str, preference, profile: str | None = None) -> dict:
+    """What a cell computed, recorded in its executed notebook (so the README's blocks are generated from the
+    committed book, not from a cache): its table, the table of its first training run alone (the paper's kind of
+    evidence) and its stages' wall times when they were computed."""
+    from . import report
+
+    res = load_cell(env, preference, profile)
+    return {
+        "table": res.table.to_csv(index=False),
+        "single_run_table": report.single_run_table(res).to_csv(index=False),
+        "timings": res.timings,
+    }
+
+
+def record(profile: str | None = None, book_dir: Path | None = None) -> int:
+    """Add :func:`cell_results` to every executed, up-to-date cell notebook that lacks them; returns how many."""
+    profile, book_dir = profile_name(profile), Path(book_dir or ROOT / "book")
+    n = 0
+    for (template, rel, params), key in zip(jobs(), keys(profile)):
+        path = book_dir / rel
+        if template != "pla.ipynb" or not path.exists() or _recorded_key(path) != key:
+            continue
+        nb = json.loads(path.read_text())
+        if "results" in nb["metadata"]["trex"]:
+            continue
+        nb["metadata"]["trex"]["results"] = cell_results(params["env"], params["preference"], profile)
+        path.write_text(json.dumps(nb, indent=1))
+        n += 1
+    return n
 
 
 def _execute(template: str, target: Path, params: dict, key: str, env: dict) -> None:
@@ -272,7 +304,12 @@ def _execute(template: str, target: Path, params: dict, key: str, env: dict) -> 
     if out.returncode != 0:
         raise RuntimeError(f"[book] {target.name} FAILED (partial notebook: {tmp}):\n{out.stderr[-3000:]}")
     nb = json.loads(tmp.read_text())
-    nb["metadata"]["trex"] = {
+    results = (
+        {"results": cell_results(params["env"], params["preference"], params["profile"])}
+        if template == "pla.ipynb"
+        else {}
+    )
+    nb["metadata"]["trex"] = results | {
         "key": key,
         "profile": params["profile"],
         "wall_s": round(time.time() - t0, 1),

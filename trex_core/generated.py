@@ -104,7 +104,70 @@ def book_block(book_dir: Path | None = None) -> str:
         f"{len(nb)} executed notebooks ({len(cells)} cells), profiles {sorted(set(nb.profile))}; papermill wall time "
         f"{nb['wall (s)'].sum() / 60:.1f} min in all "
         f"(cells {cells['wall (s)'].min():.0f}-{cells['wall (s)'].max():.0f} s each). "
-        f"Per notebook: the book's page *How this book was made*.{note}\n"
+        f"Per notebook: the book's page *How this book was made*.{note}" + _compute_sentence() + "\n"
+    )
+
+
+def _compute_sentence() -> str:
+    minutes = {k: sum(c["timings"].values()) / 60 for k, c in recorded_cells().items()}
+    if not minutes:
+        return ""
+    return (
+        f" The paper's cells' stages took {sum(minutes.values()) / 60:.1f} h to compute "
+        f"({len(minutes)} cells recorded, {min(minutes.values()):.0f}-{max(minutes.values()):.0f} min each)."
+    )
+
+
+def recorded_cells(book_dir: Path | None = None) -> dict[tuple[str, str], dict]:
+    """The results each executed, up-to-date cell notebook of the paper's nine recorded
+    (:func:`trex_core.book.cell_results`): {(env, "w1;w2"): {"table", "single_run_table", "timings"}}."""
+    import io
+
+    from . import book
+
+    book_dir = Path(book_dir or ROOT / "book")
+    out = {}
+    for (template, rel, params), key in zip(book.jobs(), book.keys("full")):
+        path = book_dir / rel
+        if template != "pla.ipynb" or params["env"] not in paper.ENVS or not path.exists():
+            continue
+        meta = json.loads(path.read_text())["metadata"].get("trex", {})
+        if meta.get("key") != key or "results" not in meta:
+            continue
+        r = meta["results"]
+        out[(params["env"], paper.tag(params["preference"]))] = {
+            "table": pd.read_csv(io.StringIO(r["table"])),
+            "single_run_table": pd.read_csv(io.StringIO(r["single_run_table"])),
+            "timings": r["timings"],
+        }
+    return out
+
+
+def claims_block(book_dir: Path | None = None) -> str:
+    """Each of the paper's claims: our verdict (N proxy seeds, intervals and the size-matched control) beside the
+    verdict the paper's own kind of evidence gives on the same cells (one training run, 2 standard errors), from
+    the results the committed cell notebooks recorded."""
+    from . import book, claims
+
+    cells = recorded_cells(book_dir)
+    if len(cells) < len(paper.ENVS) * len(paper.PREFERENCES):
+        return (
+            f"Not yet: {len(cells)} of the {len(paper.ENVS) * len(paper.PREFERENCES)} cells are executed in the full "
+            "profile with the committed code and record their results.\n"
+        )
+    cfg = book.cell_config("halfcheetah", (0.5, 0.5), "full")
+    ours = claims.check({k: c["table"] for k, c in cells.items()}, cfg.report_episodes)
+    one = claims.check({k: c["single_run_table"] for k, c in cells.items()}, cfg.report_episodes)
+    rows = [
+        {"claim": a.text, "ours (intervals, control)": a.verdict, "one run, 2 SE (the paper's bar)": b.verdict}
+        for a, b in zip(ours, one)
+    ]
+    changed = sum(a.verdict != b.verdict for a, b in zip(ours, one))
+    return (
+        _md(pd.DataFrame(rows))
+        + f"\n\nProfile `full`: N = {cfg.proxy_seeds} proxy seeds, R = {cfg.controls} random removals per cluster; "
+        f"the verdict changes for {changed} of {len(rows)} claims when the single run's bar is replaced by the "
+        "intervals and the control (the book's chapter *The paper's claims* says why for each).\n"
     )
 
 
@@ -175,7 +238,7 @@ def bodies_block() -> str:
 
 
 def render_readme(text: str) -> str:
-    blocks = {"experts": experts_block, "book": book_block, "bodies": bodies_block}
+    blocks = {"experts": experts_block, "book": book_block, "bodies": bodies_block, "claims": claims_block}
 
     def sub(m: re.Match) -> str:
         name = m.group("name")
