@@ -14,7 +14,9 @@ RAS(c) are computed on joint draws of π_k and π_c (one t scale with
 Welch-Satterthwaite degrees of freedom), and their 95% interval is
 the 2.5-97.5 percentiles of the draws. For a mean this is exactly the
 t-interval (coverage 95% for normal seed means: tested on synthetic data); for
-the nonlinear ΔR(c) and RAS(c) it is the usual Monte-Carlo propagation. With a
+the nonlinear ΔR(c) and RAS(c) it is the usual Monte-Carlo propagation; both are norms, so near 0 their draws
+are biased upwards and the point estimate (the norm of the mean ΔR^i) can lie below the interval's lower end:
+read a small ΔR(c) through its ΔR^i, whose intervals have no such bias (the claims use those). With a
 single seed the spread of the report episodes is used instead, and training-seed
 variation is not measured (the table says so). This deviates from the paper,
 which reports one run and no interval.
