@@ -130,11 +130,18 @@ def pref_tag(w) -> str:
     return "-".join(f"{x:g}" for x in w)
 
 
+#: the cells beyond the paper: environment -> preferences (three objectives: the centre and two that favour one)
+BEYOND = {"mo-hopper-v5": [(1 / 3, 1 / 3, 1 / 3), (0.6, 0.2, 0.2), (0.2, 0.2, 0.6)]}
+
+
 def jobs() -> list[tuple[str, Path, dict]]:
     """(template, output, parameters) of every notebook of the book, in the order they must run."""
     out = []
     for env in paper.ENVS:
         for w in paper.PREFERENCES:
+            out.append(("pla.ipynb", Path(f"cells/{env}_{pref_tag(w)}.ipynb"), {"env": env, "preference": list(w)}))
+    for env, prefs in BEYOND.items():
+        for w in prefs:
             out.append(("pla.ipynb", Path(f"cells/{env}_{pref_tag(w)}.ipynb"), {"env": env, "preference": list(w)}))
     for nb in (
         "experts.ipynb",
@@ -144,6 +151,7 @@ def jobs() -> list[tuple[str, Path, dict]]:
         "claims.ipynb",
         "stability.ipynb",
         "own_policy.ipynb",
+        "three_objectives.ipynb",
     ):
         out.append((nb, Path(nb), {}))
     return out

@@ -34,8 +34,10 @@ BLOCK = re.compile(
 )
 
 
-def _cards() -> dict[str, dict]:
-    return {p.stem: artifacts.load_json(p) for p in sorted(EXPERTS.glob("*.json"))}
+def _cards(paper_only: bool = True) -> dict[str, dict]:
+    """The shipped experts' cards (of the paper's environments only: the ones compared with the paper's experts)."""
+    paths = sorted(EXPERTS.glob("*.json"))
+    return {p.stem: artifacts.load_json(p) for p in paths if not paper_only or p.stem in paper.ENVS}
 
 
 def _md(df: pd.DataFrame, floatfmt: str = ".1f", **kw) -> str:
@@ -180,7 +182,7 @@ def provenance_page(book_dir: Path | None = None) -> str:
             {
                 "expert": p.name,
                 "sha256 (12)": artifacts.file_digest(p),
-                "body": json.dumps(_cards().get(p.stem, {}).get("body")) if p.stem in _cards() else "no card",
+                "body": json.dumps(_cards(False)[p.stem].get("body")) if p.stem in _cards(False) else "no card",
             }
             for p in sorted(EXPERTS.glob("*.pt"))
         ]
