@@ -23,7 +23,7 @@ import time
 from dataclasses import replace
 from pathlib import Path
 
-from . import artifacts, cache, paper
+from . import artifacts, cache, paper, provenance
 from .clustering import ClusterConfig
 from .pipeline import CellConfig
 from .policies import TrainConfig
@@ -322,43 +322,12 @@ def _execute(template: str, target: Path, params: dict, key: str, env: dict) -> 
         "profile": params["profile"],
         "wall_s": round(time.time() - t0, 1),
         "executed": time.strftime("%Y-%m-%d"),
-        "machine": machine(),
-        "versions": versions(),
+        "machine": provenance.machine(),
+        "versions": provenance.versions(),
     }
     tmp.write_text(json.dumps(nb, indent=1))
     os.replace(tmp, target)
     print(f"[book] {target.name}: done in {time.time() - t0:.0f} s", flush=True)
-
-
-def machine() -> dict:
-    """The CPU model and core count of this machine (recorded in every executed notebook)."""
-    import platform
-
-    cpu = platform.processor() or platform.machine()
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                cpu = line.split(":", 1)[1].strip()
-                break
-    except OSError:
-        pass
-    return {"cpu": cpu, "cores": os.cpu_count(), "system": platform.system()}
-
-
-#: the packages whose versions are recorded in every executed notebook
-RECORDED_PACKAGES = ("trex-core", "torch", "numpy", "mujoco", "gymnasium", "mo-gymnasium", "scikit-learn", "pandas")
-
-
-def versions() -> dict:
-    from importlib.metadata import PackageNotFoundError, version
-
-    out = {"python": sys.version.split()[0]}
-    for name in RECORDED_PACKAGES:
-        try:
-            out[name] = version(name)
-        except PackageNotFoundError:
-            out[name] = "not installed"
-    return out
 
 
 def _recorded_key(path: Path) -> str | None:
