@@ -116,7 +116,8 @@ def _compute_sentence() -> str:
         return ""
     return (
         f" The paper's cells' stages took {sum(minutes.values()) / 60:.1f} h to compute "
-        f"({len(minutes)} cells recorded, {min(minutes.values()):.0f}-{max(minutes.values()):.0f} min each)."
+        f"({len(minutes)} cells recorded, {min(minutes.values()):.0f}-{max(minutes.values()):.0f} min each; a cell "
+        "resumed after an interruption counts only its last run)."
     )
 
 
