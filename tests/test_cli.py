@@ -38,6 +38,10 @@ SMALL = [
 ]
 
 
+#: a MODT(P) of a few steps on 20-step episodes, for the recipe end to end
+TINY_MODT = "--T 20 --modt-n-layer 1 --modt-n-embd 16 --modt-context 5 --modt-steps 4 --modt-eval-every 2".split()
+
+
 def test_help_documents_every_option(capsys):
     with pytest.raises(SystemExit):
         cli.main(["pla", "--help"])
@@ -189,18 +193,7 @@ def test_expert_train_tiny_budget(tmp_path, capsys):
             "3",
             "--n-trajectories",
             "2",
-            "--T",
-            "20",
-            "--modt-n-layer",
-            "1",
-            "--modt-n-embd",
-            "16",
-            "--modt-context",
-            "5",
-            "--modt-steps",
-            "4",
-            "--modt-eval-every",
-            "2",
+            *TINY_MODT,
             "--eval-points",
             "2",
             "--eval-episodes",
@@ -241,18 +234,7 @@ def test_expert_train_tiny_budget_ppo(tmp_path, capsys):
             "16",
             "--n-trajectories",
             "2",
-            "--T",
-            "20",
-            "--modt-n-layer",
-            "1",
-            "--modt-n-embd",
-            "16",
-            "--modt-context",
-            "5",
-            "--modt-steps",
-            "4",
-            "--modt-eval-every",
-            "2",
+            *TINY_MODT,
             "--eval-points",
             "2",
             "--eval-episodes",
@@ -331,18 +313,7 @@ def test_three_objectives_end_to_end_expert_eval_and_pla(tmp_path, capsys):
             "16",
             "--n-trajectories",
             "3",
-            "--T",
-            "20",
-            "--modt-n-layer",
-            "1",
-            "--modt-n-embd",
-            "16",
-            "--modt-context",
-            "5",
-            "--modt-steps",
-            "4",
-            "--modt-eval-every",
-            "2",
+            *TINY_MODT,
             "--eval-points",
             "3",
             "--eval-episodes",
