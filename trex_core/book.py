@@ -149,9 +149,9 @@ def jobs() -> list[tuple[str, Path, dict]]:
         "clusters.ipynb",
         "paper_audit.ipynb",
         "claims.ipynb",
-        "stability.ipynb",
         "own_policy.ipynb",
         "three_objectives.ipynb",
+        "stability.ipynb",  # the longest (six more whole attributions): last, so the pages before it land first
     ):
         out.append((nb, Path(nb), {}))
     return out
