@@ -80,3 +80,11 @@ def test_checker_sees_a_broken_image(tmp_path):
     (tmp_path / "book" / "p.html").write_text('<html><title>t</title><img src="missing.png"></html>')
     r = checkbook.check_pages(tmp_path, ["book/p.html"])["book/p.html"]
     assert r["images"] == 1 and len(r["broken"]) == 1
+
+
+def test_cells_run_before_the_chapters_that_read_them_and_stability_last():
+    order = [rel.as_posix() for _, rel, _ in book.jobs()]
+    first_chapter = min(i for i, r in enumerate(order) if not r.startswith("cells/"))
+    assert all(r.startswith("cells/") for r in order[:first_chapter])
+    assert not any(r.startswith("cells/") for r in order[first_chapter:])
+    assert order[-1] == "stability.ipynb"  # the longest chapter: the pages before it land first
