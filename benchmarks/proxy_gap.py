@@ -1,0 +1,79 @@
+"""Probe a larger proxy budget for one cell (run by hand, not in CI): does π_k get within 5% of the expert?
+
+    python benchmarks/proxy_gap.py --env halfcheetah --preference 0.75 0.25 --steps 2000 [--seeds 3]
+
+Reads the cell's D_k, its shared conditioning and its report seeds from the full profile's cache (the cell must
+have run), trains π_k with ``--seeds`` training seeds at ``--steps`` (the cell's own seeds and settings
+otherwise), and prints the proxy gap (w·R_k - w·R_E) / |w·R_E| with its 95% interval next to the cell's own
+(``report.proxy_gap``), and the wall time per proxy. Each seed's report returns are kept under
+``runs/probes/proxy_gap/`` so an interrupted probe resumes; nothing in the cell's cache is touched.
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+from dataclasses import replace
+
+import numpy as np
+import torch
+
+from trex_core import book, envs, policies, proxies, statistics
+from trex_core.report import proxy_gap
+
+
+def main() -> None:
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--env", default="halfcheetah")
+    p.add_argument("--preference", type=float, nargs="+", default=[0.75, 0.25])
+    p.add_argument("--steps", type=int, default=2000, help="training steps of the probed π_k (default 2000)")
+    p.add_argument("--seeds", type=int, default=3, help="training seeds of the probed π_k (default 3)")
+    p.add_argument("--profile", default="full")
+    args = p.parse_args()
+    if args.steps < 4 or args.seeds < 2:
+        p.error(f"--steps {args.steps} and --seeds {args.seeds}: expected at least 4 steps and 2 seeds")
+    torch.set_num_threads(1)
+    res = book.load_cell(args.env, args.preference, args.profile)  # raises NotComputed when the cell has not run
+    cfg, w = res.config, np.asarray(res.config.preference, np.float32)
+    env_id = envs.spec(cfg.env).env_id
+    train = replace(cfg.proxy, steps=args.steps, eval_every=max(1, args.steps // 4))
+    conditioning = policies.Conditioning.fit(policies.Trajectories.from_segments(res.segments))
+    report = list(res.returns["expert"].seeds)
+    out = book.ROOT / "runs" / "probes" / "proxy_gap" / envs.short_name(cfg.env) / book.pref_tag(cfg.preference)
+    out = out / f"steps{args.steps}"
+    out.mkdir(parents=True, exist_ok=True)
+    per_seed, walls = [], []
+    for r in range(args.seeds):
+        path = out / f"s{r}.npz"
+        if not path.exists():
+            t0 = time.time()
+            model, _ = policies.train(
+                policies.Trajectories.from_segments(res.segments),
+                env_id,
+                proxies._seeded(train, r),
+                [w],
+                cfg.sample.T,
+                progress=False,
+                conditioning=conditioning,
+            )
+            walls.append(time.time() - t0)
+            ret = policies.evaluate(model, env_id, w, report, cfg.sample.T)
+            np.savez(path, per_episode=ret.per_episode)
+        per_seed.append(np.load(path)["per_episode"])
+    own = proxy_gap(res)
+    expert = statistics.estimate([res.returns["expert"].per_episode])
+    gap, lo, hi = statistics.gap_interval(w, expert, statistics.estimate(per_seed), np.random.default_rng(0))
+    print(f"{args.env} at ω = {tuple(args.preference)}: D_k {len(res.segments)} sub-trajectories")
+    print(
+        f"  cell's π_k ({cfg.proxy.steps} steps, {cfg.proxy_seeds} seeds): "
+        f"{100 * own['gap']:+.1f}% [{100 * own['gap lo']:+.1f}, {100 * own['gap hi']:+.1f}]"
+    )
+    print(
+        f"  probed π_k ({args.steps} steps, {args.seeds} seeds): {100 * gap:+.1f}% [{100 * lo:+.1f}, {100 * hi:+.1f}]"
+    )
+    if walls:
+        print(f"  {np.mean(walls):.1f} s per probed proxy (training only, one torch thread)")
+
+
+if __name__ == "__main__":
+    main()
