@@ -1,11 +1,12 @@
-"""Probe a larger proxy budget for one cell (run by hand, not in CI): does π_k get within 5% of the expert?
+"""Probe a larger proxy budget or size for one cell (run by hand, not in CI): does π_k get within 5% of the expert?
 
     python benchmarks/proxy_gap.py --env halfcheetah --preference 0.75 0.25 --steps 2000 [--seeds 3]
+        [--n-layer 3 --n-embd 128]
 
 Reads the cell's D_k, its shared conditioning and its report seeds from the full profile's cache (the cell must
-have run), trains π_k with ``--seeds`` training seeds at ``--steps`` (the cell's own seeds and settings
-otherwise), and prints the proxy gap (w·R_k - w·R_E) / |w·R_E| with its 95% interval next to the cell's own
-(``report.proxy_gap``), and the wall time per proxy. Each seed's report returns are kept under
+have run), trains π_k with ``--seeds`` training seeds at ``--steps`` and, if given, another size (the cell's own
+seeds and settings otherwise), and prints the proxy gap (w·R_k - w·R_E) / |w·R_E| with its 95% interval next to
+the cell's own (``report.proxy_gap``), and the wall time per proxy. Each seed's report returns are kept under
 ``runs/probes/proxy_gap/`` so an interrupted probe resumes; nothing in the cell's cache is touched.
 """
 
@@ -28,6 +29,10 @@ def main() -> None:
     p.add_argument("--preference", type=float, nargs="+", default=[0.75, 0.25])
     p.add_argument("--steps", type=int, default=2000, help="training steps of the probed π_k (default 2000)")
     p.add_argument("--seeds", type=int, default=3, help="training seeds of the probed π_k (default 3)")
+    p.add_argument(
+        "--n-layer", type=int, default=None, help="transformer blocks of the probed π_k (default: the cell's)"
+    )
+    p.add_argument("--n-embd", type=int, default=None, help="embedding width of the probed π_k (default: the cell's)")
     p.add_argument("--profile", default="full")
     args = p.parse_args()
     if args.steps < 4 or args.seeds < 2:
@@ -36,11 +41,12 @@ def main() -> None:
     res = book.load_cell(args.env, args.preference, args.profile)  # raises NotComputed when the cell has not run
     cfg, w = res.config, np.asarray(res.config.preference, np.float32)
     env_id = envs.spec(cfg.env).env_id
-    train = replace(cfg.proxy, steps=args.steps, eval_every=max(1, args.steps // 4))
+    size = {k: v for k, v in (("n_layer", args.n_layer), ("n_embd", args.n_embd)) if v is not None}
+    train = replace(cfg.proxy, steps=args.steps, eval_every=max(1, args.steps // 4), **size)
     conditioning = policies.Conditioning.fit(policies.Trajectories.from_segments(res.segments))
     report = list(res.returns["expert"].seeds)
     out = book.ROOT / "runs" / "probes" / "proxy_gap" / envs.short_name(cfg.env) / book.pref_tag(cfg.preference)
-    out = out / f"steps{args.steps}"
+    out = out / f"steps{args.steps}-{train.n_layer}x{train.n_embd}"
     out.mkdir(parents=True, exist_ok=True)
     per_seed, walls = [], []
     for r in range(args.seeds):
@@ -65,11 +71,14 @@ def main() -> None:
     gap, lo, hi = statistics.gap_interval(w, expert, statistics.estimate(per_seed), np.random.default_rng(0))
     print(f"{args.env} at ω = {tuple(args.preference)}: D_k {len(res.segments)} sub-trajectories")
     print(
-        f"  cell's π_k ({cfg.proxy.steps} steps, {cfg.proxy_seeds} seeds): "
+        f"  cell's π_k ({cfg.proxy.n_layer} x {cfg.proxy.n_embd}, {cfg.proxy.steps} steps, {cfg.proxy_seeds} seeds): "
         f"{100 * own['gap']:+.1f}% [{100 * own['gap lo']:+.1f}, {100 * own['gap hi']:+.1f}]"
     )
     print(
-        f"  probed π_k ({args.steps} steps, {args.seeds} seeds): {100 * gap:+.1f}% [{100 * lo:+.1f}, {100 * hi:+.1f}]"
+        f"  probed π_k ({train.n_layer} x {train.n_embd}, {args.steps} steps, {args.seeds} seeds): "
+        f"{100 * gap:+.1f}% [{100 * lo:+.1f}, {100 * hi:+.1f}]; w·R per seed "
+        + ", ".join(f"{x.mean(0) @ w:.1f}" for x in per_seed)
+        + f" (expert {expert.mean @ w:.1f})"
     )
     if walls:
         print(f"  {np.mean(walls):.1f} s per probed proxy (training only, one torch thread)")
