@@ -1,13 +1,14 @@
-"""Probe a larger proxy budget or size for one cell (run by hand, not in CI): does π_k get within 5% of the expert?
+"""Probe another proxy budget, size or checkpoint selection for one cell (by hand, not in CI): is π_k within 5%?
 
     python benchmarks/proxy_gap.py --env halfcheetah --preference 0.75 0.25 --steps 2000 [--seeds 3]
-        [--n-layer 3 --n-embd 128]
+        [--n-layer 3 --n-embd 128] [--eval-every 100 --select-episodes 5]
 
 Reads the cell's D_k, its shared conditioning and its report seeds from the full profile's cache (the cell must
-have run), trains π_k with ``--seeds`` training seeds at ``--steps`` and, if given, another size (the cell's own
-seeds and settings otherwise), and prints the proxy gap (w·R_k - w·R_E) / |w·R_E| with its 95% interval next to
-the cell's own (``report.proxy_gap``), and the wall time per proxy. Each seed's report returns are kept under
-``runs/probes/proxy_gap/`` so an interrupted probe resumes; nothing in the cell's cache is touched.
+have run), trains π_k with ``--seeds`` training seeds at ``--steps`` and, if given, another size or checkpoint
+selection (the cell's own seeds and settings otherwise), and prints the proxy gap (w·R_k - w·R_E) / |w·R_E| with
+its 95% interval next to the cell's own (``report.proxy_gap``), each seed's w·R and the wall time per proxy. Each
+seed's report returns are kept under ``runs/probes/proxy_gap/`` so an interrupted probe resumes; nothing in the
+cell's cache is touched.
 """
 
 from __future__ import annotations
@@ -33,6 +34,12 @@ def main() -> None:
         "--n-layer", type=int, default=None, help="transformer blocks of the probed π_k (default: the cell's)"
     )
     p.add_argument("--n-embd", type=int, default=None, help="embedding width of the probed π_k (default: the cell's)")
+    p.add_argument(
+        "--eval-every", type=int, default=None, help="steps between checkpoint candidates (default: steps/4)"
+    )
+    p.add_argument(
+        "--select-episodes", type=int, default=None, help="episodes scoring each candidate (default: the cell's)"
+    )
     p.add_argument("--profile", default="full")
     args = p.parse_args()
     if args.steps < 4 or args.seeds < 2:
@@ -42,11 +49,15 @@ def main() -> None:
     cfg, w = res.config, np.asarray(res.config.preference, np.float32)
     env_id = envs.spec(cfg.env).env_id
     size = {k: v for k, v in (("n_layer", args.n_layer), ("n_embd", args.n_embd)) if v is not None}
-    train = replace(cfg.proxy, steps=args.steps, eval_every=max(1, args.steps // 4), **size)
+    if args.select_episodes is not None:
+        size["select_episodes"] = args.select_episodes
+    train = replace(cfg.proxy, steps=args.steps, eval_every=args.eval_every or max(1, args.steps // 4), **size)
     conditioning = policies.Conditioning.fit(policies.Trajectories.from_segments(res.segments))
     report = list(res.returns["expert"].seeds)
     out = book.ROOT / "runs" / "probes" / "proxy_gap" / envs.short_name(cfg.env) / book.pref_tag(cfg.preference)
-    out = out / f"steps{args.steps}-{train.n_layer}x{train.n_embd}"
+    out = (
+        out / f"steps{args.steps}-{train.n_layer}x{train.n_embd}-every{train.eval_every}-select{train.select_episodes}"
+    )
     out.mkdir(parents=True, exist_ok=True)
     per_seed, walls = [], []
     for r in range(args.seeds):
@@ -75,7 +86,8 @@ def main() -> None:
         f"{100 * own['gap']:+.1f}% [{100 * own['gap lo']:+.1f}, {100 * own['gap hi']:+.1f}]"
     )
     print(
-        f"  probed π_k ({train.n_layer} x {train.n_embd}, {args.steps} steps, {args.seeds} seeds): "
+        f"  probed π_k ({train.n_layer} x {train.n_embd}, {args.steps} steps, a candidate every {train.eval_every} "
+        f"scored on {train.select_episodes} episodes, {args.seeds} seeds): "
         f"{100 * gap:+.1f}% [{100 * lo:+.1f}, {100 * hi:+.1f}]; w·R per seed "
         + ", ".join(f"{x.mean(0) @ w:.1f}" for x in per_seed)
         + f" (expert {expert.mean @ w:.1f})"
