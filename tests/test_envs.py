@@ -155,3 +155,14 @@ def test_an_env_spec_is_resolved_once_and_accepted_everywhere():
     assert envs.resolve(s) == "trex/MO-Ant-v0" and envs.short_name(s) == "ant" and envs.display_name(s) == "MO-Ant"
     assert envs.body(s) == envs.body("ant")
     assert envs.make(s).unwrapped.reward_space.shape == (2,)
+
+
+def test_vector_rewards_raise_no_scalar_reward_warning():  # gymnasium's checker warns on them (mo-hopper-v5 pages)
+    import warnings
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        e = envs.make("mo-hopper-v5")
+        e.reset(seed=0)
+        _, r, *_ = e.step(e.action_space.sample())
+    assert r.shape == (3,)

@@ -248,9 +248,12 @@ def display_name(env: str | EnvSpec) -> str:
 
 
 def make(env: str | EnvSpec, **kwargs) -> gym.Env:
-    """Build an environment by short name, id or spec; checks it has vector rewards and continuous actions."""
+    """Build an environment by short name, id or spec; checks it has vector rewards and continuous actions.
+
+    Gymnasium's passive environment checker is off (as in ``mo_gymnasium.make``): it expects a scalar reward and
+    warns on every vector one."""
     env_id = resolve(env)
-    e = gym.make(env_id, **kwargs)
+    e = gym.make(env_id, **{"disable_env_checker": True, **kwargs})
     if not isinstance(e.action_space, Box):
         raise ValueError(f"environment {env_id!r} has action space {e.action_space}; expected a continuous Box")
     if not hasattr(e.unwrapped, "reward_space"):
