@@ -48,11 +48,11 @@ def main() -> None:
     res = book.load_cell(args.env, args.preference, args.profile)  # raises NotComputed when the cell has not run
     cfg, w = res.config, np.asarray(res.config.preference, np.float32)
     env_id = envs.spec(cfg.env).env_id
-    size = {k: v for k, v in (("n_layer", args.n_layer), ("n_embd", args.n_embd)) if v is not None}
-    if args.select_episodes is not None:
-        size["select_episodes"] = args.select_episodes
-    train = replace(cfg.proxy, steps=args.steps, eval_every=args.eval_every or max(1, args.steps // 4), **size)
-    conditioning = policies.Conditioning.fit(policies.Trajectories.from_segments(res.segments))
+    given = {"n_layer": args.n_layer, "n_embd": args.n_embd, "select_episodes": args.select_episodes}
+    overrides = {k: v for k, v in given.items() if v is not None}
+    train = replace(cfg.proxy, steps=args.steps, eval_every=args.eval_every or max(1, args.steps // 4), **overrides)
+    data = policies.Trajectories.from_segments(res.segments)
+    conditioning = policies.Conditioning.fit(data)
     report = list(res.returns["expert"].seeds)
     out = book.ROOT / "runs" / "probes" / "proxy_gap" / envs.short_name(cfg.env) / book.pref_tag(cfg.preference)
     out = (
@@ -65,7 +65,7 @@ def main() -> None:
         if not path.exists():
             t0 = time.time()
             model, _ = policies.train(
-                policies.Trajectories.from_segments(res.segments),
+                data,
                 env_id,
                 proxies._seeded(train, r),
                 [w],
