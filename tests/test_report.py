@@ -271,3 +271,13 @@ def test_proxy_gap_with_its_interval():
     g = report.proxy_gap(SimpleNamespace(config=SimpleNamespace(preference=(0.5, 0.5)), returns=returns))
     assert g["gap"] == pytest.approx((g["π_k w·R"] - g["expert w·R"]) / g["expert w·R"])
     assert g["gap lo"] < g["gap"] < g["gap hi"] < 0 and g["gap"] == pytest.approx(-0.095, abs=0.01)
+
+
+def test_motion_reads_only_the_steps_alive():
+    from types import SimpleNamespace
+
+    obs = np.zeros((2, 4, 3))
+    obs[0, :, 0], obs[1, :2, 0], obs[1, 2:, 0] = 1.0, 2.0, 9.0  # episode 1 ends after 2 steps: 9 is padding
+    obs[..., 2] = 0.5
+    m = report.motion(SimpleNamespace(obs=obs, lengths=np.array([4, 2])), height=0, velocity=2)
+    assert m == {"length": 3.0, "height": pytest.approx(8 / 6), "height max": 2.0, "velocity": 0.5}
