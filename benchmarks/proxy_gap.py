@@ -1,7 +1,7 @@
 """Probe another proxy budget, size or checkpoint selection for one cell (by hand, not in CI): is π_k within 5%?
 
     python benchmarks/proxy_gap.py --env halfcheetah --preference 0.75 0.25 --steps 2000 [--seeds 3]
-        [--n-layer 3 --n-embd 128] [--eval-every 100 --select-episodes 5]
+        [--n-layer 3 --n-embd 128] [--eval-every 100 --select-episodes 5] [--dropout 0]
 
 Reads the cell's D_k, its shared conditioning and its report seeds from the full profile's cache (the cell must
 have run), trains π_k with ``--seeds`` training seeds at ``--steps`` and, if given, another size or checkpoint
@@ -40,6 +40,7 @@ def main() -> None:
     p.add_argument(
         "--select-episodes", type=int, default=None, help="episodes scoring each candidate (default: the cell's)"
     )
+    p.add_argument("--dropout", type=float, default=None, help="dropout of the probed π_k (default: the cell's)")
     p.add_argument("--profile", default="full")
     args = p.parse_args()
     if args.steps < 4 or args.seeds < 2:
@@ -48,16 +49,20 @@ def main() -> None:
     res = book.load_cell(args.env, args.preference, args.profile)  # raises NotComputed when the cell has not run
     cfg, w = res.config, np.asarray(res.config.preference, np.float32)
     env_id = envs.spec(cfg.env).env_id
-    given = {"n_layer": args.n_layer, "n_embd": args.n_embd, "select_episodes": args.select_episodes}
+    given = {
+        "n_layer": args.n_layer,
+        "n_embd": args.n_embd,
+        "select_episodes": args.select_episodes,
+        "dropout": args.dropout,
+    }
     overrides = {k: v for k, v in given.items() if v is not None}
     train = replace(cfg.proxy, steps=args.steps, eval_every=args.eval_every or max(1, args.steps // 4), **overrides)
     data = policies.Trajectories.from_segments(res.segments)
     conditioning = policies.Conditioning.fit(data)
     report = list(res.returns["expert"].seeds)
     out = book.ROOT / "runs" / "probes" / "proxy_gap" / envs.short_name(cfg.env) / book.pref_tag(cfg.preference)
-    out = (
-        out / f"steps{args.steps}-{train.n_layer}x{train.n_embd}-every{train.eval_every}-select{train.select_episodes}"
-    )
+    name = f"steps{args.steps}-{train.n_layer}x{train.n_embd}-every{train.eval_every}-select{train.select_episodes}"
+    out = out / (name if train.dropout == cfg.proxy.dropout else f"{name}-dropout{train.dropout:g}")
     out.mkdir(parents=True, exist_ok=True)
     per_seed, walls = [], []
     for r in range(args.seeds):

@@ -59,6 +59,18 @@ def test_a_stage_version_bump_makes_the_notebooks_stale(tree, capsys, monkeypatc
     assert "would run ant_0.5-0.5.ipynb" in capsys.readouterr().out
 
 
+def test_an_environments_proxy_change_makes_its_cells_stale_under_the_full_profile(monkeypatch):
+    from trex_core import proxies
+
+    before = dict(zip([str(out) for _, out, _ in book.jobs()], book.keys("full")))
+    monkeypatch.setitem(proxies.PROXY, "ant", {"steps": 1234})
+    after = dict(zip([str(out) for _, out, _ in book.jobs()], book.keys("full")))
+    changed = {name for name in before if before[name] != after[name]}
+    cells = {name for name in before if name.startswith("cells/")}
+    assert {name for name in changed & cells} == {n for n in cells if n.startswith("cells/ant_")}
+    assert "tables.ipynb" in changed and "stability.ipynb" in changed  # they read every cell
+
+
 def test_other_profiles_get_their_own_tree():
     assert book.default_tree("full") is None
     assert book.default_tree("quick") == book.ROOT / "runs" / "book-quick"

@@ -1,4 +1,5 @@
 import json
+from dataclasses import replace
 
 import pandas as pd
 import pytest
@@ -262,6 +263,10 @@ def test_expert_train_learner_defaults_per_environment():
         cfg = _expert_config(build_parser().parse_args(["expert", "train", "--env", env]))
         assert cfg.behaviour.learner == learner and cfg == experts.default_config(env)
     assert experts.default_config("halfcheetah").behaviour.ppo.curriculum == 0.5  # the shipped expert's recipe
+    assert experts.default_config("swimmer").modt.select_episodes == 5  # Swimmer's MODT(P) recipe
+    cfg = _expert_config(build_parser().parse_args(["expert", "train", "--env", "swimmer", "--modt-steps", "10"]))
+    assert cfg.modt == replace(experts.default_config("swimmer").modt, steps=10)  # only what is given changes
+    assert _expert_config(build_parser().parse_args(["expert", "train", "--env", "ant"])).modt.select_episodes == 1
     cfg = _expert_config(
         build_parser().parse_args(["expert", "train", "--env", "swimmer", "--behaviour-learner", "capql"])
     )
@@ -405,3 +410,22 @@ def test_three_objectives_end_to_end_expert_eval_and_pla(tmp_path, capsys):
     assert {"R3", "dR3", "dR3 lo", "dR3 beyond control"} <= set(table.columns) and (out / "tradeoff.png").exists()
     rc = cli.main(["pla", "--env", "mo-hopper-v5", "--expert", str(work / "expert.pt"), "--preference", "0.5", "0.5"])
     assert rc == 2 and "has 2 entries; expected 3" in capsys.readouterr().err
+
+
+def test_pla_proxy_defaults_per_environment(monkeypatch):
+    """`trex pla` trains the environment's proxy (proxies.PROXY) and changes only the fields it is given; the
+    book's full profile trains the same one."""
+    from trex_core import book, proxies
+    from trex_core.policies import TrainConfig
+
+    seen = []
+    monkeypatch.setattr("trex_core.pipeline.run_cell", lambda cfg, **kw: seen.append(cfg) or 1 / 0)
+    for env, extra in (("halfcheetah", []), ("ant", []), ("halfcheetah", ["--proxy-steps", "7"])):
+        with pytest.raises(ZeroDivisionError):
+            cli.main(["pla", "--env", env, "--quiet", *extra])
+    hc, ant, hc7 = (c.proxy for c in seen)
+    assert hc == proxies.proxy_config("halfcheetah") and (hc.eval_every, hc.select_episodes) == (100, 5)
+    assert ant == TrainConfig()  # Ant's π_k was within 5% with the default proxy
+    assert hc7 == replace(hc, steps=7)
+    assert book.cell_config("halfcheetah", (0.5, 0.5), "full").proxy == hc
+    assert book.cell_config("trex/MO-Swimmer-v0", (0.5, 0.5), "full").proxy == proxies.proxy_config("swimmer")

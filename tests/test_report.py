@@ -268,8 +268,12 @@ def test_proxy_gap_with_its_interval():
         return Returns(np.asarray(m, float) + sd * rng.standard_normal((10, 2)), np.arange(10), w)
 
     returns = {"expert": ret([100.0, 100.0])} | {f"original.s{s}": ret([90.0 + s, 90.0]) for s in range(3)}
-    g = report.proxy_gap(SimpleNamespace(config=SimpleNamespace(preference=(0.5, 0.5)), returns=returns))
+    episodes = SimpleNamespace(returns=np.array([[50.0, 50.0], [80.0, 90.0], [60.0, 40.0]]))  # D_k: w·R 50, 85, 50
+    cell = SimpleNamespace(config=SimpleNamespace(preference=(0.5, 0.5)), returns=returns, episodes=episodes)
+    g = report.proxy_gap(cell)
     assert g["gap"] == pytest.approx((g["π_k w·R"] - g["expert w·R"]) / g["expert w·R"])
+    e = g["expert w·R"]
+    assert g["D_k best gap"] == pytest.approx((85 - e) / e) and g["D_k mean gap"] == pytest.approx((185 / 3 - e) / e)
     assert g["gap lo"] < g["gap"] < g["gap hi"] < 0 and g["gap"] == pytest.approx(-0.095, abs=0.01)
 
 

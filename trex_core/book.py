@@ -4,8 +4,8 @@ Profiles fix the budget of every cell:
 
 * ``full``: the paper's parameters (m=25, ε=0.05, T=500, l=20, α=5, k in 3..10)
   and the default proxy budget, seeds and controls (``CellConfig``); the committed book is built with it;
-* ``quick``: the same pipeline at a small budget (m=10, k in 3..4, 150 proxy steps, 3 proxy seeds,
-  1 control per cluster; the nine cells run two at a time; the stability chapter re-samples the clusters only);
+* ``quick``: the same pipeline at a small budget (m=8 episodes of T=250, k in 3..4, 100 proxy steps, 2 proxy
+  seeds, 1 control per cluster; the cells run two at a time; the stability chapter re-samples the clusters only);
 * ``smoke``: tiny budgets for CI (seconds per cell).
 
 The batch is resumable: an executed notebook records the hash of its
@@ -23,7 +23,7 @@ import time
 from dataclasses import replace
 from pathlib import Path
 
-from . import artifacts, cache, paper, provenance
+from . import artifacts, cache, paper, provenance, proxies
 from .clustering import ClusterConfig
 from .pipeline import CellConfig
 from .policies import TrainConfig
@@ -35,11 +35,11 @@ ROOT = Path(__file__).resolve().parents[1]
 PROFILES: dict[str, dict] = {
     "full": {},
     "quick": {
-        "sample": SampleConfig(m=10, T=500),
+        "sample": SampleConfig(m=8, T=250),
         "cluster": ClusterConfig(k_min=3, k_max=4, n_init=4),
-        "proxy": TrainConfig(steps=150, eval_every=75, select_episodes=1, warmup=50),
-        "report_episodes": 4,
-        "proxy_seeds": 3,
+        "proxy": TrainConfig(steps=100, eval_every=50, select_episodes=1, warmup=20),
+        "report_episodes": 3,
+        "proxy_seeds": 2,
         "controls": 1,
     },
     "smoke": {
@@ -185,7 +185,8 @@ def stage_tree(dest: Path) -> Path:
 
 def keys(profile: str | None = None) -> list[str]:
     """The key of every notebook of :func:`jobs` for ``profile``: its parameters, the profile's settings, its
-    template, the shipped experts it reads and the stages' versions."""
+    proxy (a cell's: its environment's under the full profile), its template, the shipped experts it reads and
+    the stages' versions."""
     profile = profile_name(profile)
     shipped = {p.stem: artifacts.file_digest(p) for p in sorted((ROOT / "trex_core" / "experts").glob("*.pt"))}
     out = []
@@ -194,7 +195,10 @@ def keys(profile: str | None = None) -> list[str]:
         experts_id = shipped.get(params["env"]) if "env" in params else shipped  # a cell depends on its own expert
         notebook_id = artifacts.file_digest(ROOT / "notebooks" / template)
         settings = repr(PROFILES[profile]), STABILITY[profile]
-        out.append(artifacts.digest(params, *settings, notebook_id, experts_id, cache.VERSIONS))
+        # a cell's proxy may depend on its environment (proxies.PROXY); the other notebooks read every cell
+        proxy = repr(cell_config(params["env"], params["preference"], profile).proxy) if "env" in params else None
+        proxy = proxy or repr(proxies.PROXY)
+        out.append(artifacts.digest(params, *settings, proxy, notebook_id, experts_id, cache.VERSIONS))
     return out
 
 

@@ -31,9 +31,9 @@ def field_docs(cls) -> dict[str, str]:
     return docs
 
 
-def add_fields(parser, cls, prefix: str = "", skip=(), defaults=None, recipe: bool = False):
+def add_fields(parser, cls, prefix: str = "", skip=(), defaults=None, decided_by: str | None = None):
     """One ``--prefix-field`` option per scalar field of a settings dataclass (defaults from ``defaults`` if given;
-    ``recipe``: no default on the command line, the environment's recipe decides)."""
+    ``decided_by``: no default on the command line, what it names decides per environment)."""
     docs = field_docs(cls)
     group = parser.add_argument_group(f"{cls.__name__} ({cls.__doc__.strip().splitlines()[0]})")
     for f in dataclasses.fields(cls):
@@ -48,15 +48,19 @@ def add_fields(parser, cls, prefix: str = "", skip=(), defaults=None, recipe: bo
         )
         if kind is None:
             continue
-        shown = f"the environment's recipe (experts.recipe.RECIPES), else {default}" if recipe else default
+        shown = f"{decided_by}, else {default}" if decided_by else default
         group.add_argument(
             f"--{prefix}{f.name.replace('_', '-')}",
             dest=f"{prefix.replace('-', '_')}{f.name}",
             type=kind,
             nargs="+" if str(f.type).startswith("tuple") else None,
-            default=None if recipe else default,
+            default=None if decided_by else default,
             help=f"{docs.get(f.name, '')} (default: {shown})",
         )
+
+
+#: where ``trex expert train`` takes the defaults it does not show
+RECIPE = "the environment's recipe (experts.recipe.RECIPES)"
 
 
 def _bool(s: str) -> bool:
@@ -65,6 +69,12 @@ def _bool(s: str) -> bool:
     if s.lower() in ("0", "false", "no"):
         return False
     raise argparse.ArgumentTypeError(f"expected true/false, got {s!r}")
+
+
+def given(args, prefix: str, cls) -> dict:
+    """The fields of ``cls`` given on the command line (options without a default that were not given: None)."""
+    out = {f.name: getattr(args, f"{prefix}{f.name}", None) for f in dataclasses.fields(cls)}
+    return {k: tuple(v) if isinstance(v, list) else v for k, v in out.items() if v is not None}
 
 
 def collect(args, cls, prefix: str = "", **overrides):
@@ -102,7 +112,7 @@ def build_parser() -> argparse.ArgumentParser:
     add_fields(pla, SampleConfig, skip=("seed",))
     add_fields(pla, SegmentConfig)
     add_fields(pla, ClusterConfig, prefix="cluster-")
-    add_fields(pla, TrainConfig, prefix="proxy-")
+    add_fields(pla, TrainConfig, prefix="proxy-", decided_by="the environment's proxy (proxies.PROXY)")
     pla.add_argument("--quiet", action="store_true", help="no progress bars")
     pla.add_argument(
         "--workers",
@@ -142,10 +152,10 @@ def build_parser() -> argparse.ArgumentParser:
         "--dataset", default=None, help="train MODT(P) on this D4MORL-layout file instead of collecting one"
     )
     add_fields(tr, ExpertConfig, skip=("env",))
-    add_fields(tr, BehaviourConfig, prefix="behaviour-", skip=("env",), recipe=True)
+    add_fields(tr, BehaviourConfig, prefix="behaviour-", skip=("env",), decided_by=RECIPE)
     for name, cls in (("capql", CAPQLConfig), ("ars", ARSConfig), ("ppo", PPOConfig)):
-        add_fields(tr, cls, prefix=f"behaviour-{name}-", recipe=True)
-    add_fields(tr, TrainConfig, prefix="modt-", defaults=default_config("halfcheetah").modt)
+        add_fields(tr, cls, prefix=f"behaviour-{name}-", decided_by=RECIPE)
+    add_fields(tr, TrainConfig, prefix="modt-", defaults=default_config("halfcheetah").modt, decided_by=RECIPE)
     ev = exs.add_parser("eval", help="evaluate an expert across preferences: returns, Pareto-front plot, hypervolume")
     ev.add_argument("--env", default="halfcheetah", help="short name or gymnasium id (default: halfcheetah)")
     ev.add_argument("--expert", default=None, help="checkpoint (default: the shipped expert of --env)")
@@ -189,7 +199,7 @@ def _pla(args) -> int:
     matplotlib.use("Agg")
     import pandas as pd
 
-    from . import plots, report
+    from . import plots, proxies, report
     from .clustering import ClusterConfig
     from .pipeline import CellConfig, run_cell
     from .policies import TrainConfig
@@ -203,7 +213,7 @@ def _pla(args) -> int:
         sample=collect(args, SampleConfig),
         segment=collect(args, SegmentConfig),
         cluster=collect(args, ClusterConfig, "cluster_"),
-        proxy=collect(args, TrainConfig, "proxy_"),
+        proxy=dataclasses.replace(proxies.proxy_config(args.env), **given(args, "proxy_", TrainConfig)),
     )
     cfg.validate()
     res = run_cell(
@@ -233,19 +243,16 @@ def _expert_config(args):
     from .experts import ExpertConfig, default_config
     from .policies import TrainConfig
 
-    base = default_config(args.env).behaviour
-
-    def given(prefix: str, cls) -> dict:
-        out = {f.name: getattr(args, f"{prefix}{f.name}", None) for f in dataclasses.fields(cls)}
-        return {k: tuple(v) if isinstance(v, list) else v for k, v in out.items() if v is not None}
+    recipe = default_config(args.env)
+    base = recipe.behaviour
 
     parts = {
-        n: dataclasses.replace(getattr(base, n), **given(f"behaviour_{n}_", type(getattr(base, n))))
+        n: dataclasses.replace(getattr(base, n), **given(args, f"behaviour_{n}_", type(getattr(base, n))))
         for n in ("capql", "ars", "ppo")
     }
-    top = {"learner": base.learner, "seed": base.seed, **given("behaviour_", BehaviourConfig)}
+    top = {"learner": base.learner, "seed": base.seed, **given(args, "behaviour_", BehaviourConfig)}
     behaviour = BehaviourConfig(**{**top, "env": args.env, **parts})
-    modt = collect(args, TrainConfig, "modt_")
+    modt = dataclasses.replace(recipe.modt, **given(args, "modt_", TrainConfig))
     return collect(args, ExpertConfig, env=args.env, behaviour=behaviour, modt=modt)
 
 

@@ -65,8 +65,9 @@ class CellConfig:
     """'transformer' (the expert's own embedding, the paper's) or 'features' (model-free)."""
     cluster: ClusterConfig = field(default_factory=ClusterConfig)
     """k range and K-means settings."""
-    proxy: TrainConfig = field(default_factory=TrainConfig)
-    """Size and budget of pi_k and every pi_c (identical for all)."""
+    proxy: TrainConfig | None = None
+    """Size and budget of pi_k and every pi_c (identical for all); None: the environment's
+    (:func:`trex_core.proxies.proxy_config`)."""
     report_episodes: int = 10
     """Evaluation episodes per policy for the reported returns."""
     proxy_seeds: int = 3
@@ -90,6 +91,8 @@ class CellConfig:
             v = getattr(self, name)
             if isinstance(v, dict):
                 setattr(self, name, cls(**v))
+        if self.proxy is None:
+            self.proxy = proxies.proxy_config(self.env)
         self.preference = tuple(float(x) for x in self.preference)
 
     @property

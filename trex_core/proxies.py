@@ -38,13 +38,32 @@ import numpy as np
 import torch
 from tqdm import tqdm
 
-from . import artifacts, cache, policies
+from . import artifacts, cache, envs, policies
 from .modt import MODT
 from .policies import Conditioning, Returns, TrainConfig
 from .segments import Segments
 
 #: training seeds of replicate s are proxy.seed + SEED_STRIDE * s
 SEED_STRIDE = 1000
+
+#: the bar on π_k's proxy gap |w·R_k - w·R_E| / |w·R_E| that :data:`PROXY` is chosen to meet (ours; the paper's own
+#: gaps reach :func:`trex_core.paper.proxy_gap_limit`)
+GAP_TARGET = 0.05
+
+#: per environment, the proxy settings that differ from :class:`~trex_core.policies.TrainConfig`'s defaults; one
+#: setting for π_k, every π_c and every control of each of its cells. Where the default proxy's π_k fell more than
+#: GAP_TARGET short of the expert in a cell (the tables chapter's proxy gap), a checkpoint candidate every 100 steps
+#: scored on 5 selection episodes (instead of every 250 on 3): the gap was candidate-to-candidate and
+#: seed-to-seed spread, which more steps or a larger model did not remove (``benchmarks/proxy_gap.py``).
+PROXY: dict[str, dict] = {
+    "halfcheetah": {"eval_every": 100, "select_episodes": 5},
+    "swimmer": {"eval_every": 100, "select_episodes": 5},
+}
+
+
+def proxy_config(env: str) -> TrainConfig:
+    """The proxy of ``env``'s cells: :data:`PROXY`'s settings for it over TrainConfig's defaults."""
+    return TrainConfig(**PROXY.get(envs.short_name(env), {}))
 
 
 @dataclass

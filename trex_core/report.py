@@ -70,7 +70,8 @@ def single_run_table(res) -> pd.DataFrame:
 
 def proxy_gap(res, seed: int = 0) -> dict:
     """A cell's proxy gap: π_k's w·R against the expert's, (w·R_k - w·R_E) / |w·R_E|, with its 95% interval over
-    π_k's training seeds and the report episodes (:func:`trex_core.statistics.gap_interval`)."""
+    π_k's training seeds and the report episodes (:func:`trex_core.statistics.gap_interval`); beside it the same
+    gap of D_k's own episodes (their mean and their best), which π_k is cloned from."""
     from . import statistics
 
     w = np.asarray(res.config.preference, float)
@@ -78,12 +79,15 @@ def proxy_gap(res, seed: int = 0) -> dict:
     expert = statistics.estimate([res.returns["expert"].per_episode])
     proxy = statistics.estimate([res.returns[n].per_episode for n in seeds])
     gap, lo, hi = statistics.gap_interval(w, expert, proxy, np.random.default_rng(seed))
+    data = res.episodes.returns @ w  # D_k's episodes: the expert's with ε-greedy exploration
     return {
         "expert w·R": float(expert.mean @ w),
         "π_k w·R": float(proxy.mean @ w),
         "gap": gap,
         "gap lo": lo,
         "gap hi": hi,
+        "D_k mean gap": float((data.mean() - expert.mean @ w) / abs(expert.mean @ w)),
+        "D_k best gap": float((data.max() - expert.mean @ w) / abs(expert.mean @ w)),
     }
 
 

@@ -17,7 +17,7 @@ from __future__ import annotations
 
 import copy
 import time
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
@@ -71,20 +71,27 @@ class ExpertConfig:
         self.behaviour.env = self.env
 
 
-#: each shipped expert's recipe: the behaviour learner and what differs from its settings' defaults
+#: each shipped expert's recipe: what differs from the settings' defaults, for its behaviour policy (the learner
+#: and its settings) and for its MODT(P)
 RECIPES: dict[str, dict] = {
-    "halfcheetah": {"learner": "ppo", "ppo": {"curriculum": 0.5}},
-    "ant": {"learner": "ppo"},
-    "swimmer": {"learner": "ars", "capql": {"gamma": 0.9999}, "ppo": {"gamma": 0.9999}},
+    "halfcheetah": {"behaviour": {"learner": "ppo", "ppo": {"curriculum": 0.5}}},
+    "ant": {"behaviour": {"learner": "ppo"}},
+    "swimmer": {
+        "behaviour": {"learner": "ars", "capql": {"gamma": 0.9999}, "ppo": {"gamma": 0.9999}},
+        # a candidate every 250 steps scored on 5 episodes per probe preference: with one episode every 500 steps
+        # the selection could not tell the two swimming modes apart at ω = (0.25, 0.75)
+        "modt": {"steps": 4000, "eval_every": 250, "select_episodes": 5},
+    },
 }
-#: the behaviour of an environment without a shipped expert
-DEFAULT_RECIPE: dict = {"learner": "ppo"}
+#: the recipe of an environment without a shipped expert
+DEFAULT_RECIPE: dict = {"behaviour": {"learner": "ppo"}}
 
 
 def default_config(env: str) -> ExpertConfig:
     """The recipe of ``env``'s shipped expert (:data:`RECIPES`), else :data:`DEFAULT_RECIPE`."""
-    behaviour = copy.deepcopy(RECIPES.get(envs.short_name(env), DEFAULT_RECIPE))
-    return ExpertConfig(env=env, behaviour=BehaviourConfig(env=env, **behaviour))
+    recipe = copy.deepcopy(RECIPES.get(envs.short_name(env), DEFAULT_RECIPE))
+    behaviour = BehaviourConfig(env=env, **recipe["behaviour"])
+    return ExpertConfig(env=env, behaviour=behaviour, modt=replace(_modt(), **recipe.get("modt", {})))
 
 
 def collect_dataset(policy, cfg: ExpertConfig, path: Path) -> list[dict]:
