@@ -3,8 +3,9 @@
     python benchmarks/proxy.py [--env halfcheetah] [--preference 0.5 0.5] [--steps 1000]
 
 Samples D_k from the shipped expert at the paper's parameters (m=25, T=500, l=20, α=5), then trains the
-default proxy (2 x 64, 1000 steps) and each variant side by side in this run, on one torch thread: dropout 0
-instead of 0.1, and a batch of 128 for half the steps (the same number of windows seen). Prints each one's
+default proxy (2 x 64, 1000 steps) and each variant side by side in this run, on one torch thread: the
+environment's own proxy (``proxies.PROXY``) where it has one, dropout 0 instead of 0.1, and a batch of 128 for half
+the steps (the same number of windows seen). Prints each one's
 wall time, its ratio to the default, and π_k's w·R on the report seeds, so a lever that costs quality shows.
 """
 
@@ -17,7 +18,7 @@ from dataclasses import replace
 import numpy as np
 import torch
 
-from trex_core import experts, policies, sampling, segments
+from trex_core import experts, policies, proxies, sampling, segments
 from trex_core.modt import MODTActor
 from trex_core.policies import TrainConfig
 
@@ -36,8 +37,10 @@ def main() -> None:
     seg = segments.split(eps, segments.SegmentConfig())
     data = policies.Trajectories.from_segments(seg)
     base = TrainConfig(steps=args.steps, eval_every=args.steps // 4)
+    own = replace(proxies.proxy_config(args.env), steps=args.steps)
     variants = {
         "default (dropout 0.1, batch 64)": base,
+        **({f"{args.env}'s proxy (proxies.PROXY)": own} if own != replace(TrainConfig(), steps=args.steps) else {}),
         "dropout 0": replace(base, dropout=0.0),
         "batch 128, half the steps": replace(base, batch=128, steps=args.steps // 2, eval_every=args.steps // 8),
     }
