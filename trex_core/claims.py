@@ -93,7 +93,8 @@ def check(results: dict[tuple[str, str], pd.DataFrame], n_episodes: int, gap_lim
         m = max(float(df.dR2.abs().max()) for df in sig.values())
         hits = sum(int(df.sig2.sum()) for df in sig.values())
         verdict = "reproduced" if hits == 0 else "not reproduced"
-        return verdict, f"{hits} Swimmer clusters move R^2 beyond the bar; largest |ΔR^2| {m:.3f}"
+        moves = "cluster moves" if hits == 1 else "clusters move"
+        return verdict, f"{hits} Swimmer {moves} R^2 beyond the bar; largest |ΔR^2| {m:.3f}"
 
     check(
         "Swimmer's second objective (energy) is insensitive to removing any cluster.",
