@@ -18,7 +18,7 @@ from dataclasses import replace
 import numpy as np
 import torch
 
-from trex_core import experts, policies, proxies, sampling, segments
+from trex_core import envs, experts, policies, proxies, sampling, segments
 from trex_core.modt import MODTActor
 from trex_core.policies import TrainConfig
 
@@ -37,10 +37,10 @@ def main() -> None:
     seg = segments.split(eps, segments.SegmentConfig())
     data = policies.Trajectories.from_segments(seg)
     base = TrainConfig(steps=args.steps, eval_every=args.steps // 4)
-    own = replace(proxies.proxy_config(args.env), steps=args.steps)
+    own = {f"{args.env}'s proxy (proxies.PROXY)": replace(proxies.proxy_config(args.env), steps=args.steps)}
     variants = {
         "default (dropout 0.1, batch 64)": base,
-        **({f"{args.env}'s proxy (proxies.PROXY)": own} if own != replace(TrainConfig(), steps=args.steps) else {}),
+        **(own if envs.short_name(args.env) in proxies.PROXY else {}),
         "dropout 0": replace(base, dropout=0.0),
         "batch 128, half the steps": replace(base, batch=128, steps=args.steps // 2, eval_every=args.steps // 8),
     }

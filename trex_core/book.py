@@ -196,9 +196,8 @@ def keys(profile: str | None = None) -> list[str]:
         notebook_id = artifacts.file_digest(ROOT / "notebooks" / template)
         settings = repr(PROFILES[profile]), STABILITY[profile]
         # a cell's proxy may depend on its environment (proxies.PROXY); the other notebooks read every cell
-        proxy = repr(cell_config(params["env"], params["preference"], profile).proxy) if "env" in params else None
-        proxy = proxy or repr(proxies.PROXY)
-        out.append(artifacts.digest(params, *settings, proxy, notebook_id, experts_id, cache.VERSIONS))
+        proxy = cell_config(params["env"], params["preference"], profile).proxy if "env" in params else proxies.PROXY
+        out.append(artifacts.digest(params, *settings, repr(proxy), notebook_id, experts_id, cache.VERSIONS))
     return out
 
 
