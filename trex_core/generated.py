@@ -170,7 +170,9 @@ def claims_block(book_dir: Path | None = None) -> str:
         _md(pd.DataFrame(rows))
         + f"\n\nProfile `full`: N = {cfg.proxy_seeds} proxy seeds, R = {cfg.controls} random removals per cluster; "
         f"the verdict changes for {changed} of {len(rows)} claims when the single run's bar is replaced by the "
-        "intervals and the control (the book's chapter *The paper's claims* says why for each).\n"
+        "intervals and the control (the book's chapter *The paper's claims* says why for each; the chapter "
+        "*Stability across sampling seeds* repeats the (0.5, 0.5) cells with other sampling seeds and says which "
+        "verdicts persist).\n"
     )
 
 

@@ -104,7 +104,12 @@ def compare(reference, other) -> pd.DataFrame:
         if f"c{c_ref}" not in ref.index or f"c{c_other}" not in oth.index:
             continue
         a, b = ref.loc[f"c{c_ref}"], oth.loc[f"c{c_other}"]
-        row = {"seed-0 cluster": f"c{c_ref}", "matched": f"c{c_other}", "size (seed 0)": a["size"], "size": b["size"]}
+        row = {
+            "seed-0 cluster": f"c{c_ref}",
+            "matched": f"c{c_other}",
+            "size (seed 0)": int(a["size"]),
+            "size": int(b["size"]),
+        }
         for col in ("dR", "RAS", "beyond control"):
             if col in ref:
                 row[f"{col} (seed 0)"], row[col] = a[col], b[col]
@@ -140,3 +145,44 @@ def claims_persist(results: dict, cell: tuple[str, str], table: pd.DataFrame, n_
         if cell in a.cells
     ]
     return pd.DataFrame(rows, columns=["claim", "seed 0", "other seed", "persists"])
+
+
+def resample_sentence(resampled: pd.DataFrame) -> str:
+    """What :func:`resample`'s rows of every cell (``env``, ``preference`` added) say, in one paragraph: how often
+    another seed chose seed 0's k, and the ARI against seed 0 over the other seeds."""
+    k0 = resampled.groupby(["env", "preference"], sort=False).k.transform("first")  # resample's first row: seed 0
+    others = resampled[resampled.seed != 0]
+    same = int((others.k == k0[others.index]).sum())
+    n_cells = resampled.groupby(["env", "preference"]).ngroups
+    ari = others["ARI vs seed 0"]
+    worst = others.loc[ari.idxmin()]
+    return (
+        f"Over {len(others)} re-samplings ({n_cells} cells, {len(others) // n_cells} seeds each), "
+        f"the silhouette chose seed 0's k again {same} times; the ARI against seed 0's clustering has median "
+        f"{ari.median():.2f} (range {ari.min():.2f} to {ari.max():.2f}; lowest: {worst.env} {worst.preference}, "
+        f"seed {int(worst.seed)})."
+    )
+
+
+def attribution_sentence(verdicts: pd.DataFrame, persist: pd.DataFrame) -> str:
+    """What the repeated whole attributions say, in one paragraph: how often seed 0's cluster of largest ΔR(c) is
+    again the largest (``verdicts``: the notebook's rows with ``top cluster persists``), and which claims' verdicts
+    change with the sampling seed (``persist``: :func:`claims_persist`'s rows with ``env`` and ``seed``)."""
+    top = verdicts["top cluster persists"].astype(bool)
+    text = (
+        f"Seed 0's cluster of largest ΔR(c) is matched to the largest of the other seed in {int(top.sum())} of "
+        f"{len(top)} repeated attributions"
+    )
+    missed = verdicts[~top]
+    if len(missed):
+        text += " (not in " + ", ".join(f"{r.env} seed {int(r.seed)}" for r in missed.itertuples()) + ")"
+    kept = persist["persists"].astype(bool)
+    text += f". The claims' verdicts persist in {int(kept.sum())} of {len(kept)} (claim, seed) pairs"
+    changed = persist[~kept]
+    if len(changed):
+        text += "; they change for " + "; ".join(
+            f"{r['env']} seed {int(r['seed'])}, “{r['claim'].rstrip('.')}” ({r['seed 0']} at seed 0, "
+            f"{r['other seed']} with this seed)"
+            for _, r in changed.iterrows()
+        )
+    return text + "."
