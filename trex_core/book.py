@@ -4,8 +4,10 @@ Profiles fix the budget of every cell:
 
 * ``full``: the paper's parameters (m=25, ε=0.05, T=500, l=20, α=5, k in 3..10)
   and the default proxy budget, seeds and controls (``CellConfig``); the committed book is built with it;
-* ``quick``: the same pipeline at a small budget (m=8 episodes of T=250, k in 3..4, 100 proxy steps, 2 proxy
-  seeds, 1 control per cluster; the cells run two at a time; the stability chapter re-samples the clusters only);
+* ``quick``: the same pipeline at a small budget, to check a change end to end (m=8 episodes of T=250, k=3,
+  50 proxy steps, 2 proxy seeds, 1 control per cluster, 2 report episodes; the cells run two at a time; the
+  stability chapter re-samples the clusters only): its proxies are far from the expert, so its numbers are not
+  findings;
 * ``smoke``: tiny budgets for CI (seconds per cell).
 
 The batch is resumable: an executed notebook records the hash of its
@@ -36,9 +38,9 @@ PROFILES: dict[str, dict] = {
     "full": {},
     "quick": {
         "sample": SampleConfig(m=8, T=250),
-        "cluster": ClusterConfig(k_min=3, k_max=4, n_init=4),
-        "proxy": TrainConfig(steps=100, eval_every=50, select_episodes=1, warmup=20),
-        "report_episodes": 3,
+        "cluster": ClusterConfig(k_min=3, k_max=3, n_init=4),
+        "proxy": TrainConfig(steps=50, eval_every=25, select_episodes=1, warmup=10),
+        "report_episodes": 2,
         "proxy_seeds": 2,
         "controls": 1,
     },
