@@ -44,6 +44,14 @@ def test_cells_recorded_their_tables(tree):  # the smoke batch wrote them
             assert t.RAS.notna().any()
 
 
+def test_the_stability_chapter_recorded_its_repeated_attributions(tree):
+    meta = json.loads((tree / "book" / "stability.ipynb").read_text())["metadata"]["trex"]
+    n = book.STABILITY["smoke"][1]
+    assert sorted(meta["results"]["timings"]) == sorted(f"{e} seed{s}" for e in paper.ENVS for s in range(1, n + 1))
+    assert all(t["policies"] > 0 for t in meta["results"]["timings"].values())
+    assert "results" not in json.loads((tree / "book" / "tables.ipynb").read_text())["metadata"]["trex"]
+
+
 def test_rerun_skips_finished_notebooks(tree, capsys):
     book.run("smoke", book_dir=tree / "book", only=["cells/halfcheetah_0.5-0.5"])
     out = capsys.readouterr().out

@@ -54,3 +54,17 @@ def test_the_claims_block_is_generated_from_what_the_notebooks_recorded(tmp_path
     text = generated.claims_block(tmp_path)
     assert text.count("| ") > 4 and "HalfCheetah at (0.5,0.5)" in text and "reproduced" in text
     assert f"changes for 0 of {len(paper.PREFERENCES) + 1} claims" in text
+
+
+def test_the_compute_sentence_adds_the_stability_chapter(monkeypatch):
+    cells = {("ant", "0.5;0.5"): {"timings": {"sampling": 60.0, "policies": 540.0}}}
+    monkeypatch.setattr(generated, "recorded_cells", lambda book_dir=None: cells)
+    monkeypatch.setattr(generated, "_recorded", lambda book_dir=None: iter([]))
+    assert "(1 cells recorded, 10-10 min each; a cell resumed" in generated._compute_sentence()
+    repeated = {"ant seed1": {"policies": 3600.0}, "ant seed2": {"policies": 1800.0}}
+    monkeypatch.setattr(
+        generated, "_recorded", lambda book_dir=None: iter([("stability.ipynb", {}, {"timings": repeated})])
+    )
+    assert "10-10 min each), the stability chapter's 2 repeated attributions 1.5 h more (a cell" in (
+        generated._compute_sentence()
+    )

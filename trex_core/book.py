@@ -274,18 +274,42 @@ def cell_results(env: str, preference, profile: str | None = None) -> dict:
     }
 
 
+def stability_results(profile: str | None = None) -> dict:
+    """What the stability chapter's whole attributions computed, recorded in its executed notebook: each repeated
+    (0.5, 0.5) cell's stage wall times when they were computed ({"halfcheetah seed1": {stage: s}})."""
+    from .pipeline import load_cell as _load
+
+    n = STABILITY[profile_name(profile)][1]
+    return {
+        "timings": {
+            f"{env} seed{s}": _load(cell_config(env, (0.5, 0.5), profile, seed=s)).timings
+            for env in paper.ENVS
+            for s in range(1, n + 1)
+        }
+    }
+
+
+def _results(template: str, params: dict, profile: str) -> dict | None:
+    """What a notebook records of its computation (:func:`cell_results`, :func:`stability_results`), if anything."""
+    if template == "pla.ipynb":
+        return cell_results(params["env"], params["preference"], profile)
+    if template == "stability.ipynb":
+        return stability_results(profile)
+    return None
+
+
 def record(profile: str | None = None, book_dir: Path | None = None) -> int:
-    """Add :func:`cell_results` to every executed, up-to-date cell notebook that lacks them; returns how many."""
+    """Add what each executed, up-to-date notebook computed (:func:`_results`) where it lacks it; returns how many."""
     profile, book_dir = profile_name(profile), Path(book_dir or ROOT / "book")
     n = 0
     for (template, rel, params), key in zip(jobs(), keys(profile)):
         path = book_dir / rel
-        if template != "pla.ipynb" or not path.exists() or _recorded_key(path) != key:
+        if not path.exists() or _recorded_key(path) != key:
             continue
         nb = json.loads(path.read_text())
-        if "results" in nb["metadata"]["trex"]:
+        if "results" in nb["metadata"]["trex"] or (results := _results(template, params, profile)) is None:
             continue
-        nb["metadata"]["trex"]["results"] = cell_results(params["env"], params["preference"], profile)
+        nb["metadata"]["trex"]["results"] = results
         path.write_text(json.dumps(nb, indent=1))
         n += 1
     return n
@@ -317,11 +341,8 @@ def _execute(template: str, target: Path, params: dict, key: str, env: dict) -> 
     if out.returncode != 0:
         raise RuntimeError(f"[book] {target.name} FAILED (partial notebook: {tmp}):\n{out.stderr[-3000:]}")
     nb = json.loads(tmp.read_text())
-    results = (
-        {"results": cell_results(params["env"], params["preference"], params["profile"])}
-        if template == "pla.ipynb"
-        else {}
-    )
+    results = _results(template, params, params["profile"])
+    results = {} if results is None else {"results": results}
     nb["metadata"]["trex"] = results | {
         "key": key,
         "profile": params["profile"],

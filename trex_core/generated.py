@@ -114,11 +114,32 @@ def _compute_sentence() -> str:
     minutes = {k: sum(c["timings"].values()) / 60 for k, c in recorded_cells().items()}
     if not minutes:
         return ""
-    return (
+    text = (
         f" The paper's cells' stages took {sum(minutes.values()) / 60:.1f} h to compute "
-        f"({len(minutes)} cells recorded, {min(minutes.values()):.0f}-{max(minutes.values()):.0f} min each; a cell "
-        "resumed after an interruption counts only its last run)."
+        f"({len(minutes)} cells recorded, {min(minutes.values()):.0f}-{max(minutes.values()):.0f} min each"
     )
+    repeated = next((r["timings"] for t, _, r in _recorded() if t == "stability.ipynb"), {})
+    if repeated:
+        hours = sum(sum(t.values()) for t in repeated.values()) / 3600
+        text += f"), the stability chapter's {len(repeated)} repeated attributions {hours:.1f} h more ("
+    else:
+        text += "; "
+    return text + "a cell resumed after an interruption counts only its last run)."
+
+
+def _recorded(book_dir: Path | None = None):
+    """(template, parameters, results) of every executed notebook that is up to date with the committed code and
+    experts and recorded what it computed (:func:`trex_core.book.record`)."""
+    from . import book
+
+    book_dir = Path(book_dir or ROOT / "book")
+    for (template, rel, params), key in zip(book.jobs(), book.keys("full")):
+        path = book_dir / rel
+        if not path.exists():
+            continue
+        meta = json.loads(path.read_text())["metadata"].get("trex", {})
+        if meta.get("key") == key and "results" in meta:
+            yield template, params, meta["results"]
 
 
 def recorded_cells(book_dir: Path | None = None) -> dict[tuple[str, str], dict]:
@@ -126,24 +147,15 @@ def recorded_cells(book_dir: Path | None = None) -> dict[tuple[str, str], dict]:
     (:func:`trex_core.book.cell_results`): {(env, "w1;w2"): {"table", "single_run_table", "timings"}}."""
     import io
 
-    from . import book
-
-    book_dir = Path(book_dir or ROOT / "book")
-    out = {}
-    for (template, rel, params), key in zip(book.jobs(), book.keys("full")):
-        path = book_dir / rel
-        if template != "pla.ipynb" or params["env"] not in paper.ENVS or not path.exists():
-            continue
-        meta = json.loads(path.read_text())["metadata"].get("trex", {})
-        if meta.get("key") != key or "results" not in meta:
-            continue
-        r = meta["results"]
-        out[(params["env"], paper.tag(params["preference"]))] = {
+    return {
+        (params["env"], paper.tag(params["preference"])): {
             "table": pd.read_csv(io.StringIO(r["table"])),
             "single_run_table": pd.read_csv(io.StringIO(r["single_run_table"])),
             "timings": r["timings"],
         }
-    return out
+        for template, params, r in _recorded(book_dir)
+        if template == "pla.ipynb" and params["env"] in paper.ENVS
+    }
 
 
 def claims_block(book_dir: Path | None = None) -> str:
