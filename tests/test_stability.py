@@ -53,6 +53,9 @@ def test_compare_matches_two_attributions(tmp_path, tiny_expert):
     a, b = pipeline.run_cell(cfg, progress=False), pipeline.run_cell(replace(cfg, seed=1), progress=False)
     t = stability.compare(a, b)
     assert len(t) == min(a.clusters.k, b.clusters.k) and {"dR", "dR (seed 0)", "beyond control"} <= set(t.columns)
+    v = stability.verdict(a, b)
+    assert v["of"] == b.table.policy.str.match(r"c\d+$").sum() - len(b.skipped)
+    assert 0 <= v["clusters beyond control"] <= v["of"] and v["top cluster persists"] == stability.top_persists(a, b)
 
 
 def test_summary_per_cell():

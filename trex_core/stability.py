@@ -117,12 +117,28 @@ def compare(reference, other) -> pd.DataFrame:
     return pd.DataFrame(rows)
 
 
+def _removals(table: pd.DataFrame) -> pd.DataFrame:
+    """The rows of a cell's table for the clusters whose removal was trained (π_c with a ΔR(c))."""
+    return table[table.policy.str.match(r"c\d+$") & table.dR.notna()]
+
+
+def verdict(reference, other) -> dict:
+    """One repeated attribution against seed 0's: whether the top cluster persists (:func:`top_persists`) and how
+    many of the other seed's trained removals are beyond control."""
+    comp = _removals(other.table)
+    return {
+        "top cluster persists": top_persists(reference, other),
+        "clusters beyond control": int(comp["beyond control"].fillna(False).sum()),
+        "of": len(comp),
+    }
+
+
 def top_persists(reference, other) -> bool:
     """Whether seed 0's cluster of largest ΔR(c) is matched to the other seed's cluster of largest ΔR(c)."""
     pairs = match(reference.clusters, other.clusters)
 
     def top(table):
-        comp = table[table.policy.str.match(r"c\d+$") & table.dR.notna()]
+        comp = _removals(table)
         return int(comp.loc[comp.dR.idxmax()].policy[1:]) if len(comp) else None
 
     t_ref, t_other = top(reference.table), top(other.table)
