@@ -9,6 +9,7 @@ html:
   use_repository_button: false
   use_issues_button: false
 sphinx:
+  extra_extensions: ["sphinx-mathjax-offline"]  # MathJax served from the book itself, not a CDN
   config:
     suppress_warnings: ["mystnb.unknown_mime_type"]
     html_show_copyright: false

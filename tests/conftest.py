@@ -11,7 +11,9 @@ import torch
 from trex_core import artifacts, envs, policies, sampling
 from trex_core.policies import TrainConfig, Trajectories
 
-torch.set_num_threads(1)
+#: torch threads of the test session; run the suite once with another count (another reduction order, as another
+#: CPU gives): TREX_TEST_THREADS=2 pytest tests
+torch.set_num_threads(int(os.environ.get("TREX_TEST_THREADS", "1")))
 
 TINY = TrainConfig(n_layer=1, n_embd=32, context=10, steps=20, eval_every=10, select_episodes=1, warmup=5)
 

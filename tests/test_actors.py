@@ -47,6 +47,13 @@ def test_the_shipped_ppo_behaviour_policy_as_an_actor(tmp_path):
             "bad:make",
             r"actions of shape \(2, 3\) for 2 observations; trex/MO-Ant-v0 expects \(2, 8\)",
         ),
+        ("", "os:getcwd", r"getcwd\('trex/MO-Ant-v0'\) raised TypeError.*expected a factory that takes the env"),
+        ("def make(env_id):\n    raise RuntimeError('no weights')\n", "bad:make", r"raised RuntimeError: no weights"),
+        (
+            "def make(env_id):\n    return lambda o, w: o[:, 99]\n",
+            "bad:make",
+            r"it raised IndexError.*expected actions of shape \(2, 8\)",
+        ),
     ],
 )
 def test_a_bad_policy_is_named_before_any_work(tmp_path, monkeypatch, capsys, source, policy, message):

@@ -91,8 +91,10 @@ def test_pages_and_images_load(html):
     for page, r in res.items():
         assert "error" not in r, (page, r)
         assert r["broken"] == [], (page, r)
+        assert r["external"] == [] and r["untypeset"] == 0, (page, r)  # offline: MathJax served from the book
         if page.startswith("book/cells/"):
             assert r["images"] >= 4, (page, r)  # figures + a strip and a GIF per cluster
+    assert res["book/method.html"]["math"] > 10  # the method page's formulas, typeset
 
 
 def test_checker_sees_a_broken_image(tmp_path):
@@ -100,6 +102,16 @@ def test_checker_sees_a_broken_image(tmp_path):
     (tmp_path / "book" / "p.html").write_text('<html><title>t</title><img src="missing.png"></html>')
     r = checkbook.check_pages(tmp_path, ["book/p.html"])["book/p.html"]
     assert r["images"] == 1 and len(r["broken"]) == 1
+
+
+def test_checker_sees_a_script_from_outside_and_raw_math(tmp_path):
+    """The book's page with a CDN's MathJax (what Jupyter Book loads by default): no network, no formulas."""
+    (tmp_path / "book").mkdir()
+    cdn = "https://cdn.jsdelivr.net/npm/mathjax@3/es5/tex-chtml.js"
+    page = f'<html><title>t</title><script defer src="{cdn}"></script><span class="math">\\(x\\)</span></html>'
+    (tmp_path / "book" / "p.html").write_text(page)
+    r = checkbook.check_pages(tmp_path, ["book/p.html"])["book/p.html"]
+    assert cdn in r["external"] and r["math"] == 1 and r["untypeset"] == 1
 
 
 def test_cells_run_before_the_chapters_that_read_them_and_stability_last():

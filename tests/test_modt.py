@@ -103,8 +103,9 @@ def test_actor_with_a_sliding_window_matches_the_window_forward():
 def test_corrupted_checkpoint_is_reported(tmp_path):
     p = artifacts.save_checkpoint(tmp_path / "m.pt", _model().checkpoint())
     p.write_bytes(p.read_bytes()[:200])
-    with pytest.raises(artifacts.ArtifactError, match="corrupted or truncated"):
+    with pytest.raises(artifacts.ArtifactError, match="corrupted or not a trex checkpoint") as err:
         artifacts.load_checkpoint(p)
+    assert "weights_only" not in str(err.value), "never advise an unsafe load"
 
 
 def test_actor_subtracts_the_weighted_reward_from_the_return_to_go():

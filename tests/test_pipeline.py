@@ -130,8 +130,9 @@ def test_expert_of_another_env_is_rejected(tmp_path, tiny_expert):
 def test_corrupted_expert(tmp_path):
     p = tmp_path / "bad.pt"
     p.write_bytes(b"not a checkpoint")
-    with pytest.raises(artifacts.ArtifactError, match="corrupted or truncated"):
+    with pytest.raises(artifacts.ArtifactError, match="corrupted or not a trex checkpoint") as err:
         experts.load(p, "halfcheetah")
+    assert str(p) in str(err.value) and "weights_only" not in str(err.value)
 
 
 def test_config_json_written(tmp_path, tiny_expert):

@@ -42,7 +42,14 @@ def load(policy: str, env) -> tuple[object, str]:
     if not callable(factory):
         raise ValueError(f"--policy {policy!r}: {module_name} has no callable {factory_name!r}")
     spec = envs.spec(env)
-    actor = as_actor(factory(spec.env_id), f"--policy {policy!r}")
+    try:
+        made = factory(spec.env_id)
+    except Exception as e:
+        raise ValueError(
+            f"--policy {policy!r}: {factory_name}({spec.env_id!r}) raised {type(e).__name__}: {e}; expected a "
+            "factory that takes the environment id and returns an actor or a function (obs, ω) -> action"
+        ) from None
+    actor = as_actor(made, f"--policy {policy!r}")
     check(actor, spec, f"--policy {policy!r}")
     source = getattr(module, "__file__", None)
     weights = getattr(actor, "trex_id", None) or getattr(getattr(actor, "fn", None), "trex_id", None)
@@ -69,8 +76,14 @@ def check(actor, env, what: str = "the policy") -> None:
     e = envs.make(spec)
     obs = np.stack([e.reset(seed=s)[0] for s in (0, 1)]).astype(np.float32)
     e.close()
-    actor.reset(2, np.full(spec.n_obj, 1 / spec.n_obj, np.float32))
-    actions = np.asarray(actor.act(obs))
+    try:
+        actor.reset(2, np.full(spec.n_obj, 1 / spec.n_obj, np.float32))
+        actions = np.asarray(actor.act(obs), dtype=np.float64)
+    except Exception as e:
+        raise ValueError(
+            f"{what}: asked for the actions of 2 reset observations of shape {obs.shape}, it raised "
+            f"{type(e).__name__}: {e}; expected actions of shape (2, {spec.act_dim})"
+        ) from None
     if actions.shape != (2, spec.act_dim):
         raise ValueError(
             f"{what}: actions of shape {actions.shape} for 2 observations; {spec.env_id} expects (2, {spec.act_dim})"

@@ -101,8 +101,8 @@ def load_checkpoint(path: Path) -> dict:
         raise ArtifactError(f"checkpoint {path} does not exist")
     try:
         ckpt = torch.load(path, map_location="cpu", weights_only=True)
-    except Exception as e:  # torch raises several kinds for a damaged file
-        raise ArtifactError(f"checkpoint {path} is corrupted or truncated: {e}") from e
+    except Exception as e:  # torch raises several kinds for a damaged file; its message advises an unsafe load
+        raise ArtifactError(f"checkpoint {path} is corrupted or not a trex checkpoint ({type(e).__name__})") from None
     if not isinstance(ckpt, dict) or "model" not in ckpt or "config" not in ckpt:
         raise ArtifactError(f"checkpoint {path} is not a trex checkpoint (expected keys 'model' and 'config')")
     return ckpt

@@ -23,9 +23,10 @@ the stage before it).
   version (and so invalidates that stage and every stage after it, whose keys
   chain), while a refactor that changes no number keeps every cache and the
   committed book. ``tests/test_fingerprints.py`` enforces this: it runs each
-  stage on a small fixed input and compares a digest of its output with the one
-  recorded for the stage's version in ``tests/fingerprints.json``; a change of
-  results without a version bump fails there (re-record with
+  stage on a fixed recorded input and compares its output with the one
+  recorded for the stage's version in ``tests/data/recorded/`` (floats within a
+  tolerance the test measures, so it holds on any CPU); a change of results
+  without a version bump fails there (re-record with
   ``TREX_RECORD_FINGERPRINTS=1 pytest tests/test_fingerprints.py`` after the bump).
   The book's notebook keys include :data:`VERSIONS` too.
 """

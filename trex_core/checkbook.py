@@ -1,10 +1,13 @@
-"""Open a built book in headless Chromium and check that its pages load and every image loads.
+"""Open a built book in headless Chromium and check that its pages load, every image loads, nothing is loaded
+from outside the book (scripts, stylesheets, fonts, images) and every formula is typeset.
 
     python -m trex_core.checkbook _build/html [--pages book/tables.html ...]
 
 A small local HTTP server serves the HTML; for every page, a probe page in
 the same origin loads it in an iframe, waits, and writes into its own DOM
-how many ``<img>`` the page has and which ones have ``naturalWidth == 0``.
+how many ``<img>`` the page has and which ones have ``naturalWidth == 0``, the addresses of what the page
+loads from another origin (its elements' sources and the browser's resource timing), and how many of its
+formulas MathJax left untypeset.
 Chromium's ``--dump-dom`` prints that DOM, which is parsed here.
 """
 
@@ -24,15 +27,30 @@ from pathlib import Path
 PROBE = """<!doctype html><html><body><pre id="out">pending</pre>
 <iframe id="f" src="{page}" width="1200" height="900"></iframe>
 <script>
-document.getElementById("f").onload = function () {{
-  setTimeout(function () {{
-    var d = document.getElementById("f").contentDocument;
-    var imgs = Array.from(d.images);
-    var bad = imgs.filter(function (i) {{ return !(i.complete && i.naturalWidth > 0); }})
-                  .map(function (i) {{ return i.src.slice(0, 80); }});
-    var res = {{title: d.title, images: imgs.length, broken: bad}};
-    document.getElementById("out").textContent = "RESULT" + JSON.stringify(res) + "END";
-  }}, 1500);
+var f = document.getElementById("f");
+function report() {{
+  var w = f.contentWindow, d = f.contentDocument, here = location.origin;
+  var imgs = Array.from(d.images);
+  var bad = imgs.filter(function (i) {{ return !(i.complete && i.naturalWidth > 0); }})
+                .map(function (i) {{ return i.src.slice(0, 80); }});
+  var loads = Array.from(d.querySelectorAll("script[src], img[src], iframe[src], source[src], link[href]"))
+    .filter(function (e) {{ return e.tagName != "LINK" || /stylesheet|preload|icon|prefetch/.test(e.rel); }})
+    .map(function (e) {{ return e.src || e.href; }});
+  loads = loads.concat(w.performance.getEntriesByType("resource").map(function (r) {{ return r.name; }}));
+  var external = loads.filter(function (u) {{ return /^(https?:)?[/][/]/.test(u) && u.indexOf(here) != 0; }});
+  var math = d.querySelectorAll("span.math, div.math");
+  var raw = Array.from(math).filter(function (e) {{ return !e.querySelector("mjx-container"); }}).length;
+  var res = {{title: d.title, images: imgs.length, broken: bad, external: Array.from(new Set(external)),
+             math: math.length, untypeset: raw}};
+  document.getElementById("out").textContent = "RESULT" + JSON.stringify(res) + "END";
+}}
+f.onload = function () {{
+  var mj = f.contentWindow.MathJax;
+  if (mj && mj.startup && mj.startup.promise) {{
+    mj.startup.promise.then(function () {{ setTimeout(report, 300); }});
+  }} else {{
+    setTimeout(report, 1500);
+  }}
 }};
 </script></body></html>"""
 
@@ -111,7 +129,8 @@ def main(argv=None) -> int:
     res = check_pages(root, pages)
     failed = False
     for page, r in res.items():
-        bad = "error" in r or r["broken"] or ("cells/" in page and r["images"] < a.min_images)
+        bad = "error" in r or r["broken"] or r["external"] or r["untypeset"]
+        bad = bad or ("cells/" in page and r["images"] < a.min_images)
         failed |= bool(bad)
         print(f"{'FAIL' if bad else 'ok  '} {page}: {r}")
     return 1 if failed else 0

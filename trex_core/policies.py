@@ -133,14 +133,14 @@ class Conditioning:
         return cls(states.mean(0).astype(np.float32), safe_std(states).astype(np.float32), coef, intercept)
 
 
-def build_model(cfg: TrainConfig, data: Trajectories, env_spec: dict, conditioning: Conditioning | None = None) -> MODT:
+def build_model(
+    cfg: TrainConfig, data: Trajectories, env_spec: envs.EnvSpec, conditioning: Conditioning | None = None
+) -> MODT:
     """A fresh MODT(P) sized for the environment, conditioned with ``conditioning`` (default: fitted on data)."""
     sizes = (data.obs.shape[-1], data.actions.shape[-1], data.rtg.shape[-1])
     want = (env_spec.obs_dim, env_spec.act_dim, env_spec.n_obj)
     if sizes != want:
-        raise ValueError(
-            f"training data has (obs, act, obj) sizes {sizes}; environment {env_spec['env_id']} has {want}"
-        )
+        raise ValueError(f"training data has (obs, act, obj) sizes {sizes}; environment {env_spec.env_id} has {want}")
     mcfg = ModelConfig(
         state_dim=sizes[0],
         act_dim=sizes[1],
