@@ -6,6 +6,8 @@ VENV    ?= .venv
 BIN     := $(VENV)/bin
 PROFILE ?= full
 export MUJOCO_GL ?= egl
+# the book's machinery (trexbook/) is imported from the checkout, not installed
+export PYTHONPATH := $(CURDIR)$(if $(PYTHONPATH),:$(PYTHONPATH))
 
 .PHONY: setup pla book test lint clean-book
 
@@ -23,7 +25,7 @@ pla: setup                      ## the default cell: the shipped HalfCheetah exp
 	$(BIN)/trex pla --env halfcheetah --preference 0.5 0.5
 
 book: setup                     ## papermill batch (resumable) then jupyter-book; PROFILE=quick builds runs/book-quick
-	$(BIN)/python -m trex_core.book --profile $(PROFILE)
+	$(BIN)/python -m trexbook --profile $(PROFILE)
 	$(BIN)/jupyter-book build $(if $(filter full,$(PROFILE)),.,runs/book-$(PROFILE)) -W -n --keep-going
 
 lint: setup

@@ -18,9 +18,9 @@ from dataclasses import replace
 import numpy as np
 import torch
 
-from trex_core import envs, experts, policies, proxies, sampling, segments
+from trex_core import envs, evaluation, experts, proxies, sampling, segments, training
 from trex_core.modt import MODTActor
-from trex_core.policies import TrainConfig
+from trex_core.training import TrainConfig
 
 
 def main() -> None:
@@ -35,7 +35,7 @@ def main() -> None:
     expert = experts.load(experts.default_path(args.env), args.env)
     eps = sampling.sample(MODTActor(expert), args.env, w, sampling.SampleConfig(), progress=False)
     seg = segments.split(eps, segments.SegmentConfig())
-    data = policies.Trajectories.from_segments(seg)
+    data = training.Trajectories.from_segments(seg)
     base = TrainConfig(steps=args.steps, eval_every=args.steps // 4)
     own = {f"{args.env}'s proxy (proxies.PROXY)": replace(proxies.proxy_config(args.env), steps=args.steps)}
     variants = {
@@ -49,10 +49,10 @@ def main() -> None:
     first = None
     for name, cfg in variants.items():
         t0 = time.time()
-        model, log = policies.train(data, args.env, cfg, [w], progress=False)
+        model, log = training.train(data, args.env, cfg, [w], progress=False)
         wall = time.time() - t0
         first = first or wall
-        wr = float(policies.evaluate(model, args.env, w, report).scalarised.mean())
+        wr = float(evaluation.evaluate(model, args.env, w, report).scalarised.mean())
         print(
             f"{name:34s} {wall:7.1f} s  ({wall / first:.2f} of the default)  "
             f"π_k w·R {wr:8.1f}  best step {log['best_step']}"

@@ -6,7 +6,7 @@
 Reads the cell's D_k, its shared conditioning and its report seeds from the full profile's cache (the cell must
 have run), trains π_k with ``--seeds`` training seeds at ``--steps`` and, if given, another size or checkpoint
 selection (the cell's own seeds and settings otherwise), and prints the proxy gap (w·R_k - w·R_E) / |w·R_E| with
-its 95% interval next to the cell's own (``report.proxy_gap``), each seed's w·R and the wall time per proxy. Each
+its 95% interval next to the cell's own (``attribution.proxy_gap``), each seed's w·R and the wall time per proxy. Each
 seed's report returns are kept under ``runs/probes/proxy_gap/`` so an interrupted probe resumes; nothing in the
 cell's cache is touched.
 """
@@ -20,8 +20,9 @@ from dataclasses import replace
 import numpy as np
 import torch
 
-from trex_core import book, envs, policies, proxies, statistics
-from trex_core.report import proxy_gap
+from trex_core import envs, evaluation, proxies, statistics, training
+from trex_core.attribution import proxy_gap
+from trexbook import profiles
 
 
 def main() -> None:
@@ -46,7 +47,7 @@ def main() -> None:
     if args.steps < 4 or args.seeds < 2:
         p.error(f"--steps {args.steps} and --seeds {args.seeds}: expected at least 4 steps and 2 seeds")
     torch.set_num_threads(1)
-    res = book.load_cell(args.env, args.preference, args.profile)  # raises NotComputed when the cell has not run
+    res = profiles.load_cell(args.env, args.preference, args.profile)  # raises NotComputed when the cell has not run
     cfg, w = res.config, np.asarray(res.config.preference, np.float32)
     env_id = envs.spec(cfg.env).env_id
     given = {
@@ -57,10 +58,10 @@ def main() -> None:
     }
     overrides = {k: v for k, v in given.items() if v is not None}
     train = replace(cfg.proxy, steps=args.steps, eval_every=args.eval_every or max(1, args.steps // 4), **overrides)
-    data = policies.Trajectories.from_segments(res.segments)
-    conditioning = policies.Conditioning.fit(data)
+    data = training.Trajectories.from_segments(res.segments)
+    conditioning = training.Conditioning.fit(data)
     report = list(res.returns["expert"].seeds)
-    out = book.ROOT / "runs" / "probes" / "proxy_gap" / envs.short_name(cfg.env) / book.pref_tag(cfg.preference)
+    out = profiles.ROOT / "runs" / "probes" / "proxy_gap" / envs.short_name(cfg.env) / profiles.pref_tag(cfg.preference)
     name = f"steps{args.steps}-{train.n_layer}x{train.n_embd}-every{train.eval_every}-select{train.select_episodes}"
     out = out / (name if train.dropout == cfg.proxy.dropout else f"{name}-dropout{train.dropout:g}")
     out.mkdir(parents=True, exist_ok=True)
@@ -69,7 +70,7 @@ def main() -> None:
         path = out / f"s{r}.npz"
         if not path.exists():
             t0 = time.time()
-            model, _ = policies.train(
+            model, _ = training.train(
                 data,
                 env_id,
                 proxies._seeded(train, r),
@@ -79,7 +80,7 @@ def main() -> None:
                 conditioning=conditioning,
             )
             walls.append(time.time() - t0)
-            ret = policies.evaluate(model, env_id, w, report, cfg.sample.T)
+            ret = evaluation.evaluate(model, env_id, w, report, cfg.sample.T)
             np.savez(path, per_episode=ret.per_episode)
         per_seed.append(np.load(path)["per_episode"])
     own = proxy_gap(res)

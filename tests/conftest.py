@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 import torch
 
-from trex_core import artifacts, envs, policies, sampling
-from trex_core.policies import TrainConfig, Trajectories
+from trex_core import artifacts, envs, sampling, training
+from trex_core.training import TrainConfig, Trajectories
 
 #: torch threads of the test session; run the suite once with another count (another reduction order, as another
 #: CPU gives): TREX_TEST_THREADS=2 pytest tests
@@ -28,7 +28,7 @@ def random_episodes():
 @pytest.fixture(scope="session")
 def tiny_expert(tmp_path_factory, random_episodes):
     """Path of a tiny HalfCheetah MODT(P) checkpoint."""
-    model, _ = policies.train(Trajectories.from_episodes(random_episodes), "halfcheetah", TINY, T=60, progress=False)
+    model, _ = training.train(Trajectories.from_episodes(random_episodes), "halfcheetah", TINY, T=60, progress=False)
     path = tmp_path_factory.mktemp("expert") / "tiny.pt"
     artifacts.save_checkpoint(path, model.checkpoint(body=envs.body("halfcheetah")))
     return path

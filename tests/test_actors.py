@@ -3,11 +3,12 @@
 import numpy as np
 import pytest
 
-from trex_core import actors, book, cli, envs, experts, pipeline
+from trex_core import actors, cli, envs, experts, pipeline
+from trexbook import profiles
 
 
 def _smoke(tmp_path, env="ant", **kw):
-    cfg = book.cell_config(env, (0.5, 0.5), "smoke", m=3, T=30, l=10, alpha=2, k_max=2, proxy_steps=2)
+    cfg = profiles.cell_config(env, (0.5, 0.5), "smoke", m=3, T=30, l=10, alpha=2, k_max=2, proxy_steps=2)
     return pipeline.CellConfig(**{**cfg.__dict__, "runs": str(tmp_path), "controls": 1, "proxy_seeds": 1, **kw})
 
 

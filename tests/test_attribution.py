@@ -56,7 +56,7 @@ def test_table_columns():
 
 
 def _returns(rng, mean, n=10, sd=5.0):
-    from trex_core.policies import Returns
+    from trex_core.evaluation import Returns
 
     return Returns(mean + rng.standard_normal((n, 2)) * sd, np.arange(n), np.array([0.5, 0.5]))
 
@@ -101,7 +101,7 @@ def test_attribute_keeps_the_clusters_after_a_skipped_one():
 
 
 def test_ras_of_a_three_objective_table_is_the_sum_over_pairs():
-    from trex_core.policies import Returns
+    from trex_core.evaluation import Returns
 
     w = np.array([0.5, 0.3, 0.2])
     rng = np.random.default_rng(0)
@@ -118,3 +118,24 @@ def test_ras_of_a_three_objective_table_is_the_sum_over_pairs():
     pairs = abs(w[0] * dR[0] - w[1] * dR[1]) + abs(w[0] * dR[0] - w[2] * dR[2]) + abs(w[1] * dR[1] - w[2] * dR[2])
     assert row.RAS == pytest.approx(pairs, rel=1e-9) and row.dR == pytest.approx(np.linalg.norm(dR))
     assert row["RAS lo"] <= row.RAS <= row["RAS hi"]
+
+
+def test_proxy_gap_with_its_interval():
+    from types import SimpleNamespace
+
+    from trex_core.evaluation import Returns
+
+    rng = np.random.default_rng(0)
+    w = np.array([0.5, 0.5])
+
+    def ret(m, sd=1.0):
+        return Returns(np.asarray(m, float) + sd * rng.standard_normal((10, 2)), np.arange(10), w)
+
+    returns = {"expert": ret([100.0, 100.0])} | {f"original.s{s}": ret([90.0 + s, 90.0]) for s in range(3)}
+    episodes = SimpleNamespace(returns=np.array([[50.0, 50.0], [80.0, 90.0], [60.0, 40.0]]))  # D_k: w·R 50, 85, 50
+    cell = SimpleNamespace(config=SimpleNamespace(preference=(0.5, 0.5)), returns=returns, episodes=episodes)
+    g = attribution.proxy_gap(cell)
+    assert g["gap"] == pytest.approx((g["π_k w·R"] - g["expert w·R"]) / g["expert w·R"])
+    e = g["expert w·R"]
+    assert g["D_k best gap"] == pytest.approx((85 - e) / e) and g["D_k mean gap"] == pytest.approx((185 / 3 - e) / e)
+    assert g["gap lo"] < g["gap"] < g["gap hi"] < 0 and g["gap"] == pytest.approx(-0.095, abs=0.01)

@@ -9,13 +9,14 @@ from pathlib import Path
 import pandas as pd
 import pytest
 
-from trex_core import book, checkbook, paper
+from trex_core import paper
+from trexbook import batch, checkbook, profiles
 
 
 @pytest.fixture(scope="module")
 def tree(tmp_path_factory):
     root = tmp_path_factory.mktemp("smoke_book")
-    book.run("smoke", book_dir=book.stage_tree(root))
+    batch.run("smoke", book_dir=batch.stage_tree(root))
     return root
 
 
@@ -28,7 +29,7 @@ def html(tree):
 
 
 def test_every_notebook_ran_without_error(tree):
-    for _, rel, _ in book.jobs():
+    for _, rel, _ in batch.jobs():
         nb = json.loads((tree / "book" / rel).read_text())
         assert nb["metadata"]["trex"]["profile"] == "smoke"
         errors = [o for c in nb["cells"] for o in c.get("outputs", []) if o.get("output_type") == "error"]
@@ -38,7 +39,7 @@ def test_every_notebook_ran_without_error(tree):
 def test_cells_recorded_their_tables(tree):  # the smoke batch wrote them
     for env in paper.ENVS:
         for w in ((0.25, 0.75), (0.5, 0.5), (0.75, 0.25)):
-            cfg = book.cell_config(env, w, "smoke")
+            cfg = profiles.cell_config(env, w, "smoke")
             t = pd.read_csv(cfg.directory / "attribution" / "table.csv")
             assert list(t.policy[:2]) == ["expert", "original"] and t.policy.str.match(r"c\d").sum() >= 2
             assert t.RAS.notna().any()
@@ -46,14 +47,14 @@ def test_cells_recorded_their_tables(tree):  # the smoke batch wrote them
 
 def test_the_stability_chapter_recorded_its_repeated_attributions(tree):
     meta = json.loads((tree / "book" / "stability.ipynb").read_text())["metadata"]["trex"]
-    n = book.STABILITY["smoke"][1]
+    n = profiles.STABILITY["smoke"][1]
     assert sorted(meta["results"]["timings"]) == sorted(f"{e} seed{s}" for e in paper.ENVS for s in range(1, n + 1))
     assert all(t["policies"] > 0 for t in meta["results"]["timings"].values())
     assert "results" not in json.loads((tree / "book" / "tables.ipynb").read_text())["metadata"]["trex"]
 
 
 def test_rerun_skips_finished_notebooks(tree, capsys):
-    book.run("smoke", book_dir=tree / "book", only=["cells/halfcheetah_0.5-0.5"])
+    batch.run("smoke", book_dir=tree / "book", only=["cells/halfcheetah_0.5-0.5"])
     out = capsys.readouterr().out
     assert "up to date, skipped" in out and "--force` re-runs them" in out
 
@@ -62,17 +63,17 @@ def test_a_stage_version_bump_makes_the_notebooks_stale(tree, capsys, monkeypatc
     from trex_core import cache
 
     monkeypatch.setitem(cache.VERSIONS, "clustering", cache.VERSIONS["clustering"] + 1)
-    monkeypatch.setattr(book, "_execute", lambda template, target, *a: print(f"would run {target.name}"))
-    book.run("smoke", book_dir=tree / "book", only=["cells/ant_0.5-0.5"])
+    monkeypatch.setattr(batch, "_execute", lambda template, target, *a: print(f"would run {target.name}"))
+    batch.run("smoke", book_dir=tree / "book", only=["cells/ant_0.5-0.5"])
     assert "would run ant_0.5-0.5.ipynb" in capsys.readouterr().out
 
 
 def test_an_environments_proxy_change_makes_its_cells_stale_under_the_full_profile(monkeypatch):
     from trex_core import proxies
 
-    before = dict(zip([str(out) for _, out, _ in book.jobs()], book.keys("full")))
+    before = dict(zip([str(out) for _, out, _ in batch.jobs()], batch.keys("full")))
     monkeypatch.setitem(proxies.PROXY, "ant", {"steps": 1234})
-    after = dict(zip([str(out) for _, out, _ in book.jobs()], book.keys("full")))
+    after = dict(zip([str(out) for _, out, _ in batch.jobs()], batch.keys("full")))
     changed = {name for name in before if before[name] != after[name]}
     cells = {name for name in before if name.startswith("cells/")}
     assert {name for name in changed & cells} == {n for n in cells if n.startswith("cells/ant_")}
@@ -80,8 +81,8 @@ def test_an_environments_proxy_change_makes_its_cells_stale_under_the_full_profi
 
 
 def test_other_profiles_get_their_own_tree():
-    assert book.default_tree("full") is None
-    assert book.default_tree("quick") == book.ROOT / "runs" / "book-quick"
+    assert batch.default_tree("full") is None
+    assert batch.default_tree("quick") == batch.ROOT / "runs" / "book-quick"
 
 
 def test_pages_and_images_load(html):
@@ -115,7 +116,7 @@ def test_checker_sees_a_script_from_outside_and_raw_math(tmp_path):
 
 
 def test_cells_run_before_the_chapters_that_read_them_and_stability_last():
-    order = [rel.as_posix() for _, rel, _ in book.jobs()]
+    order = [rel.as_posix() for _, rel, _ in batch.jobs()]
     first_chapter = min(i for i, r in enumerate(order) if not r.startswith("cells/"))
     assert all(r.startswith("cells/") for r in order[:first_chapter])
     assert not any(r.startswith("cells/") for r in order[first_chapter:])

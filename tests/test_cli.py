@@ -415,8 +415,9 @@ def test_three_objectives_end_to_end_expert_eval_and_pla(tmp_path, capsys):
 def test_pla_proxy_defaults_per_environment(monkeypatch):
     """`trex pla` trains the environment's proxy (proxies.PROXY) and changes only the fields it is given; the
     book's full profile trains the same one."""
-    from trex_core import book, proxies
-    from trex_core.policies import TrainConfig
+    from trex_core import proxies
+    from trex_core.training import TrainConfig
+    from trexbook import profiles
 
     seen = []
     monkeypatch.setattr("trex_core.pipeline.run_cell", lambda cfg, **kw: seen.append(cfg) or 1 / 0)
@@ -427,5 +428,24 @@ def test_pla_proxy_defaults_per_environment(monkeypatch):
     assert hc == proxies.proxy_config("halfcheetah") and (hc.eval_every, hc.select_episodes) == (100, 5)
     assert ant == TrainConfig()  # Ant's π_k was within 5% with the default proxy
     assert hc7 == replace(hc, steps=7)
-    assert book.cell_config("halfcheetah", (0.5, 0.5), "full").proxy == hc
-    assert book.cell_config("trex/MO-Swimmer-v0", (0.5, 0.5), "full").proxy == proxies.proxy_config("swimmer")
+    assert profiles.cell_config("halfcheetah", (0.5, 0.5), "full").proxy == hc
+    assert profiles.cell_config("trex/MO-Swimmer-v0", (0.5, 0.5), "full").proxy == proxies.proxy_config("swimmer")
+
+
+def test_dry_run_prints_every_setting_with_its_source_and_does_no_work(tmp_path, capsys):
+    """Each setting says where it came from: the option given, the environment's proxy, or the default."""
+    runs = tmp_path / "runs"
+    argv = ["pla", "--env", "halfcheetah", "--m", "5", "--proxy-steps", "300", "--cluster-k-max", "4"]
+    assert cli.main([*argv, "--runs", str(runs), "--dry-run"]) == 0
+    out = capsys.readouterr().out
+    rows = {line.split()[0]: line.split(None, 2)[1:] for line in out.splitlines()[1:] if line.strip() and "." in line}
+    assert rows["sample.m"] == ["5", "option --m"] and rows["proxy.steps"] == ["300", "option --proxy-steps"]
+    assert rows["proxy.eval_every"] == ["100", "environment (proxies.PROXY['halfcheetah'])"]
+    assert rows["proxy.n_layer"] == ["2", "default"] and rows["seeds.D_k"] == ["0..4", "derived (trex_core.seeding)"]
+    assert "21 to 27 proxies, each of 300 steps" in out
+    assert not runs.exists()
+
+
+def test_dry_run_checks_the_settings_first(tmp_path, capsys):
+    assert cli.main(["pla", "--env", "ant", "--preference", "0.7", "0.7", "--dry-run"]) == 2
+    assert "preference" in capsys.readouterr().err

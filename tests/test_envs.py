@@ -148,7 +148,7 @@ def test_no_passive_checker_warning_about_vector_rewards():
     assert not [w for w in caught if "must be a float" in str(w.message)]
 
 
-def test_an_env_spec_is_resolved_once_and_accepted_everywhere():
+def test_an_env_spec_is_cached_per_id_and_accepted_everywhere():
     s = envs.spec("ant")
     assert isinstance(s, envs.EnvSpec) and (s.env_id, s.obs_dim, s.act_dim, s.n_obj) == ("trex/MO-Ant-v0", 27, 8, 2)
     assert envs.spec(s) is s and envs.spec("trex/MO-Ant-v0") is s  # cached per id

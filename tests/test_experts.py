@@ -6,7 +6,7 @@ import pytest
 from trex_core import artifacts, behaviour, experts
 from trex_core.behaviour import BehaviourConfig, CAPQLConfig
 from trex_core.experts import ExpertConfig
-from trex_core.policies import TrainConfig
+from trex_core.training import TrainConfig
 
 TINY_RECIPE = ExpertConfig(
     env="halfcheetah",
@@ -102,13 +102,10 @@ def test_tiny_recipe_end_to_end_and_resume(tmp_path):
         experts.train_expert(other, tmp_path, progress=False)
 
 
-@pytest.mark.parametrize("env", ["halfcheetah", "ant", "swimmer"])
-def test_shipped_experts_load(env):
-    try:
-        path = experts.default_path(env)
-    except FileNotFoundError:
-        pytest.skip(f"no expert shipped for {env} yet")
-    model = experts.load(path, env)
+@pytest.mark.parametrize("env", ["halfcheetah", "ant", "swimmer", "mo-hopper-v5"])
+def test_every_shipped_expert_loads_on_its_body(env):
+    """The paper's three bodies and the three-objective hopper: a missing or broken expert fails here."""
+    model = experts.load(experts.default_path(env), env)
     assert experts.card(env)["model"]["state_dim"] == model.cfg.state_dim
 
 

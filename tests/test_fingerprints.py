@@ -28,7 +28,19 @@ import numpy as np
 import pytest
 import torch
 
-from trex_core import artifacts, attribution, cache, clustering, encoding, envs, policies, proxies, sampling, segments
+from trex_core import (
+    artifacts,
+    attribution,
+    cache,
+    clustering,
+    encoding,
+    envs,
+    evaluation,
+    proxies,
+    sampling,
+    segments,
+    training,
+)
 from trex_core.modt import MODT, ModelConfig, MODTActor
 
 DATA = Path(__file__).with_name("data") / "recorded"
@@ -44,6 +56,7 @@ TOL = {
     "clustering": (1e-4, 1e-5),
     "evaluation": (1e-4, 1e-5),
     "policies": (1e-4, 1e-4),
+    "warm-start": (1e-4, 1e-4),
     "attribution": (1e-9, 1e-12),
 }
 #: relative size of the perturbation of a stage's float input that stands in for another CPU's rounding
@@ -55,10 +68,10 @@ def _model_config() -> ModelConfig:
     return ModelConfig(spec.obs_dim, spec.act_dim, spec.n_obj, context=10, n_layer=1, n_embd=16)
 
 
-def _train_config() -> policies.TrainConfig:
+def _train_config() -> training.TrainConfig:
     """A large learning rate, so that the two checkpoint candidates score clearly apart (the choice is compared
     exactly)."""
-    return policies.TrainConfig(
+    return training.TrainConfig(
         n_layer=1, n_embd=16, context=10, steps=6, eval_every=3, select_episodes=1, warmup=2, lr=1e-2
     )
 
@@ -94,7 +107,7 @@ def run_clustering(inp, perturb=None, k_max=3):
 
 
 def run_evaluation(inp, perturb=None, T=30):
-    r = policies.evaluate(inp.model(perturb), ENV, W, [200_000, 200_001], T=T)
+    r = evaluation.evaluate(inp.model(perturb), ENV, W, [200_000, 200_001], T=T)
     return _flat(r)
 
 
@@ -103,10 +116,10 @@ def run_policies(inp, perturb=None, steps=6):
     labels = inp.arrays("clustering")["labels"]
     jobs, _ = proxies.plan(labels, seeds=2, controls=1, cell_seed=0, min_train=2)
     cfg = dataclasses.replace(_train_config(), steps=steps)
-    data = policies.Trajectories.from_segments(seg)
-    shared = policies.Conditioning.fit(data)
-    pi, log = policies.train(
-        policies.Trajectories.from_segments(seg.subset(jobs[-1].keep)),
+    data = training.Trajectories.from_segments(seg)
+    shared = training.Conditioning.fit(data)
+    pi, log = training.train(
+        training.Trajectories.from_segments(seg.subset(jobs[-1].keep)),
         ENV,
         cfg,
         [W],
@@ -121,6 +134,29 @@ def run_policies(inp, perturb=None, steps=6):
     return out
 
 
+def run_warm_start(inp, perturb=None, steps=3):
+    """A warm-started π_c: the recorded π of the policies stage fine-tuned on D_k without a cluster."""
+    seg = inp.segments(perturb)
+    labels = inp.arrays("clustering")["labels"]
+    start = {
+        k.removeprefix("state."): torch.from_numpy(v)
+        for k, v in inp.arrays("policies").items()
+        if k.startswith("state.")
+    }
+    shared = training.Conditioning.fit(training.Trajectories.from_segments(seg))
+    pi, _ = training.train(
+        training.Trajectories.from_segments(seg.subset(labels != 0)),
+        ENV,
+        proxies.warm_start_config(_train_config(), steps),
+        [W],
+        T=30,
+        progress=False,
+        conditioning=shared,
+        init=start,
+    )
+    return {f"state.{k}": v.numpy() for k, v in pi.state_dict().items()}
+
+
 def run_attribution(inp, perturb=None, seed=0):
     base = {
         "original.s0": [1000, 800],
@@ -130,7 +166,7 @@ def run_attribution(inp, perturb=None, seed=0):
         "c0.control0": [990, 805],
     }
     wiggle = np.array([[0.0, 1.5], [-2.0, 0.5], [1.0, -1.0], [0.5, 2.0], [-1.5, -0.5]])  # fixed, no generator
-    returns = {n: policies.Returns(np.asarray(m) + wiggle, np.arange(5), W) for n, m in base.items()}
+    returns = {n: evaluation.Returns(np.asarray(m) + wiggle, np.arange(5), W) for n, m in base.items()}
     table = attribution.attribute(W, returns["original.s0"], returns, k=1, seed=seed)
     cols = [c for c in table.columns if c not in ("preference", "policy")]
     return {
@@ -146,6 +182,7 @@ STAGES = {
     "clustering": run_clustering,
     "evaluation": run_evaluation,
     "policies": run_policies,
+    "warm-start": run_warm_start,
     "attribution": run_attribution,
 }
 #: a changed setting per stage, standing in for a code change that changes its results
@@ -156,10 +193,11 @@ MUTANTS = {
     "clustering": {"k_max": 2},
     "evaluation": {"T": 29},
     "policies": {"steps": 5},
+    "warm-start": {"steps": 2},
     "attribution": {"seed": 1},
 }
 #: stages whose float input a perturbation can reach (segments copies, attribution is fixed arithmetic)
-PERTURBABLE = ["sampling", "encoding", "clustering", "evaluation", "policies"]
+PERTURBABLE = ["sampling", "encoding", "clustering", "evaluation", "policies", "warm-start"]
 
 
 def _flat(obj) -> dict[str, np.ndarray]:

@@ -1,10 +1,10 @@
 """The README's generated blocks and the page "How this book was made" are what the code generates."""
 
-from trex_core import generated
+from trexbook import generated
 
 
 def test_readme_and_provenance_are_up_to_date():
-    assert generated.main(["--check"]) == 0, "run `python -m trex_core.generated`"
+    assert generated.main(["--check"]) == 0, "run `python -m trexbook.generated`"
 
 
 def test_a_typed_number_in_a_block_is_stale():
@@ -29,13 +29,13 @@ def test_the_readme_layout_table_names_every_module_and_only_modules_that_exist(
     text = (root / "README.md").read_text()
     table = text[text.index("## Layout of the code") :].split("\n## ")[0]
     named = set()
-    for head, alternatives in re.findall(r"`(trex_core\.[\w.]*?)(?:\{([\w,]+)\})?`", table):
+    for head, alternatives in re.findall(r"`((?:trex_core|trexbook)\.[\w.]*?)(?:\{([\w,]+)\})?`", table):
         named |= {head + a for a in alternatives.split(",")} if alternatives else {head}
-    package = root / "trex_core"
     modules = {
-        "trex_core." + ".".join(p.relative_to(package).with_suffix("").parts)
-        for p in package.rglob("*.py")
-        if p.name != "__init__.py"
+        f"{package}." + ".".join(p.relative_to(root / package).with_suffix("").parts)
+        for package in ("trex_core", "trexbook")
+        for p in (root / package).rglob("*.py")
+        if p.name not in ("__init__.py", "__main__.py")
     }
     assert not modules - named, f"README's layout table does not name {sorted(modules - named)}"
     assert not named - modules, f"README's layout table names modules that do not exist: {sorted(named - modules)}"
@@ -43,7 +43,7 @@ def test_the_readme_layout_table_names_every_module_and_only_modules_that_exist(
 
 def test_the_claims_block_is_generated_from_what_the_notebooks_recorded(tmp_path, monkeypatch):
     """Without the nine cells recorded the block says so; with them it gives every claim's two verdicts."""
-    from test_report import _interval_results
+    from test_claims import _interval_results
 
     from trex_core import paper
 

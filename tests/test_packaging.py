@@ -1,5 +1,6 @@
 """What users install: the wheel holds every module and every file the package reads (experts, cards, tables)."""
 
+import re
 import shutil
 import subprocess
 import sys
@@ -40,3 +41,14 @@ def test_the_wheel_holds_the_whole_package(tmp_path):
     source |= {str(p.relative_to(ROOT)) for pattern in DATA for p in package.rglob(pattern)}
     assert source - inside == set(), f"files of the source tree missing from the wheel: {sorted(source - inside)}"
     assert {"trex_core/behaviour/ppo.py", "trex_core/experts/halfcheetah.pt"} <= inside
+
+
+def test_the_method_does_not_know_the_book():
+    """trex_core imports neither the book's machinery nor its tools, and never looks for the checkout."""
+    imports = re.compile(r"^\s*(?:from|import)\s+(trexbook|papermill|nbformat|jupyter_book)\b", re.M)
+    offenders = {
+        (str(p.relative_to(ROOT)), m.group(1) if m else "parents[1]")
+        for p in (ROOT / "trex_core").rglob("*.py")
+        if (m := imports.search(p.read_text())) or "parents[1]" in p.read_text()
+    }
+    assert not offenders, f"the method reaches into the book: {sorted(offenders)}"

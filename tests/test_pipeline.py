@@ -8,9 +8,9 @@ import pytest
 from trex_core import artifacts, cache, experts, pipeline
 from trex_core.clustering import ClusterConfig
 from trex_core.pipeline import CellConfig
-from trex_core.policies import TrainConfig
 from trex_core.sampling import SampleConfig
 from trex_core.segments import SegmentConfig
+from trex_core.training import TrainConfig
 
 PROXY = TrainConfig(n_layer=1, n_embd=16, context=10, steps=10, eval_every=5, select_episodes=1, warmup=2)
 
@@ -146,7 +146,7 @@ def test_config_json_written(tmp_path, tiny_expert):
 _KILLER = """
 import os, signal, sys
 import torch
-torch.set_num_threads(1)  # as the test process (conftest): the same floating-point results
+torch.set_num_threads(int(os.environ.get("TREX_TEST_THREADS", "1")))  # as the test process (conftest)
 sys.path.insert(0, {tests!r})
 from test_pipeline import _cfg
 from trex_core import pipeline, {module}
@@ -176,9 +176,9 @@ def uninterrupted(tmp_path_factory, tiny_expert):
         ("segments", "split", 1),
         ("encoding", "encode", 1),
         ("clustering", "cluster", 1),
-        ("policies", "evaluate", 1),  # the expert's evaluation
-        ("policies", "train", 2),  # pi_k finished, the first pi_c killed
-        ("policies", "evaluate", 3),  # pi_k and its returns finished, a pi_c's evaluation killed
+        ("evaluation", "evaluate", 1),  # the expert's evaluation
+        ("training", "train", 2),  # pi_k finished, the first pi_c killed
+        ("evaluation", "evaluate", 3),  # pi_k and its returns finished, a pi_c's evaluation killed
     ],
 )
 def test_a_killed_cell_resumes_with_what_it_finished(tmp_path, tiny_expert, uninterrupted, module, function, after):
@@ -198,7 +198,7 @@ def test_a_killed_cell_resumes_with_what_it_finished(tmp_path, tiny_expert, unin
     assert proc.returncode == -9, proc.stderr[-2000:]
     root = _cfg(tmp_path / "killed", tiny_expert).directory
     finished = {p: p.stat().st_mtime_ns for p in root.rglob("*.sha256")}
-    if (module, function, after) == ("policies", "train", 2):
+    if (module, function, after) == ("training", "train", 2):
         assert root / "policies" / "original.s0.pt.sha256" in finished
     resumed = pipeline.run_cell(_cfg(tmp_path / "killed", tiny_expert), progress=False)
     assert {p: p.stat().st_mtime_ns for p in finished} == finished  # nothing finished was computed again
@@ -233,17 +233,37 @@ def test_damaged_artifacts_are_detected_and_recomputed(tmp_path, tiny_expert, da
     pd.testing.assert_frame_equal(again.table, res.table)
 
 
-def test_a_damaged_key_file_reopens_the_stage(tmp_path, tiny_expert):
+def test_a_damaged_key_file_reopens_the_stage(tmp_path, tiny_expert, monkeypatch):
+    """The stage is computed again (not reused on a key it cannot read), and its key is whole again."""
     cfg = _cfg(tmp_path, tiny_expert)
     res = pipeline.run_cell(cfg, progress=False)
-    (res.directory / "clustering" / "key.json").write_text("{not json")
+    key = res.directory / "clustering" / "key.json"
+    recorded = json.loads(key.read_text())
+    key.write_text("{not json")
+    calls = []
+    real = pipeline.clustering.cluster
+    monkeypatch.setattr(pipeline.clustering, "cluster", lambda *a, **kw: calls.append(1) or real(*a, **kw))
     again = pipeline.run_cell(cfg, progress=False)
+    assert calls == [1] and json.loads(key.read_text()) == recorded
     pd.testing.assert_frame_equal(again.table, res.table)
+    pipeline.run_cell(cfg, progress=False)
+    assert calls == [1]  # with its key whole, the stage is reused
+
+
+def test_a_cell_resolves_its_environment_once(tmp_path, tiny_expert, monkeypatch):
+    """One resolution of the environment's name per cell; every stage gets the spec."""
+    from trex_core import envs
+
+    calls = []
+    real = envs._resolve_name
+    monkeypatch.setattr(envs, "_resolve_name", lambda name: calls.append(name) or real(name))
+    pipeline.run_cell(_cfg(tmp_path, tiny_expert), progress=False)
+    assert calls == ["halfcheetah"]
 
 
 def test_selection_report_and_sampling_seeds_never_overlap(tmp_path, tiny_expert, monkeypatch):
     """Every rollout of a cell is on its own seeds: D_k, each proxy's selection episodes and the report episodes."""
-    from trex_core import policies, sampling
+    from trex_core import evaluation, sampling
 
     calls = []
 
@@ -256,7 +276,7 @@ def test_selection_report_and_sampling_seeds_never_overlap(tmp_path, tiny_expert
 
         monkeypatch.setattr(module, "rollout", rollout)
 
-    spy(policies)
+    spy(evaluation)
     spy(sampling)
     cfg = _cfg(tmp_path, tiny_expert, proxy=dataclasses.replace(PROXY, select_episodes=2))
     pipeline.run_cell(cfg, progress=False)
@@ -300,3 +320,29 @@ def test_ray_backend_gives_the_process_pool_table(tmp_path, tiny_expert):
     ).exists()
     with pytest.raises(ValueError, match="unknown backend 'spark'"):
         pipeline.run_cell(_cfg(tmp_path / "x", tiny_expert), progress=False, backend="spark")
+
+
+def test_warm_started_proxies_start_from_pi_k_of_their_seed_and_keep_the_retrained_ones(tmp_path, tiny_expert):
+    """π_c and each control start from π_k's weights of the same seed (at learning rate 0 they stay there), in
+    their own stage: the retrained proxies of the same cell, the reference, are kept beside them."""
+    import torch
+
+    cfg = _cfg(tmp_path, tiny_expert, proxy_seeds=2, controls=2, proxy=dataclasses.replace(PROXY, lr=0.0))
+    ref = pipeline.run_cell(cfg, progress=False)
+    warm_cfg = dataclasses.replace(cfg, proxy_method="warm-start", warm_fraction=0.3)
+    warm = pipeline.run_cell(warm_cfg, progress=False)
+    d = ref.directory
+    assert (d / "attribution" / "table.csv").exists() and (d / "attribution" / "table-warm-start.csv").exists()
+    assert (d / "policies" / "c0.s1.pt").exists() and (d / "warm-start" / "c0.s1.pt").exists()
+    np.testing.assert_array_equal(warm.returns["original.s1"].per_episode, ref.returns["original.s1"].per_episode)
+    k1, c1 = (
+        artifacts.load_checkpoint(d / stage / f"{n}.pt")["model"]
+        for stage, n in [("policies", "original.s1"), ("warm-start", "c0.s1")]
+    )
+    assert all(torch.equal(k1[name], c1[name]) for name in k1)
+    log = json.loads((d / "warm-start" / "c0.control1.json").read_text())
+    assert (log["config"]["steps"], log["config"]["eval_every"], log["config"]["warmup"]) == (3, 0, 0)
+    again = pipeline.load_cell(warm_cfg)  # read only, from the caches
+    pd.testing.assert_frame_equal(again.table, warm.table)
+    with pytest.raises(ValueError, match="proxy_method='refit'"):
+        pipeline.run_cell(dataclasses.replace(cfg, proxy_method="refit"), progress=False)

@@ -56,6 +56,15 @@ def test_compare_matches_two_attributions(tmp_path, tiny_expert):
     v = stability.verdict(a, b)
     assert v["of"] == b.table.policy.str.match(r"c\d+$").sum() - len(b.skipped)
     assert 0 <= v["clusters beyond control"] <= v["of"] and v["top cluster persists"] == stability.top_persists(a, b)
+    assert v["top by RAS persists"] == stability.top_persists(a, b, by="RAS")
+    assert 0 <= v["verdicts persist"] <= v["verdicts compared"]
+    assert stability.objective_verdicts_persist(a, a) == (_pairs(a), _pairs(a))
+
+
+def _pairs(cell) -> int:
+    """(cluster, objective) pairs of a cell's trained removals."""
+    comp = cell.table[cell.table.policy.str.match(r"c\d+$") & cell.table.dR.notna()]
+    return len(comp) * sum(c.startswith("dR") and c.endswith(" verdict") for c in comp.columns)
 
 
 def test_summary_per_cell():
@@ -73,55 +82,3 @@ def test_summary_per_cell():
     s = stability.summary(rows).iloc[0]
     assert s.k == "3, 3, 4" and s.k_same_as_seed0 == "1 of 2" and s.largest_share == "50%-70%"
     assert s.ARI_min == 0.4 and s.ARI_median == pytest.approx(0.6)
-
-
-def test_claims_persist_reads_only_the_claims_of_the_cell():
-    from test_report import _interval_results
-
-    seed0 = _interval_results(effect=20, control_effect=0)
-    other = _interval_results(effect=0, control_effect=0)[("halfcheetah", "0.5;0.5")]
-    p = stability.claims_persist(seed0, ("halfcheetah", "0.5;0.5"), other, n_episodes=10)
-    assert len(p) == 1 and p["claim"][0].startswith("HalfCheetah at (0.5,0.5)")
-    assert (p["seed 0"][0], p["other seed"][0], bool(p["persists"][0])) == ("reproduced", "not reproduced", False)
-    same = stability.claims_persist(seed0, ("ant", "0.5;0.5"), seed0[("ant", "0.5;0.5")], n_episodes=10)
-    assert len(same) == 1 and same["claim"][0].startswith("Ant") and same["persists"].all()
-    with pytest.raises(ValueError, match="hopper"):
-        stability.claims_persist(seed0, ("hopper", "0.5;0.5"), other, n_episodes=10)
-
-
-def test_resample_sentence_counts_k_and_ari():
-    import pandas as pd
-
-    rows = pd.DataFrame(
-        {
-            "env": ["a"] * 3 + ["b"] * 3,
-            "preference": ["p"] * 6,
-            "seed": [0, 1, 2] * 2,
-            "k": [3, 3, 4, 5, 4, 4],
-            "ARI vs seed 0": [1.0, 0.8, 0.4, 1.0, 0.9, 0.3],
-        }
-    )
-    text = stability.resample_sentence(rows)
-    assert "Over 4 re-samplings (2 cells, 2 seeds each)" in text and "k again 1 times" in text
-    assert "median 0.60 (range 0.30 to 0.90; lowest: b p, seed 2)" in text
-
-
-def test_attribution_sentence_names_what_changes():
-    import pandas as pd
-
-    verdicts = pd.DataFrame({"env": ["A", "A", "B"], "seed": [1, 2, 1], "top cluster persists": [True, False, True]})
-    persist = pd.DataFrame(
-        {
-            "env": ["A", "B"],
-            "seed": [1, 1],
-            "claim": ["x holds", "y holds"],
-            "seed 0": ["reproduced", "not reproduced"],
-            "other seed": ["reproduced", "reproduced"],
-            "persists": [True, False],
-        }
-    )
-    text = stability.attribution_sentence(verdicts, persist)
-    assert "in 2 of 3 repeated attributions (not in A seed 2)" in text
-    assert "persist in 1 of 2 (claim, seed) pairs; they change for B seed 1, “y holds”" in text
-    assert "(not reproduced at seed 0, reproduced with this seed)" in text
-    assert "change for" not in stability.attribution_sentence(verdicts, persist[persist.persists])

@@ -18,6 +18,7 @@ pi_k on the states of D_k (as in Deshmukh et al.'s trajectory attribution).
 
 from __future__ import annotations
 
+import re
 from itertools import combinations
 
 import numpy as np
@@ -115,12 +116,13 @@ def attribute(w, expert, returns: dict, k: int, seed: int = 0, actions: dict | N
     """The paper's table with 95% intervals and the size-matched random-removal control
     (:mod:`trex_core.statistics`).
 
-    ``expert``: the expert's :class:`~trex_core.policies.Returns`; ``returns``: the report returns of every proxy
+    ``expert``: the expert's :class:`~trex_core.evaluation.Returns`; ``returns``: the report returns of every proxy
     by item name (``original.s<s>``, ``c<c>.s<s>``, ``c<c>.control<r>``, :mod:`trex_core.proxies`). R^i of a
     policy is the mean over its seeds of the mean over the report episodes. Columns, beside the paper's:
     ``<name> lo`` / ``<name> hi`` for R1.., dR1.., dR and RAS; ``seeds``; ``R<i> std`` (report episodes, all
-    seeds pooled); ``dR control`` and ``RAS control`` (median over the cluster's random removals), ``dR<i> control``;
-    ``beyond control`` (ΔR), ``RAS beyond control`` and ``dR<i> beyond control``.
+    seeds pooled); ``R<i> s<s>`` (each training seed) and ``collapsed`` (the seeds far outside their siblings,
+    :func:`trex_core.statistics.collapsed`); the per-objective findings and the controls of
+    :func:`trex_core.statistics.control` (``dR<i> verdict``: up, down, no effect or undetermined).
     """
     from . import statistics
 
@@ -138,7 +140,11 @@ def attribute(w, expert, returns: dict, k: int, seed: int = 0, actions: dict | N
 
     def base(policy: str, per_seed: list, est) -> dict:
         pooled = np.concatenate(per_seed)
+        means = np.stack([m.mean(0) for m in per_seed])
         r = {"preference": pref, "policy": policy, "seeds": est.seeds}
+        r |= {f"R{i + 1} s{s}": float(means[s, i]) for s in range(len(means)) for i in range(n)}
+        bad = statistics.collapsed(means)
+        r["collapsed"] = " ".join(f"s{s}" for s in np.flatnonzero(bad))
         r |= {f"R{i + 1}": float(est.mean[i]) for i in range(n)}
         r |= {f"R{i + 1} std": float(pooled[:, i].std()) for i in range(n)}
         r |= {
@@ -168,8 +174,99 @@ def attribute(w, expert, returns: dict, k: int, seed: int = 0, actions: dict | N
             controls.append(
                 {**{f"dR{i + 1}": float(d[i]) for i in range(n)}, "dR": float(delta_r_norm(d)), "RAS": float(ras(w, d))}
             )
-        r |= statistics.control(r, controls, n)
+        x = [delta_r(k_est.mean, m.mean(0)) for m in group[f"c{c}"]]  # ΔR^i of each training seed
+        r |= statistics.control(r, controls, n, x)
         if actions is not None and c in actions:
             r |= actions[c]
         rows.append(r)
     return pd.DataFrame(rows)
+
+
+def single_run_table(res) -> pd.DataFrame:
+    """A cell's table from its first training run only (replicate 0 of π_k and of each π_c), as the paper reports:
+    the evidence the paper's own bar rests on."""
+    w = np.asarray(res.config.preference, float)
+    r = res.returns
+    comp = {int(n[1:-3]): r[n].mean for n in r if re.fullmatch(r"c\d+\.s0", n)}
+    stds = {"expert": r["expert"].std, "original": r["original.s0"].std} | {f"c{c}": r[f"c{c}.s0"].std for c in comp}
+    return table(w, r["expert"].mean, r["original.s0"].mean, comp, None, stds)
+
+
+def proxy_gap(res, seed: int = 0) -> dict:
+    """A cell's proxy gap: π_k's w·R against the expert's, (w·R_k - w·R_E) / |w·R_E|, with its 95% interval over
+    π_k's training seeds and the report episodes (:func:`trex_core.statistics.gap_interval`); beside it the same
+    gap of D_k's own episodes (their mean and their best), which π_k is cloned from."""
+    from . import statistics
+
+    w = np.asarray(res.config.preference, float)
+    seeds = sorted(n for n in res.returns if re.fullmatch(r"original\.s\d+", n))
+    expert = statistics.estimate([res.returns["expert"].per_episode])
+    proxy = statistics.estimate([res.returns[n].per_episode for n in seeds])
+    gap, lo, hi = statistics.gap_interval(w, expert, proxy, np.random.default_rng(seed))
+    data = res.episodes.returns @ w  # D_k's episodes: the expert's with ε-greedy exploration
+    return {
+        "expert w·R": float(expert.mean @ w),
+        "π_k w·R": float(proxy.mean @ w),
+        "gap": gap,
+        "gap lo": lo,
+        "gap hi": hi,
+        "D_k mean gap": float((data.mean() - expert.mean @ w) / abs(expert.mean @ w)),
+        "D_k best gap": float((data.max() - expert.mean @ w) / abs(expert.mean @ w)),
+    }
+
+
+def interval_table(table: pd.DataFrame, digits: int = 3) -> pd.DataFrame:
+    """A cell's table for reading: each quantity as "mean [lo, hi]" (95% interval), the controls, the findings
+    (:func:`findings`) and the smallest ΔR^i beyond the control each cluster could detect at 80% power."""
+    n = len(objectives(table.columns))
+    out = table[["policy"]].copy()
+    out["size"] = table["size"].map(lambda v: "" if pd.isna(v) else f"{int(v)}")
+    names = [f"R{i}" for i in range(1, n + 1)] + [f"dR{i}" for i in range(1, n + 1)] + ["dR", "RAS"]
+    for name in names:
+        if name not in table:
+            continue
+        fmt = "{:.0f}" if re.fullmatch(r"R\d+", name) else f"{{:.{digits}f}}"
+
+        def cell(r, name=name, fmt=fmt):
+            if pd.isna(r[name]):
+                return ""
+            iv = (
+                f" [{fmt.format(r[name + ' lo'])}, {fmt.format(r[name + ' hi'])}]"
+                if f"{name} lo" in r and pd.notna(r[f"{name} lo"])
+                else ""
+            )
+            return fmt.format(r[name]) + iv
+
+        out[name] = table.apply(cell, axis=1)
+    for name in [f"dR{i} control" for i in range(1, n + 1)]:
+        if name in table:
+            out[name] = table[name].map(lambda v: "" if pd.isna(v) else f"{v:.{digits}f}")
+    if "beyond control" in table:
+        out["findings"] = table.apply(findings, axis=1)
+    for i in objectives(table.columns):
+        if f"dR{i} mde" in table:
+            out[f"detectable ΔR^{i}"] = table[f"dR{i} mde"].map(lambda v: "" if pd.isna(v) else f"{v:.{digits}f}")
+    if "findings" in out:  # the findings lead, after the cluster's name and size
+        out = out[["policy", "size", "findings", *[c for c in out.columns if c not in ("policy", "size", "findings")]]]
+    if "collapsed" in table and table["collapsed"].fillna("").astype(str).str.len().gt(0).any():
+        out["collapsed seeds"] = table["collapsed"].fillna("")
+    if "note" in table:
+        out["note"] = table["note"].fillna("")
+    return out
+
+
+def findings(r) -> str:
+    """One cluster's per-objective verdicts in a few words (``R^1 down, R^2 no effect``); a table of an earlier
+    version (no verdicts) shows which quantities were beyond control."""
+    verdicts = [(i, r.get(f"dR{i} verdict")) for i in objectives(r.index)]
+    if any(isinstance(v, str) for _, v in verdicts):
+        return ", ".join(f"R^{i} {v}" for i, v in verdicts if isinstance(v, str))
+    if r.get("beyond control") is None or pd.isna(r.get("beyond control")):
+        return ""
+    parts = [f"ΔR^{i}" for i in objectives(r.index) if r.get(f"dR{i} beyond control") is True]
+    return ", ".join(parts) if parts else "no"
+
+
+def objectives(columns) -> list[int]:
+    """1..n for the objectives R1..Rn of a table (or a row's index)."""
+    return sorted(int(c[1:]) for c in columns if re.fullmatch(r"R\d+", str(c)))

@@ -51,7 +51,8 @@ VERSIONS = {
     "clustering": 1,
     "evaluation": 1,
     "policies": 2,  # 2: one conditioning for every proxy of a cell, seed replicates and controls
-    "attribution": 2,  # 2: intervals and the random-removal control
+    "warm-start": 1,  # π_c and the controls fine-tuned from π_k (CellConfig.proxy_method)
+    "attribution": 3,  # 2: intervals and the random-removal control; 3: per-objective verdicts, the control as a null
 }
 
 

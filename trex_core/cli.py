@@ -21,13 +21,13 @@ from .artifacts import ArtifactError  # noqa: E402
 
 
 def field_docs(cls) -> dict[str, str]:
-    """The docstring under each field of a dataclass (read from its source)."""
-    tree = ast.parse(textwrap.dedent(inspect.getsource(cls)))
-    body = tree.body[0].body
+    """The docstring under each field of a dataclass and of the dataclasses it extends (read from their source)."""
     docs = {}
-    for a, b in zip(body, body[1:]):
-        if isinstance(a, ast.AnnAssign) and isinstance(b, ast.Expr) and isinstance(b.value, ast.Constant):
-            docs[a.target.id] = " ".join(b.value.value.split())
+    for klass in reversed([k for k in cls.__mro__ if dataclasses.is_dataclass(k)]):
+        body = ast.parse(textwrap.dedent(inspect.getsource(klass))).body[0].body
+        for a, b in zip(body, body[1:]):
+            if isinstance(a, ast.AnnAssign) and isinstance(b, ast.Expr) and isinstance(b.value, ast.Constant):
+                docs[a.target.id] = " ".join(b.value.value.split())
     return docs
 
 
@@ -89,9 +89,9 @@ def build_parser() -> argparse.ArgumentParser:
     from .clustering import ClusterConfig
     from .experts import ExpertConfig, default_config
     from .pipeline import CellConfig
-    from .policies import TrainConfig
     from .sampling import SampleConfig
     from .segments import SegmentConfig
+    from .training import TrainConfig
 
     p = argparse.ArgumentParser(
         prog="trex",
@@ -114,6 +114,12 @@ def build_parser() -> argparse.ArgumentParser:
     add_fields(pla, ClusterConfig, prefix="cluster-")
     add_fields(pla, TrainConfig, prefix="proxy-", decided_by="the environment's proxy (proxies.PROXY)")
     pla.add_argument("--quiet", action="store_true", help="no progress bars")
+    pla.add_argument(
+        "--dry-run",
+        action="store_true",
+        help="print every setting of the cell with where it came from (default, environment, option), the seeds "
+        "derived from them and the proxies it would train, then exit without work",
+    )
     pla.add_argument(
         "--workers",
         type=int,
@@ -177,14 +183,24 @@ def build_parser() -> argparse.ArgumentParser:
         "environments, as PEDA; else each objective's minimum over the evaluated returns minus 10%% of its range)",
     )
     add_fields(ev, ExpertConfig, skip=("env", "n_trajectories", "dataset_seed"))
+    p.pla = pla  # --dry-run asks which of its options were given
     return p
 
 
+def given_options(argv: list[str], command: str = "pla") -> set[str]:
+    """The destinations of the options that ``argv`` gives explicitly (not left at their defaults)."""
+    parser, unset = build_parser(), object()  # not a string: argparse would convert a string default
+    dests = vars(parser.parse_args(argv))
+    getattr(parser, command).set_defaults(**{d: unset for d in dests})
+    return {d for d, v in vars(parser.parse_args(argv)).items() if v is not unset} - {"command"}
+
+
 def main(argv=None) -> int:
+    argv = sys.argv[1:] if argv is None else list(argv)
     args = build_parser().parse_args(argv)
     try:
         if args.command == "pla":
-            return _pla(args)
+            return _pla(args, given_options(argv) if args.dry_run else set())
         if args.command == "expert" and args.expert_command == "train":
             return _expert_train(args)
         return _expert_eval(args)
@@ -193,18 +209,37 @@ def main(argv=None) -> int:
         return 2
 
 
-def _pla(args) -> int:
+def _sources(options: set[str]) -> dict[str, str]:
+    """``trex pla``'s given options as :func:`trex_core.pipeline.resolved`'s sources: the setting each one sets."""
+    prefixes = {"cluster_": "cluster.", "proxy_": "proxy."}
+    from .sampling import SampleConfig
+    from .segments import SegmentConfig
+
+    nested = {f.name: f"sample.{f.name}" for f in dataclasses.fields(SampleConfig)}
+    nested |= {f.name: f"segment.{f.name}" for f in dataclasses.fields(SegmentConfig)}
+    from .pipeline import CellConfig
+
+    top = {f.name for f in dataclasses.fields(CellConfig)}
+    out = {}
+    for dest in options:
+        prefix = None if dest in top else next((p for p in prefixes if dest.startswith(p)), None)
+        name = prefixes[prefix] + dest.removeprefix(prefix) if prefix else nested.get(dest, dest)
+        out[name] = f"option --{dest.replace('_', '-')}"
+    return out
+
+
+def _pla(args, options: set[str] = frozenset()) -> int:
     import matplotlib
 
     matplotlib.use("Agg")
     import pandas as pd
 
-    from . import plots, proxies, report
+    from . import attribution, plots, proxies
     from .clustering import ClusterConfig
     from .pipeline import CellConfig, run_cell
-    from .policies import TrainConfig
     from .sampling import SampleConfig
     from .segments import SegmentConfig
+    from .training import TrainConfig
 
     cfg = collect(
         args,
@@ -216,6 +251,13 @@ def _pla(args) -> int:
         proxy=dataclasses.replace(proxies.proxy_config(args.env), **given(args, "proxy_", TrainConfig)),
     )
     cfg.validate()
+    if args.dry_run:
+        from .pipeline import planned, resolved
+
+        with pd.option_context("display.max_rows", 200, "display.width", 200, "display.max_colwidth", 80):
+            print(resolved(cfg, _sources(options)).to_string(index=False))
+        print(f"\nwould train: {planned(cfg)}\nunder {cfg.directory}; nothing was computed (--dry-run)")
+        return 0
     res = run_cell(
         cfg,
         progress=not args.quiet,
@@ -229,10 +271,14 @@ def _pla(args) -> int:
     plots.silhouette(res.clusters).savefig(out / "silhouette.png", dpi=120)
     plots.tradeoff_planes(res.table).savefig(out / "tradeoff.png", dpi=120)
     with pd.option_context("display.width", 250, "display.max_columns", 30, "display.max_colwidth", 40):
-        print(report.interval_table(res.table).to_string(index=False))
-    print("\n" + report.describe_control(res.table))
+        print(attribution.interval_table(res.table).to_string(index=False))
+    print(
+        "\nmean [95% interval] over the proxy seeds; 'beyond control': what moves more than removing as much "
+        "random data does (trex_core.statistics)"
+    )
     print(f"\nk = {res.clusters.k} (silhouette {res.clusters.silhouette.max():.3f})")
-    print(f"wrote {out}/table.csv, pca.png, silhouette.png, tradeoff.png")
+    table = "table.csv" if cfg.proxy_method == "retrain" else f"table-{cfg.proxy_method}.csv"
+    print(f"wrote {out}/{table}, pca.png, silhouette.png, tradeoff.png")
     print("stage wall times (s): " + ", ".join(f"{k} {v:.1f}" for k, v in res.timings.items()))
     return 0
 
@@ -241,7 +287,7 @@ def _expert_config(args):
     """The environment's recipe (:data:`trex_core.experts.recipe.RECIPES`) with what the command line gives."""
     from .behaviour import BehaviourConfig
     from .experts import ExpertConfig, default_config
-    from .policies import TrainConfig
+    from .training import TrainConfig
 
     recipe = default_config(args.env)
     base = recipe.behaviour

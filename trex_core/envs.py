@@ -207,6 +207,8 @@ class EnvSpec:
     act_dim: int
     n_obj: int
     max_steps: int
+    body: tuple = ()
+    """The body (:func:`body`) as sorted (key, value) pairs, read when the spec was built."""
 
 
 def resolve(env: str | EnvSpec) -> str:
@@ -216,6 +218,11 @@ def resolve(env: str | EnvSpec) -> str:
     """
     if isinstance(env, EnvSpec):
         return env.env_id
+    return _resolve_name(env)
+
+
+def _resolve_name(env: str) -> str:
+    """:func:`resolve` of a name (not a spec): what a cell does once (:meth:`trex_core.pipeline.CellConfig.spec`)."""
     if env in PAPER_ENVS:
         return PAPER_ENVS[env][0]
     if env in gym.registry:
@@ -252,7 +259,12 @@ def make(env: str | EnvSpec, **kwargs) -> gym.Env:
 
     Gymnasium's passive environment checker is off (as in ``mo_gymnasium.make``): it expects a scalar reward and
     warns on every vector one."""
-    env_id = resolve(env)
+    return _build(resolve(env), **kwargs)
+
+
+def _build(env_id: str, **kwargs) -> gym.Env:
+    if env_id not in gym.registry:  # a fresh (spawned) process that got a spec: MO-Gymnasium registers its ids
+        _mo_gymnasium_ids()
     e = gym.make(env_id, **{"disable_env_checker": True, **kwargs})
     if not isinstance(e.action_space, Box):
         raise ValueError(f"environment {env_id!r} has action space {e.action_space}; expected a continuous Box")
@@ -268,13 +280,14 @@ def spec(env: str | EnvSpec) -> EnvSpec:
 
 @functools.cache
 def _spec(env_id: str) -> EnvSpec:
-    e = make(env_id)
+    e = _build(env_id)
     out = EnvSpec(
         env_id=env_id,
         obs_dim=int(np.prod(e.observation_space.shape)),
         act_dim=int(np.prod(e.action_space.shape)),
         n_obj=int(np.prod(e.unwrapped.reward_space.shape)),
         max_steps=int(e.spec.max_episode_steps or MAX_EPISODE_STEPS),
+        body=tuple((k, tuple(v) if isinstance(v, list) else v) for k, v in sorted(body(e).items())),
     )
     e.close()
     return out
@@ -282,7 +295,10 @@ def _spec(env_id: str) -> EnvSpec:
 
 def body(env: str | gym.Env, **kwargs) -> dict:
     """What an expert is trained and evaluated on, read back from a built environment: the actuator gears of
-    the compiled model, the reset noise scale, the frame skip and the model's timestep."""
+    the compiled model, the reset noise scale, the frame skip and the model's timestep (of a spec or a name
+    without ``kwargs``: read once, when its spec was built)."""
+    if isinstance(env, (str, EnvSpec)) and not kwargs:
+        return {k: list(v) if isinstance(v, tuple) else v for k, v in spec(env).body}
     built = isinstance(env, (str, EnvSpec))
     e = make(env, **kwargs) if built else env
     u = e.unwrapped

@@ -15,7 +15,7 @@ target returns are buffers, so they travel in the state_dict.
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, fields
 
 import numpy as np
 import torch
@@ -23,8 +23,30 @@ import torch.nn as nn
 import torch.nn.functional as F
 
 
+@dataclass(kw_only=True)
+class Size:
+    """A MODT(P)'s size: the one definition that the model (:class:`ModelConfig`) and its trainer
+    (:class:`trex_core.training.TrainConfig`) share. The defaults are the proxies' (the experts' recipe sets its
+    own)."""
+
+    n_layer: int = 2
+    """Transformer blocks."""
+    n_embd: int = 64
+    """Width of every token."""
+    n_head: int = 1
+    """Attention heads."""
+    context: int = 20
+    """K: timesteps of history the transformer sees."""
+    dropout: float = 0.1
+    """Dropout in embeddings, attention and MLP."""
+
+    def size(self) -> dict:
+        """The size fields alone (to build a :class:`ModelConfig` from a trainer's config)."""
+        return {f.name: getattr(self, f.name) for f in fields(Size)}
+
+
 @dataclass
-class ModelConfig:
+class ModelConfig(Size):
     """Size and interface of a MODT(P)."""
 
     state_dim: int
@@ -33,16 +55,6 @@ class ModelConfig:
     """Action size; actions live in [-1, 1]."""
     n_obj: int
     """Number of objectives n (size of the preference and of the return-to-go)."""
-    context: int = 20
-    """K: timesteps of history the transformer sees."""
-    n_layer: int = 3
-    """Transformer blocks."""
-    n_embd: int = 128
-    """Width of every token."""
-    n_head: int = 1
-    """Attention heads."""
-    dropout: float = 0.1
-    """Dropout in embeddings, attention and MLP."""
     max_ep_len: int = 500
     """Largest timestep index the timestep embedding knows."""
     rtg_scale: float = 1000.0

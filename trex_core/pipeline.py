@@ -12,7 +12,8 @@ from __future__ import annotations
 
 import re
 import time
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, fields
+from functools import cached_property
 from pathlib import Path
 
 import numpy as np
@@ -22,24 +23,27 @@ from . import (
     actors,
     artifacts,
     attribution,
+    backends,
     cache,
     clustering,
     encoding,
     envs,
+    evaluation,
     experts,
-    policies,
     proxies,
     sampling,
     seeding,
     segments,
+    training,
 )
 from .clustering import ClusterConfig, Clusters
 from .encoding import Embeddings
+from .evaluation import Returns
 from .modt import MODTActor
-from .policies import Returns, TrainConfig
 from .sampling import Episodes, SampleConfig
 from .seeding import seed_everything
 from .segments import SegmentConfig, Segments
+from .training import TrainConfig
 
 
 @dataclass
@@ -74,6 +78,18 @@ class CellConfig:
     """N: training seeds of pi_k and of every pi_c (the table's intervals are over them and the report episodes)."""
     controls: int = 3
     """R: size-matched random removals per cluster, each a proxy trained on the rest (0: no control)."""
+    proxy_method: str = "retrain"
+    """How π_c and each control are trained: 'retrain' (from a fresh initialisation, the paper's; the reference)
+    or 'warm-start' (from π_k's weights of the same seed, fine-tuned on their part of D_k for ``warm_fraction``
+    steps; :mod:`trex_core.proxies`)."""
+    warm_fraction: float = 0.4
+    """Fine-tuning steps of a warm-started π_c or control, as a fraction of the proxy's steps."""
+
+    @property
+    def warm_steps(self) -> int:
+        """The fine-tuning steps of a warm start (:attr:`warm_fraction` of the proxy's steps, at least 1)."""
+        return max(1, round(self.warm_fraction * self.proxy.steps))
+
     report_seed: int = 200_000
     """First seed of the report episodes (disjoint from the selection seeds)."""
     min_train_segments: int = 10
@@ -92,23 +108,33 @@ class CellConfig:
             if isinstance(v, dict):
                 setattr(self, name, cls(**v))
         if self.proxy is None:
-            self.proxy = proxies.proxy_config(self.env)
+            self.proxy = proxies.proxy_config(self.spec)
         self.preference = tuple(float(x) for x in self.preference)
+
+    @cached_property
+    def spec(self) -> envs.EnvSpec:
+        """The environment, resolved once per cell (and passed along to every stage)."""
+        return envs.spec(self.env)
 
     @property
     def directory(self) -> Path:
         pref = "-".join(f"{x:g}" for x in self.preference)
-        return Path(self.runs) / envs.short_name(self.env) / pref / f"seed{self.seed}"
+        return Path(self.runs) / envs.short_name(self.spec) / pref / f"seed{self.seed}"
 
     def validate(self) -> dict:
         """Check every setting before any work starts; returns the environment resolved once (:class:`envs.EnvSpec`)."""
-        spec = envs.spec(self.env)
+        spec = self.spec
         sampling.check_preference(self.preference, spec.n_obj)
         segments.check_config(self.segment, self.sample.T)
         if self.encoder not in ENCODERS:
             raise ValueError(f"unknown encoder {self.encoder!r}; expected one of {sorted(ENCODERS)}")
         n_max = self.sample.m * ((self.sample.T - self.segment.l) // (self.segment.l - self.segment.alpha) + 1)
         clustering.check_config(self.cluster, n_max)
+        if self.proxy_method not in proxies.METHODS or not 0 < self.warm_fraction <= 1:
+            raise ValueError(
+                f"proxy_method={self.proxy_method!r}, warm_fraction={self.warm_fraction}; expected one of "
+                f"{proxies.METHODS} and 0 < warm_fraction <= 1"
+            )
         if self.report_episodes < 1:
             raise ValueError(f"report_episodes={self.report_episodes}; expected at least 1")
         if self.proxy_seeds < 1 or self.controls < 0:
@@ -120,6 +146,53 @@ class CellConfig:
 
 
 ENCODERS = {"transformer", "features"}
+#: the nested settings of a cell, by the prefix of their names in :func:`resolved`
+NESTED = ("sample", "segment", "cluster", "proxy")
+
+
+def resolved(cfg: CellConfig, given: dict[str, str] | None = None) -> pd.DataFrame:
+    """Every setting of a cell with where it came from: one row per setting (``sample.m``, ``proxy.steps``, ...)
+    with its value and its source. ``given`` names the settings the caller set (``{"sample.m": "option --m"}``,
+    or a book profile's); a proxy setting not given comes from the environment's proxy (:data:`proxies.PROXY`)
+    when that sets it, anything else is the default. Then the seeds derived from them (:mod:`trex_core.seeding`)."""
+    given = given or {}
+    env_proxy = proxies.PROXY.get(envs.short_name(cfg.spec), {})
+    rows = []
+    for f in fields(cfg):
+        value = getattr(cfg, f.name)
+        parts = [(f"{f.name}.{g.name}", getattr(value, g.name)) for g in fields(value)] if f.name in NESTED else []
+        for name, v in parts or [(f.name, value)]:
+            source = given.get(name)
+            if source is None and name.removeprefix("proxy.") in env_proxy and name.startswith("proxy."):
+                source = f"environment (proxies.PROXY[{envs.short_name(cfg.spec)!r}])"
+            rows.append({"setting": name, "value": v, "from": source or "default"})
+    ranges = seeding.cell_ranges(cfg)
+    derived = {
+        "seeds.D_k": ranges["D_k"],
+        "seeds.selection": ranges["selection"],
+        "seeds.report": ranges["report"],
+        "seeds.proxy training": seeding.derive("cell", cfg.proxy.seed, cfg.seed),
+        "seeds.K-means": seeding.derive("cell", cfg.cluster.random_state, cfg.seed),
+    }
+    for name, v in derived.items():
+        shown = f"{v.start}..{v.stop - 1}" if isinstance(v, range) else v
+        rows.append({"setting": name, "value": shown, "from": "derived (trex_core.seeding)"})
+    return pd.DataFrame(rows)
+
+
+def planned(cfg: CellConfig) -> str:
+    """The proxies a cell would train, before its clusters are known (k is chosen in [k_min, k_max])."""
+    n, r, lo, hi = cfg.proxy_seeds, cfg.controls, cfg.cluster.k_min, cfg.cluster.k_max
+    per = n + r
+    how = (
+        f"each of {cfg.proxy.steps} steps"
+        if cfg.proxy_method == "retrain"
+        else f"π_k of {cfg.proxy.steps} steps, π_c and the controls warm-started from it for {cfg.warm_steps} steps"
+    )
+    return (
+        f"π_k: {n} training seeds; per cluster c: {n} π_c and {r} size-matched random removals; k from {lo} to {hi} "
+        f"(silhouette): {n + lo * per} to {n + hi * per} proxies, {how}"
+    )
 
 
 @dataclass
@@ -164,8 +237,8 @@ def run_cell(
     ``cfg.policy`` does from the command line (:mod:`trex_core.actors`); its cell encodes with the model-free
     features, since there is no transformer to encode with.
     """
-    if backend not in proxies.BACKENDS:
-        raise ValueError(f"unknown backend {backend!r}; expected one of {proxies.BACKENDS}")
+    if backend not in backends.BACKENDS:
+        raise ValueError(f"unknown backend {backend!r}; expected one of {backends.BACKENDS}")
     if until not in (None, "clustering"):
         raise ValueError(f"until={until!r}; expected None or 'clustering'")
     if workers < 1 or sample_workers < 1:
@@ -223,7 +296,9 @@ def run_cell(
     enc = encoding.TransformerEncoder(expert) if encoder == "transformer" else encoding.FeatureEncoder()
     emb = en.arrays("embeddings.npz", Embeddings, timed("encoding", lambda: encoding.encode(seg, enc)))
     # 4. clustering
-    c_cfg = ClusterConfig(**{**asdict(cfg.cluster), "random_state": cfg.cluster.random_state + cfg.seed})
+    c_cfg = ClusterConfig(
+        **{**asdict(cfg.cluster), "random_state": seeding.derive("cell", cfg.cluster.random_state, cfg.seed)}
+    )
     cs = cache.Stage(root, "clustering", en.key, c_cfg, readonly=readonly)
     cl = cs.arrays("clusters.npz", Clusters, timed("clustering", lambda: clustering.cluster(emb.vectors, c_cfg)))
     if until == "clustering":
@@ -235,23 +310,44 @@ def run_cell(
     )
     evaluate_expert = timed(
         "expert evaluation",
-        lambda: policies.evaluate(actor if expert is None else expert, spec, w, report, cfg.sample.T),
+        lambda: evaluation.evaluate(actor if expert is None else expert, spec, w, report, cfg.sample.T),
     )
     returns = {"expert": ev.arrays("expert.npz", Returns, evaluate_expert)}
-    p_cfg = TrainConfig(**{**asdict(cfg.proxy), "seed": cfg.proxy.seed + cfg.seed})
+    p_cfg = TrainConfig(**{**asdict(cfg.proxy), "seed": seeding.derive("cell", cfg.proxy.seed, cfg.seed)})
     jobs, skipped = proxies.plan(cl.labels, cfg.proxy_seeds, cfg.controls, cfg.seed, cfg.min_train_segments)
     po = cache.Stage(root, "policies", cs.key, p_cfg, report, cfg.min_train_segments, readonly=readonly)
-    conditioning = policies.Conditioning.fit(policies.Trajectories.from_segments(seg))  # shared by every proxy
-    t0 = time.time()
-    trained = not all(proxies.done(po, j.name) for j in jobs)
-    if readonly:
-        proxies.require(jobs, po)
-    models, proxy_returns = proxies.train_all(
-        jobs, po.dir, seg, spec, w, p_cfg, cfg.sample.T, report, conditioning, workers, progress, backend, ray_address
-    )
+    conditioning = training.Conditioning.fit(training.Trajectories.from_segments(seg))  # shared by every proxy
+
+    def run(jobs_, stage, p_cfg_, init):
+        return backends.train_all(
+            jobs_,
+            stage.dir,
+            seg,
+            spec,
+            w,
+            p_cfg_,
+            cfg.sample.T,
+            report,
+            conditioning,
+            workers,
+            progress,
+            backend,
+            ray_address,
+            init,
+        )
+
+    warm = cfg.proxy_method == "warm-start"
+    first = [j for j in jobs if j.policy == "original"] if warm else jobs  # retraining: every proxy from scratch
+    models, proxy_returns = _proxies(first, po, "policies", p_cfg, None, timings, readonly, run)
+    if warm:  # π_c and the controls from π_k of the same seed
+        ws = cache.Stage(root, "warm-start", po.key, cfg.warm_steps, readonly=readonly)
+        rest = [j for j in jobs if j.policy != "original"]
+        init = {j.name: po.path(proxies.warm_start_of(j, cfg.proxy_seeds) + ".pt").read_bytes() for j in rest}
+        more = _proxies(
+            rest, ws, "warm-start", proxies.warm_start_config(p_cfg, cfg.warm_steps), init, timings, readonly, run
+        )
+        models, proxy_returns = models | more[0], proxy_returns | more[1]
     returns |= proxy_returns
-    if trained:
-        timings["policies"] = time.time() - t0
     # 6. attribution (action deviations: replicate 0 of pi_k against replicate 0 of each pi_c)
     t0 = time.time()
     a_k = attribution.predict_actions(models["original.s0"], seg)
@@ -273,7 +369,7 @@ def run_cell(
         return CellResult(
             cfg, episodes, seg, emb, cl, returns, df, artifacts.load_json(root / "timings.json"), skipped, root
         )
-    _csv(df, root / "attribution" / "table.csv")
+    _csv(df, root / "attribution" / ("table.csv" if cfg.proxy_method == "retrain" else f"table-{cfg.proxy_method}.csv"))
     timings["attribution"] = time.time() - t0
     try:  # every stage keeps the wall time of its last computation
         timings = {**artifacts.load_json(root / "timings.json"), **timings}
@@ -281,6 +377,18 @@ def run_cell(
         pass
     artifacts.save_json(root / "timings.json", timings)
     return CellResult(cfg, episodes, seg, emb, cl, returns, df, timings, skipped, root)
+
+
+def _proxies(jobs, stage, name, p_cfg, init, timings, readonly, run):
+    """Train (or load) ``jobs`` in ``stage`` (``run``: the cell's backend call), recording the stage's wall time
+    under ``name`` when anything was trained."""
+    t0, trained = time.time(), not all(proxies.done(stage, j.name) for j in jobs)
+    if readonly:
+        proxies.require(jobs, stage)
+    out = run(jobs, stage, p_cfg, init)
+    if trained:
+        timings[name] = time.time() - t0
+    return out
 
 
 def load_cell(cfg: CellConfig) -> CellResult:

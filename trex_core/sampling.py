@@ -16,7 +16,7 @@ from typing import Protocol
 import numpy as np
 from tqdm import tqdm
 
-from . import envs
+from . import envs, seeding
 
 
 @dataclass
@@ -170,7 +170,7 @@ def rollout(
             break
     for e in venv:
         e.close()
-    return Episodes(O, A, R, rand, lengths, w, np.asarray(seeds), env_id)
+    return Episodes(O, A, R, rand, lengths, w, np.asarray(seeds), envs.resolve(env_id))
 
 
 #: what the forked sampling workers inherit from the parent (set only while they run)
@@ -201,14 +201,14 @@ def sample(
     (same seeds, so the same data up to floating-point noise); it exists for
     the benchmark.
     """
-    env_id = envs.resolve(env)
+    env_id = envs.spec(env)
     if cfg.m < 1 or cfg.T < 1 or not 0 <= cfg.epsilon <= 1:
         raise ValueError(
             f"SampleConfig m={cfg.m}, T={cfg.T}, epsilon={cfg.epsilon}: expected m>=1, T>=1, 0<=epsilon<=1"
         )
     if workers < 1:
         raise ValueError(f"workers={workers}; expected at least 1")
-    seeds = cfg.seed + np.arange(cfg.m)
+    seeds = np.asarray(seeding.episode_seeds(cfg.seed, cfg.m))
     label = "sampling D_k" if progress else False
     if batched and (workers == 1 or cfg.m == 1):
         return rollout(actor, env_id, preference, seeds, cfg.T, cfg.epsilon, cfg.seed, progress=label)
@@ -231,7 +231,7 @@ def sample(
             _FORKED.clear()
     else:
         parts = [
-            rollout(actor, env_id, preference, [s], cfg.T, cfg.epsilon, cfg.seed * 100003 + int(s))
+            rollout(actor, env_id, preference, [s], cfg.T, cfg.epsilon, seeding.derive("alone", cfg.seed, s))
             for s in tqdm(seeds, desc="sampling one at a time", disable=not progress, leave=False)
         ]
     return Episodes(

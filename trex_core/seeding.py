@@ -14,6 +14,22 @@ dataset             400 000 + 1000 x dataset seed            the expert recipe's
 probe               1 000 000 + training seed                a behaviour learner's probe of each chunk
 =================== ======================================== ==========================================
 
+Every seed derived from another goes through :func:`derive` (an integer seed) or :func:`generator` (a NumPy
+generator seeded with a list of integers), by purpose:
+
+=================== ============================================ ============================================
+purpose             derived seed                                 what it seeds
+=================== ============================================ ============================================
+``cell``            base + cell seed                             a cell's proxies' training and its K-means
+``replicate``       base + STRIDE x replicate                    training seed replicate s of a proxy
+``member``          base + j                                     ARS population member j (one per preference)
+``resumed``         base + step; generator [base, step]          a training resumed at ``step``
+``alone``           base x 100 003 + reset seed                  ε draws of an episode sampled on its own
+``control``         generator [cell seed, cluster, control]      which sub-trajectories a control removes
+=================== ============================================ ============================================
+
+:func:`episode_seeds` gives the consecutive reset seeds of n episodes from the first of their range.
+
 The shipped experts' datasets were collected before this plan, on seeds 100 000 + i (their cards say so); a
 dataset's reset seeds matter little (PEDA's reset noise is 1e-3), but a proxy's selection episodes should not
 start where the expert's training data did.
@@ -38,6 +54,37 @@ BASES = {
 }
 #: the distance between the reset seeds of two cell (or dataset) seeds: at most this many episodes each
 STRIDE = 1000
+
+
+#: integer seeds derived from a base seed and indices (the table above)
+DERIVED = {
+    "cell": lambda base, cell: base + cell,
+    "replicate": lambda base, s: base + STRIDE * s,
+    "member": lambda base, j: base + j,
+    "resumed": lambda base, step: base + step,
+    "alone": lambda base, reset: base * 100_003 + reset,
+}
+#: generators seeded with a list: purpose -> how many integers it takes
+GENERATORS = {"resumed": 2, "control": 3}
+
+
+def derive(purpose: str, base: int, index: int) -> int:
+    """The seed of ``purpose`` derived from ``base`` and ``index`` (:data:`DERIVED`)."""
+    if purpose not in DERIVED:
+        raise ValueError(f"unknown purpose of a derived seed {purpose!r}; expected one of {sorted(DERIVED)}")
+    return int(DERIVED[purpose](int(base), int(index)))
+
+
+def generator(purpose: str, *parts: int) -> np.random.Generator:
+    """A NumPy generator for ``purpose`` seeded with the list ``parts`` (:data:`GENERATORS`)."""
+    if GENERATORS.get(purpose) != len(parts):
+        raise ValueError(f"a generator for {purpose!r} takes {GENERATORS.get(purpose)} integers; got {parts}")
+    return np.random.default_rng([int(p) for p in parts])
+
+
+def episode_seeds(first: int, n: int) -> list[int]:
+    """The reset seeds of n episodes: first, first + 1, ..."""
+    return [int(first) + j for j in range(n)]
 
 
 def seed_everything(seed: int) -> None:

@@ -123,82 +123,47 @@ def _removals(table: pd.DataFrame) -> pd.DataFrame:
 
 
 def verdict(reference, other) -> dict:
-    """One repeated attribution against seed 0's: whether the top cluster persists (:func:`top_persists`) and how
-    many of the other seed's trained removals are beyond control."""
+    """One repeated attribution against seed 0's: whether the top cluster persists, ranked by ΔR(c) and by RAS (the
+    paper's "most influential", :func:`top_persists`), how many of the other seed's trained removals are beyond
+    control, and for the matched clusters how many per-objective verdicts (up, down, no effect, undetermined) are
+    the same as seed 0's."""
     comp = _removals(other.table)
+    same, pairs = objective_verdicts_persist(reference, other)
     return {
         "top cluster persists": top_persists(reference, other),
+        "top by RAS persists": top_persists(reference, other, by="RAS"),
         "clusters beyond control": int(comp["beyond control"].fillna(False).sum()),
         "of": len(comp),
+        "verdicts persist": same,
+        "verdicts compared": pairs,
     }
 
 
-def top_persists(reference, other) -> bool:
-    """Whether seed 0's cluster of largest ΔR(c) is matched to the other seed's cluster of largest ΔR(c)."""
+def objective_verdicts_persist(reference, other) -> tuple[int, int]:
+    """(same, compared): over the clusters matched between the two seeds (:func:`match`) and every objective, how
+    many per-objective verdicts of the other seed equal seed 0's (tables without verdicts: (0, 0))."""
+    pairs = match(reference.clusters, other.clusters)
+    ref, oth = (_removals(t).set_index("policy") for t in (reference.table, other.table))
+    cols = [c for c in ref.columns if c.endswith(" verdict") and c.startswith("dR")]
+    same = compared = 0
+    for c_other, c_ref in pairs.items():
+        a, b = f"c{c_ref}", f"c{c_other}"
+        if a in ref.index and b in oth.index:
+            for col in cols:
+                if col in oth.columns:
+                    compared += 1
+                    same += int(ref.loc[a, col] == oth.loc[b, col])
+    return same, compared
+
+
+def top_persists(reference, other, by: str = "dR") -> bool:
+    """Whether seed 0's cluster of largest ``by`` (ΔR(c) or RAS) is matched to the other seed's cluster of largest
+    ``by``."""
     pairs = match(reference.clusters, other.clusters)
 
     def top(table):
         comp = _removals(table)
-        return int(comp.loc[comp.dR.idxmax()].policy[1:]) if len(comp) else None
+        return int(comp.loc[comp[by].idxmax()].policy[1:]) if len(comp) else None
 
     t_ref, t_other = top(reference.table), top(other.table)
     return t_ref is not None and t_other is not None and pairs.get(t_other) == t_ref
-
-
-def claims_persist(results: dict, cell: tuple[str, str], table: pd.DataFrame, n_episodes: int) -> pd.DataFrame:
-    """The paper's claims that read ``cell`` (``(env, "0.5;0.5")``), judged on ``results`` (seed 0's tables) and
-    again with that cell's table replaced by ``table`` (another sampling seed's): one row per claim with both
-    verdicts and whether the verdict persists (:func:`trex_core.claims.check`)."""
-    from . import claims
-
-    if cell not in results:
-        raise ValueError(f"cell {cell} is not among the results {sorted(results)}")
-    before = claims.check(results, n_episodes)
-    after = claims.check({**results, cell: table}, n_episodes)
-    rows = [
-        {"claim": a.text, "seed 0": a.verdict, "other seed": b.verdict, "persists": a.verdict == b.verdict}
-        for a, b in zip(before, after)
-        if cell in a.cells
-    ]
-    return pd.DataFrame(rows, columns=["claim", "seed 0", "other seed", "persists"])
-
-
-def resample_sentence(resampled: pd.DataFrame) -> str:
-    """What :func:`resample`'s rows of every cell (``env``, ``preference`` added) say, in one paragraph: how often
-    another seed chose seed 0's k, and the ARI against seed 0 over the other seeds."""
-    k0 = resampled.groupby(["env", "preference"], sort=False).k.transform("first")  # resample's first row: seed 0
-    others = resampled[resampled.seed != 0]
-    same = int((others.k == k0[others.index]).sum())
-    n_cells = resampled.groupby(["env", "preference"]).ngroups
-    ari = others["ARI vs seed 0"]
-    worst = others.loc[ari.idxmin()]
-    return (
-        f"Over {len(others)} re-samplings ({n_cells} cells, {len(others) // n_cells} seeds each), "
-        f"the silhouette chose seed 0's k again {same} times; the ARI against seed 0's clustering has median "
-        f"{ari.median():.2f} (range {ari.min():.2f} to {ari.max():.2f}; lowest: {worst.env} {worst.preference}, "
-        f"seed {int(worst.seed)})."
-    )
-
-
-def attribution_sentence(verdicts: pd.DataFrame, persist: pd.DataFrame) -> str:
-    """What the repeated whole attributions say, in one paragraph: how often seed 0's cluster of largest ΔR(c) is
-    again the largest (``verdicts``: the notebook's rows with ``top cluster persists``), and which claims' verdicts
-    change with the sampling seed (``persist``: :func:`claims_persist`'s rows with ``env`` and ``seed``)."""
-    top = verdicts["top cluster persists"].astype(bool)
-    text = (
-        f"Seed 0's cluster of largest ΔR(c) is matched to the largest of the other seed in {int(top.sum())} of "
-        f"{len(top)} repeated attributions"
-    )
-    missed = verdicts[~top]
-    if len(missed):
-        text += " (not in " + ", ".join(f"{r.env} seed {int(r.seed)}" for r in missed.itertuples()) + ")"
-    kept = persist["persists"].astype(bool)
-    text += f". The claims' verdicts persist in {int(kept.sum())} of {len(kept)} (claim, seed) pairs"
-    changed = persist[~kept]
-    if len(changed):
-        text += "; they change for " + "; ".join(
-            f"{r['env']} seed {int(r['seed'])}, “{r['claim'].rstrip('.')}” ({r['seed 0']} at seed 0, "
-            f"{r['other seed']} with this seed)"
-            for _, r in changed.iterrows()
-        )
-    return text + "."

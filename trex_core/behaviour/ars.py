@@ -19,7 +19,7 @@ import torch
 from tqdm import tqdm
 
 from .. import artifacts, envs, sampling
-from ..seeding import seed_everything, seeds
+from ..seeding import derive, seed_everything, seeds
 from .common import ExportedPolicy, probe, score
 
 #: how the ARS population is trained (stated in the expert's card)
@@ -130,14 +130,14 @@ def train(env: str, s: ARSConfig, seed: int, key: dict, out_dir: Path) -> Popula
             population.returns[j] = torch.as_tensor(meta["policies"][j]["best_R"])
             continue
         t0 = time.time()
-        seed_everything(seed + j)
+        seed_everything(derive("member", seed, j))
         model = ARS(
             "LinearPolicy",
             LinearReward(envs.make(env), weight=w.astype(np.float64)),
             n_delta=s.n_delta,
             learning_rate=s.learning_rate,
             delta_std=s.delta_std,
-            seed=seed + j,
+            seed=derive("member", seed, j),
         )
         net = model.policy.action_net[0]
 
@@ -146,7 +146,9 @@ def train(env: str, s: ARSConfig, seed: int, key: dict, out_dir: Path) -> Popula
                 return np.clip(net(torch.as_tensor(obs, dtype=torch.float32)).numpy(), space.low, space.high)
 
         def probe_j():
-            R = sampling.rollout(sampling.FunctionActor(act), env_id, w, [probe_seed + j], T=spec.max_steps).returns[0]
+            R = sampling.rollout(
+                sampling.FunctionActor(act), env_id, w, [derive("member", probe_seed, j)], T=spec.max_steps
+            ).returns[0]
             return float(w @ R), R.tolist()
 
         best_score, best_R = initial = probe_j()

@@ -23,7 +23,7 @@ import torch.nn as nn
 from tqdm import tqdm
 
 from .. import artifacts, envs
-from ..seeding import seed_everything
+from ..seeding import derive, generator, seed_everything
 from .common import ExportedPolicy, check_resume, export_best, log_chunk, mlp
 
 #: how the data of CAPQL's updates are collected (stated in the expert's card)
@@ -95,7 +95,7 @@ def train(env: str, s: CAPQLConfig, seed: int, key: dict, out_dir: Path) -> CAPQ
         agent.load(str(resume), load_replay_buffer=True)
         meta = {**old, "config": key}
         agent.global_step = meta["step"]
-        seed_everything(seed + meta["step"])
+        seed_everything(derive("resumed", seed, meta["step"]))
     env_id = envs.resolve(env)
     bar = tqdm(total=s.steps, initial=meta["step"], desc=f"CAPQL {env_id}", unit="step")
     while meta["step"] < s.steps:
@@ -147,9 +147,9 @@ def _run_chunk(agent, s: CAPQLConfig, seed: int, start: int, n: int) -> None:
     """n environment steps of CAPQL from global step ``start``, one preference ω ~ Uniform(simplex) per episode,
     actions sampled from the policy (see the module docstring)."""
     env, n_obj = agent.env, agent.reward_dim
-    rng = np.random.default_rng([seed, start])
-    obs, _ = env.reset(seed=seed + start)
-    env.action_space.seed(seed + start)
+    rng = generator("resumed", seed, start)
+    obs, _ = env.reset(seed=derive("resumed", seed, start))
+    env.action_space.seed(derive("resumed", seed, start))
     w = rng.dirichlet(np.ones(n_obj)).astype(np.float32)
     for _ in range(n):
         agent.global_step += 1

@@ -22,7 +22,7 @@ import torch.nn as nn
 from tqdm import tqdm
 
 from .. import artifacts, envs
-from ..seeding import seed_everything
+from ..seeding import derive, seed_everything
 from .common import ExportedPolicy, check_resume, export_best, log_chunk, mlp
 
 #: how PPO's data are collected (stated in the expert's card)
@@ -160,13 +160,13 @@ def train(env: str, s: PPOConfig, seed: int, key: dict, out_dir: Path) -> Gaussi
             return GaussianPolicy.from_checkpoint(artifacts.load_checkpoint(final))
         if resume.exists():
             meta = {**old, "config": key}
-    seed_everything(seed + meta["step"])
+    seed_everything(derive("resumed", seed, meta["step"]))
     make = [
         lambda i=i: PreferenceConditioned(envs.make(env), [seed, meta["step"], i], s.terminate_unhealthy)
         for i in range(s.n_envs)
     ]
     norm = VecNormalize(DummyVecEnv(make), gamma=s.gamma)
-    norm.seed(seed + meta["step"])
+    norm.seed(derive("resumed", seed, meta["step"]))
     kwargs = dict(
         n_steps=s.n_steps,
         batch_size=s.batch_size,
@@ -174,7 +174,7 @@ def train(env: str, s: PPOConfig, seed: int, key: dict, out_dir: Path) -> Gaussi
         learning_rate=s.learning_rate,
         gamma=s.gamma,
         gae_lambda=s.gae_lambda,
-        seed=seed + meta["step"],
+        seed=derive("resumed", seed, meta["step"]),
         device="cpu",
     )
     if meta["step"]:

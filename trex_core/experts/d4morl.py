@@ -11,7 +11,7 @@ from pathlib import Path
 import numpy as np
 
 from .. import artifacts
-from ..policies import Trajectories
+from ..training import Trajectories
 
 KEYS = ("observations", "actions", "next_observations", "raw_rewards", "preference", "terminals")
 

@@ -11,9 +11,10 @@ import pandas as pd
 from tqdm import tqdm
 
 from .. import envs, paper
+from ..evaluation import evaluate
 from ..modt import MODT
-from ..policies import evaluate
 from ..sampling import FunctionActor, check_preference, rollout, simplex_grid
+from ..seeding import episode_seeds
 
 
 def grid(cfg, preferences=None) -> list[tuple[float, ...]]:
@@ -40,7 +41,7 @@ def objectives(table: pd.DataFrame) -> list[str]:
 
 def evaluate_expert(model: MODT, cfg, progress: bool = True, preferences=None) -> pd.DataFrame:
     """Returns at the evaluation grid and the paper's preferences, ``eval_episodes`` each."""
-    seeds = [cfg.eval_seed + j for j in range(cfg.eval_episodes)]
+    seeds = episode_seeds(cfg.eval_seed, cfg.eval_episodes)
     rows = []
     for w in tqdm(grid(cfg, preferences), desc="evaluating expert", disable=not progress):
         rows.append(_row(w, evaluate(model, cfg.env, w, seeds, cfg.T).per_episode))
@@ -49,7 +50,7 @@ def evaluate_expert(model: MODT, cfg, progress: bool = True, preferences=None) -
 
 def evaluate_behaviour(policy, cfg) -> pd.DataFrame:
     """The deterministic behaviour policy's returns on the same grid and seeds as the expert's."""
-    seeds = [cfg.eval_seed + j for j in range(cfg.eval_episodes)]
+    seeds = episode_seeds(cfg.eval_seed, cfg.eval_episodes)
     actor = FunctionActor(lambda o, w: policy(o, w))
     rows = []
     for w in grid(cfg):

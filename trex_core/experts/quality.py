@@ -1,7 +1,7 @@
 """How good a shipped expert is, from its card: its returns at the paper's preferences against the paper's
 expert, the bar it must meet, its front's response to ω, its hypervolume beside PEDA's, and an ARS population.
 
-The experts chapter and the README's expert table are built from these (:mod:`trex_core.generated`).
+The experts chapter and the README's expert table are built from these (``trexbook.generated`` in the checkout).
 """
 
 from __future__ import annotations

@@ -27,9 +27,9 @@ from .. import artifacts, envs
 from ..behaviour import BehaviourConfig, collector
 from ..behaviour import train as train_behaviour
 from ..modt import MODT
-from ..policies import TrainConfig, train
 from ..sampling import FunctionActor, probe_preferences, rollout
 from ..seeding import seeds
+from ..training import TrainConfig, train
 from . import d4morl
 from .evaluation import evaluate_behaviour, evaluate_expert, hypervolume, objectives, reference_point
 

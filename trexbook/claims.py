@@ -1,11 +1,14 @@
 """The paper's qualitative claims, each checked as a pattern of our cells' tables, with a verdict and why.
 
-A claim reads one or more cells; it is *reproduced* when the pattern holds beyond the bar of
-:func:`trex_core.report.deviations` (with intervals and controls: ΔR^i's 95% interval excludes 0 and the move is
-beyond the size-matched random removals; on a single run: 2 standard errors, the paper's kind of evidence),
-*not reproduced* when it does not, and *inconclusive* when a cell is missing or its proxy π_k is further from the
-expert than the paper's furthest π_k was (:func:`trex_core.paper.proxy_gap_limit`). The patterns do not depend on
-how clusters are numbered. No other threshold is typed.
+A claim reads one or more cells; it is *reproduced* when the pattern holds by the per-objective verdicts of
+:func:`trex_core.statistics.deviations` (up or down: ΔR^i's 95% interval excludes 0 and the move is beyond the
+size-matched random removals; on a single run: 2 standard errors, the paper's kind of evidence), *not reproduced*
+when it does not, and *inconclusive* when a cell is missing, when its proxy π_k is further from the expert than the
+paper's furthest π_k was (:func:`trex_core.paper.proxy_gap_limit`), whichever way the verdict points, or, for a
+claim of absence ("no cluster deviates", "insensitive"), when some cluster concerned is neither shown to move nor
+shown to have no effect (the equivalence test of :func:`trex_core.statistics.compare`): absence is read off
+evidence, not off its lack. :func:`over_samples` judges a claim over several samples of D_k by a rule fixed in
+advance. The patterns do not depend on how clusters are numbered. No other threshold is typed.
 """
 
 from __future__ import annotations
@@ -15,8 +18,8 @@ from dataclasses import dataclass
 import numpy as np
 import pandas as pd
 
-from . import paper
-from .report import deviations
+from trex_core import paper
+from trex_core.statistics import deviations
 
 
 @dataclass
@@ -51,7 +54,7 @@ def check(results: dict[tuple[str, str], pd.DataFrame], n_episodes: int, gap_lim
             return
         bad = [f"{e} {p} ({gap(df):.0%})" for (e, p), df in have if gap(df) > gap_limit]
         verdict, why = test({k: deviations(df, n_episodes) for k, df in have})
-        if bad and verdict != "reproduced":
+        if bad:
             verdict, why = "inconclusive", why + f"; the proxy pi_k is far from the expert in {', '.join(bad)}"
         out.append(Claim(text, verdict, why, tuple(cells)))
 
@@ -75,13 +78,28 @@ def check(results: dict[tuple[str, str], pd.DataFrame], n_episodes: int, gap_lim
         contrary,
     )
 
-    def flat(sig):
-        parts, sig_any = [], False
+    def absent(sig, objectives):
+        """A claim of absence on ``objectives``: not reproduced when a cluster moves one, reproduced only when every
+        cluster is shown to have no effect on each (tables with verdicts), else inconclusive."""
+        parts, moved, open_ = [], False, []
         for (e, p), df in sig.items():
-            s = df[df.sig1 | df.sig2]
-            sig_any |= bool(len(s))
-            parts.append(f"{e} {p}: max ΔR(c) {df.dR.max():.3f}, {len(s)} of {len(df)} clusters deviate")
-        return ("not reproduced" if sig_any else "reproduced"), "; ".join(parts)
+            s = df[np.logical_or.reduce([df[f"sig{i}"] for i in objectives])]
+            moved |= bool(len(s))
+            parts.append(f"{e} {p}: {len(s)} of {len(df)} clusters deviate")
+            if all(f"none{i}" in df for i in objectives):
+                for i in objectives:
+                    unknown = df[~df[f"sig{i}"] & ~df[f"none{i}"]]
+                    open_ += [
+                        f"{e} {p} {r.policy} R^{i} (detectable {r[f'dR{i} mde']:.3f})" for _, r in unknown.iterrows()
+                    ]
+        if moved:
+            return "not reproduced", "; ".join(parts)
+        if open_:
+            return "inconclusive", "no deviation, but no effect is not shown for " + ", ".join(open_)
+        return "reproduced", "; ".join(parts)
+
+    def flat(sig):
+        return absent(sig, (1, 2))
 
     check(
         "At (0.75,0.25) no cluster deviates significantly in HalfCheetah and Swimmer.",
@@ -92,9 +110,11 @@ def check(results: dict[tuple[str, str], pd.DataFrame], n_episodes: int, gap_lim
     def insensitive(sig):
         m = max(float(df.dR2.abs().max()) for df in sig.values())
         hits = sum(int(df.sig2.sum()) for df in sig.values())
-        verdict = "reproduced" if hits == 0 else "not reproduced"
+        verdict, why = absent(sig, (2,))
         moves = "cluster moves" if hits == 1 else "clusters move"
-        return verdict, f"{hits} Swimmer {moves} R^2 beyond the bar; largest |ΔR^2| {m:.3f}"
+        return verdict, f"{hits} Swimmer {moves} R^2 beyond the bar; largest |ΔR^2| {m:.3f}" + (
+            f"; {why}" if verdict == "inconclusive" else ""
+        )
 
     check(
         "Swimmer's second objective (energy) is insensitive to removing any cluster.",
@@ -119,3 +139,33 @@ def check(results: dict[tuple[str, str], pd.DataFrame], n_episodes: int, gap_lim
         both_down,
     )
     return out
+
+
+def claims_persist(results: dict, cell: tuple[str, str], table: pd.DataFrame, n_episodes: int) -> pd.DataFrame:
+    """The paper's claims that read ``cell`` (``(env, "0.5;0.5")``), judged on ``results`` (seed 0's tables) and
+    again with that cell's table replaced by ``table`` (another sampling seed's): one row per claim with both
+    verdicts and whether the verdict persists (:func:`check`)."""
+    if cell not in results:
+        raise ValueError(f"cell {cell} is not among the results {sorted(results)}")
+    before = check(results, n_episodes)
+    after = check({**results, cell: table}, n_episodes)
+    rows = [
+        {"claim": a.text, "seed 0": a.verdict, "other seed": b.verdict, "persists": a.verdict == b.verdict}
+        for a, b in zip(before, after)
+        if cell in a.cells
+    ]
+    return pd.DataFrame(rows, columns=["claim", "seed 0", "other seed", "persists"])
+
+
+def over_samples(verdicts: list[str]) -> tuple[str, str]:
+    """A claim's headline verdict over several samples of D_k, by the rule fixed before looking: *reproduced* when
+    it is reproduced in every sample, *not reproduced* when it is not reproduced in every sample, else *unstable*;
+    with ``x of n`` (the samples in which it is reproduced)."""
+    if not verdicts:
+        raise ValueError("over_samples needs the claim's verdict in at least one sample")
+    x, n = sum(v == "reproduced" for v in verdicts), len(verdicts)
+    if x == n:
+        return "reproduced", f"{x} of {n}"
+    if all(v == "not reproduced" for v in verdicts):
+        return "not reproduced", f"{x} of {n}"
+    return "unstable", f"{x} of {n}"

@@ -2,12 +2,12 @@
 
 import pytest
 
-from trex_core import envs, policies
-from trex_core.policies import Trajectories
+from trex_core import envs, training
+from trex_core.training import Trajectories
 
 
 def test_data_of_another_environment_is_refused_by_name(random_episodes):
     """HalfCheetah's episodes (17, 6, 2) for a Swimmer model (8, 2, 2): a ValueError naming both sizes."""
     data = Trajectories.from_episodes(random_episodes)
     with pytest.raises(ValueError, match=r"sizes \(17, 6, 2\); environment trex/MO-Swimmer-v0 has \(8, 2, 2\)"):
-        policies.build_model(policies.TrainConfig(), data, envs.spec("swimmer"))
+        training.build_model(training.TrainConfig(), data, envs.spec("swimmer"))

@@ -9,7 +9,7 @@ from __future__ import annotations
 import numpy as np
 import pandas as pd
 
-from . import attribution, paper
+from trex_core import attribution, paper
 
 
 def audit(t: pd.DataFrame | None = None, tol: float = 0.0015) -> pd.DataFrame:

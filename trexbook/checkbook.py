@@ -1,7 +1,7 @@
 """Open a built book in headless Chromium and check that its pages load, every image loads, nothing is loaded
 from outside the book (scripts, stylesheets, fonts, images) and every formula is typeset.
 
-    python -m trex_core.checkbook _build/html [--pages book/tables.html ...]
+    python -m trexbook.checkbook _build/html [--pages book/tables.html ...]
 
 A small local HTTP server serves the HTML; for every page, a probe page in
 the same origin loads it in an iframe, waits, and writes into its own DOM

@@ -1,18 +1,9 @@
-"""The book's batch: papermill runs every notebook of ``notebooks/`` into ``book/``.
+"""The book's batch: papermill runs every notebook of ``notebooks/`` into ``book/`` (``python -m trexbook``).
 
-Profiles fix the budget of every cell:
-
-* ``full``: the paper's parameters (m=25, ε=0.05, T=500, l=20, α=5, k in 3..10)
-  and the default proxy budget, seeds and controls (``CellConfig``); the committed book is built with it;
-* ``quick``: the same pipeline at a small budget, to check a change end to end (m=8 episodes of T=250, k=3,
-  50 proxy steps, 2 proxy seeds, 1 control per cluster, 2 report episodes; the cells run two at a time; the
-  stability chapter re-samples the clusters only): its proxies are far from the expert, so its numbers are not
-  findings;
-* ``smoke``: tiny budgets for CI (seconds per cell).
-
-The batch is resumable: an executed notebook records the hash of its
-parameters and the profile, and is skipped when both are unchanged. Papermill
-writes to a temporary file that replaces the book's copy only on success.
+The batch is resumable: an executed notebook records the key of its inputs (:func:`keys`: its parameters, the
+profile's settings, its template, the shipped experts and the stages' versions) and is skipped when it is
+unchanged. Papermill writes to a temporary file that replaces the book's copy only on success. The profiles are
+in :mod:`trexbook.profiles`.
 """
 
 from __future__ import annotations
@@ -22,118 +13,12 @@ import os
 import subprocess
 import sys
 import time
-from dataclasses import replace
 from pathlib import Path
 
-from . import artifacts, cache, paper, provenance, proxies
-from .clustering import ClusterConfig
-from .pipeline import CellConfig
-from .policies import TrainConfig
-from .sampling import SampleConfig
-from .segments import SegmentConfig
+from trex_core import artifacts, cache, paper, proxies
 
-ROOT = Path(__file__).resolve().parents[1]
-
-PROFILES: dict[str, dict] = {
-    "full": {},
-    "quick": {
-        "sample": SampleConfig(m=8, T=250),
-        "cluster": ClusterConfig(k_min=3, k_max=3, n_init=4),
-        "proxy": TrainConfig(steps=50, eval_every=25, select_episodes=1, warmup=10),
-        "report_episodes": 2,
-        "proxy_seeds": 2,
-        "controls": 1,
-    },
-    "smoke": {
-        "sample": SampleConfig(m=3, T=60),
-        "segment": SegmentConfig(l=10, alpha=2),
-        "cluster": ClusterConfig(k_min=2, k_max=3, n_init=2),
-        "proxy": TrainConfig(n_layer=1, n_embd=16, context=10, steps=10, eval_every=5, select_episodes=1, warmup=2),
-        "report_episodes": 2,
-        "min_train_segments": 2,
-        "proxy_seeds": 2,
-        "controls": 1,
-    },
-}
-
-
-def proxy_workers(profile: str | None = None, workers: int | None = None) -> int:
-    """Proxies trained at once in a cell: ``workers`` if given, else $TREX_PROXY_WORKERS, else one per CPU
-    (smoke: 1, its trainings are tiny). :func:`run` sets the variable to 1 when it runs cells in parallel."""
-    if workers is not None:
-        return workers
-    if os.environ.get("TREX_PROXY_WORKERS"):
-        return int(os.environ["TREX_PROXY_WORKERS"])
-    return 1 if profile_name(profile) == "smoke" else os.cpu_count() or 1
-
-
-def cell_workers(profile: str | None = None, workers: int | None = None) -> int:
-    """Cells run at once by :func:`run`: ``workers`` if given, else one per CPU for the quick profile (whose
-    cells are short and leave cores idle while a notebook starts, renders and plots) and 1 otherwise (the
-    full profile's cells already keep every core busy with their proxy workers)."""
-    if workers is not None:
-        return workers
-    return (os.cpu_count() or 1) if profile_name(profile) == "quick" else 1
-
-
-def profile_name(name: str | None = None) -> str:
-    """The profile: the argument, else $TREX_PROFILE, else 'smoke' (what nbval runs)."""
-    name = name or os.environ.get("TREX_PROFILE", "smoke")
-    if name not in PROFILES:
-        raise ValueError(f"unknown profile {name!r}; expected one of {sorted(PROFILES)}")
-    return name
-
-
-def cell_config(env: str, preference, profile: str | None = None, seed: int = 0, **overrides) -> CellConfig:
-    """The CellConfig of one book cell under a profile; ``overrides`` (not None) replace single fields.
-
-    Keys of the nested settings are given flat: m, epsilon, T, l, alpha, k_min, k_max, proxy_steps, ...
-    """
-    base = CellConfig(env=env, preference=tuple(preference), seed=seed, runs=str(ROOT / "runs" / profile_name(profile)))
-    cfg = replace(base, **PROFILES[profile_name(profile)])
-    nested = {"sample": ("m", "epsilon", "T"), "segment": ("l", "alpha"), "cluster": ("k_min", "k_max", "n_init")}
-    for key, value in overrides.items():
-        if value is None:
-            continue
-        for part, names in nested.items():
-            if key in names:
-                setattr(cfg, part, replace(getattr(cfg, part), **{key: value}))
-                break
-        else:
-            if key.startswith("proxy_"):
-                cfg.proxy = replace(cfg.proxy, **{key.removeprefix("proxy_"): value})
-            elif hasattr(cfg, key):
-                setattr(cfg, key, value)
-            else:
-                raise ValueError(f"unknown cell setting {key!r}")
-    return cfg
-
-
-#: per profile: extra sampling seeds of the stability chapter's re-sampling, and of its whole attributions
-#: (the (0.5, 0.5) cells; each whole attribution costs as much as a cell)
-STABILITY = {"full": (4, 2), "quick": (2, 0), "smoke": (1, 1)}
-
-
-def load_cell(env: str, preference, profile: str | None = None):
-    """The result of one of the book's cells, read only (a summary chapter never recomputes a cell): a cell that
-    was not run raises :class:`trex_core.cache.NotComputed` naming it."""
-    from .pipeline import load_cell as _load
-
-    return _load(cell_config(env, preference, profile))
-
-
-def load_cells(profile: str | None = None) -> dict:
-    """The nine cells of the book, read only: {(env, "w1;w2"): CellResult}, in the book's order (the key is
-    the form the tables' ``preference`` column and :func:`trex_core.claims.check` use)."""
-    return {(env, paper.tag(w)): load_cell(env, w, profile) for env in paper.ENVS for w in paper.PREFERENCES}
-
-
-def pref_tag(w) -> str:
-    return "-".join(f"{x:g}" for x in w)
-
-
-#: the cells beyond the paper: environment -> preferences (three objectives: the centre and two that favour one)
-BEYOND = {"mo-hopper-v5": [(1 / 3, 1 / 3, 1 / 3), (0.6, 0.2, 0.2), (0.2, 0.2, 0.6)]}
+from . import provenance
+from .profiles import BEYOND, PROFILES, ROOT, STABILITY, cell_config, cell_workers, load_cell, pref_tag, profile_name
 
 
 def jobs() -> list[tuple[str, Path, dict]]:
@@ -203,11 +88,6 @@ def keys(profile: str | None = None) -> list[str]:
     return out
 
 
-def backend() -> tuple[str, str | None]:
-    """The proxies' backend and Ray address a notebook uses: ``$TREX_BACKEND`` (process or ray), ``$RAY_ADDRESS``."""
-    return os.environ.get("TREX_BACKEND", "process"), os.environ.get("RAY_ADDRESS")
-
-
 def run(
     profile: str | None = None,
     only: list[str] | None = None,
@@ -238,13 +118,15 @@ def run(
             continue
         todo.append((template, book_dir / rel, params, key))
     if not todo:
-        print(f"[book] every notebook in {book_dir} is up to date; `python -m trex_core.book --force` re-runs them")
+        print(f"[book] every notebook in {book_dir} is up to date; `python -m trexbook --force` re-runs them")
         return
     env = {
         **os.environ,
         "TREX_PROFILE": profile,
         "MUJOCO_GL": os.environ.get("MUJOCO_GL", "egl"),
         "TREX_BACKEND": backend,
+        # the notebooks import trexbook, which lives in the checkout, not in the installed package
+        "PYTHONPATH": os.pathsep.join(p for p in (str(ROOT), os.environ.get("PYTHONPATH")) if p),
     }
     if ray_address:
         env["RAY_ADDRESS"] = ray_address
@@ -264,12 +146,12 @@ def cell_results(env: str, preference, profile: str | None = None) -> dict:
     """What a cell computed, recorded in its executed notebook (so the README's blocks are generated from the
     committed book, not from a cache): its table, the table of its first training run alone (the paper's kind of
     evidence) and its stages' wall times when they were computed."""
-    from . import report
+    from trex_core import attribution
 
     res = load_cell(env, preference, profile)
     return {
         "table": res.table.to_csv(index=False),
-        "single_run_table": report.single_run_table(res).to_csv(index=False),
+        "single_run_table": attribution.single_run_table(res).to_csv(index=False),
         "timings": res.timings,
     }
 
@@ -277,7 +159,7 @@ def cell_results(env: str, preference, profile: str | None = None) -> dict:
 def stability_results(profile: str | None = None) -> dict:
     """What the stability chapter's whole attributions computed, recorded in its executed notebook: each repeated
     (0.5, 0.5) cell's stage wall times when they were computed ({"halfcheetah seed1": {stage: s}})."""
-    from .pipeline import load_cell as _load
+    from trex_core.pipeline import load_cell as _load
 
     n = STABILITY[profile_name(profile)][1]
     return {
@@ -289,12 +171,31 @@ def stability_results(profile: str | None = None) -> dict:
     }
 
 
+def validation_results(profile: str | None = None) -> dict:
+    """What the validation page computed, recorded in its executed notebook: the agreement of warm starts with
+    retraining on the nine cells (:func:`trex_core.agreement.agreement`), read from the caches."""
+    from dataclasses import replace
+
+    from trex_core import agreement
+    from trex_core.pipeline import load_cell as _load
+
+    ref, new = {}, {}
+    for env in paper.ENVS:
+        for w in paper.PREFERENCES:
+            cfg = cell_config(env, w, profile)
+            ref[(env, paper.tag(w))] = _load(cfg).table
+            new[(env, paper.tag(w))] = _load(replace(cfg, proxy_method="warm-start")).table
+    return {"agreement": agreement.agreement(ref, new)}
+
+
 def _results(template: str, params: dict, profile: str) -> dict | None:
     """What a notebook records of its computation (:func:`cell_results`, :func:`stability_results`), if anything."""
     if template == "pla.ipynb":
         return cell_results(params["env"], params["preference"], profile)
     if template == "stability.ipynb":
         return stability_results(profile)
+    if template == "validation.ipynb":
+        return validation_results(profile)
     return None
 
 
@@ -366,7 +267,7 @@ def _recorded_key(path: Path) -> str | None:
 def main(argv=None) -> int:
     import argparse
 
-    p = argparse.ArgumentParser(prog="python -m trex_core.book", description=__doc__.splitlines()[0])
+    p = argparse.ArgumentParser(prog="python -m trexbook", description=__doc__.splitlines()[0])
     p.add_argument("--profile", default=None, help="full, quick or smoke (default: $TREX_PROFILE or smoke)")
     p.add_argument("--only", nargs="*", help="run only the notebooks whose output path contains one of these")
     p.add_argument("--force", action="store_true", help="re-run even when up to date")

@@ -1,4 +1,4 @@
-"""Behaviour cloning of MODT(P), evaluation, and the policies of PLA step 4.
+"""Behaviour cloning of MODT(P): the trainer of the experts and of PLA step 4's proxies.
 
 One trainer serves the expert (trajectories across preferences) and the
 proxies of PLA: the original policy pi_k trained on all sub-trajectories of
@@ -21,27 +21,18 @@ import numpy as np
 import torch
 from tqdm import tqdm
 
-from . import artifacts, envs
-from .modt import MODT, ModelConfig, MODTActor, safe_std
-from .sampling import Episodes, rollout
+from . import artifacts, envs, seeding
+from .evaluation import evaluate
+from .modt import MODT, ModelConfig, Size, safe_std
+from .sampling import Episodes
 from .seeding import seed_everything
 from .segments import Segments
 
 
 @dataclass
-class TrainConfig:
-    """Model size and budget of one MODT(P) training (expert or proxy)."""
+class TrainConfig(Size):
+    """Model size (:class:`trex_core.modt.Size`) and budget of one MODT(P) training (expert or proxy)."""
 
-    n_layer: int = 2
-    """Transformer blocks."""
-    n_embd: int = 64
-    """Token width."""
-    n_head: int = 1
-    """Attention heads."""
-    context: int = 20
-    """K: timesteps of context."""
-    dropout: float = 0.1
-    """Dropout rate."""
     lr: float = 3e-4
     """AdamW peak learning rate."""
     weight_decay: float = 1e-3
@@ -89,28 +80,6 @@ class Trajectories:
 
 
 @dataclass
-class Returns:
-    """Returns of a policy at ω on a list of seeds."""
-
-    per_episode: np.ndarray  # (N, n_obj)
-    seeds: np.ndarray  # (N,)
-    preference: np.ndarray  # (n_obj,)
-
-    @property
-    def mean(self) -> np.ndarray:
-        return self.per_episode.mean(0)
-
-    @property
-    def std(self) -> np.ndarray:
-        return self.per_episode.std(0)
-
-    @property
-    def scalarised(self) -> np.ndarray:
-        """ω·R of every episode."""
-        return self.per_episode @ self.preference
-
-
-@dataclass
 class Conditioning:
     """What a MODT(P) is conditioned with besides its weights: the state normalisation and the preference -> return
     regression of its target returns, as in PEDA's MODT(P).
@@ -142,15 +111,7 @@ def build_model(
     if sizes != want:
         raise ValueError(f"training data has (obs, act, obj) sizes {sizes}; environment {env_spec.env_id} has {want}")
     mcfg = ModelConfig(
-        state_dim=sizes[0],
-        act_dim=sizes[1],
-        n_obj=sizes[2],
-        context=cfg.context,
-        n_layer=cfg.n_layer,
-        n_embd=cfg.n_embd,
-        n_head=cfg.n_head,
-        dropout=cfg.dropout,
-        max_ep_len=max(env_spec.max_steps, 1),
+        state_dim=sizes[0], act_dim=sizes[1], n_obj=sizes[2], max_ep_len=max(env_spec.max_steps, 1), **cfg.size()
     )
     model = MODT(mcfg)
     c = Conditioning.fit(data) if conditioning is None else conditioning
@@ -181,14 +142,6 @@ def _windows(data: Trajectories, W: int, rng: np.random.Generator, batch: int):
     return t(data.obs), t(data.actions), t(data.rtg), t(data.timesteps).long(), torch.as_tensor(data.preference[i])
 
 
-def evaluate(model, env: str, preference, seeds, T: int = 500, target=None, progress=False) -> Returns:
-    """Roll the policy out greedily at ω, all seeds in lockstep; ``model`` a MODT(P) or any actor of the
-    sampler's protocol (:class:`trex_core.sampling.Actor`)."""
-    actor = MODTActor(model, target) if isinstance(model, MODT) else model
-    ep = rollout(actor, envs.resolve(env), preference, list(seeds), T=T, progress=progress)
-    return Returns(ep.returns, np.asarray(seeds), ep.preference)
-
-
 def train(
     data: Trajectories,
     env: str,
@@ -200,6 +153,7 @@ def train(
     save_every_s: float = 300.0,
     progress: bool = True,
     conditioning: Conditioning | None = None,
+    init: dict | None = None,
 ) -> tuple[MODT, dict]:
     """Behaviour-clone MODT(P) on ``data``; returns the selected model and a training log.
 
@@ -208,7 +162,8 @@ def train(
     ``resume_path`` the optimiser, step and best weights are saved there every
     ``save_every_s`` seconds and a run with the same configuration continues
     from it (another configuration is an error). ``conditioning``: the state normalisation and target-return
-    regression to use (default: fitted on ``data``).
+    regression to use (default: fitted on ``data``). ``init``: a state dict to start from instead of a fresh
+    initialisation (a warm-started proxy: :mod:`trex_core.proxies`).
     """
     spec = envs.spec(env)
     W = min(cfg.context, int(data.lengths.max()))
@@ -216,6 +171,8 @@ def train(
         raise ValueError(f"no training trajectory is at least {W} steps long ({len(data.lengths)} given)")
     seed_everything(cfg.seed)
     model = build_model(cfg, data, spec, conditioning)
+    if init is not None:
+        model.load_state_dict(init)
     opt = torch.optim.AdamW(model.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
     sched = torch.optim.lr_scheduler.LambdaLR(opt, lambda s: min(1.0, (s + 1) / max(cfg.warmup, 1)))
     rng = np.random.default_rng(cfg.seed)
@@ -233,10 +190,10 @@ def train(
         sched.load_state_dict(state["scheduler"])
         step, best_state = state["step"], state["best_model"]
         log = {**log, **artifacts.load_json(Path(resume_path).with_suffix(".json"))}
-        rng = np.random.default_rng([cfg.seed, step])
-        torch.manual_seed(cfg.seed + step)
+        rng = seeding.generator("resumed", cfg.seed, step)
+        torch.manual_seed(seeding.derive("resumed", cfg.seed, step))
     prefs = [np.asarray(w, np.float32) for w in (eval_preferences or [data.preference[0]])]
-    sel_seeds = [cfg.select_seed + j for j in range(cfg.select_episodes)]
+    sel_seeds = seeding.episode_seeds(cfg.select_seed, cfg.select_episodes)
 
     def save():
         if resume_path is None:

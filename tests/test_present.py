@@ -1,0 +1,119 @@
+"""How the book shows a table: bold where it should be, sentences computed from the table."""
+
+import re
+
+import numpy as np
+import pandas as pd
+
+from trex_core import attribution
+from trexbook import present
+
+
+def _table(pref, rows, std=1.0):
+    """rows: {policy: (R1, R2)} -> an attribution table as the pipeline writes it."""
+    w = np.array([float(x) for x in pref.split(";")])
+    comp = {int(k[1:]): np.array(v, float) for k, v in rows.items() if k.startswith("c")}
+    stds = {k: np.array([std, std]) for k in rows}
+    return attribution.table(w, np.array(rows["expert"], float), np.array(rows["original"], float), comp, None, stds)
+
+
+def test_bold_max_marks_the_largest_per_preference():
+    t = pd.concat([_table("0.5;0.5", {"expert": (1, 1), "original": (10, 10), "c0": (5, 10), "c1": (9, 10)})])
+    html = present.bold_max(t).to_html()
+    # c0 (row 2) has the largest dR and RAS: both of its cells, and nothing else, are bold
+    assert re.search(r"#T_\w+_row2_col\d+, #T_\w+_row2_col\d+ \{\s*font-weight: bold", html)
+    assert html.count("font-weight: bold") == 1
+
+
+def test_beyond_noise_names_the_moved_objectives():
+    t = _table("0.5;0.5", {"expert": (100, 100), "original": (100, 100), "c0": (130, 100), "c1": (100, 80)})
+    assert (
+        present.beyond_noise(t, n_episodes=10)
+        == "Beyond noise (|R_k − R_c| > 2 standard errors): c0 on R^1, c1 on R^2."
+    )
+    quiet = _table("0.5;0.5", {"expert": (100, 100), "original": (100, 100), "c0": (101, 99)}, std=20.0)
+    assert present.beyond_noise(quiet, n_episodes=10).endswith(": none.")
+
+
+def test_interval_table_and_control_sentences():
+    import numpy as np
+
+    from trex_core import attribution
+    from trex_core.evaluation import Returns
+
+    rng = np.random.default_rng(0)
+
+    def ret(m):
+        return Returns(np.asarray(m) + rng.standard_normal((8, 2)), np.arange(8), np.array([0.5, 0.5]))
+
+    returns = {f"original.s{s}": ret([100.0, 80.0]) for s in range(2)} | {
+        f"c0.s{s}": ret([60.0, 90.0]) for s in range(2)
+    }
+    returns |= {f"c0.control{r}": ret([99.0 + r, 80.0]) for r in range(3)}
+    t = attribution.attribute([0.5, 0.5], ret([100.0, 80.0]), returns, k=1)
+    t.insert(2, "size", [np.nan, 20, 5])
+    shown = attribution.interval_table(t)
+    assert shown.loc[2, "R1"].startswith("60 [") and shown.loc[2, "findings"].startswith("R^1 down, R^2 up")
+    assert shown.loc[2, "RAS"].count(".") == 3  # three decimals, with its interval
+    assert "c0 (5 sub-trajectories): ΔR" in present.describe_control(
+        t
+    ) and "beyond control" in present.describe_control(t)
+    styled = present.bold_beyond_control(shown, t).to_html()
+    assert "font-weight: bold" in styled
+
+
+def test_resample_sentence_counts_k_and_ari():
+    import pandas as pd
+
+    rows = pd.DataFrame(
+        {
+            "env": ["a"] * 3 + ["b"] * 3,
+            "preference": ["p"] * 6,
+            "seed": [0, 1, 2] * 2,
+            "k": [3, 3, 4, 5, 4, 4],
+            "ARI vs seed 0": [1.0, 0.8, 0.4, 1.0, 0.9, 0.3],
+        }
+    )
+    text = present.resample_sentence(rows)
+    assert "Over 4 re-samplings (2 cells, 2 seeds each)" in text and "k again 1 times" in text
+    assert "median 0.60 (range 0.30 to 0.90; lowest: b p, seed 2)" in text
+
+
+def test_attribution_sentence_names_what_changes():
+    import pandas as pd
+
+    verdicts = pd.DataFrame({"env": ["A", "A", "B"], "seed": [1, 2, 1], "top cluster persists": [True, False, True]})
+    persist = pd.DataFrame(
+        {
+            "env": ["A", "B"],
+            "seed": [1, 1],
+            "claim": ["x holds", "y holds"],
+            "seed 0": ["reproduced", "not reproduced"],
+            "other seed": ["reproduced", "reproduced"],
+            "persists": [True, False],
+        }
+    )
+    text = present.attribution_sentence(verdicts, persist)
+    assert "in 2 of 3 repeated attributions (not in A seed 2)" in text
+    assert "persist in 1 of 2 (claim, seed) pairs; they change for B seed 1, “y holds”" in text
+    assert "(not reproduced at seed 0, reproduced with this seed)" in text
+    assert "change for" not in present.attribution_sentence(verdicts, persist[persist.persists])
+
+
+def test_describe_leads_with_the_findings():
+    from trex_core.evaluation import Returns
+
+    rng = np.random.default_rng(0)
+
+    def ret(m):
+        return Returns(np.asarray(m, float) + rng.standard_normal((8, 2)), np.arange(8), np.array([0.5, 0.5]))
+
+    returns = {f"original.s{s}": ret([100.0, 80.0]) for s in range(3)} | {
+        f"c0.s{s}": ret([60.0, 80.0]) for s in range(3)
+    }
+    returns |= {f"c0.control{r}": ret([99.0 + r, 80.0]) for r in range(3)}
+    text = present.describe(attribution.attribute([0.5, 0.5], ret([100.0, 80.0]), returns, k=1))
+    assert (
+        text.startswith("Removing c0 moves R^1 down (ΔR^1 +0.39") and "Of 2 (cluster, objective) pairs, 1 move" in text
+    )
+    assert "Descriptive, as in the paper: largest RAS: c0 (R^1 down 39" in text

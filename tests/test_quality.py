@@ -1,0 +1,49 @@
+"""The experts' quality against the paper's experts, and how they respond to ω."""
+
+import pytest
+
+from trex_core.experts import quality
+
+
+def test_expert_quality_against_the_paper():
+    card = {
+        "evaluation": [
+            {"w1": 0.5, "w2": 0.5, "R1": 1975.156, "R2": 2237.225, "w.R": 2106.1905, "paper": True},
+            {"w1": 0.0, "w2": 1.0, "R1": 0.0, "R2": 1.0, "w.R": 1.0, "paper": False},
+        ]
+    }
+    q = quality.quality({"halfcheetah": card})
+    assert len(q) == 1 and q["% of paper"].iloc[0] == pytest.approx(100.0, abs=1e-3)  # the paper's own expert row
+
+
+def _card(r1, r2, std=10.0):
+    ev = [
+        {"w1": w, "w2": 1 - w, "R1": a, "R2": b, "R1 std": std, "R2 std": std, "paper": True}
+        for w, a, b in zip((0.75, 0.25, 0.5), r1, r2)
+    ]
+    return {"evaluation": ev, "recipe": {"eval_episodes": 5}}
+
+
+def test_preference_response():
+    cards = {
+        "halfcheetah": _card((2400, 900, 1900), (1700, 2400, 2100)),
+        "swimmer": _card((34, 30, 29), (142, 146, 146)),
+    }
+    resp = quality.preference_response(cards).set_index("env")
+    assert resp.loc["MO-HalfCheetah", "responds to ω"]
+    assert list(resp.filter(like="R1 at").loc["MO-HalfCheetah"]) == [900, 1900, 2400]
+    assert not resp.loc["MO-Swimmer", "R1 rises"]  # not monotone, and the change is inside the noise
+    text = quality.describe_response(quality.preference_response(cards))
+    assert "HalfCheetah expert trades" in text and "Swimmer expert does not respond" in text
+
+
+def test_population_table_names_the_policy_used_at_each_paper_preference():
+    pop = [
+        {"w": [0.0, 1.0], "best_R": [0.0, 150.0], "best_score": 150.0, "best_step": 0},
+        {"w": [0.5, 0.5], "best_R": [90.0, 130.0], "best_score": 110.0, "best_step": 20000},
+        {"w": [1.0, 0.0], "best_R": [60.0, 30.0], "best_score": 60.0, "best_step": 5000},
+    ]
+    t = quality.population({"training": {"behaviour_population": pop}})
+    # (0.25, 0.75): 112.5 vs 120 -> the ω=(0.5, 0.5) policy; the one trained at (1, 0) is never used
+    assert list(t["acts at the paper's ω"]) == ["", "(0.25, 0.75), (0.5, 0.5), (0.75, 0.25)", ""]
+    assert quality.population({"training": {"behaviour_population": None}}) is None

@@ -1,0 +1,103 @@
+"""How far a cheaper proxy method agrees with retraining, on the same cells (the same D_k and clusters).
+
+For every (cell, cluster, objective) pair, each method gives a per-objective verdict (:func:`trex_core.statistics.
+verdict`) and a cluster-mean ΔR^i. Pairs that neither method finds moving are not evidence and are not counted.
+
+* ``recall``: of the pairs retraining finds moving (up or down), the share the other method finds the same way;
+* ``precision``: of the pairs the other method finds moving, the share retraining confirms the same way;
+* ``opposite``: pairs both find moving, in opposite directions;
+* ``spearman``: the rank correlation of the cluster-mean ΔR^i of the two methods over all pairs;
+* ``spearman_ceiling``: the same correlation between two halves of retraining itself, its seed 0 against the
+  mean of its other seeds (the per-seed columns ``R<i> s<s>``): how well a method could agree at this noise.
+"""
+
+from __future__ import annotations
+
+import re
+
+import numpy as np
+import pandas as pd
+from scipy.stats import spearmanr
+
+from .attribution import delta_r, objectives
+
+
+def pairs(tables: dict, method: str) -> pd.DataFrame:
+    """One row per (cell, cluster, objective) of ``tables`` ({cell: attribution table}): ΔR^i and the verdict."""
+    rows = []
+    for cell, t in tables.items():
+        comp = t[t.policy.str.match(r"c\d+$") & t.dR.notna()]
+        for _, r in comp.iterrows():
+            for i in objectives(t.columns):
+                rows.append(
+                    {
+                        "cell": cell,
+                        "cluster": r.policy,
+                        "objective": i,
+                        f"dR {method}": r[f"dR{i}"],
+                        f"verdict {method}": r.get(f"dR{i} verdict"),
+                    }
+                )
+    return pd.DataFrame(rows)
+
+
+def halves(tables: dict) -> pd.DataFrame:
+    """Retraining against itself: per pair, ΔR^i of π_c's seed 0 and of the mean of its other seeds, each
+    against π_k's mean over its seeds (from the per-seed columns ``R<i> s<s>``)."""
+    rows = []
+    for cell, t in tables.items():
+        k = t[t.policy == "original"].iloc[0]
+        for _, r in t[t.policy.str.match(r"c\d+$") & t.dR.notna()].iterrows():
+            for i in objectives(t.columns):
+                seeds = sorted(
+                    int(m.group(1)) for c in t.columns if (m := re.fullmatch(rf"R{i} s(\d+)", c)) and pd.notna(r[c])
+                )
+                if len(seeds) < 2:
+                    continue
+                rest = np.mean([r[f"R{i} s{s}"] for s in seeds[1:]])
+                rows.append(
+                    {
+                        "cell": cell,
+                        "cluster": r.policy,
+                        "objective": i,
+                        "half 0": float(delta_r(k[f"R{i}"], r[f"R{i} s{seeds[0]}"])),
+                        "half 1": float(delta_r(k[f"R{i}"], rest)),
+                    }
+                )
+    return pd.DataFrame(rows)
+
+
+def agreement(reference: dict, other: dict) -> dict:
+    """Recall, precision, opposite, spearman and its ceiling of ``other``'s tables against ``reference``'s
+    (retraining's), cell by cell ({cell: table}, the same cells and clusters)."""
+    both = pairs(reference, "retrain").merge(pairs(other, "new"), on=["cell", "cluster", "objective"])
+    moving = {"up", "down"}
+    ref_moves, new_moves = both["verdict retrain"].isin(moving), both["verdict new"].isin(moving)
+    same = ref_moves & new_moves & (both["verdict retrain"] == both["verdict new"])
+    opposite = ref_moves & new_moves & (both["verdict retrain"] != both["verdict new"])
+    h = halves(reference)
+    return {
+        "recall": float(same.sum() / ref_moves.sum()) if ref_moves.any() else float("nan"),
+        "precision": float(same.sum() / new_moves.sum()) if new_moves.any() else float("nan"),
+        "opposite": int(opposite.sum()),
+        "moving": {"retrain": int(ref_moves.sum()), "new": int(new_moves.sum()), "both": int(same.sum())},
+        "spearman": float(spearmanr(both["dR retrain"], both["dR new"]).statistic) if len(both) > 2 else float("nan"),
+        "spearman_ceiling": float(spearmanr(h["half 0"], h["half 1"]).statistic) if len(h) > 2 else float("nan"),
+        "pairs": int(len(both)),
+    }
+
+
+def training_seconds(directory) -> dict[str, float]:
+    """The training wall time of a cell's proxies both ways, from each proxy's log (``<name>.json``): retraining
+    (every proxy of the ``policies`` stage) and warm starts (its π_k, retrained, and the ``warm-start`` stage)."""
+    import json
+    from pathlib import Path
+
+    def seconds(folder: Path, pattern: str) -> float:
+        return float(sum(json.loads(p.read_text())["wall_s"] for p in sorted(folder.glob(pattern))))
+
+    d = Path(directory)
+    return {
+        "retrain": seconds(d / "policies", "original.s*.json") + seconds(d / "policies", "c*.json"),
+        "warm-start": seconds(d / "policies", "original.s*.json") + seconds(d / "warm-start", "c*.json"),
+    }

@@ -1,0 +1,151 @@
+"""Where PLA step 4's proxies train: local processes or a Ray cluster (the jobs of :func:`trex_core.proxies.plan`).
+
+``process`` (default) trains ``workers`` proxies at once in local processes; ``ray`` submits each unfinished job
+as a Ray task (``pip install 'trex-core[ray]'``) to the cluster at ``ray_address`` (or ``RAY_ADDRESS``), else to a
+local Ray with ``workers`` CPUs. A Ray task trains in a scratch folder on its node and returns the files, which
+the driver writes into the run directory, so the nodes need not share a file system. Each proxy is its own cached
+item of the cell's ``policies`` stage (checkpoint and report returns), so a killed cell keeps every finished one.
+"""
+
+from __future__ import annotations
+
+import io
+import multiprocessing
+import os
+from concurrent.futures import ProcessPoolExecutor, as_completed
+from pathlib import Path
+
+import torch
+from tqdm import tqdm
+
+from . import artifacts, cache, evaluation, training
+from .evaluation import Returns
+from .modt import MODT
+from .proxies import ProxyJob, done, seeded
+from .segments import Segments
+from .training import Conditioning, TrainConfig
+
+BACKENDS = ("process", "ray")
+
+
+def train_all(
+    jobs: list[ProxyJob],
+    stage_dir: Path,
+    seg: Segments,
+    env: str,
+    w,
+    p_cfg: TrainConfig,
+    T: int,
+    report,
+    conditioning: Conditioning,
+    workers: int = 1,
+    progress: bool = True,
+    backend: str = "process",
+    ray_address: str | None = None,
+    init: dict[str, bytes] | None = None,
+) -> tuple[dict[str, MODT], dict[str, Returns]]:
+    """Train (or load) every job, ``workers`` at a time; returns the models and their report returns by name.
+
+    ``init`` ({job name: checkpoint bytes}): warm starts, each job from its checkpoint (π_k of the same seed,
+    :func:`trex_core.proxies.warm_start_of`), sent to the worker with the job."""
+    if backend not in BACKENDS:
+        raise ValueError(f"unknown backend {backend!r}; expected one of {BACKENDS}")
+    args = [
+        (stage_dir, j.name, seg.subset(j.keep), env, w, seeded(p_cfg, j.replicate), T, report, conditioning)
+        + ((init[j.name],) if init is not None else ())
+        for j in jobs
+    ]
+    bar = tqdm(total=len(jobs), desc="proxies (pi_k, pi_c, controls)", disable=not progress)
+    stage = cache.Stage.at(stage_dir)
+    if backend == "ray":
+        _train_ray([a for j, a in zip(jobs, args) if not done(stage, j.name)], stage, workers, ray_address, bar)
+    elif workers == 1 or len(jobs) == 1:
+        for a in args:
+            _train_one(*a, progress=progress)
+            bar.update(1)
+    else:
+        threads = max(1, (os.cpu_count() or 1) // workers)
+        ctx = multiprocessing.get_context("spawn")
+        with ProcessPoolExecutor(
+            workers, mp_context=ctx, initializer=torch.set_num_threads, initargs=(threads,)
+        ) as pool:
+            for fut in as_completed([pool.submit(_train_one, *a) for a in args]):
+                fut.result()
+                bar.update(1)
+    bar.close()
+    models = {j.name: MODT.from_checkpoint(artifacts.load_checkpoint(stage.path(f"{j.name}.pt"))) for j in jobs}
+    returns = {j.name: artifacts.load_arrays(Returns, stage.path(f"{j.name}_returns.npz")) for j in jobs}
+    return models, returns
+
+
+#: the files a proxy job leaves in its stage folder
+_JOB_FILES = ("{}.pt", "{}_returns.npz", "{}.json")
+
+
+def _ray_job(*args) -> dict[str, bytes]:
+    """A Ray task: one proxy trained in a scratch folder of its node; returns its files' bytes."""
+    import tempfile
+
+    torch.set_num_threads(1)
+    with tempfile.TemporaryDirectory() as tmp:
+        _train_one(Path(tmp), *args[1:])
+        return {f.format(args[1]): (Path(tmp) / f.format(args[1])).read_bytes() for f in _JOB_FILES}
+
+
+def _train_ray(args: list, stage: cache.Stage, workers: int, address: str | None, bar) -> None:
+    try:
+        import ray
+    except ImportError as e:
+        raise ImportError("--backend ray needs Ray: pip install 'trex-core[ray]'") from e
+    address = address or os.environ.get("RAY_ADDRESS")
+    if not ray.is_initialized():
+        kw = {"address": address} if address else {"num_cpus": workers}
+        ray.init(**kw, include_dashboard=False, log_to_driver=False, configure_logging=False)
+    task = ray.remote(num_cpus=1)(_ray_job)
+    pending = [task.remote(*a) for a in args]
+    bar.update(bar.total - len(pending))
+    while pending:
+        done, pending = ray.wait(pending, num_returns=1)
+        for name, data in ray.get(done[0]).items():
+            artifacts.atomic_write(stage.path(name), lambda f, data=data: f.write(data))
+            if not name.endswith(".json"):
+                stage.seal(name)
+        bar.update(1)
+
+
+def _train_one(
+    stage_dir, name, seg: Segments, env, w, p_cfg: TrainConfig, T, report, conditioning, init=None, progress=False
+) -> None:
+    """Train one proxy unless its checkpoint is cached, then evaluate it on the report seeds (a worker's job);
+    ``init``: the bytes of a checkpoint to start from (a warm start)."""
+    stage, best = cache.Stage.at(stage_dir), {}
+    start = torch.load(io.BytesIO(init), map_location="cpu", weights_only=True)["model"] if init else None
+
+    def fit() -> MODT:
+        resume = stage.path(f"{name}.resume.pt")
+        model, log = training.train(
+            training.Trajectories.from_segments(seg),
+            env,
+            p_cfg,
+            [w],
+            T,
+            resume_path=resume,
+            desc=f"training {name}",
+            progress=progress,
+            conditioning=conditioning,
+            init=start,
+        )
+        artifacts.save_json(stage.path(f"{name}.json"), log)
+        best["step"] = log["best_step"]
+        resume.unlink(missing_ok=True)
+        resume.with_suffix(".json").unlink(missing_ok=True)
+        return model
+
+    def save(path: Path, model: MODT) -> None:
+        artifacts.save_checkpoint(path, model.checkpoint(train_log_best_step=best["step"]))
+
+    def load(path: Path) -> MODT:
+        return MODT.from_checkpoint(artifacts.load_checkpoint(path))
+
+    model = stage.item(f"{name}.pt", load, fit, save)
+    stage.arrays(f"{name}_returns.npz", Returns, lambda: evaluation.evaluate(model, env, w, report, T))

@@ -1,0 +1,157 @@
+"""The book's profiles: the settings of every cell under full, quick and smoke, and the notebooks' access to them.
+
+* ``full``: the paper's parameters (m=25, ε=0.05, T=500, l=20, α=5, k in 3..10)
+  and the default proxy budget, seeds and controls (``CellConfig``); the committed book is built with it;
+* ``quick``: the same pipeline at a small budget, to check a change end to end (m=8 episodes of T=250, k=3,
+  50 proxy steps, 2 proxy seeds, 1 control per cluster, 2 report episodes; the cells run two at a time; the
+  stability chapter re-samples the clusters only): its proxies are far from the expert, so its numbers are not
+  findings;
+* ``smoke``: tiny budgets for CI (seconds per cell).
+
+A notebook reads its cell through :func:`cell_config` and the summary chapters read every cell with
+:func:`load_cells` (read only: a summary never recomputes a cell).
+"""
+
+from __future__ import annotations
+
+import os
+from dataclasses import fields, is_dataclass, replace
+from pathlib import Path
+
+import pandas as pd
+
+from trex_core import paper
+from trex_core.clustering import ClusterConfig
+from trex_core.pipeline import CellConfig, resolved
+from trex_core.sampling import SampleConfig
+from trex_core.segments import SegmentConfig
+from trex_core.training import TrainConfig
+
+#: the checkout: the book's runs go to ``ROOT/runs/<profile>``
+ROOT = Path(__file__).resolve().parents[1]
+
+PROFILES: dict[str, dict] = {
+    "full": {},
+    "quick": {
+        "sample": SampleConfig(m=8, T=250),
+        "cluster": ClusterConfig(k_min=3, k_max=3, n_init=4),
+        "proxy": TrainConfig(steps=50, eval_every=25, select_episodes=1, warmup=10),
+        "report_episodes": 2,
+        "proxy_seeds": 2,
+        "controls": 1,
+    },
+    "smoke": {
+        "sample": SampleConfig(m=3, T=60),
+        "segment": SegmentConfig(l=10, alpha=2),
+        "cluster": ClusterConfig(k_min=2, k_max=3, n_init=2),
+        "proxy": TrainConfig(n_layer=1, n_embd=16, context=10, steps=10, eval_every=5, select_episodes=1, warmup=2),
+        "report_episodes": 2,
+        "min_train_segments": 2,
+        "proxy_seeds": 2,
+        "controls": 1,
+    },
+}
+
+
+def proxy_workers(profile: str | None = None, workers: int | None = None) -> int:
+    """Proxies trained at once in a cell: ``workers`` if given, else $TREX_PROXY_WORKERS, else one per CPU
+    (smoke: 1, its trainings are tiny). :func:`run` sets the variable to 1 when it runs cells in parallel."""
+    if workers is not None:
+        return workers
+    if os.environ.get("TREX_PROXY_WORKERS"):
+        return int(os.environ["TREX_PROXY_WORKERS"])
+    return 1 if profile_name(profile) == "smoke" else os.cpu_count() or 1
+
+
+def cell_workers(profile: str | None = None, workers: int | None = None) -> int:
+    """Cells run at once by :func:`run`: ``workers`` if given, else one per CPU for the quick profile (whose
+    cells are short and leave cores idle while a notebook starts, renders and plots) and 1 otherwise (the
+    full profile's cells already keep every core busy with their proxy workers)."""
+    if workers is not None:
+        return workers
+    return (os.cpu_count() or 1) if profile_name(profile) == "quick" else 1
+
+
+def profile_name(name: str | None = None) -> str:
+    """The profile: the argument, else $TREX_PROFILE, else 'smoke' (what nbval runs)."""
+    name = name or os.environ.get("TREX_PROFILE", "smoke")
+    if name not in PROFILES:
+        raise ValueError(f"unknown profile {name!r}; expected one of {sorted(PROFILES)}")
+    return name
+
+
+#: the nested settings a notebook's flat override names reach (``m``: ``sample.m``; ``proxy_steps``: ``proxy.steps``)
+FLAT = {"sample": ("m", "epsilon", "T"), "segment": ("l", "alpha"), "cluster": ("k_min", "k_max", "n_init")}
+
+
+def _path(key: str) -> str:
+    """The setting a flat override name sets: ``sample.m``, ``proxy.steps``, ``report_episodes``."""
+    part = next((part for part, names in FLAT.items() if key in names), None)
+    if part:
+        return f"{part}.{key}"
+    return f"proxy.{key.removeprefix('proxy_')}" if key.startswith("proxy_") else key
+
+
+def cell_config(env: str, preference, profile: str | None = None, seed: int = 0, **overrides) -> CellConfig:
+    """The CellConfig of one book cell under a profile; ``overrides`` (not None) replace single fields.
+
+    Keys of the nested settings are given flat: m, epsilon, T, l, alpha, k_min, k_max, proxy_steps, ...
+    """
+    base = CellConfig(env=env, preference=tuple(preference), seed=seed, runs=str(ROOT / "runs" / profile_name(profile)))
+    cfg = replace(base, **PROFILES[profile_name(profile)])
+    for key, value in overrides.items():
+        if value is None:
+            continue
+        part, _, name = _path(key).rpartition(".")
+        if part:
+            setattr(cfg, part, replace(getattr(cfg, part), **{name: value}))
+        elif hasattr(cfg, key):
+            setattr(cfg, key, value)
+        else:
+            raise ValueError(f"unknown cell setting {key!r}")
+    return cfg
+
+
+def settings(env: str, preference, profile: str | None = None, seed: int = 0, **overrides) -> pd.DataFrame:
+    """Every setting of a book cell with where it came from: the notebook's overrides, the profile (which sets
+    whole nested settings: a quick cell's proxy is the profile's, not its environment's), the environment's proxy,
+    or the default (:func:`trex_core.pipeline.resolved`)."""
+    name = profile_name(profile)
+    given = {"runs": f"profile {name}"}
+    for key, value in PROFILES[name].items():
+        paths = [f"{key}.{f.name}" for f in fields(value)] if is_dataclass(value) else [key]
+        given |= dict.fromkeys(paths, f"profile {name}")
+    given |= {_path(key): "notebook override" for key, value in overrides.items() if value is not None}
+    return resolved(cell_config(env, preference, profile, seed, **overrides), given)
+
+
+#: per profile: extra sampling seeds of the stability chapter's re-sampling, and of its whole attributions
+#: (the (0.5, 0.5) cells; each whole attribution costs as much as a cell)
+STABILITY = {"full": (4, 2), "quick": (2, 0), "smoke": (1, 1)}
+
+
+def load_cell(env: str, preference, profile: str | None = None):
+    """The result of one of the book's cells, read only (a summary chapter never recomputes a cell): a cell that
+    was not run raises :class:`trex_core.cache.NotComputed` naming it."""
+    from trex_core.pipeline import load_cell as _load
+
+    return _load(cell_config(env, preference, profile))
+
+
+def load_cells(profile: str | None = None) -> dict:
+    """The nine cells of the book, read only: {(env, "w1;w2"): CellResult}, in the book's order (the key is
+    the form the tables' ``preference`` column and :func:`trexbook.claims.check` use)."""
+    return {(env, paper.tag(w)): load_cell(env, w, profile) for env in paper.ENVS for w in paper.PREFERENCES}
+
+
+def pref_tag(w) -> str:
+    return "-".join(f"{x:g}" for x in w)
+
+
+#: the cells beyond the paper: environment -> preferences (three objectives: the centre and two that favour one)
+BEYOND = {"mo-hopper-v5": [(1 / 3, 1 / 3, 1 / 3), (0.6, 0.2, 0.2), (0.2, 0.2, 0.6)]}
+
+
+def backend() -> tuple[str, str | None]:
+    """The proxies' backend and Ray address a notebook uses: ``$TREX_BACKEND`` (process or ray), ``$RAY_ADDRESS``."""
+    return os.environ.get("TREX_BACKEND", "process"), os.environ.get("RAY_ADDRESS")
