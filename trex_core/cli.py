@@ -252,7 +252,7 @@ def _pla(args, options: set[str] = frozenset()) -> int:
     )
     cfg.validate()
     if args.dry_run:
-        from .pipeline import planned, resolved
+        from .resolved import planned, resolved
 
         with pd.option_context("display.max_rows", 200, "display.width", 200, "display.max_colwidth", 80):
             print(resolved(cfg, _sources(options)).to_string(index=False))

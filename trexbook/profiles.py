@@ -22,7 +22,8 @@ import pandas as pd
 
 from trex_core import paper
 from trex_core.clustering import ClusterConfig
-from trex_core.pipeline import CellConfig, resolved
+from trex_core.pipeline import CellConfig
+from trex_core.resolved import resolved
 from trex_core.sampling import SampleConfig
 from trex_core.segments import SegmentConfig
 from trex_core.training import TrainConfig
