@@ -96,6 +96,28 @@ def test_pages_and_images_load(html):
         if page.startswith("book/cells/"):
             assert r["images"] >= 4, (page, r)  # figures + a strip and a GIF per cluster
     assert res["book/method.html"]["math"] > 10  # the method page's formulas, typeset
+    titles = [r["title"] for r in res.values()]
+    assert len(set(titles)) == len(titles), (
+        f"pages with the same title: {sorted(t for t in titles if titles.count(t) > 1)}"
+    )
+    assert res["book/cells/halfcheetah_0.5-0.5.html"]["title"].startswith("HalfCheetah, ω = (0.5, 0.5)")
+
+
+def test_the_table_of_contents_names_each_cell_as_its_page_does():
+    import yaml
+
+    toc = yaml.safe_load((batch.ROOT / "_toc.yml").read_text())
+    titled = {
+        s["file"]: s["title"]
+        for part in toc["parts"]
+        for chapter in part["chapters"]
+        for s in chapter.get("sections", [])
+    }
+    for template, rel, params in batch.jobs():
+        if template == "pla.ipynb":
+            assert titled[f"book/{rel.with_suffix('').as_posix()}"] == profiles.cell_title(
+                params["env"], params["preference"]
+            )
 
 
 def test_checker_sees_a_broken_image(tmp_path):

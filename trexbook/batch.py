@@ -18,7 +18,18 @@ from pathlib import Path
 from trex_core import artifacts, cache, paper, proxies
 
 from . import provenance
-from .profiles import BEYOND, PROFILES, ROOT, STABILITY, cell_config, cell_workers, load_cell, pref_tag, profile_name
+from .profiles import (
+    BEYOND,
+    PROFILES,
+    ROOT,
+    STABILITY,
+    cell_config,
+    cell_title,
+    cell_workers,
+    load_cell,
+    pref_tag,
+    profile_name,
+)
 
 
 def jobs() -> list[tuple[str, Path, dict]]:
@@ -242,6 +253,8 @@ def _execute(template: str, target: Path, params: dict, key: str, env: dict) -> 
     if out.returncode != 0:
         raise RuntimeError(f"[book] {target.name} FAILED (partial notebook: {tmp}):\n{out.stderr[-3000:]}")
     nb = json.loads(tmp.read_text())
+    if template == "pla.ipynb":
+        title(nb, params)
     results = _results(template, params, params["profile"])
     results = {} if results is None else {"results": results}
     nb["metadata"]["trex"] = results | {
@@ -255,6 +268,14 @@ def _execute(template: str, target: Path, params: dict, key: str, env: dict) -> 
     tmp.write_text(json.dumps(nb, indent=1))
     os.replace(tmp, target)
     print(f"[book] {target.name}: done in {time.time() - t0:.0f} s", flush=True)
+
+
+def title(nb: dict, params: dict) -> None:
+    """Give an executed cell notebook the heading of its cell (:func:`trexbook.profiles.cell_title`): markdown is
+    not parameterised, so the template's heading is replaced after papermill ran it."""
+    first = nb["cells"][0]
+    text = "".join(first["source"]).split("\n", 1)
+    first["source"] = f"# {cell_title(params['env'], params['preference'])}\n" + (text[1] if len(text) > 1 else "")
 
 
 def _recorded_key(path: Path) -> str | None:

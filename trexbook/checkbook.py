@@ -127,7 +127,10 @@ def main(argv=None) -> int:
     root = Path(a.html_dir)
     pages = a.pages or sorted(str(q.relative_to(root)) for q in (root / "book").rglob("*.html"))
     res = check_pages(root, pages)
-    failed = False
+    titles = [r.get("title") for r in res.values()]
+    failed = len(set(titles)) < len(titles)
+    if failed:
+        print(f"FAIL pages with the same title: {sorted({t for t in titles if titles.count(t) > 1})}")
     for page, r in res.items():
         bad = "error" in r or r["broken"] or r["external"] or r["untypeset"]
         bad = bad or ("cells/" in page and r["images"] < a.min_images)

@@ -145,6 +145,20 @@ def load_cells(profile: str | None = None) -> dict:
     return {(env, paper.tag(w)): load_cell(env, w, profile) for env in paper.ENVS for w in paper.PREFERENCES}
 
 
+def cell_title(env: str, w) -> str:
+    """A cell page's title (its heading, the browser's title, the table of contents and the previous/next links):
+    the paper's name of the body without "MO-", and ω (thirds as 1/3)."""
+    from fractions import Fraction
+
+    name = paper.NAMES[env].removeprefix("MO-") if env in paper.NAMES else env
+
+    def part(x: float) -> str:
+        f = Fraction(x).limit_denominator(12)
+        return f"{f.numerator}/{f.denominator}" if f.denominator not in (1, 2, 4, 5, 10) else f"{x:g}"
+
+    return f"{name}, ω = ({', '.join(part(x) for x in w)})"
+
+
 def pref_tag(w) -> str:
     return "-".join(f"{x:g}" for x in w)
 
