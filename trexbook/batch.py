@@ -49,6 +49,7 @@ def jobs() -> list[tuple[str, Path, dict]]:
         "claims.ipynb",
         "own_policy.ipynb",
         "three_objectives.ipynb",
+        "validation.ipynb",  # warm starts against retraining on the nine cells (not yet in the toc: see its issue)
         "stability.ipynb",  # the longest (six more whole attributions): last, so the pages before it land first
     ):
         out.append((nb, Path(nb), {}))
