@@ -7,81 +7,18 @@ field's docstring and default; nothing is defined twice.
 from __future__ import annotations
 
 import argparse
-import ast
 import dataclasses
-import inspect
 import os
 import sys
-import textwrap
 from pathlib import Path
 
 os.environ.setdefault("MUJOCO_GL", "egl")
 
 from .artifacts import ArtifactError  # noqa: E402
-
-
-def field_docs(cls) -> dict[str, str]:
-    """The docstring under each field of a dataclass and of the dataclasses it extends (read from their source)."""
-    docs = {}
-    for klass in reversed([k for k in cls.__mro__ if dataclasses.is_dataclass(k)]):
-        body = ast.parse(textwrap.dedent(inspect.getsource(klass))).body[0].body
-        for a, b in zip(body, body[1:]):
-            if isinstance(a, ast.AnnAssign) and isinstance(b, ast.Expr) and isinstance(b.value, ast.Constant):
-                docs[a.target.id] = " ".join(b.value.value.split())
-    return docs
-
-
-def add_fields(parser, cls, prefix: str = "", skip=(), defaults=None, decided_by: str | None = None):
-    """One ``--prefix-field`` option per scalar field of a settings dataclass (defaults from ``defaults`` if given;
-    ``decided_by``: no default on the command line, what it names decides per environment)."""
-    docs = field_docs(cls)
-    group = parser.add_argument_group(f"{cls.__name__} ({cls.__doc__.strip().splitlines()[0]})")
-    for f in dataclasses.fields(cls):
-        nested = f.default_factory if f.default_factory is not dataclasses.MISSING else None
-        if f.name in skip or dataclasses.is_dataclass(nested):
-            continue
-        default = f.default if f.default is not dataclasses.MISSING else None
-        if defaults is not None:
-            default = getattr(defaults, f.name)
-        kind = {"int": int, "float": float, "str": str, "bool": _bool, "tuple[int, ...]": int}.get(
-            str(f.type).split(" |")[0]
-        )
-        if kind is None:
-            continue
-        shown = f"{decided_by}, else {default}" if decided_by else default
-        group.add_argument(
-            f"--{prefix}{f.name.replace('_', '-')}",
-            dest=f"{prefix.replace('-', '_')}{f.name}",
-            type=kind,
-            nargs="+" if str(f.type).startswith("tuple") else None,
-            default=None if decided_by else default,
-            help=f"{docs.get(f.name, '')} (default: {shown})",
-        )
-
+from .options import add_fields, collect, given  # noqa: E402
 
 #: where ``trex expert train`` takes the defaults it does not show
 RECIPE = "the environment's recipe (experts.recipe.RECIPES)"
-
-
-def _bool(s: str) -> bool:
-    if s.lower() in ("1", "true", "yes"):
-        return True
-    if s.lower() in ("0", "false", "no"):
-        return False
-    raise argparse.ArgumentTypeError(f"expected true/false, got {s!r}")
-
-
-def given(args, prefix: str, cls) -> dict:
-    """The fields of ``cls`` given on the command line (options without a default that were not given: None)."""
-    out = {f.name: getattr(args, f"{prefix}{f.name}", None) for f in dataclasses.fields(cls)}
-    return {k: tuple(v) if isinstance(v, list) else v for k, v in out.items() if v is not None}
-
-
-def collect(args, cls, prefix: str = "", **overrides):
-    names = {f.name for f in dataclasses.fields(cls)}
-    kw = {n: getattr(args, f"{prefix}{n}") for n in names if hasattr(args, f"{prefix}{n}")}
-    kw = {n: tuple(v) if isinstance(v, list) else v for n, v in kw.items()}
-    return cls(**{**kw, **overrides})
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -105,14 +42,24 @@ def build_parser() -> argparse.ArgumentParser:
         description="Sample D_k from the expert, cluster its sub-trajectories, train pi_k and every pi_c, "
         "print the attribution table and write CSV + figures. Stages are cached under --runs.",
     )
-    add_fields(pla, CellConfig, skip=("preference", "sample", "segment", "cluster", "proxy"))
-    pla.add_argument(
-        "--preference", type=float, nargs="+", default=[0.5, 0.5], help="ω_k, e.g. 0.5 0.5 (default: 0.5 0.5)"
-    )
-    add_fields(pla, SampleConfig, skip=("seed",))
-    add_fields(pla, SegmentConfig)
-    add_fields(pla, ClusterConfig, prefix="cluster-")
-    add_fields(pla, TrainConfig, prefix="proxy-", decided_by="the environment's proxy (proxies.PROXY)")
+    cell_options = [
+        (CellConfig, "", ("preference", "sample", "segment", "cluster", "proxy")),
+        (SampleConfig, "", ("seed",)),
+        (SegmentConfig, "", ()),
+        (ClusterConfig, "cluster-", ()),
+    ]
+
+    def add_cell_options(parser):
+        """The settings that key a cell (``trex pla`` computes it, ``trex explain-state`` reads it)."""
+        add_fields(parser, CellConfig, skip=cell_options[0][2])
+        parser.add_argument(
+            "--preference", type=float, nargs="+", default=[0.5, 0.5], help="ω_k, e.g. 0.5 0.5 (default: 0.5 0.5)"
+        )
+        for cls, prefix, skip in cell_options[1:]:
+            add_fields(parser, cls, prefix=prefix, skip=skip)
+        add_fields(parser, TrainConfig, prefix="proxy-", decided_by="the environment's proxy (proxies.PROXY)")
+
+    add_cell_options(pla)
     pla.add_argument("--quiet", action="store_true", help="no progress bars")
     pla.add_argument(
         "--dry-run",
@@ -145,6 +92,19 @@ def build_parser() -> argparse.ArgumentParser:
         default=None,
         help="address of a running Ray cluster (default: $RAY_ADDRESS, else a local Ray with --workers CPUs)",
     )
+
+    xs = sub.add_parser(
+        "explain-state",
+        help="which cluster's removal changes the action at one state of D_k (a finished cell, no training)",
+        description="Read a cell that `trex pla` finished (the same options key it), take the state of D_k at "
+        "--episode and --step with its history window, and compare the action of pi_k with that of every pi_c and "
+        "control per seed: per cluster the action change with its 95%% interval, against the cluster's random "
+        "removals. Prints the table and writes a figure.",
+    )
+    add_cell_options(xs)
+    xs.add_argument("--episode", type=int, required=True, help="episode of D_k (0..m-1)")
+    xs.add_argument("--step", type=int, required=True, help="step of that episode (0..its length-1)")
+    xs.add_argument("--out", default=None, help="figure path (default: the cell's attribution/state_e<E>_t<t>.png)")
 
     ex = sub.add_parser(
         "expert", help="train or evaluate an expert (CAPQL, ARS or PPO -> D4MORL-style data -> MODT(P))"
@@ -184,6 +144,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     add_fields(ev, ExpertConfig, skip=("env", "n_trajectories", "dataset_seed"))
     p.pla = pla  # --dry-run asks which of its options were given
+    p.explain_state = xs
     return p
 
 
@@ -201,6 +162,8 @@ def main(argv=None) -> int:
     try:
         if args.command == "pla":
             return _pla(args, given_options(argv) if args.dry_run else set())
+        if args.command == "explain-state":
+            return _explain_state(args)
         if args.command == "expert" and args.expert_command == "train":
             return _expert_train(args)
         return _expert_eval(args)
@@ -228,15 +191,11 @@ def _sources(options: set[str]) -> dict[str, str]:
     return out
 
 
-def _pla(args, options: set[str] = frozenset()) -> int:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import pandas as pd
-
-    from . import attribution, plots, proxies
+def _cell(args):
+    """The CellConfig the command line's cell options give, checked."""
+    from . import proxies
     from .clustering import ClusterConfig
-    from .pipeline import CellConfig, run_cell
+    from .pipeline import CellConfig
     from .sampling import SampleConfig
     from .segments import SegmentConfig
     from .training import TrainConfig
@@ -251,6 +210,43 @@ def _pla(args, options: set[str] = frozenset()) -> int:
         proxy=dataclasses.replace(proxies.proxy_config(args.env), **given(args, "proxy_", TrainConfig)),
     )
     cfg.validate()
+    return cfg
+
+
+def _explain_state(args) -> int:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import pandas as pd
+
+    from . import cache, explain
+    from .pipeline import load_cell
+
+    cfg = _cell(args)
+    try:
+        cell = load_cell(cfg)
+    except cache.NotComputed as e:
+        raise ValueError(f"{e}; run `trex pla` with the same options first") from None
+    table = explain.explain_state(cell, args.episode, args.step)
+    with pd.option_context("display.width", 200, "display.max_columns", 40):
+        print(table.round(4).to_string(index=False))
+    out = Path(args.out or cell.directory / "attribution" / f"state_e{args.episode}_t{args.step}.png")
+    out.parent.mkdir(parents=True, exist_ok=True)
+    explain.figure(table, f"episode {args.episode}, step {args.step}").savefig(out, dpi=120)
+    print(f"wrote {out}")
+    return 0
+
+
+def _pla(args, options: set[str] = frozenset()) -> int:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import pandas as pd
+
+    from . import attribution, plots
+    from .pipeline import run_cell
+
+    cfg = _cell(args)
     if args.dry_run:
         from .resolved import planned, resolved
 

@@ -1,0 +1,73 @@
+"""Settings dataclasses as command-line options: one ``--prefix-field`` per field, its docstring as the help.
+
+Nothing is defined twice: the options, their defaults and their help come from the dataclasses (and the
+dataclasses they extend), read with :mod:`inspect` and :mod:`ast`.
+"""
+
+from __future__ import annotations
+
+import argparse
+import ast
+import dataclasses
+import inspect
+import textwrap
+
+
+def field_docs(cls) -> dict[str, str]:
+    """The docstring under each field of a dataclass and of the dataclasses it extends (read from their source)."""
+    docs = {}
+    for klass in reversed([k for k in cls.__mro__ if dataclasses.is_dataclass(k)]):
+        body = ast.parse(textwrap.dedent(inspect.getsource(klass))).body[0].body
+        for a, b in zip(body, body[1:]):
+            if isinstance(a, ast.AnnAssign) and isinstance(b, ast.Expr) and isinstance(b.value, ast.Constant):
+                docs[a.target.id] = " ".join(b.value.value.split())
+    return docs
+
+
+def add_fields(parser, cls, prefix: str = "", skip=(), defaults=None, decided_by: str | None = None):
+    """One ``--prefix-field`` option per scalar field of a settings dataclass (defaults from ``defaults`` if given;
+    ``decided_by``: no default on the command line, what it names decides per environment)."""
+    docs = field_docs(cls)
+    group = parser.add_argument_group(f"{cls.__name__} ({cls.__doc__.strip().splitlines()[0]})")
+    for f in dataclasses.fields(cls):
+        nested = f.default_factory if f.default_factory is not dataclasses.MISSING else None
+        if f.name in skip or dataclasses.is_dataclass(nested):
+            continue
+        default = f.default if f.default is not dataclasses.MISSING else None
+        if defaults is not None:
+            default = getattr(defaults, f.name)
+        kind = {"int": int, "float": float, "str": str, "bool": _bool, "tuple[int, ...]": int}.get(
+            str(f.type).split(" |")[0]
+        )
+        if kind is None:
+            continue
+        shown = f"{decided_by}, else {default}" if decided_by else default
+        group.add_argument(
+            f"--{prefix}{f.name.replace('_', '-')}",
+            dest=f"{prefix.replace('-', '_')}{f.name}",
+            type=kind,
+            nargs="+" if str(f.type).startswith("tuple") else None,
+            default=None if decided_by else default,
+            help=f"{docs.get(f.name, '')} (default: {shown})",
+        )
+
+
+def _bool(s: str) -> bool:
+    if s.lower() in ("1", "true", "yes"):
+        return True
+    if s.lower() in ("0", "false", "no"):
+        return False
+    raise argparse.ArgumentTypeError(f"expected true/false, got {s!r}")
+
+
+def given(args, prefix: str, cls) -> dict:
+    """The fields of ``cls`` given on the command line (options without a default that were not given: None)."""
+    out = {f.name: getattr(args, f"{prefix}{f.name}", None) for f in dataclasses.fields(cls)}
+    return {k: tuple(v) if isinstance(v, list) else v for k, v in out.items() if v is not None}
+
+
+def collect(args, cls, prefix: str = "", **overrides):
+    names = {f.name for f in dataclasses.fields(cls)}
+    kw = {n: getattr(args, f"{prefix}{n}") for n in names if hasattr(args, f"{prefix}{n}")}
+    kw = {n: tuple(v) if isinstance(v, list) else v for n, v in kw.items()}
+    return cls(**{**kw, **overrides})
