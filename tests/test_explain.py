@@ -42,3 +42,68 @@ def test_the_command_line_reads_the_cell_and_writes_a_figure(cell, tiny_expert, 
     assert cli.main([*argv, "--episode", "1", "--step", "3", "--seed", "5"]) == 2  # a cell never run
     assert "run `trex pla` with the same options first" in capsys.readouterr().err
     assert np.isfinite(explain.explain_state(cell, 1, 3)["ΔA"]).all()
+
+
+def _manoeuvre_cell(tmp_path, seeds=2, controls=3):
+    """A hand-built cell: in episodes 0-1 (cluster c0 alone) the body is in a recognisable state (obs[0] = +4) and
+    takes a distinctive action (a[0] = +0.9); elsewhere obs[0] is near 0 and a[0] = -0.5. Proxies trained on it as
+    the pipeline would (π_k, π_c and controls per seed), saved where a cell keeps them."""
+    from types import SimpleNamespace
+
+    from trex_core import artifacts, proxies, segments, training
+    from trex_core.sampling import Episodes
+
+    rng = np.random.default_rng(0)
+    m, T, spec = 6, 40, envs.spec("halfcheetah")
+    obs = rng.normal(0, 0.3, (m, T, spec.obs_dim)).astype(np.float32)
+    act = rng.uniform(-0.2, 0.2, (m, T, spec.act_dim)).astype(np.float32)
+    obs[:2, :, 0], act[:2, :, 0], act[2:, :, 0] = 4.0, 0.9, -0.5
+    rewards = np.ones((m, T, 2), np.float32)
+    eps = Episodes(
+        obs,
+        act,
+        rewards,
+        np.zeros((m, T), bool),
+        np.full(m, T),
+        np.array([0.5, 0.5], np.float32),
+        np.arange(m),
+        spec.env_id,
+    )
+    seg = segments.split(eps, segments.SegmentConfig(l=10, alpha=2))
+    labels = np.minimum(seg.episode // 2, 2)  # c0: episodes 0-1, c1: 2-3, c2: 4-5
+    jobs, _ = proxies.plan(labels, seeds=seeds, controls=controls, cell_seed=0, min_train=2)
+    cfg = training.TrainConfig(
+        n_layer=1, n_embd=32, context=10, steps=150, eval_every=0, warmup=10, lr=1e-3, dropout=0.0
+    )
+    shared = training.Conditioning.fit(training.Trajectories.from_segments(seg))
+    (tmp_path / "policies").mkdir()
+    for j in jobs:
+        model, _ = training.train(
+            training.Trajectories.from_segments(seg.subset(j.keep)),
+            spec,
+            proxies.seeded(cfg, j.replicate),
+            progress=False,
+            conditioning=shared,
+        )
+        artifacts.save_checkpoint(tmp_path / "policies" / f"{j.name}.pt", model.checkpoint())
+    clusters = SimpleNamespace(labels=labels, sizes=np.bincount(labels))
+    return SimpleNamespace(
+        config=SimpleNamespace(proxy_method="retrain"),
+        directory=tmp_path,
+        episodes=eps,
+        segments=seg,
+        clusters=clusters,
+        returns={j.name: None for j in jobs},
+    )
+
+
+def test_the_cluster_that_alone_holds_a_manoeuvre_is_named_where_it_is_needed(tmp_path):
+    """At a state of the manoeuvre only removing c0 changes the action beyond its random removals; at an ordinary
+    state it does not stand out."""
+    cell = _manoeuvre_cell(tmp_path)
+    here = explain.explain_state(cell, episode=0, step=25).set_index("cluster")
+    assert here.loc["c0", "beyond control"] and here.loc["c0", "in cluster"]
+    assert here["ΔA"].idxmax() == "c0" and here.loc["c0", "da0"] < -0.5  # without it, a[0] falls from +0.9
+    assert not here.loc[["c1", "c2"], "beyond control"].any()
+    elsewhere = explain.explain_state(cell, episode=3, step=25).set_index("cluster")
+    assert not elsewhere.loc["c0", "beyond control"]
