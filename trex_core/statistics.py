@@ -24,16 +24,14 @@ which reports one run and no interval.
 **The paper's bar** (:func:`significance`): one training run, |R^i_k - R^i_c| beyond 2 standard errors of the
 report episodes. :func:`deviations` applies the control rule to a table with intervals and falls back to it.
 
-**The control** (:func:`control`). Removing a cluster of |c| sub-trajectories
-removes data too. For each cluster, R random subsets of D_k of the same size
-are removed and a proxy is trained on the rest (one seed each). A cluster is
-**beyond control** when the lower end of its ΔR(c) interval exceeds the largest
-ΔR of its size-matched random removals (separately for RAS); per objective,
-ΔR^i is beyond control when its interval lies wholly above the controls'
-largest ΔR^i or wholly below their smallest (a removal can match the control
-in size and differ in direction). With R = 3 random removals this rule is
-conservative: it asks the cluster's effect to beat the worst of three random
-removals even at its interval's lower end.
+**The control** (:func:`control`, :func:`compare`). Removing a cluster of |c| sub-trajectories removes data
+too. For each cluster, R random subsets of D_k of the same size are removed and a proxy is trained on the rest (one
+seed each): a null distribution of what removing that much data does. Per objective, the cluster's mean ΔR^i over its
+N seeds is compared with the prediction interval of one more control; with ΔR^i's interval excluding 0 that is a
+finding, *up* or *down* (:func:`verdict`); an equivalence test against :data:`MARGIN` gives *no effect*; anything
+else is *undetermined*, with the effect the cell could have detected (``mde``). ΔR(c) and RAS(c), norms, are only
+flagged beyond control (their interval's lower end above every control's) when an objective of the cluster moves.
+With one control (the quick and smoke profiles) nothing can be decided: every pair is undetermined.
 """
 
 from __future__ import annotations
