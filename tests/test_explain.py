@@ -107,3 +107,15 @@ def test_the_cluster_that_alone_holds_a_manoeuvre_is_named_where_it_is_needed(tm
     assert not here.loc[["c1", "c2"], "beyond control"].any()
     elsewhere = explain.explain_state(cell, episode=3, step=25).set_index("cluster")
     assert not elsewhere.loc["c0", "beyond control"]
+
+
+def test_the_manoeuvre_is_where_the_actions_depend_on_its_cluster(tmp_path):
+    """Over every state of D_k: removing c0 changes the action beyond control mostly inside its own sub-trajectories,
+    and the states whose actions depend most on one cluster are the manoeuvre's, naming c0."""
+    cell = _manoeuvre_cell(tmp_path)
+    dep = explain.dependence(cell)
+    assert len(dep) == len(cell.segments) * cell.segments.obs.shape[1] * 3
+    s = explain.summary(dep).set_index("cluster")
+    assert s.loc["c0", "beyond control inside"] > 0.5 > 0.1 > s.loc["c0", "beyond control outside"]
+    top = explain.top_states(dep, 3)
+    assert len(top) == 3 and (top.cluster == "c0").all() and (top.episode < 2).all()

@@ -130,3 +130,59 @@ def figure(table: pd.DataFrame, title: str = ""):
     ax.set(ylabel="‖a_c − a_k‖", title=title)
     ax.legend(loc="upper right", fontsize=8)
     return fig
+
+
+def dependence(cell) -> pd.DataFrame:
+    """Every state of D_k's sub-trajectories and every cluster at once: the action change of removing the cluster
+    (mean over seeds), its controls' mean, the change beyond them in units of the rule's standard deviation
+    (``score``) and whether it is beyond control (the rule of :func:`explain_state`, teacher-forced on the
+    sub-trajectories' windows). One row per (sub-trajectory, step, cluster)."""
+    from scipy import stats
+
+    from .attribution import predict_actions
+
+    acts = {name: predict_actions(m, cell.segments) for name, m in models(cell).items()}
+    seeds = sorted(int(m.group(1)) for n in acts if (m := re.fullmatch(r"original\.s(\d+)", n)))
+    seg = cell.segments
+    S, L = seg.obs.shape[:2]
+    rows = []
+    for c in sorted({int(m.group(1)) for n in acts if (m := re.fullmatch(r"c(\d+)\.s\d+", n))}):
+        x = np.stack([np.linalg.norm(acts[f"c{c}.s{s}"] - acts[f"original.s{s}"], axis=-1) for s in seeds])
+        names = sorted(n for n in acts if n.startswith(f"c{c}.control"))
+        if len(names) < 2:
+            continue
+        y = np.stack([np.linalg.norm(acts[n] - acts[_base(n, seeds)], axis=-1) for n in names])
+        d = x.mean(0) - y.mean(0)
+        sd = y.std(0, ddof=1) * np.sqrt(1 + 1 / len(names))
+        crit = stats.t.ppf(1 - (1 - statistics.LEVEL) / 2, len(names) - 1)
+        score = np.where(sd > 0, d / np.maximum(sd, 1e-12), 0.0)
+        rows.append(
+            pd.DataFrame(
+                {
+                    "segment": np.repeat(np.arange(S), L),
+                    "episode": np.repeat(seg.episode, L),
+                    "step": (seg.start[:, None] + np.arange(L)).ravel(),
+                    "cluster": f"c{c}",
+                    "in cluster": np.repeat(cell.clusters.labels == c, L),
+                    "ΔA": x.mean(0).ravel(),
+                    "ΔA control": y.mean(0).ravel(),
+                    "score": score.ravel(),
+                    "beyond control": (np.abs(d) > crit * sd).ravel(),
+                }
+            )
+        )
+    return pd.concat(rows, ignore_index=True) if rows else pd.DataFrame()
+
+
+def summary(dep: pd.DataFrame) -> pd.DataFrame:
+    """Per cluster, from :func:`dependence`: how often removing it changes the action beyond control inside its own
+    sub-trajectories and outside them."""
+    out = dep.groupby(["cluster", "in cluster"])["beyond control"].mean().unstack("in cluster")
+    return out.rename(columns={True: "beyond control inside", False: "beyond control outside"}).reset_index()
+
+
+def top_states(dep: pd.DataFrame, n: int = 3) -> pd.DataFrame:
+    """The n states of D_k whose action depends most on one cluster: the largest change beyond the controls (in the
+    rule's units) among the pairs beyond control, one row per state (its cluster of largest score)."""
+    hits = dep[dep["beyond control"] & (dep.score > 0)].sort_values("score", ascending=False)
+    return hits.drop_duplicates(["episode", "step"]).head(n).reset_index(drop=True)
