@@ -117,18 +117,25 @@ def _member(cell, episode: int, step: int, c: int) -> bool:
 
 
 def figure(table: pd.DataFrame, title: str = ""):
-    """Bars of each cluster's action change with its interval; the controls' mean change as a tick."""
+    """Bars of each cluster's action change with its interval over seeds (red: beyond control); the mean change of
+    the cluster's random removals as a dashed line across its bar."""
     import matplotlib.pyplot as plt
+    from matplotlib.lines import Line2D
+    from matplotlib.patches import Patch
 
-    fig, ax = plt.subplots(figsize=(1.2 + 0.9 * len(table), 3.2), layout="constrained")
+    fig, ax = plt.subplots(figsize=(1.6 + 0.9 * len(table), 3.4), layout="constrained")
     x = np.arange(len(table))
     err = np.array([table["ΔA"] - table["ΔA lo"], table["ΔA hi"] - table["ΔA"]]).clip(0)
-    colours = ["tab:red" if b else "tab:grey" for b in table["beyond control"]]
-    ax.bar(x, table["ΔA"], yerr=err, color=colours, capsize=4)
-    ax.scatter(x, table["ΔA control"], marker="_", s=600, color="black", label="random removals of its size")
+    ax.bar(x, table["ΔA"], yerr=err, color=["tab:red" if b else "tab:grey" for b in table["beyond control"]], capsize=4)
+    ax.hlines(table["ΔA control"], x - 0.42, x + 0.42, colors="tab:blue", linestyles="--", lw=2)
     ax.set_xticks(x, [f"{c}\n({n})" for c, n in zip(table.cluster, table["size"])])
     ax.set(ylabel="‖a_c − a_k‖", title=title)
-    ax.legend(loc="upper right", fontsize=8)
+    handles = [
+        Patch(color="tab:red", label="beyond control"),
+        Patch(color="tab:grey", label="within"),
+        Line2D([], [], color="tab:blue", ls="--", lw=2, label="random removals of its size"),
+    ]
+    fig.legend(handles=handles, loc="outside lower center", ncols=3, fontsize=8, frameon=False)
     return fig
 
 
