@@ -13,7 +13,9 @@ verdict`) and a cluster-mean ΔR^i. Pairs that neither method finds moving are n
 
 from __future__ import annotations
 
+import json
 import re
+from pathlib import Path
 
 import numpy as np
 import pandas as pd
@@ -90,8 +92,6 @@ def agreement(reference: dict, other: dict) -> dict:
 def training_seconds(directory) -> dict[str, float]:
     """The training wall time of a cell's proxies both ways, from each proxy's log (``<name>.json``): retraining
     (every proxy of the ``policies`` stage) and warm starts (its π_k, retrained, and the ``warm-start`` stage)."""
-    import json
-    from pathlib import Path
 
     def seconds(folder: Path, pattern: str) -> float:
         return float(sum(json.loads(p.read_text())["wall_s"] for p in sorted(folder.glob(pattern))))

@@ -69,13 +69,10 @@ def explain_state(cell, episode: int, step: int) -> pd.DataFrame:
     seeds = sorted(int(m.group(1)) for n in acts if (m := re.fullmatch(r"original\.s(\d+)", n)))
     rows = []
     for c in sorted({int(m.group(1)) for n in acts if (m := re.fullmatch(r"c(\d+)\.s\d+", n))}):
-        pairs = [(acts[f"c{c}.s{s}"], acts[f"original.s{s}"]) for s in seeds if f"c{c}.s{s}" in acts]
-        x = np.array([np.linalg.norm(a_c - a_k) for a_c, a_k in pairs])
-        controls = sorted(n for n in acts if n.startswith(f"c{c}.control"))
-        y = np.array([np.linalg.norm(acts[n] - acts[_base(n, seeds)]) for n in controls])
+        x, y = _changes(acts, c, seeds)
         lo, hi = _t_interval(x)
         cmp = statistics.compare(x, y)
-        mean_change = np.mean([a_c - a_k for a_c, a_k in pairs], axis=0)
+        mean_change = np.mean([acts[f"c{c}.s{s}"] - acts[f"original.s{s}"] for s in seeds if f"c{c}.s{s}" in acts], 0)
         rows.append(
             {
                 "cluster": f"c{c}",
@@ -91,6 +88,21 @@ def explain_state(cell, episode: int, step: int) -> pd.DataFrame:
             }
         )
     return pd.DataFrame(rows)
+
+
+def _changes(acts: dict[str, np.ndarray], c: int, seeds: list[int]) -> tuple[np.ndarray, np.ndarray]:
+    """The action changes of removing cluster c: each seed's π_c against π_k of that seed (``x``), each control
+    against π_k of its seed (``y``); the norm over the last axis (one state or every state of D_k)."""
+    x = np.stack(
+        [np.linalg.norm(acts[f"c{c}.s{s}"] - acts[f"original.s{s}"], axis=-1) for s in seeds if f"c{c}.s{s}" in acts]
+    )
+    controls = sorted(n for n in acts if n.startswith(f"c{c}.control"))
+    y = (
+        np.stack([np.linalg.norm(acts[n] - acts[_base(n, seeds)], axis=-1) for n in controls])
+        if controls
+        else np.empty(0)
+    )
+    return x, y
 
 
 def _base(control: str, seeds: list[int]) -> str:
@@ -154,14 +166,12 @@ def dependence(cell) -> pd.DataFrame:
     S, L = seg.obs.shape[:2]
     rows = []
     for c in sorted({int(m.group(1)) for n in acts if (m := re.fullmatch(r"c(\d+)\.s\d+", n))}):
-        x = np.stack([np.linalg.norm(acts[f"c{c}.s{s}"] - acts[f"original.s{s}"], axis=-1) for s in seeds])
-        names = sorted(n for n in acts if n.startswith(f"c{c}.control"))
-        if len(names) < 2:
+        x, y = _changes(acts, c, seeds)
+        if len(y) < 2:
             continue
-        y = np.stack([np.linalg.norm(acts[n] - acts[_base(n, seeds)], axis=-1) for n in names])
         d = x.mean(0) - y.mean(0)
-        sd = y.std(0, ddof=1) * np.sqrt(1 + 1 / len(names))
-        crit = stats.t.ppf(1 - (1 - statistics.LEVEL) / 2, len(names) - 1)
+        sd = y.std(0, ddof=1) * np.sqrt(1 + 1 / len(y))
+        crit = stats.t.ppf(1 - (1 - statistics.LEVEL) / 2, len(y) - 1)
         score = np.where(sd > 0, d / np.maximum(sd, 1e-12), 0.0)
         rows.append(
             pd.DataFrame(
