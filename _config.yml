@@ -14,5 +14,6 @@ sphinx:
     suppress_warnings: ["mystnb.unknown_mime_type"]
     html_show_copyright: false
     nb_merge_streams: true
+    nb_render_markdown_format: myst  # a notebook's Markdown output may link pages ({doc}) and data ({download})
 parse:
   myst_enable_extensions: ["dollarmath", "amsmath"]

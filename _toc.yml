@@ -5,6 +5,7 @@ parts:
     chapters:
       - file: book/method
       - file: book/experts
+      - file: book/validation
   - caption: Preference-level analysis
     chapters:
       - file: book/halfcheetah
@@ -51,5 +52,6 @@ parts:
       - file: book/own_policy
   - caption: About this book
     chapters:
+      - file: book/glossary
       - file: book/reproduce
       - file: book/provenance

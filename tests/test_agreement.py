@@ -30,6 +30,14 @@ def test_the_same_effects_agree():
     assert a["recall"] == 1.0 and a["precision"] == 1.0 and a["opposite"] == 0
     assert a["moving"]["retrain"] >= 4 and a["spearman"] > 0.8 and a["pairs"] == 12
     assert 0.5 < a["spearman_ceiling"] <= 1.0
+    assert a["within_noise"] >= 0.75  # 12 pairs, each within its 95% bound with probability 0.95
+
+
+def test_a_shrunken_effect_is_outside_the_noise():
+    """A method that finds every effect at a third of its size agrees in rank, and is told apart by within_noise."""
+    ref, new = _tables([30, 0, 10], seed=0, noise=0.2), _tables([10, 0, 10 / 3], seed=1, noise=0.2)
+    a = agreement.agreement(ref, new)
+    assert a["spearman"] > 0.8 and a["within_noise"] <= 0.5
 
 
 def test_opposite_directions_and_missed_effects_are_counted():

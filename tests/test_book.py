@@ -47,8 +47,9 @@ def test_cells_recorded_their_tables(tree):  # the smoke batch wrote them
 
 def test_the_stability_chapter_recorded_its_repeated_attributions(tree):
     meta = json.loads((tree / "book" / "stability.ipynb").read_text())["metadata"]["trex"]
-    n = profiles.STABILITY["smoke"][1]
-    assert sorted(meta["results"]["timings"]) == sorted(f"{e} seed{s}" for e in paper.ENVS for s in range(1, n + 1))
+    expected = [f"{e} {paper.tag(w)} seed{s}" for e, w, s in batch.samples("smoke") if s > 0]
+    assert len(expected) == len(paper.ENVS)  # the smoke profile re-samples the (0.5, 0.5) cells
+    assert sorted(meta["results"]["timings"]) == sorted(expected)
     assert all(t["policies"] > 0 for t in meta["results"]["timings"].values())
     assert "results" not in json.loads((tree / "book" / "tables.ipynb").read_text())["metadata"]["trex"]
 
@@ -93,8 +94,10 @@ def test_pages_and_images_load(html):
         assert "error" not in r, (page, r)
         assert r["broken"] == [], (page, r)
         assert r["external"] == [] and r["untypeset"] == 0, (page, r)  # offline: MathJax served from the book
+        assert r["wide"] == [] and r["cropped"] == [], (page, r)  # everything fits the column at 1400 px, uncropped
         if page.startswith("book/cells/"):
             assert r["images"] >= 4, (page, r)  # figures + a strip and a GIF per cluster
+            assert r["csv"] >= 1, (page, r)  # the cell's table, to take away
     assert res["book/method.html"]["math"] > 10  # the method page's formulas, typeset
     titles = [r["title"] for r in res.values()]
     assert len(set(titles)) == len(titles), (
@@ -125,6 +128,27 @@ def test_checker_sees_a_broken_image(tmp_path):
     (tmp_path / "book" / "p.html").write_text('<html><title>t</title><img src="missing.png"></html>')
     r = checkbook.check_pages(tmp_path, ["book/p.html"])["book/p.html"]
     assert r["images"] == 1 and len(r["broken"]) == 1
+
+
+def test_checker_sees_a_wide_table_a_cropped_image_and_csv_links(tmp_path):
+    """A table wider than the article at 1400 px, a 4:1 image in a square box with object-fit: cover, a CSV link;
+    then the same page with a narrow table and an uncropped image."""
+    from PIL import Image
+
+    (tmp_path / "book").mkdir()
+    Image.new("RGB", (40, 10), "red").save(tmp_path / "book" / "x.png")
+    wide = "".join(f"<td>column {i} with a long value</td>" for i in range(40))
+    page = (
+        '<html><title>t</title><body><article style="width: 700px"><table><tr>{cells}</tr></table>'
+        '<img src="x.png" style="width: 200px; height: 200px; object-fit: {fit}"><a href="t.csv">csv</a>'
+        "</article></body></html>"
+    )
+    (tmp_path / "book" / "p.html").write_text(page.format(cells=wide, fit="cover"))
+    r = checkbook.check_pages(tmp_path, ["book/p.html"])["book/p.html"]
+    assert len(r["wide"]) == 1 and r["wide"][0].startswith("TABLE") and len(r["cropped"]) == 1 and r["csv"] == 1
+    (tmp_path / "book" / "p.html").write_text(page.format(cells="<td>1</td>", fit="contain"))
+    r = checkbook.check_pages(tmp_path, ["book/p.html"])["book/p.html"]
+    assert r["wide"] == [] and r["cropped"] == []
 
 
 def test_checker_sees_a_script_from_outside_and_raw_math(tmp_path):

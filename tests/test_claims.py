@@ -86,16 +86,26 @@ def test_claims_on_interval_tables_need_the_control():
     assert claims.check(_interval_results(effect=20, control_effect=20), n_episodes=10)[0].verdict == "not reproduced"
 
 
-def test_claims_persist_reads_only_the_claims_of_the_cell():
+def test_claims_per_sample_of_d_k():
     seed0 = _interval_results(effect=20, control_effect=0)
-    other = _interval_results(effect=0, control_effect=0)[("halfcheetah", "0.5;0.5")]
-    p = claims.claims_persist(seed0, ("halfcheetah", "0.5;0.5"), other, n_episodes=10)
-    assert len(p) == 1 and p["claim"][0].startswith("HalfCheetah at (0.5,0.5)")
-    assert (p["seed 0"][0], p["other seed"][0], bool(p["persists"][0])) == ("reproduced", "not reproduced", False)
-    same = claims.claims_persist(seed0, ("ant", "0.5;0.5"), seed0[("ant", "0.5;0.5")], n_episodes=10)
-    assert len(same) == 1 and same["claim"][0].startswith("Ant") and same["persists"].all()
-    with pytest.raises(ValueError, match="hopper"):
-        claims.claims_persist(seed0, ("hopper", "0.5;0.5"), other, n_episodes=10)
+    other = {
+        **seed0,
+        ("halfcheetah", "0.5;0.5"): _interval_results(effect=0, control_effect=0)[("halfcheetah", "0.5;0.5")],
+    }
+    t = claims.per_sample({0: seed0, 1: seed0, 2: other}, n_episodes=10)
+    first = t.iloc[0]
+    assert first["claim"].startswith("HalfCheetah at (0.5,0.5)")
+    assert (first["seed 0"], first["seed 1"], first["seed 2"]) == ("reproduced", "reproduced", "not reproduced")
+    assert (first["verdict"], first["samples"]) == ("unstable", "2 of 3")
+    ant = t[t["claim"].str.startswith("Ant")].iloc[0]  # the Ant cell is the same in every sample
+    assert ant["verdict"] == ant["seed 0"] and ant["samples"] in ("3 of 3", "0 of 3")
+    with pytest.raises(ValueError, match="at least one sample"):
+        claims.per_sample({}, n_episodes=10)
+    # a sample without the cells a claim reads: the claim is not judged there
+    part = claims.per_sample({0: seed0, 1: {("halfcheetah", "0.5;0.5"): seed0[("halfcheetah", "0.5;0.5")]}}, 10)
+    ant = part[part["claim"].str.startswith("Ant")].iloc[0]
+    assert ant["seed 1"] == "not sampled" and ant["samples"].endswith("of 1")
+    assert part.iloc[0]["seed 1"] == "reproduced" and part.iloc[0]["samples"] == "2 of 2"
 
 
 def test_absence_is_reproduced_only_on_evidence_of_no_effect():
@@ -125,7 +135,9 @@ def test_a_far_proxy_makes_any_verdict_inconclusive():
         (["reproduced"] * 3, ("reproduced", "3 of 3")),
         (["not reproduced"] * 3, ("not reproduced", "0 of 3")),
         (["not reproduced", "reproduced", "reproduced"], ("unstable", "2 of 3")),
-        (["reproduced", "inconclusive", "reproduced"], ("unstable", "2 of 3")),
+        (["reproduced", "inconclusive", "reproduced"], ("inconclusive", "2 of 3")),
+        (["not reproduced", "inconclusive", "not reproduced"], ("inconclusive", "0 of 3")),
+        (["inconclusive"] * 3, ("inconclusive", "0 of 3")),
     ],
 )
 def test_a_claim_over_samples_of_d_k(verdicts, expected):

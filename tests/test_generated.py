@@ -41,30 +41,38 @@ def test_the_readme_layout_table_names_every_module_and_only_modules_that_exist(
     assert not named - modules, f"README's layout table names modules that do not exist: {sorted(named - modules)}"
 
 
-def test_the_claims_block_is_generated_from_what_the_notebooks_recorded(tmp_path, monkeypatch):
-    """Without the nine cells recorded the block says so; with them it gives every claim's two verdicts."""
+def test_the_claims_block_is_generated_from_the_records(tmp_path, monkeypatch):
+    """Without every sample of the nine cells recorded the block says how many are; with them it gives every
+    claim's verdict over the samples, with ``x of n``, beside the paper's bar."""
+    from types import SimpleNamespace
+
     from test_claims import _interval_results
 
     from trex_core import paper
+    from trexbook import profiles, records
 
-    assert generated.claims_block(tmp_path).startswith("Not yet: 0 of the 9 cells")
+    monkeypatch.setattr(records, "RECORDS", tmp_path)
+    n = profiles.SAMPLES["full"][0]
+    assert generated.claims_block().startswith(f"Not yet: 0 of the {9 * n} attributions")
     tables = _interval_results(effect=20, control_effect=0)
-    recorded = {k: {"table": t, "single_run_table": t, "timings": {"policies": 60.0}} for k, t in tables.items()}
-    monkeypatch.setattr(generated, "recorded_cells", lambda book_dir=None: recorded)
-    text = generated.claims_block(tmp_path)
-    assert text.count("| ") > 4 and "HalfCheetah at (0.5,0.5)" in text and "reproduced" in text
-    assert f"changes for 0 of {len(paper.PREFERENCES) + 1} claims" in text
+    cfg = profiles.cell_config("halfcheetah", (0.5, 0.5), "full")
+    cells = {k: SimpleNamespace(table=t, single_run_table=t, config=cfg) for k, t in tables.items()}
+    monkeypatch.setattr(records, "current", lambda cfg, profile: True)
+    monkeypatch.setattr(profiles, "load_cells", lambda profile, seed=0: cells)
+    text = generated.claims_block()
+    assert text.count("| ") > 4 and "HalfCheetah at (0.5,0.5)" in text and f"{n} of {n}" in text
+    assert f"differs for 0 of {len(paper.PREFERENCES) + 1} claims" in text
 
 
-def test_the_compute_sentence_adds_the_stability_chapter(monkeypatch):
+def test_the_compute_sentence_adds_the_other_samples(monkeypatch):
     cells = {("ant", "0.5;0.5"): {"timings": {"sampling": 60.0, "policies": 540.0}}}
     monkeypatch.setattr(generated, "recorded_cells", lambda book_dir=None: cells)
     monkeypatch.setattr(generated, "_recorded", lambda book_dir=None: iter([]))
     assert "(1 cells recorded, 10-10 min each; a cell resumed" in generated._compute_sentence()
-    repeated = {"ant seed1": {"policies": 3600.0}, "ant seed2": {"policies": 1800.0}}
+    repeated = {"ant 0.5;0.5 seed1": {"policies": 3600.0}, "ant 0.5;0.5 seed2": {"policies": 1800.0}}
     monkeypatch.setattr(
         generated, "_recorded", lambda book_dir=None: iter([("stability.ipynb", {}, {"timings": repeated})])
     )
-    assert "10-10 min each), the stability chapter's 2 repeated attributions 1.5 h more (a cell" in (
+    assert "10-10 min each), their 2 attributions on other samples of D_k 1.5 h more (a cell" in (
         generated._compute_sentence()
     )

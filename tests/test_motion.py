@@ -14,3 +14,23 @@ def test_motion_reads_only_the_steps_alive():
     obs[..., 2] = 0.5
     m = motion.motion(SimpleNamespace(obs=obs, lengths=np.array([4, 2])), height=0, velocity=2)
     assert m == {"length": 3.0, "height": pytest.approx(8 / 6), "height max": 2.0, "velocity": 0.5}
+
+
+def test_descriptors_tell_a_fast_cluster_from_a_slow_one(random_episodes):
+    """Two hand-made clusters of sub-trajectories: one where objective 1's reward is doubled and the actions are
+    zero, one left as sampled; the descriptors see it, and count the sub-trajectories that hold an episode's end."""
+    import dataclasses
+
+    from trex_core import segments as seg_mod
+
+    ep = dataclasses.replace(random_episodes, lengths=np.array([60, 60, 60, 40]))
+    seg = seg_mod.split(ep, seg_mod.SegmentConfig(l=10, alpha=2))
+    labels = (np.arange(len(seg)) % 2).astype(int)
+    seg.rewards[labels == 0, :, 0] *= 2
+    seg.actions[labels == 0] = 0
+    d = motion.descriptors(ep, seg, labels, body="halfcheetah")
+    assert list(d.cluster) == ["c0", "c1"] and d["size"].sum() == len(seg)
+    assert d.loc[0, "R^1 per step"] > 1.5 * d.loc[1, "R^1 per step"] and d.loc[0, "action energy"] == 0
+    assert {"torso height", "pitch (°)", "random actions", "ends its episode"} <= set(d.columns)
+    ends = (seg.start + 10 >= ep.lengths[seg.episode]) & (ep.lengths[seg.episode] < 60)
+    assert d["ends its episode"].to_numpy() @ d["size"].to_numpy() == pytest.approx(ends.sum())

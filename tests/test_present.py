@@ -82,22 +82,29 @@ def test_resample_sentence_counts_k_and_ari():
 def test_attribution_sentence_names_what_changes():
     import pandas as pd
 
-    verdicts = pd.DataFrame({"env": ["A", "A", "B"], "seed": [1, 2, 1], "top cluster persists": [True, False, True]})
-    persist = pd.DataFrame(
+    verdicts = pd.DataFrame(
         {
-            "env": ["A", "B"],
-            "seed": [1, 1],
-            "claim": ["x holds", "y holds"],
-            "seed 0": ["reproduced", "not reproduced"],
-            "other seed": ["reproduced", "reproduced"],
-            "persists": [True, False],
+            "top cluster persists": [True, False, True],
+            "top by RAS persists": [False, False, True],
+            "verdicts persist": [4, 3, 6],
+            "verdicts compared": [6, 6, 6],
         }
     )
-    text = present.attribution_sentence(verdicts, persist)
-    assert "in 2 of 3 repeated attributions (not in A seed 2)" in text
-    assert "persist in 1 of 2 (claim, seed) pairs; they change for B seed 1, “y holds”" in text
-    assert "(not reproduced at seed 0, reproduced with this seed)" in text
-    assert "change for" not in present.attribution_sentence(verdicts, persist[persist.persists])
+    per_sample = pd.DataFrame(
+        {
+            "claim": ["x holds.", "y holds."],
+            "seed 0": ["reproduced", "not reproduced"],
+            "seed 1": ["reproduced", "reproduced"],
+            "seed 2": ["reproduced", "not reproduced"],
+            "seed 3": ["not sampled", "not sampled"],
+        }
+    )
+    text = present.attribution_sentence(verdicts, per_sample)
+    assert "largest in 2 of 3 repeated attributions, its cluster of largest RAS" in text and "in 1 of 3" in text
+    assert "13 of 18 are the same as seed 0's" in text
+    assert "seed 0's in 3 of 4 (claim, sample) pairs; they change for “y holds” at seed 1" in text
+    assert "(not reproduced at seed 0, reproduced there)" in text
+    assert "change for" not in present.attribution_sentence(verdicts, per_sample.iloc[:1])
 
 
 def test_describe_leads_with_the_findings():
@@ -117,3 +124,64 @@ def test_describe_leads_with_the_findings():
         text.startswith("Removing c0 moves R^1 down (ΔR^1 +0.39") and "Of 2 (cluster, objective) pairs, 1 move" in text
     )
     assert "Descriptive, as in the paper: largest RAS: c0 (R^1 down 39" in text
+
+
+def test_the_dataset_sentence_says_why_episodes_end(random_episodes):
+    import dataclasses
+
+    import numpy as np
+
+    from trex_core.evaluation import Returns
+    from trex_core.pipeline import CellConfig
+
+    cfg = CellConfig(env="halfcheetah", preference=(0.5, 0.5))
+    ep = dataclasses.replace(random_episodes, lengths=np.array([60, 60, 30, 60]))
+    cfg.sample = dataclasses.replace(cfg.sample, T=60)
+    expert = Returns(np.tile(random_episodes.returns.mean(0) * 2, (3, 1)), np.arange(3), np.array([0.5, 0.5]))
+    text = present.dataset_sentence(ep, cfg, expert)
+    assert "4 episodes of at most T = 60 steps" in text and "1 of them end early" in text
+    assert "pitched 50°" in text and "shortest 30" in text and "50% of the expert's own" in text
+    full = dataclasses.replace(random_episodes, lengths=np.array([60] * 4))
+    assert "Every episode runs to the step limit" in present.dataset_sentence(full, cfg)
+
+
+def test_the_state_sentence_names_the_clusters_beyond_control():
+    import pandas as pd
+
+    t = pd.DataFrame(
+        {
+            "cluster": ["c0", "c1", "c2"],
+            "ΔA": [0.9, 0.1, 0.2],
+            "ΔA lo": [0.7, 0.0, 0.1],
+            "ΔA hi": [1.1, 0.2, 0.3],
+            "ΔA control": [0.2, 0.1, 0.2],
+            "beyond control": [True, False, False],
+            "in cluster": [True, False, False],
+        }
+    )
+    text = present.state_sentence(t, 3, 120)
+    assert text.startswith("Episode 3, step 120: removing c0 changes the action by 0.90 [0.70, 1.10] against 0.20")
+    assert "inside c0's sub-trajectories" in text and "the other 2 clusters' removals stay within" in text
+    t["beyond control"] = False
+    assert "no cluster's removal changes the action" in present.state_sentence(t, 3, 120)
+
+
+def test_the_cluster_sentence_reads_the_descriptors():
+    import pandas as pd
+
+    row = pd.Series(
+        {
+            "cluster": "c1",
+            "size": 63,
+            "R^1 per step": 3.214,
+            "R^2 per step": 4.05,
+            "action energy": 0.93,
+            "pitch (°)": 12.3,
+            "mean first step": 250.4,
+            "random actions": 0.05,
+            "ends its episode": 0.03,
+        }
+    )
+    text = present.cluster_sentence(row)
+    assert text.startswith("**Cluster c1** (63 sub-trajectories): per step R^1 3.21, R^2 4.05, action energy 0.93")
+    assert "; pitch 12°; first step 250 on average; 5% random actions; 3% hold" in text

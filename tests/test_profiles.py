@@ -49,3 +49,29 @@ def test_settings_say_where_each_came_from():
     assert quick.loc["proxy.eval_every", "from"] == "profile quick" and quick.loc["proxy.steps", "value"] == 50
     assert quick.loc["sample.m", "from"] == "notebook override" and quick.loc["sample.m", "value"] == 4
     assert quick.loc["runs", "from"] == "profile quick"
+
+
+def test_the_samples_of_d_k_per_profile():
+    from trex_core import paper
+    from trexbook import batch
+
+    assert len(profiles.sampled("full", 0)) == len(profiles.sampled("full", 2)) == 9
+    assert profiles.sampled("full", 3) == [] and profiles.sampled("full", -1) == []
+    assert [w for _, w in profiles.sampled("smoke", 1)] == [(0.5, 0.5)] * len(paper.ENVS)
+    assert len(batch.samples("full")) == 27 and len(batch.samples("smoke")) == 9 + 3
+
+
+def test_recorded_cells_says_what_is_missing(tmp_path, monkeypatch):
+    from trexbook import records
+
+    monkeypatch.setattr(records, "RECORDS", tmp_path)
+    have, missing = profiles.recorded_cells("full", 0)
+    assert have == {} and len(missing) == 9 and ("halfcheetah", "0.5;0.5") in missing
+
+
+def test_the_validation_compares_two_methods_on_the_same_evidence():
+    cfgs = profiles.validation_configs("ant", (0.5, 0.5), "full")
+    assert {m: c.proxy_method for m, c in cfgs.items()} == {"retrain": "retrain", "warm-start": "warm-start"}
+    assert {(c.proxy_seeds, c.controls) for c in cfgs.values()} == {(3, 3)}
+    a, b = cfgs["retrain"], cfgs["warm-start"]
+    assert a.proxy == b.proxy and a.directory == b.directory

@@ -74,3 +74,17 @@ def test_label_writes_the_time_step():
     frames = np.full((2, 40, 80, 3), 128, np.uint8)
     out = render.label(frames, [450, 451])
     assert out.shape == frames.shape and (out[:, :14, :58] != 128).any() and (out[:, 25:] == 128).all()
+
+
+def test_a_strip_puts_the_frames_side_by_side_whole():
+    frames = np.stack([np.full((6, 8, 3), v, np.uint8) for v in (10, 20, 30)])
+    s = render.strip(frames, gap=2)
+    assert s.shape == (6, 3 * 8 + 2 * 2, 3)
+    assert (
+        (s[:, :8] == 10).all() and (s[:, 8:10] == 255).all() and (s[:, 10:18] == 20).all() and (s[:, -8:] == 30).all()
+    )
+    import io
+
+    from PIL import Image
+
+    assert Image.open(io.BytesIO(render.png_bytes(s))).size == (28, 6)

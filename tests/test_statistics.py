@@ -120,6 +120,14 @@ def test_the_control_rule_raises_at_most_5_percent_false_alarms(tau_over_sigma):
     assert statistics.simulate(3, 3, 0.02, 0.02 * tau_over_sigma, 0.0, 2000, rng) <= 0.06
 
 
+def test_the_simulation_is_the_rule_of_compare():
+    """simulate (vectorised) and compare (one draw at a time) call the same share beyond control, within the
+    Monte-Carlo error of 2000 draws each (binomial sd about 0.011 at a rate near 0.5: 4 sd allowed)."""
+    rng = np.random.default_rng(3)
+    calls = [statistics.compare(*_null(rng, 3, 3, 0.02, 0.02, 0.08))["beyond control"] for _ in range(2000)]
+    assert abs(np.mean(calls) - statistics.simulate(3, 3, 0.02, 0.02, 0.08, 2000, rng)) < 0.045
+
+
 def test_the_control_rule_detects_large_effects_and_states_what_it_could_detect():
     """At σ = 0.02 and τ = 0: a ΔR^i of 0.20 beyond the control is found nearly always, and the detectable
     effect at 80% power lies between the effects found half and nearly always."""

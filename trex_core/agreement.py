@@ -8,7 +8,10 @@ verdict`) and a cluster-mean ΔR^i. Pairs that neither method finds moving are n
 * ``opposite``: pairs both find moving, in opposite directions;
 * ``spearman``: the rank correlation of the cluster-mean ΔR^i of the two methods over all pairs;
 * ``spearman_ceiling``: the same correlation between two halves of retraining itself, its seed 0 against the
-  mean of its other seeds (the per-seed columns ``R<i> s<s>``): how well a method could agree at this noise.
+  mean of its other seeds (the per-seed columns ``R<i> s<s>``): how well a method could agree at this noise;
+* ``within_noise``: the share of pairs whose two cluster-mean ΔR^i differ by less than the 95% t-quantile of their
+  standard errors over the seeds (about 0.95 when the methods estimate the same effect; it counts the pairs that
+  neither finds moving too, and says whether a method is biased where nothing is significant).
 """
 
 from __future__ import annotations
@@ -20,27 +23,38 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 from scipy.stats import spearmanr
+from scipy.stats import t as t_dist
 
 from .attribution import delta_r, objectives
 
 
 def pairs(tables: dict, method: str) -> pd.DataFrame:
-    """One row per (cell, cluster, objective) of ``tables`` ({cell: attribution table}): ΔR^i and the verdict."""
+    """One row per (cell, cluster, objective) of ``tables`` ({cell: attribution table}): ΔR^i, the verdict, and the
+    standard error of ΔR^i over π_c's seeds (``se``, from the per-seed columns ``R<i> s<s>``; NaN with one seed)."""
     rows = []
     for cell, t in tables.items():
+        k = t[t.policy == "original"].iloc[0]
         comp = t[t.policy.str.match(r"c\d+$") & t.dR.notna()]
         for _, r in comp.iterrows():
             for i in objectives(t.columns):
+                per_seed = [float(delta_r(k[f"R{i}"], r[f"R{i} s{s}"])) for s in _seeds(t, r, i)]
+                se = np.std(per_seed, ddof=1) / np.sqrt(len(per_seed)) if len(per_seed) > 1 else float("nan")
                 rows.append(
                     {
                         "cell": cell,
                         "cluster": r.policy,
                         "objective": i,
                         f"dR {method}": r[f"dR{i}"],
+                        f"se {method}": se,
                         f"verdict {method}": r.get(f"dR{i} verdict"),
                     }
                 )
     return pd.DataFrame(rows)
+
+
+def _seeds(t: pd.DataFrame, row, i: int) -> list[int]:
+    """The seeds of a row's per-seed returns of objective ``i`` (columns ``R<i> s<s>`` that are set)."""
+    return sorted(int(m.group(1)) for c in t.columns if (m := re.fullmatch(rf"R{i} s(\d+)", c)) and pd.notna(row[c]))
 
 
 def halves(tables: dict) -> pd.DataFrame:
@@ -51,9 +65,7 @@ def halves(tables: dict) -> pd.DataFrame:
         k = t[t.policy == "original"].iloc[0]
         for _, r in t[t.policy.str.match(r"c\d+$") & t.dR.notna()].iterrows():
             for i in objectives(t.columns):
-                seeds = sorted(
-                    int(m.group(1)) for c in t.columns if (m := re.fullmatch(rf"R{i} s(\d+)", c)) and pd.notna(r[c])
-                )
+                seeds = _seeds(t, r, i)
                 if len(seeds) < 2:
                     continue
                 rest = np.mean([r[f"R{i} s{s}"] for s in seeds[1:]])
@@ -78,6 +90,12 @@ def agreement(reference: dict, other: dict) -> dict:
     same = ref_moves & new_moves & (both["verdict retrain"] == both["verdict new"])
     opposite = ref_moves & new_moves & (both["verdict retrain"] != both["verdict new"])
     h = halves(reference)
+    # within noise: the two cluster-mean ΔR^i apart by less than a 95% t-quantile of their standard errors
+    # (each over its N seeds: 2(N-1) degrees of freedom)
+    n = both[["se retrain", "se new"]].notna().all(axis=1)
+    dof = 2 * (_n_seeds(reference) - 1)
+    bound = (t_dist.ppf(0.975, dof) if dof > 0 else np.inf) * np.hypot(both["se retrain"], both["se new"])
+    within = (both["dR new"] - both["dR retrain"]).abs() <= bound
     return {
         "recall": float(same.sum() / ref_moves.sum()) if ref_moves.any() else float("nan"),
         "precision": float(same.sum() / new_moves.sum()) if new_moves.any() else float("nan"),
@@ -86,7 +104,14 @@ def agreement(reference: dict, other: dict) -> dict:
         "spearman": float(spearmanr(both["dR retrain"], both["dR new"]).statistic) if len(both) > 2 else float("nan"),
         "spearman_ceiling": float(spearmanr(h["half 0"], h["half 1"]).statistic) if len(h) > 2 else float("nan"),
         "pairs": int(len(both)),
+        "within_noise": float(within[n].mean()) if n.any() else float("nan"),
     }
+
+
+def _n_seeds(tables: dict) -> int:
+    """The number of proxy seeds of the tables (the largest s of the columns ``R1 s<s>``, plus one)."""
+    seeds = [int(m.group(1)) for t in tables.values() for c in t.columns if (m := re.fullmatch(r"R1 s(\d+)", c))]
+    return max(seeds, default=-1) + 1
 
 
 def training_seconds(directory) -> dict[str, float]:

@@ -255,6 +255,14 @@ def interval_table(table: pd.DataFrame, digits: int = 3) -> pd.DataFrame:
     return out
 
 
+def verdict_table(table: pd.DataFrame, digits: int = 3) -> pd.DataFrame:
+    """The short form of :func:`interval_table`: per cluster its size, its findings and each ΔR^i with its 95%
+    interval (the rest of the table, the returns, norms, controls and detectable effects, is in the full one)."""
+    full = interval_table(table, digits)
+    keep = ["policy", "size", "findings", *[f"dR{i}" for i in objectives(table.columns)], "note"]
+    return full[[c for c in keep if c in full]]
+
+
 def findings(r) -> str:
     """One cluster's per-objective verdicts in a few words (``R^1 down, R^2 no effect``); a table of an earlier
     version (no verdicts) shows which quantities were beyond control."""

@@ -245,6 +245,24 @@ def short_name(env: str | EnvSpec) -> str:
     return env_id.replace("/", "_")
 
 
+#: why an episode of a paper's body ends before its step limit (the bodies' ``step`` above)
+TERMINATION = {
+    "halfcheetah": "the torso pitched 50° or more (PEDA's rule: the cheetah flipped)",
+    "ant": "the simulation's state left the finite numbers",
+    "swimmer": "never: it always runs to the step limit",
+}
+
+
+def termination(env: str | EnvSpec) -> str:
+    """Why an episode ends before the step limit (:data:`TERMINATION` for the paper's bodies)."""
+    name = short_name(env)
+    if name in TERMINATION:
+        return TERMINATION[name]
+    if "hopper" in name or "walker" in name:
+        return "the body became unhealthy (gymnasium's rule: the torso too low, or tilted, or the state too large)"
+    return "the environment's own termination rule"
+
+
 def display_name(env: str | EnvSpec) -> str:
     """The paper's name (``MO-HalfCheetah``) or the id itself."""
     env_id = resolve(env)

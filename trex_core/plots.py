@@ -117,6 +117,40 @@ def training(card: dict, paper_score: float | None = None, ax=None, title: str =
     return fig
 
 
+def effects(df: pd.DataFrame, ax=None, title: str = "", legend: bool = True):
+    """Each cluster's per-objective effect ΔR^i with its 95% interval (an interval table,
+    :func:`trex_core.attribution.attribute` with seeds): a filled marker where the verdict is up or down (beyond the
+    controls, interval excluding 0), a hollow one otherwise; the size-matched random removals' ΔR^i as grey dots
+    beside each cluster (what removing as much random data does)."""
+    from .attribution import objectives
+
+    fig, ax = _fig(ax, (5, 3))
+    comp = df[df.policy.str.match(r"c\d+$") & df.dR.notna()].reset_index(drop=True)
+    objs = objectives(df.columns)
+    width = 0.7 / max(1, len(objs))
+    for j, i in enumerate(objs):
+        x = np.arange(len(comp)) + (j - (len(objs) - 1) / 2) * width
+        controls = sorted(
+            c for c in df.columns if c.startswith(f"dR{i} control") and c[len(f"dR{i} control") :].isdigit()
+        )
+        for xi, (_, r) in zip(x, comp.iterrows()):
+            vals = [r[c] for c in controls if pd.notna(r[c])]
+            ax.scatter([xi + width * 0.3] * len(vals), vals, s=6, color="0.6", zorder=1)
+        moved = comp.get(f"dR{i} verdict", pd.Series([""] * len(comp))).isin(["up", "down"]).to_numpy()
+        y, lo, hi = (comp[f"dR{i}{suffix}"].to_numpy(float) for suffix in ("", " lo", " hi"))
+        ax.errorbar(x, y, yerr=[y - lo, hi - y], fmt="none", ecolor=f"C{j}", elinewidth=1, zorder=2)
+        ax.scatter(x[moved], y[moved], color=f"C{j}", s=28, zorder=3)
+        ax.scatter(x[~moved], y[~moved], facecolor="white", edgecolor=f"C{j}", s=28, zorder=3)
+        ax.scatter([], [], color=f"C{j}", s=28, label=rf"$\Delta R^{{{i}}}$")
+    ax.axhline(0, color="k", lw=0.6)
+    ax.set_xticks(np.arange(len(comp)), [f"{p}\n({int(n)})" for p, n in zip(comp.policy, comp["size"])])
+    ax.set(ylabel=r"$\Delta R^i$ (> 0: removal lowers $R^i$)", title=title)
+    if legend:
+        ax.scatter([], [], s=6, color="0.6", label="random removals")
+        ax.legend(fontsize=7, ncols=len(objs) + 1, title="filled: moves beyond the controls", title_fontsize=7)
+    return fig
+
+
 def _fig(ax, size):
     if ax is None:
         fig, ax = plt.subplots(figsize=size, layout="constrained")

@@ -135,6 +135,27 @@ def label(frames: np.ndarray, steps) -> np.ndarray:
     return np.stack(out)
 
 
+def strip(frames: np.ndarray, gap: int = 4) -> np.ndarray:
+    """The frames side by side in one image, ``gap`` white pixels apart (one picture that scales as a whole, so a
+    narrow page shrinks it instead of cropping its frames)."""
+    n, h, w, c = frames.shape
+    out = np.full((h, n * w + (n - 1) * gap, c), 255, dtype=frames.dtype)
+    for i, f in enumerate(frames):
+        out[:, i * (w + gap) : i * (w + gap) + w] = f
+    return out
+
+
+def png_bytes(image: np.ndarray) -> bytes:
+    """An image as PNG (Pillow)."""
+    import io
+
+    from PIL import Image
+
+    buf = io.BytesIO()
+    Image.fromarray(image).save(buf, format="PNG")
+    return buf.getvalue()
+
+
 def gif_bytes(frames: np.ndarray, fps: int = 10) -> bytes:
     """A looping GIF of the frames (Pillow, no ffmpeg needed)."""
     import io

@@ -26,6 +26,7 @@ purpose             derived seed                                 what it seeds
 ``resumed``         base + step; generator [base, step]          a training resumed at ``step``
 ``alone``           base x 100 003 + reset seed                  ε draws of an episode sampled on its own
 ``control``         generator [cell seed, cluster, control]      which sub-trajectories a control removes
+``power``           generator [N, R]                             the simulated draws of the control rule's power
 =================== ============================================ ============================================
 
 :func:`episode_seeds` gives the consecutive reset seeds of n episodes from the first of their range.
@@ -65,7 +66,7 @@ DERIVED = {
     "alone": lambda base, reset: base * 100_003 + reset,
 }
 #: generators seeded with a list: purpose -> how many integers it takes
-GENERATORS = {"resumed": 2, "control": 3}
+GENERATORS = {"resumed": 2, "control": 3, "power": 2}
 
 
 def derive(purpose: str, base: int, index: int) -> int:

@@ -214,13 +214,16 @@ def simulate(n: int, r: int, sigma: float, tau: float, effect: float, reps: int,
     """How often :func:`compare` calls a cluster beyond control when its removal moves ΔR^i by ``effect`` more
     than a random removal of its size does (``effect`` 0: the false-alarm rate): N seeds of π_c share one removal
     (removal-to-removal standard deviation ``tau``) with seed noise ``sigma``; each of the R controls is its own
-    removal and seed."""
-    hits = 0
-    for _ in range(reps):
-        x = effect + rng.normal(0, tau) + rng.normal(0, sigma, n)
-        y = rng.normal(0, tau, r) + rng.normal(0, sigma, r)
-        hits += bool(compare(x, y)["beyond control"])
-    return hits / reps
+    removal and seed. All ``reps`` draws at once (the rule of :func:`compare`, vectorised)."""
+    from scipy import stats
+
+    x = effect + rng.normal(0, tau, (reps, 1)) + rng.normal(0, sigma, (reps, n))
+    y = rng.normal(0, tau, (reps, r)) + rng.normal(0, sigma, (reps, r))
+    d = x.mean(1) - y.mean(1)
+    sd = y.std(1, ddof=1) * np.sqrt(1 + 1 / r)
+    crit = stats.t.ppf(1 - (1 - LEVEL) / 2, r - 1)
+    beyond = np.where(sd > 0, np.abs(d) > crit * sd, d != 0)
+    return float(beyond.mean())
 
 
 def spreads(table: pd.DataFrame) -> pd.DataFrame:

@@ -17,11 +17,12 @@ from pathlib import Path
 
 from trex_core import artifacts, cache, paper, proxies
 
-from . import provenance
+from . import provenance, records
 from .profiles import (
     BEYOND,
     PROFILES,
     ROOT,
+    SAMPLES,
     STABILITY,
     cell_config,
     cell_title,
@@ -29,6 +30,7 @@ from .profiles import (
     load_cell,
     pref_tag,
     profile_name,
+    sampled,
 )
 
 
@@ -42,6 +44,7 @@ def jobs() -> list[tuple[str, Path, dict]]:
         for w in prefs:
             out.append(("pla.ipynb", Path(f"cells/{env}_{pref_tag(w)}.ipynb"), {"env": env, "preference": list(w)}))
     for nb in (
+        "intro.ipynb",  # the first page: what the nine cells found, from their records
         "experts.ipynb",
         "tables.ipynb",
         "clusters.ipynb",
@@ -59,6 +62,46 @@ def jobs() -> list[tuple[str, Path, dict]]:
 #: chapters that do not read the nine cells' results (they may run beside the cells)
 CELL_FREE = ("experts.ipynb", "paper_audit.ipynb")
 
+#: chapters that read every sample of D_k of the nine cells (:data:`trexbook.profiles.SAMPLES`): the batch
+#: computes the missing ones before it runs them
+SAMPLE_READERS = ("claims.ipynb", "stability.ipynb")
+
+#: chapters that show what is recorded so far: their key covers which records are there (:func:`recorded`)
+PARTIAL_READERS = ("intro.ipynb", "validation.ipynb")
+
+
+def record_jobs(profile: str, templates: list[str], only: list[str] | None = None) -> list:
+    """The attributions without a page that the chapters ``templates`` read (CellConfigs): the samples of D_k
+    (:func:`samples`) for :data:`SAMPLE_READERS` or ``--only records``; both methods of the validation
+    (:func:`trexbook.profiles.validation_configs`) for ``validation.ipynb`` or ``--only validation-records``."""
+    from .profiles import validation_configs
+
+    out = []
+    if any(t in SAMPLE_READERS for t in templates) or (only and "records" in only):
+        out += [cell_config(env, w, profile, s) for env, w, s in samples(profile)]
+    if "validation.ipynb" in templates or (only and "validation-records" in only):
+        out += [
+            c for env in paper.ENVS for w in paper.PREFERENCES for c in validation_configs(env, w, profile).values()
+        ]
+    return out
+
+
+def recorded(profile: str | None = None) -> list[str]:
+    """The attributions of :func:`record_jobs` (every sample and the validation's) whose records are current (a
+    chapter of :data:`PARTIAL_READERS` is re-run when one is added)."""
+    profile = profile_name(profile)
+    return [
+        str(records.folder(c, profile).relative_to(records.RECORDS))
+        for c in record_jobs(profile, ["claims.ipynb", "validation.ipynb"])
+        if records.current(c, profile)
+    ]
+
+
+def samples(profile: str | None = None) -> list[tuple[str, tuple, int]]:
+    """(env, preference, sampling seed) of every recorded attribution the summary chapters read: the nine paper
+    cells on each of the profile's samples of D_k (seed 0's is computed by the cell's page)."""
+    return [(env, w, s) for s in range(SAMPLES[profile_name(profile)][0]) for env, w in sampled(profile, s)]
+
 
 def default_tree(profile: str | None) -> Path | None:
     """Where a profile's book goes: None (the committed ``book/``) for full, else ``runs/book-<profile>``."""
@@ -67,7 +110,8 @@ def default_tree(profile: str | None) -> Path | None:
 
 
 def stage_tree(dest: Path) -> Path:
-    """Copy the book's static part (config, toc, markdown pages) to ``dest``: a book that builds on its own.
+    """Copy the book's static part (config, toc, style sheet, markdown pages) to ``dest``: a book that builds on its
+    own.
 
     Used to build a smoke-profile book without touching the committed one; returns ``dest/book``.
     """
@@ -77,6 +121,7 @@ def stage_tree(dest: Path) -> Path:
     (dest / "book").mkdir(parents=True, exist_ok=True)
     for f in ("_config.yml", "_toc.yml"):
         shutil.copy(ROOT / f, dest / f)
+    shutil.copytree(ROOT / "_static", dest / "_static", dirs_exist_ok=True)
     for f in (ROOT / "book").glob("*.md"):
         shutil.copy(f, dest / "book" / f.name)
     return dest / "book"
@@ -88,15 +133,17 @@ def keys(profile: str | None = None) -> list[str]:
     the stages' versions."""
     profile = profile_name(profile)
     shipped = {p.stem: artifacts.file_digest(p) for p in sorted((ROOT / "trex_core" / "experts").glob("*.pt"))}
+    present = recorded(profile)
     out = []
     for template, _, params in jobs():
         params = {**params, "profile": profile}
         experts_id = shipped.get(params["env"]) if "env" in params else shipped  # a cell depends on its own expert
         notebook_id = artifacts.file_digest(ROOT / "notebooks" / template)
-        settings = repr(PROFILES[profile]), STABILITY[profile]
+        settings = repr(PROFILES[profile]), STABILITY[profile], SAMPLES[profile]
         # a cell's proxy may depend on its environment (proxies.PROXY); the other notebooks read every cell
         proxy = cell_config(params["env"], params["preference"], profile).proxy if "env" in params else proxies.PROXY
-        out.append(artifacts.digest(params, *settings, repr(proxy), notebook_id, experts_id, cache.VERSIONS))
+        parts = params, *settings, repr(proxy), notebook_id, experts_id, cache.VERSIONS
+        out.append(artifacts.digest(*parts, present) if template in PARTIAL_READERS else artifacts.digest(*parts))
     return out
 
 
@@ -108,13 +155,16 @@ def run(
     workers: int = 1,
     backend: str = "process",
     ray_address: str | None = None,
+    recorded_only: bool = False,
 ) -> None:
     """Execute the notebooks with papermill into book/, skipping those already done with the same inputs.
 
     A notebook's key covers its parameters, its template, the shipped experts and the stages' versions
     (:data:`trex_core.cache.VERSIONS`: a code change that changes results bumps one). With ``workers`` > 1 the
     notebooks run ``workers`` at a time, one torch thread each: the nine cells and the chapters that do not
-    read them (``CELL_FREE``), then the chapters that summarise the cells.
+    read them (``CELL_FREE``), then the attributions without a page that the chapters read (:func:`record_jobs`;
+    none with ``recorded_only``: the chapters then show what is recorded), then the chapters that summarise the
+    cells.
     """
     from concurrent.futures import ThreadPoolExecutor
 
@@ -144,13 +194,22 @@ def run(
         env["RAY_ADDRESS"] = ray_address
     if workers > 1:
         env["OMP_NUM_THREADS"], env["TREX_PROXY_WORKERS"] = "1", "1"
-    # the cells, and the chapters that do not read them, first; then the chapters that summarise the cells
+    # the cells, and the chapters that do not read them, first; then the samples of D_k without a page (records
+    # only, each a whole attribution), then the chapters that summarise the cells
     first = [t for t in todo if t[0] == "pla.ipynb" or t[0] in CELL_FREE]
     then = [t for t in todo if t not in first]
+    wanted = [] if recorded_only else record_jobs(profile, [t[0] for t in then], only)
+    missing = [job for job in wanted if not records.current(job, profile)]
     with ThreadPoolExecutor(max_workers=max(1, workers)) as pool:
-        for batch in (first, then):
-            for f in [pool.submit(_execute, *t, env) for t in batch]:
-                f.result()
+        for f in [pool.submit(_execute, *t, env) for t in first]:
+            f.result()
+        for f in [pool.submit(_record, job, profile, env) for job in missing]:
+            f.result()
+        if missing:  # a chapter that shows what is recorded has a new key now
+            now = {book_dir / rel: key for (_, rel, _), key in zip(jobs(), keys(profile))}
+            then = [(template, target, params, now[target]) for template, target, params, _ in then]
+        for f in [pool.submit(_execute, *t, env) for t in then]:
+            f.result()
     record(profile, book_dir)
 
 
@@ -169,35 +228,34 @@ def cell_results(env: str, preference, profile: str | None = None) -> dict:
 
 
 def stability_results(profile: str | None = None) -> dict:
-    """What the stability chapter's whole attributions computed, recorded in its executed notebook: each repeated
-    (0.5, 0.5) cell's stage wall times when they were computed ({"halfcheetah seed1": {stage: s}})."""
-    from trex_core.pipeline import load_cell as _load
+    """What the samples of D_k without a page cost, recorded in the stability chapter's executed notebook: each
+    one's stage wall times when it was computed ({"halfcheetah 0.5;0.5 seed1": {stage: s}}, from the records)."""
+    from .profiles import load_record
 
-    n = STABILITY[profile_name(profile)][1]
     return {
         "timings": {
-            f"{env} seed{s}": _load(cell_config(env, (0.5, 0.5), profile, seed=s)).timings
-            for env in paper.ENVS
-            for s in range(1, n + 1)
+            f"{env} {paper.tag(w)} seed{s}": load_record(env, w, profile, s).timings
+            for env, w, s in samples(profile)
+            if s > 0
         }
     }
 
 
 def validation_results(profile: str | None = None) -> dict:
     """What the validation page computed, recorded in its executed notebook: the agreement of warm starts with
-    retraining on the nine cells (:func:`trex_core.agreement.agreement`), read from the caches."""
-    from dataclasses import replace
-
+    retraining (:func:`trex_core.agreement.agreement`) over the paper's cells recorded both ways, and how many."""
     from trex_core import agreement
-    from trex_core.pipeline import load_cell as _load
 
-    ref, new = {}, {}
+    from .profiles import validation_configs
+
+    tables, name = {"retrain": {}, "warm-start": {}}, profile_name(profile)
     for env in paper.ENVS:
         for w in paper.PREFERENCES:
-            cfg = cell_config(env, w, profile)
-            ref[(env, paper.tag(w))] = _load(cfg).table
-            new[(env, paper.tag(w))] = _load(replace(cfg, proxy_method="warm-start")).table
-    return {"agreement": agreement.agreement(ref, new)}
+            cfgs = validation_configs(env, w, profile)
+            if all(records.current(c, name) for c in cfgs.values()):  # the cells recorded both ways so far
+                for m, cfg in cfgs.items():
+                    tables[m][(env, paper.tag(w))] = records.load(cfg, name).table
+    return {"agreement": agreement.agreement(tables["retrain"], tables["warm-start"]), "cells": len(tables["retrain"])}
 
 
 def _results(template: str, params: dict, profile: str) -> dict | None:
@@ -228,6 +286,19 @@ def record(profile: str | None = None, book_dir: Path | None = None) -> int:
     return n
 
 
+def _record(cfg, profile: str, env: dict) -> None:
+    """Compute and record one attribution that has no page (:func:`trexbook.records.compute`) in a subprocess."""
+    t0, what = time.time(), f"{cfg.env} {tuple(cfg.preference)} seed {cfg.seed} ({records.label(cfg)})"
+    print(f"[book] record {what}: computing", flush=True)
+    cmd = [sys.executable, "-m", "trexbook.records", "--env", cfg.env, "--preference", *map(str, cfg.preference)]
+    cmd += ["--seed", str(cfg.seed), "--profile", profile, "--proxy-method", cfg.proxy_method]
+    cmd += ["--proxy-seeds", str(cfg.proxy_seeds), "--controls", str(cfg.controls)]
+    out = subprocess.run(cmd, env=env, capture_output=True, text=True)
+    if out.returncode != 0:
+        raise RuntimeError(f"[book] record {what} FAILED:\n{out.stderr[-3000:]}")
+    print(f"[book] record {what}: done in {time.time() - t0:.0f} s", flush=True)
+
+
 def _execute(template: str, target: Path, params: dict, key: str, env: dict) -> None:
     """papermill template -> hidden temporary notebook -> target (only when every cell succeeded)."""
     target.parent.mkdir(parents=True, exist_ok=True)
@@ -256,6 +327,13 @@ def _execute(template: str, target: Path, params: dict, key: str, env: dict) -> 
     nb = json.loads(tmp.read_text())
     if template == "pla.ipynb":
         title(nb, params)
+        res = load_cell(params["env"], params["preference"], params["profile"])
+        records.save(res, params["profile"])
+        data = (
+            target.parent.parent / "data" / f"{target.stem}.csv"
+        )  # the page's table, linked from it (present.data_link)
+        data.parent.mkdir(exist_ok=True)
+        res.table.to_csv(data, index=False)
     results = _results(template, params, params["profile"])
     results = {} if results is None else {"results": results}
     nb["metadata"]["trex"] = results | {
@@ -310,6 +388,11 @@ def main(argv=None) -> int:
     p.add_argument(
         "--ray-address", default=None, help="a running Ray cluster (default: $RAY_ADDRESS, else a local Ray)"
     )
+    p.add_argument(
+        "--recorded-only",
+        action="store_true",
+        help="compute no attribution without a page: the chapters show what is recorded (records/<profile>/)",
+    )
     a = p.parse_args(argv)
     tree = a.tree or (default_tree(a.profile) if a.book_dir is None else None)
     book_dir = stage_tree(tree) if tree else a.book_dir
@@ -317,7 +400,8 @@ def main(argv=None) -> int:
         print(
             f"[book] profile {profile_name(a.profile)}: notebooks go to {book_dir} (build: jupyter-book build {tree})"
         )
-    run(a.profile, a.only, a.force, book_dir, cell_workers(a.profile, a.workers), a.backend, a.ray_address)
+    workers = cell_workers(a.profile, a.workers)
+    run(a.profile, a.only, a.force, book_dir, workers, a.backend, a.ray_address, a.recorded_only)
     return 0
 
 

@@ -1,13 +1,16 @@
 """Open a built book in headless Chromium and check that its pages load, every image loads, nothing is loaded
-from outside the book (scripts, stylesheets, fonts, images) and every formula is typeset.
+from outside the book (scripts, stylesheets, fonts, images), every formula is typeset, no table or image is wider
+than the page's content column at a 1400 px window, no image is cropped to fit its box, and every cell page links
+its table as CSV.
 
     python -m trexbook.checkbook _build/html [--pages book/tables.html ...]
 
 A small local HTTP server serves the HTML; for every page, a probe page in
 the same origin loads it in an iframe, waits, and writes into its own DOM
 how many ``<img>`` the page has and which ones have ``naturalWidth == 0``, the addresses of what the page
-loads from another origin (its elements' sources and the browser's resource timing), and how many of its
-formulas MathJax left untypeset.
+loads from another origin (its elements' sources and the browser's resource timing), how many of its
+formulas MathJax left untypeset, the visible tables and images wider than the ``<article>``, the images whose box
+crops them (``object-fit: cover`` at another aspect ratio), and its links to ``.csv`` files.
 Chromium's ``--dump-dom`` prints that DOM, which is parsed here.
 """
 
@@ -25,7 +28,7 @@ import threading
 from pathlib import Path
 
 PROBE = """<!doctype html><html><body><pre id="out">pending</pre>
-<iframe id="f" src="{page}" width="1200" height="900"></iframe>
+<iframe id="f" src="{page}" width="1400" height="900"></iframe>
 <script>
 var f = document.getElementById("f");
 function report() {{
@@ -38,10 +41,29 @@ function report() {{
     .map(function (e) {{ return e.src || e.href; }});
   loads = loads.concat(w.performance.getEntriesByType("resource").map(function (r) {{ return r.name; }}));
   var external = loads.filter(function (u) {{ return /^(https?:)?[/][/]/.test(u) && u.indexOf(here) != 0; }});
+  var article = d.querySelector("article") || d.querySelector("main") || d.body;
+  var limit = article.clientWidth + 2;
+  var wide = Array.from(article.querySelectorAll("table, img"))
+    .filter(function (e) {{  // what a reader sees: not in a collapsed toggle (visibility: hidden) or display: none
+      var shown = e.checkVisibility ? e.checkVisibility({{visibilityProperty: true, opacityProperty: true}})
+                                    : e.offsetParent !== null && w.getComputedStyle(e).visibility != "hidden";
+      shown = shown && !e.closest("details:not([open])");
+      return shown && e.getBoundingClientRect().width > limit;
+    }})
+    .map(function (e) {{
+      var what = (e.innerText || e.getAttribute("src") || "").slice(0, 40).replace(/\\s+/g, " ");
+      return e.tagName + " " + Math.round(e.getBoundingClientRect().width) + " > " + limit + ": " + what;
+    }});
+  var cropped = imgs.filter(function (i) {{
+      var fit = w.getComputedStyle(i).objectFit, r = i.getBoundingClientRect();
+      return i.naturalWidth > 0 && r.height > 0 && (fit == "cover" || fit == "none") &&
+             Math.abs(r.width / r.height - i.naturalWidth / i.naturalHeight) > 0.02;
+    }}).map(function (i) {{ return i.src.slice(0, 60); }});
+  var csv = d.querySelectorAll("a[href$='.csv']").length;
   var math = d.querySelectorAll("span.math, div.math");
   var raw = Array.from(math).filter(function (e) {{ return !e.querySelector("mjx-container"); }}).length;
   var res = {{title: d.title, images: imgs.length, broken: bad, external: Array.from(new Set(external)),
-             math: math.length, untypeset: raw}};
+             math: math.length, untypeset: raw, wide: wide, cropped: cropped, csv: csv}};
   document.getElementById("out").textContent = "RESULT" + JSON.stringify(res) + "END";
 }}
 f.onload = function () {{
@@ -132,8 +154,8 @@ def main(argv=None) -> int:
     if failed:
         print(f"FAIL pages with the same title: {sorted({t for t in titles if titles.count(t) > 1})}")
     for page, r in res.items():
-        bad = "error" in r or r["broken"] or r["external"] or r["untypeset"]
-        bad = bad or ("cells/" in page and r["images"] < a.min_images)
+        bad = "error" in r or r["broken"] or r["external"] or r["untypeset"] or r["wide"] or r["cropped"]
+        bad = bad or ("cells/" in page and (r["images"] < a.min_images or r["csv"] < 1))
         failed |= bool(bad)
         print(f"{'FAIL' if bad else 'ok  '} {page}: {r}")
     return 1 if failed else 0

@@ -141,25 +141,34 @@ def check(results: dict[tuple[str, str], pd.DataFrame], n_episodes: int, gap_lim
     return out
 
 
-def claims_persist(results: dict, cell: tuple[str, str], table: pd.DataFrame, n_episodes: int) -> pd.DataFrame:
-    """The paper's claims that read ``cell`` (``(env, "0.5;0.5")``), judged on ``results`` (seed 0's tables) and
-    again with that cell's table replaced by ``table`` (another sampling seed's): one row per claim with both
-    verdicts and whether the verdict persists (:func:`check`)."""
-    if cell not in results:
-        raise ValueError(f"cell {cell} is not among the results {sorted(results)}")
-    before = check(results, n_episodes)
-    after = check({**results, cell: table}, n_episodes)
-    rows = [
-        {"claim": a.text, "seed 0": a.verdict, "other seed": b.verdict, "persists": a.verdict == b.verdict}
-        for a, b in zip(before, after)
-        if cell in a.cells
-    ]
-    return pd.DataFrame(rows, columns=["claim", "seed 0", "other seed", "persists"])
+#: a claim's verdict in a sample of D_k that lacks a cell it reads (:func:`per_sample`)
+NOT_SAMPLED = "not sampled"
+
+
+def per_sample(samples: dict[int, dict], n_episodes: int) -> pd.DataFrame:
+    """Every claim judged on each sample of D_k (``samples``: {sampling seed: {cell: table}}) and over them
+    (:func:`over_samples`): one row per claim with the headline verdict, ``x of n`` samples reproduced, the verdict
+    in each sample (``seed <s>``; ``not sampled`` where the sample lacks a cell the claim reads, which is not counted)
+    and why, in the first sample."""
+    if not samples:
+        raise ValueError("per_sample needs at least one sample of D_k")
+    seeds = sorted(samples)
+    checked = {s: check(samples[s], n_episodes) for s in seeds}
+    rows = []
+    for i, first in enumerate(checked[seeds[0]]):
+        per = {
+            f"seed {s}": checked[s][i].verdict if all(c in samples[s] for c in first.cells) else NOT_SAMPLED
+            for s in seeds
+        }
+        verdict, x = over_samples([v for v in per.values() if v != NOT_SAMPLED] or [per[f"seed {seeds[0]}"]])
+        rows.append({"claim": first.text, "verdict": verdict, "samples": x, **per, "why": first.why})
+    return pd.DataFrame(rows)
 
 
 def over_samples(verdicts: list[str]) -> tuple[str, str]:
     """A claim's headline verdict over several samples of D_k, by the rule fixed before looking: *reproduced* when
-    it is reproduced in every sample, *not reproduced* when it is not reproduced in every sample, else *unstable*;
+    it is reproduced in every sample, *not reproduced* when it is not reproduced in every sample, *unstable* when
+    it is reproduced in some and not in others, else *inconclusive* (some sample cannot tell and the others agree);
     with ``x of n`` (the samples in which it is reproduced)."""
     if not verdicts:
         raise ValueError("over_samples needs the claim's verdict in at least one sample")
@@ -168,4 +177,6 @@ def over_samples(verdicts: list[str]) -> tuple[str, str]:
         return "reproduced", f"{x} of {n}"
     if all(v == "not reproduced" for v in verdicts):
         return "not reproduced", f"{x} of {n}"
-    return "unstable", f"{x} of {n}"
+    if x and "not reproduced" in verdicts:
+        return "unstable", f"{x} of {n}"
+    return "inconclusive", f"{x} of {n}"

@@ -5,7 +5,8 @@ Every number in them is read from committed files: the shipped experts' cards
 writes into every executed notebook (``metadata.trex``: key, profile, wall
 time, the machine and the package versions it ran with). The README holds
 blocks between ``<!-- BEGIN generated:NAME -->`` and ``<!-- END generated:NAME -->``;
-``python -m trexbook.generated`` rewrites them (and those of ``book/method.md``: the bodies) and
+``python -m trexbook.generated`` rewrites them (and those of ``book/method.md``: the bodies and the power of
+the control rule) and
 ``book/provenance.md``,
 ``--check`` fails when either differs from what it would write (the tests run
 the check).
@@ -121,7 +122,7 @@ def _compute_sentence() -> str:
     repeated = next((r["timings"] for t, _, r in _recorded() if t == "stability.ipynb"), {})
     if repeated:
         hours = sum(sum(t.values()) for t in repeated.values()) / 3600
-        text += f"), the stability chapter's {len(repeated)} repeated attributions {hours:.1f} h more ("
+        text += f"), their {len(repeated)} attributions on other samples of D_k {hours:.1f} h more ("
     else:
         text += "; "
     return text + "a cell resumed after an interruption counts only its last run)."
@@ -159,32 +160,38 @@ def recorded_cells(book_dir: Path | None = None) -> dict[tuple[str, str], dict]:
 
 
 def claims_block(book_dir: Path | None = None) -> str:
-    """Each of the paper's claims: our verdict (N proxy seeds, intervals and the size-matched control) beside the
-    verdict the paper's own kind of evidence gives on the same cells (one training run, 2 standard errors), from
-    the results the committed cell notebooks recorded."""
-    from . import claims, profiles
+    """Each of the paper's claims: our verdict over the samples of D_k (N proxy seeds, intervals and the
+    size-matched control; :func:`trexbook.claims.per_sample`) with ``x of n`` samples, beside the verdict the
+    paper's own kind of evidence gives on the first sample (one training run, 2 standard errors), from the
+    committed records of the full profile (:mod:`trexbook.records`)."""
+    from . import batch, claims, profiles, records
 
-    cells = recorded_cells(book_dir)
-    if len(cells) < len(paper.ENVS) * len(paper.PREFERENCES):
+    wanted = batch.samples("full")
+    have = [j for j in wanted if records.current(profiles.cell_config(*j[:2], "full", j[2]), "full")]
+    if len(have) < len(wanted):
         return (
-            f"Not yet: {len(cells)} of the {len(paper.ENVS) * len(paper.PREFERENCES)} cells are executed in the full "
-            "profile with the committed code and record their results.\n"
+            f"Not yet: {len(have)} of the {len(wanted)} attributions (the nine cells on {profiles.SAMPLES['full'][0]} "
+            "samples of D_k each) are recorded in the full profile with the committed code and settings.\n"
         )
-    cfg = profiles.cell_config("halfcheetah", (0.5, 0.5), "full")
-    ours = claims.check({k: c["table"] for k, c in cells.items()}, cfg.report_episodes)
-    one = claims.check({k: c["single_run_table"] for k, c in cells.items()}, cfg.report_episodes)
-    rows = [
-        {"claim": a.text, "ours (intervals, control)": a.verdict, "one run, 2 SE (the paper's bar)": b.verdict}
-        for a, b in zip(ours, one)
-    ]
-    changed = sum(a.verdict != b.verdict for a, b in zip(ours, one))
+    samples = {s: profiles.load_cells("full", seed=s) for s in range(profiles.SAMPLES["full"][0])}
+    cfg = next(iter(samples[0].values())).config
+    ours = claims.per_sample({s: {k: r.table for k, r in c.items()} for s, c in samples.items()}, cfg.report_episodes)
+    one = claims.check({k: r.single_run_table for k, r in samples[0].items()}, cfg.report_episodes)
+    rows = pd.DataFrame(
+        {
+            "claim": ours["claim"],
+            "ours (intervals, control)": ours["verdict"],
+            "samples": ours["samples"],
+            "one run, 2 SE (the paper's bar)": [o.verdict for o in one],
+        }
+    )
+    changed = int((rows["ours (intervals, control)"] != rows["one run, 2 SE (the paper's bar)"]).sum())
     return (
-        _md(pd.DataFrame(rows))
-        + f"\n\nProfile `full`: N = {cfg.proxy_seeds} proxy seeds, R = {cfg.controls} random removals per cluster; "
-        f"the verdict changes for {changed} of {len(rows)} claims when the single run's bar is replaced by the "
-        "intervals and the control (the book's chapter *The paper's claims* says why for each; the chapter "
-        "*Stability across sampling seeds* repeats the (0.5, 0.5) cells with other sampling seeds and says which "
-        "verdicts persist).\n"
+        _md(rows)
+        + f"\n\nProfile `full`: {len(samples)} samples of D_k per cell (*samples*: how many reproduce the claim), "
+        f"N = {cfg.proxy_seeds} proxy seeds, R = {cfg.controls} random removals per cluster ({cfg.proxy_method} "
+        f"proxies); the verdict differs for {changed} of {len(rows)} claims from the paper's bar on one run of the "
+        "first sample (the book's chapter *The paper's claims* says why for each).\n"
     )
 
 
@@ -232,6 +239,50 @@ def provenance_page(book_dir: Path | None = None) -> str:
     return "\n".join(out)
 
 
+def power_block() -> str:
+    """The control rule at the recorded cells' own noise, per proxy method and objective: for every (cluster,
+    objective) pair of the validation's recorded cells its seed-to-seed and removal-to-removal standard deviations of
+    ΔR^i (:func:`trex_core.statistics.spreads`), the rule simulated at them (:func:`trex_core.statistics.simulate`,
+    N = 3 seeds, R = 3, 5 and 8 random removals, 2000 draws each, seeded), and the median over the pairs of the
+    false-alarm rate and of the power at ΔR^i of 0.05, 0.10 and 0.20 (with the median spreads)."""
+    from trex_core import paper, seeding, statistics
+
+    from . import profiles, records
+
+    cols = {}
+    for m in ("retrain", "warm-start"):
+        cfgs = [profiles.validation_configs(e, w, "full")[m] for e in paper.ENVS for w in paper.PREFERENCES]
+        have = [records.load(c, "full") for c in cfgs if records.current(c, "full")]
+        if not have:
+            continue
+        sp = pd.concat([statistics.spreads(r.table) for r in have], ignore_index=True)
+        for i, part in sp.groupby("objective"):
+            part = part.dropna()
+            tau = np.sqrt(np.maximum(part["control sd"] ** 2 - part["sigma"] ** 2, 0.0))
+            col = {
+                "cells": f"{len(have)}",
+                "pairs": f"{len(part)}",
+                "σ (seeds), median": f"{part['sigma'].median():.3f}",
+                "τ (removals), median": f"{np.median(tau):.3f}",
+            }
+            for r_ in (3, 5, 8):
+                rng = seeding.generator("power", 3, r_)
+
+                def median_rate(effect):  # each pair at its own seed and removal spreads
+                    return np.median(
+                        [statistics.simulate(3, r_, sg, t, effect, 2000, rng) for sg, t in zip(part["sigma"], tau)]
+                    )
+
+                col[f"R = {r_}: false alarms"] = f"{median_rate(0.0):.3f}"
+                for effect in (0.05, 0.10, 0.20):
+                    col[f"R = {r_}: power at ΔR^i = {effect:.2f}"] = f"{median_rate(effect):.2f}"
+            cols[f"{m}, R^{i}"] = col
+    if not cols:
+        return "Not yet: no cell of the validation is recorded in the full profile.\n"
+    t = pd.DataFrame(cols)
+    return t.rename_axis("at the recorded cells' noise").reset_index().to_markdown(index=False) + "\n"
+
+
 def bodies_block() -> str:
     """The paper's bodies as built (gears and reset noise read back from the environments) beside gymnasium's."""
     from trex_core import envs
@@ -255,7 +306,13 @@ def bodies_block() -> str:
 
 
 def render_readme(text: str) -> str:
-    blocks = {"experts": experts_block, "book": book_block, "bodies": bodies_block, "claims": claims_block}
+    blocks = {
+        "experts": experts_block,
+        "book": book_block,
+        "bodies": bodies_block,
+        "claims": claims_block,
+        "power": power_block,
+    }
 
     def sub(m: re.Match) -> str:
         name = m.group("name")

@@ -134,26 +134,140 @@ def resample_sentence(resampled: pd.DataFrame) -> str:
     )
 
 
-def attribution_sentence(verdicts: pd.DataFrame, persist: pd.DataFrame) -> str:
-    """What the repeated whole attributions say, in one paragraph: how often seed 0's cluster of largest ΔR(c) is
-    again the largest (``verdicts``: the notebook's rows with ``top cluster persists``), and which claims' verdicts
-    change with the sampling seed (``persist``: :func:`trexbook.claims.claims_persist`'s rows with ``env``
-    and ``seed``)."""
-    top = verdicts["top cluster persists"].astype(bool)
+def attribution_sentence(verdicts: pd.DataFrame, per_sample: pd.DataFrame) -> str:
+    """What the repeated whole attributions say, in one paragraph. ``verdicts``: one row per (cell, other sample)
+    with :func:`trex_core.stability.verdict`'s columns; ``per_sample``: the claims judged per sample
+    (:func:`trexbook.claims.per_sample`, columns ``seed <s>``). Only (claim, sample) pairs whose cells were all
+    re-sampled are counted: the others could not change."""
+    n = len(verdicts)
+    top, ras = verdicts["top cluster persists"].astype(bool), verdicts["top by RAS persists"].astype(bool)
     text = (
-        f"Seed 0's cluster of largest ΔR(c) is matched to the largest of the other seed in {int(top.sum())} of "
-        f"{len(top)} repeated attributions"
+        f"Seed 0's cluster of largest ΔR(c) is matched to the other sample's largest in {int(top.sum())} of {n} "
+        f"repeated attributions, its cluster of largest RAS (the paper's “most influential”) in {int(ras.sum())} of "
+        f"{n}. Of the per-objective verdicts of matched clusters, {int(verdicts['verdicts persist'].sum())} of "
+        f"{int(verdicts['verdicts compared'].sum())} are the same as seed 0's"
     )
-    missed = verdicts[~top]
-    if len(missed):
-        text += " (not in " + ", ".join(f"{r.env} seed {int(r.seed)}" for r in missed.itertuples()) + ")"
-    kept = persist["persists"].astype(bool)
-    text += f". The claims' verdicts persist in {int(kept.sum())} of {len(kept)} (claim, seed) pairs"
-    changed = persist[~kept]
-    if len(changed):
+    seeds = [c for c in per_sample.columns if c.startswith("seed ") and c != "seed 0"]
+    pairs = [(r["claim"], c, r["seed 0"], r[c]) for _, r in per_sample.iterrows() for c in seeds]
+    pairs = [p for p in pairs if p[3] != "not sampled"]  # a claim whose cells were not re-sampled could not change
+    changed = [p for p in pairs if p[2] != p[3]]
+    text += f". The claims' verdicts are seed 0's in {len(pairs) - len(changed)} of {len(pairs)} (claim, sample) pairs"
+    if changed:
         text += "; they change for " + "; ".join(
-            f"{r['env']} seed {int(r['seed'])}, “{r['claim'].rstrip('.')}” ({r['seed 0']} at seed 0, "
-            f"{r['other seed']} with this seed)"
-            for _, r in changed.iterrows()
+            f"“{claim.rstrip('.')}” at {seed} ({a} at seed 0, {b} there)" for claim, seed, a, b in changed
         )
     return text + "."
+
+
+def cell_link(env: str, pref: str) -> str:
+    """A MyST link to a paper cell's page from a page in ``book/`` (``pref``: "w1;w2"), titled as the page is."""
+    from trex_core import paper
+
+    from .profiles import cell_title, pref_tag
+
+    w = paper.weights(pref)
+    return f"{{doc}}`{cell_title(env, w)} <cells/{env}_{pref_tag(w)}>`"
+
+
+def markdown_table(df: pd.DataFrame) -> str:
+    """A table as Markdown (a notebook's Markdown output: its links and roles are rendered by the book)."""
+    return df.to_markdown(index=False)
+
+
+def data_link(env: str, preference) -> str:
+    """A cell page's link to its table as CSV (``book/data/<cell>.csv``, written by the batch with the page), and
+    what the table holds."""
+    from .profiles import pref_tag
+
+    return (
+        f"{{download}}`This cell's table (CSV) <../data/{env}_{pref_tag(preference)}.csv>`: every policy's mean "
+        "returns and, per training seed, `R<i> s<s>`; each cluster's ΔR^i with its interval (`dR<i> lo`, `dR<i> hi`), "
+        "every random removal's effect (`dR<i> control<r>`), the verdicts and the smallest detectable effects "
+        "(`dR<i> verdict`, `dR<i> mde`), and the seeds marked as collapsed."
+    )
+
+
+def dataset_sentence(episodes, cfg, expert_returns=None) -> str:
+    """What a cell's D_k is, from the cell: how many episodes, how many ended before the step limit and why, their
+    mean length, the share of ε-random actions, and (given the expert's report-episode returns) D_k's mean w·R
+    against the expert's."""
+    import numpy as np
+
+    from trex_core import envs
+
+    T, lengths = cfg.sample.T, np.asarray(episodes.lengths)
+    early = int((lengths < T).sum())
+    text = (
+        f"D_k holds {len(lengths)} episodes of at most T = {T} steps, sampled from the expert with a uniformly random "
+        f"action in place of its own with probability ε = {cfg.sample.epsilon} "
+        f"({episodes.random[np.arange(T)[None] < lengths[:, None]].mean():.1%} of the steps taken). "
+    )
+    if early:
+        text += (
+            f"{early} of them end early (mean length {lengths.mean():.0f} steps, shortest {lengths.min()}): an "
+            f"episode of this body ends when {envs.termination(cfg.env)}."
+        )
+    else:
+        text += "Every episode runs to the step limit."
+    if expert_returns is not None:
+        w = np.asarray(cfg.preference, float)
+        share = (episodes.returns @ w).mean() / (np.asarray(expert_returns.mean, float) @ w)
+        text += (
+            f" D_k's mean w·R is {share:.0%} of the expert's own (its report episodes, without random actions): "
+            + ("the random actions and the early ends are" if early else "the random actions are")
+            + " in D_k, which π_k learns from."
+        )
+    return text
+
+
+def state_sentence(table: pd.DataFrame, episode: int, step: int) -> str:
+    """One state's explanation in a sentence, from :func:`trex_core.explain.explain_state`'s table: which clusters'
+    removal changes the action beyond their random removals, by how much, and whether the state lies in their own
+    sub-trajectories."""
+    beyond = table[table["beyond control"].astype(bool)].sort_values("ΔA", ascending=False)
+    head = f"Episode {episode}, step {step}: "
+    if beyond.empty:
+        return head + "no cluster's removal changes the action beyond its random removals."
+    parts = [
+        f"removing {r.cluster} changes the action by {r['ΔA']:.2f} [{r['ΔA lo']:.2f}, {r['ΔA hi']:.2f}] against "
+        f"{r['ΔA control']:.2f} for random removals of its size (this state is "
+        f"{'inside' if r['in cluster'] else 'outside'} {r.cluster}'s sub-trajectories)"
+        for _, r in beyond.iterrows()
+    ]
+    rest = len(table) - len(beyond)
+    tail = f"; the other {rest} clusters' removals stay within their random removals." if rest else "."
+    return head + "; ".join(parts) + tail
+
+
+def cluster_sentence(row) -> str:
+    """One cluster's descriptors (a row of :func:`trex_core.motion.descriptors`) as the caption of its strip."""
+    per_step = ", ".join(f"{k.removesuffix(' per step')} {row[k]:.2f}" for k in row.index if k.endswith(" per step"))
+    body = "".join(
+        f"; {k.removesuffix(' (°)')} {row[k]:.0f}°" if k.endswith("(°)") else f"; {k} {row[k]:.2f}"
+        for k in row.index
+        if k in ("torso height", "pitch (°)")
+    )
+    return (
+        f"**Cluster {row['cluster']}** ({int(row['size'])} sub-trajectories): per step {per_step}, action energy "
+        f"{row['action energy']:.2f}{body}; first step {row['mean first step']:.0f} on average; "
+        f"{row['random actions']:.0%} random actions; {row['ends its episode']:.0%} hold their episode's early end."
+    )
+
+
+def clusters_sentence(env: str, cells: dict) -> str:
+    """An environment's clusterings in one paragraph (``cells``: {(env, "w1;w2"): record}): per preference the chosen
+    k, the silhouette and the cluster sizes, each linked to its cell page, and how many are well separated."""
+    from trex_core import paper
+
+    parts, separated = [], 0
+    for w in paper.PREFERENCES:
+        cl = cells[(env, paper.tag(w))].clusters
+        s = float(cl.silhouette.max())
+        separated += s >= 0.25
+        sizes = " / ".join(str(int(n)) for n in sorted(cl.sizes, reverse=True))
+        parts.append(f"{cell_link(env, paper.tag(w))}: k = {cl.k}, silhouette {s:.2f}, sizes {sizes}")
+    return (
+        "; ".join(parts)
+        + f". {separated} of {len(paper.PREFERENCES)} clusterings have a silhouette of 0.25 or more (clusters that sit "
+        "apart); the others split a continuum."
+    )

@@ -8,8 +8,8 @@
   findings;
 * ``smoke``: tiny budgets for CI (seconds per cell).
 
-A notebook reads its cell through :func:`cell_config` and the summary chapters read every cell with
-:func:`load_cells` (read only: a summary never recomputes a cell).
+A notebook reads its cell through :func:`cell_config` and the summary chapters read every cell's record with
+:func:`load_cells` (read only: a summary never recomputes a cell, and needs no cache).
 """
 
 from __future__ import annotations
@@ -126,23 +126,75 @@ def settings(env: str, preference, profile: str | None = None, seed: int = 0, **
     return resolved(cell_config(env, preference, profile, seed, **overrides), given)
 
 
-#: per profile: extra sampling seeds of the stability chapter's re-sampling, and of its whole attributions
-#: (the (0.5, 0.5) cells; each whole attribution costs as much as a cell)
-STABILITY = {"full": (4, 2), "quick": (2, 0), "smoke": (1, 1)}
+#: per profile: extra sampling seeds of the stability chapter's re-sampling of the clusters (D_k, sub-trajectories,
+#: embeddings and clusters only: seconds a seed)
+STABILITY = {"full": 4, "quick": 2, "smoke": 1}
+
+#: per profile: the samples of D_k (sampling seeds 0, 1, ...) the paper's cells are attributed on, and at which of
+#: the paper's preferences the samples after seed 0 are drawn (None: all three); a claim is judged over them
+#: (:func:`trexbook.claims.over_samples`). Seed 0 is the cell's page; the others are records only. The smoke profile
+#: re-samples the (0.5, 0.5) cells only, to keep the tests short.
+SAMPLES = {"full": (3, None), "quick": (2, None), "smoke": (2, ((0.5, 0.5),))}
+
+
+def sampled(profile: str | None = None, seed: int = 0) -> list[tuple[str, tuple]]:
+    """The paper's cells (env, preference) attributed on sample ``seed`` of D_k under ``profile`` (:data:`SAMPLES`)."""
+    n, prefs = SAMPLES[profile_name(profile)]
+    if not 0 <= seed < n:
+        return []
+    return [(env, w) for env in paper.ENVS for w in paper.PREFERENCES if seed == 0 or prefs is None or w in prefs]
+
+
+#: per profile: the amount of evidence of the validation's two methods on the same cells (warm starts against
+#: retraining, the reference); under the full profile that of the book's retrained cells before warm starts (N = 3
+#: proxy seeds, R = 3 random removals per cluster), whatever the profile's headline cells use
+VALIDATION = {"full": {"proxy_seeds": 3, "controls": 3}, "quick": {}, "smoke": {}}
+
+
+def validation_configs(env: str, preference, profile: str | None = None) -> dict[str, CellConfig]:
+    """The two cells the validation compares at one of the paper's cells: {"retrain": ..., "warm-start": ...}, the
+    same D_k, clusters and controls (:data:`VALIDATION`)."""
+    given = VALIDATION[profile_name(profile)]  # top-level fields of CellConfig (not the proxy's flat overrides)
+    base = cell_config(env, preference, profile)
+    return {m: replace(base, proxy_method=m, **given) for m in ("retrain", "warm-start")}
 
 
 def load_cell(env: str, preference, profile: str | None = None):
-    """The result of one of the book's cells, read only (a summary chapter never recomputes a cell): a cell that
-    was not run raises :class:`trex_core.cache.NotComputed` naming it."""
+    """The caches of one of the book's cells, read only (:func:`trex_core.pipeline.load_cell`: D_k, its
+    sub-trajectories, every proxy's returns), for a page that needs more than the cell's record (its motion, its
+    frames); a cell that was not run raises :class:`trex_core.cache.NotComputed` naming it."""
     from trex_core.pipeline import load_cell as _load
 
     return _load(cell_config(env, preference, profile))
 
 
-def load_cells(profile: str | None = None) -> dict:
-    """The nine cells of the book, read only: {(env, "w1;w2"): CellResult}, in the book's order (the key is
-    the form the tables' ``preference`` column and :func:`trexbook.claims.check` use)."""
-    return {(env, paper.tag(w)): load_cell(env, w, profile) for env in paper.ENVS for w in paper.PREFERENCES}
+def load_record(env: str, preference, profile: str | None = None, seed: int = 0, **overrides):
+    """The record of one of the book's cells (:mod:`trexbook.records`), read only: a cell whose record is missing
+    or stale raises :class:`trex_core.cache.NotComputed` naming it."""
+    from . import records
+
+    return records.load(cell_config(env, preference, profile, seed, **overrides), profile_name(profile))
+
+
+def load_cells(profile: str | None = None, seed: int = 0) -> dict:
+    """The records of the book's paper cells on sample ``seed`` of D_k (seed 0: all nine; :func:`sampled`), read
+    only: {(env, "w1;w2"): :class:`trexbook.records.CellRecord`}, in the book's order (the key is the form the
+    tables' ``preference`` column and :func:`trexbook.claims.check` use)."""
+    return {(env, paper.tag(w)): load_record(env, w, profile, seed) for env, w in sampled(profile, seed)}
+
+
+def recorded_cells(profile: str | None = None, seed: int = 0) -> tuple[dict, list[tuple[str, str]]]:
+    """The records of :func:`load_cells` that exist and are current, and the cells ((env, "w1;w2")) that are not
+    (for a page that shows what is there and says what is missing)."""
+    from trex_core.cache import NotComputed
+
+    have, missing = {}, []
+    for env, w in sampled(profile, seed):
+        try:
+            have[(env, paper.tag(w))] = load_record(env, w, profile, seed)
+        except NotComputed:
+            missing.append((env, paper.tag(w)))
+    return have, missing
 
 
 def cell_title(env: str, w) -> str:

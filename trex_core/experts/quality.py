@@ -76,13 +76,13 @@ def bar(cards: dict[str, dict]) -> pd.DataFrame:
     """the :func:`quality` table with the shares of the paper's expert's w·R and R1 and whether each row meets the bar
     (w·R >= BAR_WR and R1 >= BAR_R1 of the paper's expert's, and the front moves monotonically with ω: R1 rises and
     R2 falls across the paper's three preferences by more than 2 standard errors, :func:`preference_response` without
-    its 10% size threshold)."""
+    its size threshold :data:`RESPONSE`)."""
     q = quality(cards)
     q = q.assign(w1=q.preference.str.split(";").str[0].astype(float)).sort_values(["env", "w1"]).drop(columns="w1")
     q = q.reset_index(drop=True)
     q["% of paper w·R"] = q["% of paper"]
     q["% of paper R1"] = 100 * q.R1 / q["paper R1"]
-    monotone = preference_response(cards, min_change=0.0).set_index("env")["responds to ω"]
+    monotone = preference_response(cards).set_index("env")["front monotone in ω"]
     q["front monotone in ω"] = q.env.map(monotone)
     q["meets bar"] = (
         (q["% of paper w·R"] >= 100 * BAR_WR) & (q["% of paper R1"] >= 100 * BAR_R1) & q["front monotone in ω"]
@@ -90,11 +90,20 @@ def bar(cards: dict[str, dict]) -> pd.DataFrame:
     return q
 
 
-def preference_response(cards: dict[str, dict], z: float = 2.0, min_change: float = 0.1) -> pd.DataFrame:
-    """Does each expert's behaviour change with ω? Its returns at the paper's three preferences (by w_1).
+#: the smallest change of an objective across the paper's preferences, as a share of its size, that counts as a
+#: response to ω (:func:`preference_response`)
+RESPONSE = 0.1
 
-    "R1 rises" / "R2 falls": monotone across the three, and the change from the first to the last is larger
-    than z standard errors of the difference (the card's evaluation episodes) and than ``min_change`` of |R^i|.
+
+def preference_response(cards: dict[str, dict], z: float = 2.0, min_change: float = RESPONSE) -> pd.DataFrame:
+    """Does each expert's behaviour change with ω? Its returns at the paper's three preferences (by w_1), judged
+    by one rule at two sizes:
+
+    * "R1 rises" / "R2 falls": monotone across the three, and the change from the first to the last larger than z
+      standard errors of the difference (the card's evaluation episodes) and than ``min_change`` of |R^i|;
+      "responds to ω": both;
+    * "front monotone in ω": the same without the size threshold (beyond noise only): the bar's condition
+      (:func:`bar`).
     """
     rows = []
     for env, card in cards.items():
@@ -102,16 +111,19 @@ def preference_response(cards: dict[str, dict], z: float = 2.0, min_change: floa
         ev = ev[ev.paper].sort_values("w1")
         n = card.get("recipe", {}).get("eval_episodes", 1)
         row = {"env": paper.NAMES.get(env, env)}
+        monotone = []
         for i, sign in ((1, 1), (2, -1)):
             r, sd = ev[f"R{i}"].to_numpy(), ev[f"R{i} std"].to_numpy()
             for w1, v in zip(ev.w1, r):
                 row[f"R{i} at w1={w1:g}"] = v
             se = np.sqrt((sd[0] ** 2 + sd[-1] ** 2) / n)
-            row[f"R{i} {'rises' if sign > 0 else 'falls'}"] = bool(
-                np.all(sign * np.diff(r) > 0)
-                and sign * (r[-1] - r[0]) > max(z * se, min_change * np.abs(r).mean(), 1e-9)
+            beyond_noise = bool(np.all(sign * np.diff(r) > 0) and sign * (r[-1] - r[0]) > max(z * se, 1e-9))
+            monotone.append(beyond_noise)
+            row[f"R{i} {'rises' if sign > 0 else 'falls'}"] = beyond_noise and bool(
+                sign * (r[-1] - r[0]) > min_change * np.abs(r).mean()
             )
         row["responds to ω"] = row["R1 rises"] and row["R2 falls"]
+        row["front monotone in ω"] = all(monotone)
         rows.append(row)
     return pd.DataFrame(rows)
 
@@ -125,11 +137,16 @@ def describe_response(resp: pd.DataFrame) -> str:
             out.append(
                 f"the {r.env} expert trades objective 2 for objective 1 as w_1 grows (R^1 {r1[0]:.0f} → {r1[-1]:.0f})"
             )
+        elif r.get("front monotone in ω"):
+            out.append(
+                f"the {r.env} expert's front moves the right way beyond noise (the bar's condition), but by less than "
+                f"{RESPONSE:.0%} of its returns (R^1 {r1[0]:.0f} → {r1[-1]:.0f}): it barely responds to ω"
+            )
         else:
             what = [
                 w for w, ok in (("R^1 does not rise", r["R1 rises"]), ("R^2 does not fall", r["R2 falls"])) if not ok
             ]
-            what[-1] += " by 10% beyond noise"
+            what[-1] += f" by {RESPONSE:.0%} beyond noise"
             why = " and ".join(what)
             how = "does not respond to ω" if len(what) == 2 else "responds to ω on one objective only"
             out.append(f"the {r.env} expert {how} ({why}; R^1 {r1[0]:.0f} → {r1[-1]:.0f})")

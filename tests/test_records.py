@@ -1,0 +1,54 @@
+"""A cell's record (trexbook.records) reads back as what the summary chapters read of the cell itself."""
+
+import dataclasses
+
+import numpy as np
+import pandas as pd
+import pytest
+from test_pipeline import RIGOUR, _cfg
+
+from trex_core import attribution, cache, pipeline
+from trexbook import claims, records
+
+
+@pytest.fixture()
+def recorded(tmp_path, tiny_expert, monkeypatch):
+    monkeypatch.setattr(records, "RECORDS", tmp_path / "records")
+    cfg = _cfg(tmp_path, tiny_expert, **RIGOUR)
+    res = pipeline.run_cell(cfg, progress=False)
+    return res, records.save(res, "smoke")
+
+
+def test_a_record_reads_back_as_the_cell(recorded):
+    res, folder = recorded
+    assert folder.name == "retrain-N2-R1" and folder.parent.name == "seed0"
+    rec = records.load(res.config, "smoke")
+    pd.testing.assert_frame_equal(rec.table, res.table)
+    pd.testing.assert_frame_equal(rec.single_run_table, attribution.single_run_table(res))
+    pd.testing.assert_frame_equal(attribution.interval_table(rec.table), attribution.interval_table(res.table))
+    for f in dataclasses.fields(res.clusters):
+        np.testing.assert_array_equal(getattr(rec.clusters, f.name), getattr(res.clusters, f.name))
+    assert rec.n_segments == len(res.segments) and rec.proxy_gap == pytest.approx(attribution.proxy_gap(res))
+    assert rec.training_seconds["retrain"] > 0
+    # the claims read a record as they read the cell
+    key = ("halfcheetah", "0.5;0.5")
+    a = claims.check({key: res.table}, res.config.report_episodes)
+    b = claims.check({key: rec.table}, res.config.report_episodes)
+    assert [(c.verdict, c.why) for c in a] == [(c.verdict, c.why) for c in b]
+
+
+def test_a_missing_or_stale_record_is_named(recorded):
+    res, _ = recorded
+    other = dataclasses.replace(res.config, controls=2)
+    with pytest.raises(cache.NotComputed, match="no record of halfcheetah"):
+        records.load(other, "smoke")
+    changed = dataclasses.replace(res.config, min_train_segments=3)  # same folder, other settings
+    assert records.folder(changed, "smoke") == records.folder(res.config, "smoke")
+    assert records.current(res.config, "smoke") and not records.current(changed, "smoke")
+    with pytest.raises(cache.NotComputed, match="other settings or code versions"):
+        records.load(changed, "smoke")
+
+
+def test_the_key_ignores_where_the_caches_go(recorded):
+    res, _ = recorded
+    assert records.key(dataclasses.replace(res.config, runs="/elsewhere")) == records.key(res.config)

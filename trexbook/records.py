@@ -1,0 +1,198 @@
+"""What a computed cell leaves for the book: a small record, committed, readable without the cell's caches.
+
+A cell's caches (``runs/``: D_k, checkpoints of every π_k, π_c and control) stay on the machine that computed them;
+a cell costs minutes to hours, so the book keeps, per cell, sampling seed and proxy method, what its summary
+chapters read, in ``records/<profile>/<env>/<preference>/seed<n>/<method>/``:
+
+* ``table.json`` (and ``table.csv``, the same for a reader): the attribution table (per-seed returns
+  ``R<i> s<s>``, per-control effects ``dR<i> control<r>``, verdicts);
+* ``single_run.json`` (and ``.csv``): the same from replicate 0 alone (the paper's kind of evidence);
+* ``clusters.npz``: the cell's :class:`trex_core.clustering.Clusters` (labels, centroids, PCA);
+* ``record.json``: the key of the cell's settings (:func:`key`), the stages' wall times, each proxy method's
+  training seconds, π_k's proxy gap, the number of sub-trajectories, the machine.
+
+A record is current when its key is the key of the settings asked for: the settings, the expert's digest and the
+stages' versions (:data:`trex_core.cache.VERSIONS`), which a code change that changes results bumps. The book's
+summary chapters read records only (:func:`trexbook.profiles.load_cells`), so they re-execute in seconds on any
+machine, and the cells behind them are computed once, cell by cell, wherever they were computed.
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass, replace
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from trex_core import artifacts, attribution, cache, envs, experts
+from trex_core.agreement import training_seconds
+from trex_core.clustering import Clusters
+from trex_core.pipeline import CellConfig
+
+from . import provenance
+
+#: where the records live: ``ROOT/records/<profile>/...``
+RECORDS = Path(__file__).resolve().parents[1] / "records"
+
+
+@dataclass
+class CellRecord:
+    """One computed cell as the summary chapters read it (the fields they use of a
+    :class:`trex_core.pipeline.CellResult`, plus what was measured while computing it)."""
+
+    config: CellConfig
+    table: pd.DataFrame
+    """the attribution table, as ``CellResult.table``"""
+    single_run_table: pd.DataFrame
+    """the table of replicate 0 alone (:func:`trex_core.attribution.single_run_table`)"""
+    clusters: Clusters
+    timings: dict
+    """wall seconds of each stage when it was computed"""
+    training_seconds: dict
+    """per proxy method (retrain, warm-start), the summed training seconds of its proxies' logs"""
+    proxy_gap: dict
+    """:func:`trex_core.attribution.proxy_gap`"""
+    n_segments: int
+    """the number of sub-trajectories of D_k"""
+    machine: dict
+    """the CPU that computed it (:func:`trexbook.provenance.machine`)"""
+    key: str
+
+
+def label(cfg: CellConfig) -> str:
+    """The record's folder name for the proxy method and the amount of evidence: ``retrain-N3-R3``,
+    ``warm-start0.4-N3-R8``."""
+    method = cfg.proxy_method + (f"{cfg.warm_fraction:g}" if cfg.proxy_method == "warm-start" else "")
+    return f"{method}-N{cfg.proxy_seeds}-R{cfg.controls}"
+
+
+def key(cfg: CellConfig) -> str:
+    """What a record's numbers depend on: every setting but where the caches go, the expert's digest (or the
+    policy's name) and the stages' versions."""
+    settings = {k: v for k, v in asdict(cfg).items() if k != "runs"}
+    expert = cfg.policy or artifacts.file_digest(Path(cfg.expert) if cfg.expert else experts.default_path(cfg.env))
+    return artifacts.digest(settings, expert, cache.VERSIONS)
+
+
+def folder(cfg: CellConfig, profile: str) -> Path:
+    """``records/<profile>/<env>/<preference>/seed<n>/<label>``: the cell's run path under the records."""
+    rel = cfg.directory.relative_to(Path(cfg.runs))
+    return RECORDS / profile / rel / label(cfg)
+
+
+def save(res, profile: str) -> Path:
+    """Record a computed cell (a :class:`trex_core.pipeline.CellResult` with its table); returns the folder."""
+    if res.table is None:
+        raise ValueError(
+            f"cell {res.directory} has no attribution table (stopped after clustering?): nothing to record"
+        )
+    out = folder(res.config, profile)
+    out.mkdir(parents=True, exist_ok=True)
+    _save_table(out, "table", res.table)
+    single = attribution.single_run_table(res)
+    _save_table(out, "single_run", single)
+    artifacts.save_arrays(out / "clusters.npz", res.clusters)
+    meta = {
+        "key": key(res.config),
+        "cell": f"{envs.short_name(res.config.spec)} {tuple(res.config.preference)} seed {res.config.seed}",
+        "timings": res.timings,
+        "training_seconds": training_seconds(res.directory),
+        "proxy_gap": attribution.proxy_gap(res),
+        "n_segments": len(res.segments),
+        "machine": provenance.machine(),
+    }
+    artifacts.save_json(out / "record.json", meta)  # last: a folder without it is not a record
+    return out
+
+
+def current(cfg: CellConfig, profile: str) -> bool:
+    """Whether the record of ``cfg`` exists with ``cfg``'s key."""
+    try:
+        return artifacts.load_json(folder(cfg, profile) / "record.json")["key"] == key(cfg)
+    except (artifacts.ArtifactError, KeyError):
+        return False
+
+
+def load(cfg: CellConfig, profile: str) -> CellRecord:
+    """The record of ``cfg``; a missing or stale one raises :class:`trex_core.cache.NotComputed` naming it."""
+    out = folder(cfg, profile)
+    try:
+        meta = artifacts.load_json(out / "record.json")
+    except artifacts.ArtifactError:
+        raise cache.NotComputed(
+            f"no record of {cfg.env} {tuple(cfg.preference)} seed {cfg.seed} ({label(cfg)}) in {out}: "
+            f"compute it with `python -m trexbook --profile {profile}`"
+        ) from None
+    if meta.get("key") != key(cfg):
+        raise cache.NotComputed(
+            f"the record in {out} was computed with other settings or code versions (key {meta.get('key')}, "
+            f"expected {key(cfg)}): recompute it with `python -m trexbook --profile {profile}`"
+        )
+    return CellRecord(
+        config=cfg,
+        table=_table(out / "table.json"),
+        single_run_table=_table(out / "single_run.json"),
+        clusters=artifacts.load_arrays(Clusters, out / "clusters.npz"),
+        timings=meta["timings"],
+        training_seconds=meta["training_seconds"],
+        proxy_gap=meta["proxy_gap"],
+        n_segments=meta["n_segments"],
+        machine=meta["machine"],
+        key=meta["key"],
+    )
+
+
+def _table(path: Path) -> pd.DataFrame:
+    """A recorded table as it was built: its values as JSON has them and its columns' dtypes (CSV loses which
+    columns are text, which are flags, and which cells are empty rather than missing)."""
+    d = artifacts.load_json(path)
+    rows = [[np.nan if v is None else v for v in row] for row in d["data"]]  # JSON's null: pandas' missing value
+    return pd.DataFrame(rows, columns=d["columns"], dtype=object).astype(dict(zip(d["columns"], d["dtypes"])))
+
+
+def _save_table(out: Path, name: str, df: pd.DataFrame) -> None:
+    """``name.json`` (what :func:`load` reads) and ``name.csv`` (the same table for a reader to take away)."""
+    values = df.astype(object).where(df.notna(), None).values.tolist()
+    dtypes = [str(t) for t in df.dtypes]
+    artifacts.save_json(out / f"{name}.json", {"columns": list(df.columns), "dtypes": dtypes, "data": values})
+    artifacts.atomic_write(out / f"{name}.csv", lambda f: f.write(df.to_csv(index=False).encode()))
+
+
+def compute(cfg: CellConfig, profile: str, workers: int = 1) -> CellRecord:
+    """The record of ``cfg``: read when it is current, else the cell is run (or loaded from its caches) and
+    recorded first."""
+    from trex_core.pipeline import run_cell
+
+    if not current(cfg, profile):
+        save(run_cell(cfg, progress=False, workers=workers), profile)
+    return load(cfg, profile)
+
+
+def main(argv=None) -> int:
+    """``python -m trexbook.records --env E --preference w1 w2 --seed s --profile P``: one book cell's record (what
+    the batch runs for the samples of D_k that have no page)."""
+    import argparse
+
+    from .profiles import cell_config, proxy_workers
+
+    p = argparse.ArgumentParser(prog="python -m trexbook.records", description=main.__doc__.splitlines()[0])
+    p.add_argument("--env", required=True)
+    p.add_argument("--preference", type=float, nargs="+", required=True)
+    p.add_argument("--seed", type=int, default=0, help="the cell's sampling seed")
+    p.add_argument("--profile", required=True)
+    p.add_argument("--proxy-method", default=None, help="retrain or warm-start (default: the profile's)")
+    p.add_argument("--proxy-seeds", type=int, default=None, help="N (default: the profile's)")
+    p.add_argument("--controls", type=int, default=None, help="R (default: the profile's)")
+    a = p.parse_args(argv)
+    given = {"proxy_method": a.proxy_method, "proxy_seeds": a.proxy_seeds, "controls": a.controls}
+    cfg = replace(
+        cell_config(a.env, a.preference, a.profile, a.seed), **{k: v for k, v in given.items() if v is not None}
+    )
+    compute(cfg, a.profile, proxy_workers(a.profile))
+    print(f"[records] {a.env} {tuple(a.preference)} seed {a.seed}: {folder(cfg, a.profile)}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
