@@ -54,6 +54,7 @@ def test_the_claims_block_is_generated_from_the_records(tmp_path, monkeypatch):
     monkeypatch.setattr(records, "RECORDS", tmp_path)
     n = profiles.SAMPLES["full"][0]
     assert generated.claims_block().startswith(f"Not yet: 0 of the {9 * n} attributions")
+    assert generated.recorded_attributions() == "None yet."
     tables = _interval_results(effect=20, control_effect=0)
     cfg = profiles.cell_config("halfcheetah", (0.5, 0.5), "full")
     cells = {k: SimpleNamespace(table=t, single_run_table=t, config=cfg) for k, t in tables.items()}

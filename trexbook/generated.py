@@ -196,8 +196,9 @@ def claims_block(book_dir: Path | None = None) -> str:
 
 
 def provenance_page(book_dir: Path | None = None) -> str:
-    """The page ``book/provenance.md``: for every notebook its profile, wall time, key and machine; the shipped
-    experts' digests and bodies; the package versions the notebooks ran with."""
+    """The page ``book/provenance.md``: for every notebook its profile, wall time, key and machine; the recorded
+    attributions the summary chapters read; the shipped experts' digests and bodies; the package versions the
+    notebooks ran with."""
     nb = notebooks(book_dir)
     experts = pd.DataFrame(
         [
@@ -224,6 +225,14 @@ def provenance_page(book_dir: Path | None = None) -> str:
         "",
         _md(nb.drop(columns=["versions"]), floatfmt=".0f"),
         "",
+        "## Recorded attributions",
+        "",
+        "The summary chapters read these records (`records/full/`), not the cells' caches: a chapter re-executed "
+        "in seconds shows numbers computed once, on the machine below, whose proxies took the training time below "
+        "(summed over the proxies' own logs, one torch thread each).",
+        "",
+        recorded_attributions(),
+        "",
         "## Shipped experts",
         "",
         _md(experts),
@@ -237,6 +246,28 @@ def provenance_page(book_dir: Path | None = None) -> str:
     else:
         out += ["Not recorded: these notebooks were executed before the batch recorded versions.", ""]
     return "\n".join(out)
+
+
+def recorded_attributions() -> str:
+    """Every current record of the full profile: cell, sampling seed, method, the machine that computed it and its
+    proxies' summed training time (each proxy's own log; :mod:`trexbook.records`)."""
+    from . import batch, records
+
+    rows, seen = [], set()
+    for cfg in batch.record_jobs("full", ["claims.ipynb", "validation.ipynb"]):
+        if records.current(cfg, "full") and records.folder(cfg, "full") not in seen:
+            seen.add(records.folder(cfg, "full"))
+            r = records.load(cfg, "full")
+            rows.append(
+                {
+                    "cell": f"{paper.NAMES.get(cfg.env, cfg.env)} {tuple(cfg.preference)}",
+                    "seed": cfg.seed,
+                    "method": records.label(cfg),
+                    "machine": f"{r.machine.get('cpu')}, {r.machine.get('cores')} cores",
+                    "proxies' training (core-min)": r.training_seconds[cfg.proxy_method] / 60,
+                }
+            )
+    return _md(pd.DataFrame(rows)) if rows else "None yet."
 
 
 def power_block() -> str:
