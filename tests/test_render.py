@@ -88,3 +88,30 @@ def test_a_strip_puts_the_frames_side_by_side_whole():
     from PIL import Image
 
     assert Image.open(io.BytesIO(render.png_bytes(s))).size == (28, 6)
+
+
+@pytest.mark.parametrize("env", sorted(ACT_DIM))
+def test_the_floor_is_in_view_far_from_the_origin_and_the_dynamics_do_not_change(env):
+    """100 m from the origin (past the models' 40 m floors) the floor still fills a good part of the frame; the
+    widened model steps exactly as the environment's own does."""
+    cam = render.Camera(env, (120, 160))
+    cam.env.reset(seed=0)
+    u = cam.env.unwrapped
+    qpos = u.data.qpos.copy()
+    qpos[0] += 100.0
+    u.set_state(qpos, u.data.qvel)
+    floor = float((cam.render(segmentation=True) == 0).mean())  # the world body: the floor
+    cam.close()
+    assert floor >= 0.1
+    from trex_core import envs
+
+    a, b = envs.make(env), envs.make(env)
+    render.widen_floor(b.unwrapped.model)
+    oa, _ = a.reset(seed=1)
+    ob, _ = b.reset(seed=1)
+    act = _gait(ACT_DIM[env])
+    for _ in range(200):
+        action = act(oa[None], None)[0]
+        oa, *_ = a.step(action)
+        ob, *_ = b.step(action)
+        np.testing.assert_array_equal(oa, ob)

@@ -12,7 +12,8 @@ time step. (gymnasium's renderer turns a configured camera back into a free
 one, which is how the book's strips came to show an empty floor once the body
 had run out of view.) :func:`body_share` measures, with MuJoCo's segmentation
 rendering, which share of a frame the body covers and whether it touches the
-border; the tests use it.
+border; the tests use it. The models' floors end 40 m from the origin, which a fast body passes within an episode;
+the renderer widens them (:func:`widen_floor`, rendering only).
 """
 
 from __future__ import annotations
@@ -37,6 +38,24 @@ CAMERA = {
 CAMERA_DEFAULT = {"distance": 5.0, "elevation": -20.0, "azimuth": 90.0}
 
 
+#: half-extent (m) of the rendered floor: a body that runs 125 m in an episode (HalfCheetah at its speed cap) stays
+#: above it; the models' own floors end at 40 m
+FLOOR = 2000.0
+
+
+def widen_floor(model) -> None:
+    """Make every plane of ``model`` render out to :data:`FLOOR` metres, its checker squares kept at their size (the
+    texture repeats scaled with the plane). A plane is infinite for MuJoCo's collisions whatever its size, so the
+    dynamics do not change (``tests/test_render.py`` checks it step by step, and :func:`replay` checks every
+    replayed step against the recorded observations)."""
+    for g in range(model.ngeom):
+        if model.geom_type[g] == mujoco.mjtGeom.mjGEOM_PLANE and model.geom_size[g][0] < FLOOR:
+            scale = FLOOR / model.geom_size[g][0]
+            model.geom_size[g][:2] = FLOOR
+            if model.geom_matid[g] >= 0 and not model.mat_texuniform[model.geom_matid[g]]:
+                model.mat_texrepeat[model.geom_matid[g]] *= scale
+
+
 class Camera:
     """Off-screen renderer of one environment's body, with a camera that tracks its root body."""
 
@@ -46,6 +65,7 @@ class Camera:
         self.model, self.data = u.model, u.data
         self.model.vis.global_.offheight = max(self.model.vis.global_.offheight, size[0])
         self.model.vis.global_.offwidth = max(self.model.vis.global_.offwidth, size[1])
+        widen_floor(self.model)
         self.renderer = mujoco.Renderer(self.model, height=size[0], width=size[1])
         self.cam = mujoco.MjvCamera()
         self.cam.type = mujoco.mjtCamera.mjCAMERA_TRACKING
