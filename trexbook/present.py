@@ -92,29 +92,30 @@ def bold_beyond_control(display: pd.DataFrame, table: pd.DataFrame):
 
 
 def describe_control(table: pd.DataFrame) -> str:
-    """Which removals are beyond their size-matched random removals, and on which objectives, in which direction."""
+    """The size-matched random removals in one sentence: how many clusters move an objective beyond theirs (a
+    verdict up or down), each named with its ΔR(c), interval, the controls' mean and the objectives that move. A
+    ΔR(c) beyond the controls without an objective that moves is not named: a norm is no finding on its own."""
     if "beyond control" not in table:
         return ""
     comp = table[table.policy.str.match(r"c\d+$") & table.R1.notna()]
     if comp["beyond control"].isna().all():
         return "No random-removal control was trained for this cell."
-    lines = []
-    for _, r in comp.iterrows():
-        objs = [
-            f"R^{i} {'down' if r[f'dR{i}'] > 0 else 'up'}"
-            for i in objectives(r.index)
-            if r.get(f"dR{i} beyond control") is True
+    moving = {
+        r.policy: [
+            f"R^{i} {r[f'dR{i} verdict']}" for i in objectives(r.index) if r.get(f"dR{i} verdict") in ("up", "down")
         ]
-        what = "beyond control" if r["beyond control"] else "within what removing as much random data does"
-        lines.append(
-            f"{r.policy} ({int(r['size'])} sub-trajectories): ΔR {r.dR:.3f} [{r['dR lo']:.3f}, {r['dR hi']:.3f}] "
-            f"against {r['dR control']:.3f} for random removals of the same size, {what}"
-            + (f"; per objective beyond control: {', '.join(objs)}" if objs else "")
-            + "."
-        )
+        for _, r in comp.iterrows()
+    }
+    named = [
+        f"{r.policy} ({int(r['size'])} sub-trajectories, {', '.join(moving[r.policy])}): ΔR {r.dR:.3f} "
+        f"[{r['dR lo']:.3f}, {r['dR hi']:.3f}] against {r['dR control']:.3f}"
+        for _, r in comp.iterrows()
+        if moving[r.policy]
+    ]
+    text = f"Against random removals of the same size, {len(named)} of the {len(comp)} clusters move an objective"
+    text += (": " + "; ".join(named) + ".") if named else "."
     seeds = int(comp.seeds.iloc[0]) if "seeds" in comp else 1
-    note = "" if seeds > 1 else " With one proxy seed, training-seed variation is not in the intervals."
-    return " ".join(lines) + note
+    return text + ("" if seeds > 1 else " With one proxy seed, training-seed variation is not in the intervals.")
 
 
 def resample_sentence(resampled: pd.DataFrame) -> str:
