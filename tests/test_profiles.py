@@ -75,3 +75,20 @@ def test_the_validation_compares_two_methods_on_the_same_evidence():
     assert {(c.proxy_seeds, c.controls) for c in cfgs.values()} == {(3, 3)}
     a, b = cfgs["retrain"], cfgs["warm-start"]
     assert a.proxy == b.proxy and a.directory == b.directory
+
+
+def test_the_batch_computes_a_shared_record_once(monkeypatch, tmp_path):
+    """Under the full profile the retrained cells of seed 0 are both the headline's samples and the validation's
+    reference: the batch computes each once."""
+    from trexbook import batch, records
+
+    monkeypatch.setattr(records, "RECORDS", tmp_path)
+    jobs = batch.record_jobs("full", ["claims.ipynb", "validation.ipynb"])
+    folders = {records.folder(c, "full") for c in jobs}
+    assert len(jobs) == 27 + 18 and len(folders) < len(jobs)  # today's headline is the validation's reference
+    ran = []
+    monkeypatch.setattr(batch, "_record", lambda cfg, profile, env: ran.append(records.folder(cfg, profile)))
+    monkeypatch.setattr(batch, "_execute", lambda *a: None)
+    monkeypatch.setattr(batch, "record", lambda *a: 0)
+    batch.run("full", only=["validation.ipynb", "claims.ipynb"], book_dir=tmp_path / "book", force=True)
+    assert len(ran) == len(set(ran)) == len(folders)

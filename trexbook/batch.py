@@ -199,7 +199,8 @@ def run(
     first = [t for t in todo if t[0] == "pla.ipynb" or t[0] in CELL_FREE]
     then = [t for t in todo if t not in first]
     wanted = [] if recorded_only else record_jobs(profile, [t[0] for t in then], only)
-    missing = [job for job in wanted if not records.current(job, profile)]
+    missing = {records.folder(job, profile): job for job in wanted if not records.current(job, profile)}
+    missing = list(missing.values())  # a sample of seed 0 may be the validation's retrained cell: computed once
     with ThreadPoolExecutor(max_workers=max(1, workers)) as pool:
         for f in [pool.submit(_execute, *t, env) for t in first]:
             f.result()
