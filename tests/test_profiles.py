@@ -92,3 +92,16 @@ def test_the_batch_computes_a_shared_record_once(monkeypatch, tmp_path):
     monkeypatch.setattr(batch, "record", lambda *a: 0)
     batch.run("full", only=["validation.ipynb", "claims.ipynb"], book_dir=tmp_path / "book", force=True)
     assert len(ran) == len(set(ran)) == len(folders)
+
+
+def test_the_batch_computes_records_asked_for_without_a_notebook(monkeypatch, tmp_path):
+    """``--only validation-records`` computes the validation's records and runs no notebook."""
+    from trexbook import batch, records
+
+    monkeypatch.setattr(records, "RECORDS", tmp_path)
+    ran, executed = [], []
+    monkeypatch.setattr(batch, "_record", lambda cfg, profile, env: ran.append(cfg))
+    monkeypatch.setattr(batch, "_execute", lambda *a: executed.append(a))
+    monkeypatch.setattr(batch, "record", lambda *a: 0)
+    batch.run("full", only=["validation-records"], book_dir=tmp_path / "book")
+    assert len(ran) == 18 and {c.proxy_method for c in ran} == {"retrain", "warm-start"} and executed == []

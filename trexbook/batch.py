@@ -179,7 +179,8 @@ def run(
             print(f"[book] {rel}: up to date, skipped")
             continue
         todo.append((template, book_dir / rel, params, key))
-    if not todo:
+    asked = bool(only) and bool({"records", "validation-records"} & set(only))  # records without a notebook
+    if not todo and not asked:
         print(f"[book] every notebook in {book_dir} is up to date; `python -m trexbook --force` re-runs them")
         return
     env = {
