@@ -49,16 +49,22 @@ def test_late_frames_show_the_whole_body(env):
         assert share >= 0.02 and not on_border
 
 
-@pytest.mark.parametrize("env", sorted(ACT_DIM))
-def test_camera_follows_a_body_far_from_the_origin(env):
+def _segmentation_at(env: str, dx: float) -> np.ndarray:
+    """The body-id frame of ``env`` reset and moved ``dx`` metres along x."""
     cam = render.Camera(env, (120, 160))
     cam.env.reset(seed=0)
     u = cam.env.unwrapped
     qpos = u.data.qpos.copy()
-    qpos[0] += 40.0
+    qpos[0] += dx
     u.set_state(qpos, u.data.qvel)
-    share, on_border = render.body_share(cam.render(segmentation=True))
+    frame = cam.render(segmentation=True)
     cam.close()
+    return frame
+
+
+@pytest.mark.parametrize("env", sorted(ACT_DIM))
+def test_camera_follows_a_body_far_from_the_origin(env):
+    share, on_border = render.body_share(_segmentation_at(env, 40.0))
     assert share >= 0.02 and not on_border
 
 
@@ -94,14 +100,7 @@ def test_a_strip_puts_the_frames_side_by_side_whole():
 def test_the_floor_is_in_view_far_from_the_origin_and_the_dynamics_do_not_change(env):
     """100 m from the origin (past the models' 40 m floors) the floor still fills a good part of the frame; the
     widened model steps exactly as the environment's own does."""
-    cam = render.Camera(env, (120, 160))
-    cam.env.reset(seed=0)
-    u = cam.env.unwrapped
-    qpos = u.data.qpos.copy()
-    qpos[0] += 100.0
-    u.set_state(qpos, u.data.qvel)
-    floor = float((cam.render(segmentation=True) == 0).mean())  # the world body: the floor
-    cam.close()
+    floor = float((_segmentation_at(env, 100.0) == 0).mean())  # the world body: the floor
     assert floor >= 0.1
     from trex_core import envs
 
