@@ -215,13 +215,13 @@ def run(
     record(profile, book_dir)
 
 
-def cell_results(env: str, preference, profile: str | None = None) -> dict:
+def cell_results(env: str, preference, profile: str | None = None, res=None) -> dict:
     """What a cell computed, recorded in its executed notebook (so the README's blocks are generated from the
     committed book, not from a cache): its table, the table of its first training run alone (the paper's kind of
     evidence) and its stages' wall times when they were computed."""
     from trex_core import attribution
 
-    res = load_cell(env, preference, profile)
+    res = load_cell(env, preference, profile) if res is None else res
     return {
         "table": res.table.to_csv(index=False),
         "single_run_table": attribution.single_run_table(res).to_csv(index=False),
@@ -329,14 +329,14 @@ def _execute(template: str, target: Path, params: dict, key: str, env: dict) -> 
     nb = json.loads(tmp.read_text())
     if template == "pla.ipynb":
         title(nb, params)
-        res = load_cell(params["env"], params["preference"], params["profile"])
+        res = load_cell(params["env"], params["preference"], params["profile"])  # read once, used thrice
         records.save(res, params["profile"])
-        data = (
-            target.parent.parent / "data" / f"{target.stem}.csv"
-        )  # the page's table, linked from it (present.data_link)
+        data = target.parent.parent / "data" / f"{target.stem}.csv"  # linked from the page (present.data_link)
         data.parent.mkdir(exist_ok=True)
         res.table.to_csv(data, index=False)
-    results = _results(template, params, params["profile"])
+        results = cell_results(params["env"], params["preference"], params["profile"], res)
+    else:
+        results = _results(template, params, params["profile"])
     results = {} if results is None else {"results": results}
     nb["metadata"]["trex"] = results | {
         "key": key,
