@@ -10,6 +10,8 @@ html:
   use_issues_button: false
 sphinx:
   extra_extensions: ["sphinx-mathjax-offline"]  # MathJax served from the book itself, not a CDN
+  local_extensions:
+    bokeh_js: _ext  # BokehJS served from the book itself, for the cluster browsers
   config:
     suppress_warnings: ["mystnb.unknown_mime_type"]
     html_show_copyright: false

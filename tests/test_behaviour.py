@@ -176,3 +176,23 @@ def test_the_curriculum_concentrates_the_preferences_at_the_centre():
     env.concentration = 1.0
     uniform = [env.reset(seed=i)[0][-2] for i in range(200)]
     assert np.std(near) < 0.1 < np.std(uniform) and abs(np.mean(near) - 0.5) < 0.03
+
+
+def test_a_curriculum_from_a_corner_starts_there_and_ends_uniform(tmp_path):
+    """The Hopper's recipe: forward speed first. α = (c n m)^(1 - f): at the start the mean preference is the
+    centre m, at the curriculum's end every α_i is 1; a centre that does not fit the body's objectives is an error
+    before any training."""
+    from trex_core import envs
+    from trex_core.behaviour import ppo as ppo_learner
+
+    cur = PPOConfig(steps=1000, curriculum=0.5, curriculum_centre=(0.8, 0.1, 0.1))
+    start = cur.concentration(0, 3)
+    np.testing.assert_allclose(start / start.sum(), [0.8, 0.1, 0.1])
+    np.testing.assert_allclose(cur.concentration(500, 3), 1.0)
+    env = PreferenceConditioned(envs.make("mo-hopper-v5"), seed=0)
+    env.concentration = start
+    w = np.array([env.reset(seed=i)[0][-3:] for i in range(200)])
+    assert abs(w[:, 0].mean() - 0.8) < 0.03 and w[:, 0].min() > 0.5
+    with pytest.raises(ValueError, match=r"curriculum_centre \(0\.8, 0\.1, 0\.1\): expected 2 positive weights"):
+        ppo_learner.train("swimmer", cur, 0, {}, tmp_path / "run")
+    assert not (tmp_path / "run").exists()

@@ -47,3 +47,20 @@ def test_population_table_names_the_policy_used_at_each_paper_preference():
     # (0.25, 0.75): 112.5 vs 120 -> the ω=(0.5, 0.5) policy; the one trained at (1, 0) is never used
     assert list(t["acts at the paper's ω"]) == ["", "(0.25, 0.75), (0.5, 0.5), (0.75, 0.25)", ""]
     assert quality.population({"training": {"behaviour_population": None}}) is None
+
+
+def test_controllability_is_the_rank_correlation_of_each_weight_with_its_return():
+    """A three-objective grid where R^1 follows w_1 exactly, R^2 runs against w_2 and R^3 ignores w_3 (constant
+    but for one preference); the paper's rows are left out of the grid."""
+    import itertools
+
+    grid = [(a / 4, b / 4, 1 - (a + b) / 4) for a, b in itertools.product(range(5), repeat=2) if a + b <= 4]
+    ev = [
+        {"w1": w1, "w2": w2, "w3": w3, "R1": 100 * w1, "R2": -w2, "R3": float(i == 0), "paper": False}
+        for i, (w1, w2, w3) in enumerate(grid)
+    ]
+    ev.append({"w1": 1.0, "w2": 0.0, "w3": 0.0, "R1": -1e6, "R2": 0.0, "R3": 0.0, "paper": True})
+    c = quality.controllability({"mo-hopper-v5": {"evaluation": ev}}).set_index("objective")
+    rho = c["rank correlation of w_i and R^i"]
+    assert rho[1] == pytest.approx(1.0) and rho[2] == pytest.approx(-1.0) and abs(rho[3]) < 0.8
+    assert list(c[f"at least {quality.CONTROL:g}"]) == [True, False, False] and set(c.preferences) == {len(grid)}

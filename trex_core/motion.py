@@ -26,31 +26,38 @@ COLUMNS = {
 }
 
 
-def descriptors(episodes, segments, labels: np.ndarray, body: str | None = None):
-    """What tells the clusters apart, one row per cluster: its size; each objective's mean reward per step; the
-    action energy Σ a² per step; the body's observation columns of :data:`COLUMNS` (angles in degrees); where in
-    their episodes its sub-trajectories lie (mean first step); the share of ε-random actions in them; and the share
-    that contain their episode's early end (a fall, a flip)."""
+def member_descriptors(episodes, segments, body: str | None = None):
+    """What each sub-trajectory of D_k does, one row per sub-trajectory: its episode and first step; each
+    objective's mean reward per step; the action energy Σ a² per step; the body's observation columns of
+    :data:`COLUMNS` (angles in degrees); the share of ε-random actions in it; and whether it contains its episode's
+    early end (a fall, a flip)."""
     import pandas as pd
 
-    labels = np.asarray(labels)
     length = segments.obs.shape[1]
     T = episodes.obs.shape[1]
     steps = segments.start[:, None] + np.arange(length)
     random = episodes.random[segments.episode[:, None], np.minimum(steps, T - 1)]
     ends = (segments.start + length >= episodes.lengths[segments.episode]) & (episodes.lengths[segments.episode] < T)
-    rows = []
-    for c in range(int(labels.max()) + 1):
-        m = labels == c
-        row = {"cluster": f"c{c}", "size": int(m.sum())}
-        for i in range(segments.rewards.shape[-1]):
-            row[f"R^{i + 1} per step"] = float(segments.rewards[m, :, i].mean())
-        row["action energy"] = float((segments.actions[m] ** 2).sum(-1).mean())
-        for name, col in COLUMNS.get(body or "", {}).items():
-            v = segments.obs[m, :, col]
-            row[name] = float(np.degrees(v).mean() if "°" in name else v.mean())
-        row["mean first step"] = float(segments.start[m].mean())
-        row["random actions"] = float(random[m].mean())
-        row["ends its episode"] = float(ends[m].mean())
-        rows.append(row)
-    return pd.DataFrame(rows)
+    out = {"episode": segments.episode.astype(int), "first step": segments.start.astype(int)}
+    for i in range(segments.rewards.shape[-1]):
+        out[f"R^{i + 1} per step"] = segments.rewards[..., i].mean(1, dtype=np.float64)
+    out["action energy"] = (segments.actions.astype(np.float64) ** 2).sum(-1).mean(1)
+    for name, col in COLUMNS.get(body or "", {}).items():
+        v = segments.obs[:, :, col].astype(np.float64)
+        out[name] = np.degrees(v).mean(1) if "°" in name else v.mean(1)
+    out["random actions"] = random.mean(1, dtype=np.float64)
+    out["ends its episode"] = ends.astype(float)
+    return pd.DataFrame(out)
+
+
+def descriptors(episodes, segments, labels: np.ndarray, body: str | None = None):
+    """What tells the clusters apart, one row per cluster: its size and the means of :func:`member_descriptors`
+    over its sub-trajectories (where in their episodes they lie: the mean first step)."""
+    members = member_descriptors(episodes, segments, body)
+    members = members.drop(columns="episode").rename(columns={"first step": "mean first step"})
+    first = members.pop("mean first step")
+    members.insert(len(members.columns) - 2, "mean first step", first.astype(float))
+    table = members.groupby(np.asarray(labels)).mean()
+    table.insert(0, "size", np.bincount(labels))
+    table.insert(0, "cluster", [f"c{c}" for c in table.index])
+    return table.reset_index(drop=True)

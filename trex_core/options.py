@@ -36,9 +36,14 @@ def add_fields(parser, cls, prefix: str = "", skip=(), defaults=None, decided_by
         default = f.default if f.default is not dataclasses.MISSING else None
         if defaults is not None:
             default = getattr(defaults, f.name)
-        kind = {"int": int, "float": float, "str": str, "bool": _bool, "tuple[int, ...]": int}.get(
-            str(f.type).split(" |")[0]
-        )
+        kind = {
+            "int": int,
+            "float": float,
+            "str": str,
+            "bool": _bool,
+            "tuple[int, ...]": int,
+            "tuple[float, ...]": float,
+        }.get(str(f.type).split(" |")[0])
         if kind is None:
             continue
         shown = f"{decided_by}, else {default}" if decided_by else default

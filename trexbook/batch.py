@@ -121,7 +121,8 @@ def stage_tree(dest: Path) -> Path:
     (dest / "book").mkdir(parents=True, exist_ok=True)
     for f in ("_config.yml", "_toc.yml"):
         shutil.copy(ROOT / f, dest / f)
-    shutil.copytree(ROOT / "_static", dest / "_static", dirs_exist_ok=True)
+    for d in ("_static", "_ext"):
+        shutil.copytree(ROOT / d, dest / d, dirs_exist_ok=True)
     for f in (ROOT / "book").glob("*.md"):
         shutil.copy(f, dest / "book" / f.name)
     return dest / "book"

@@ -1,7 +1,7 @@
 """Open a built book in headless Chromium and check that its pages load, every image loads, nothing is loaded
 from outside the book (scripts, stylesheets, fonts, images), every formula is typeset, no table or image is wider
-than the page's content column at a 1400 px window, no image is cropped to fit its box, and every cell page links
-its table as CSV.
+than the page's content column at a 1400 px window, no image is cropped to fit its box, every cell page links its
+table as CSV, and a click on a cluster browser's point shows that sub-trajectory's frames.
 
     python -m trexbook.checkbook _build/html [--pages book/tables.html ...]
 
@@ -10,7 +10,9 @@ the same origin loads it in an iframe, waits, and writes into its own DOM
 how many ``<img>`` the page has and which ones have ``naturalWidth == 0``, the addresses of what the page
 loads from another origin (its elements' sources and the browser's resource timing), how many of its
 formulas MathJax left untypeset, the visible tables and images wider than the ``<article>``, the images whose box
-crops them (``object-fit: cover`` at another aspect ratio), and its links to ``.csv`` files.
+crops them (``object-fit: cover`` at another aspect ratio), and its links to ``.csv`` files; then it clicks the
+first bold point of every cluster browser (:mod:`trexbook.browser`) and counts the browsers whose panel then shows
+a loaded image of frames.
 Chromium's ``--dump-dom`` prints that DOM, which is parsed here.
 """
 
@@ -64,6 +66,35 @@ function report() {{
   var raw = Array.from(math).filter(function (e) {{ return !e.querySelector("mjx-container"); }}).length;
   var res = {{title: d.title, images: imgs.length, broken: bad, external: Array.from(new Set(external)),
              math: math.length, untypeset: raw, wide: wide, cropped: cropped, csv: csv}};
+  browsers(w, d, res);
+}}
+function browsers(w, d, res) {{  // click the first bold point of every cluster browser; its frames must appear
+  var boxes = Array.from(d.querySelectorAll(".trex-browser"));
+  res.browsers = boxes.length; res.browsers_showing_frames = 0;
+  if (!boxes.length) {{ done(res); return; }}
+  try {{
+    var plots = Array.from(w.Bokeh.index.roots).filter(function (v) {{ return v.model.type == "Figure"; }});
+    boxes.forEach(function (box) {{
+      var pv = plots.find(function (v) {{ return box.contains(v.el); }});
+      var gv = pv && Array.from(pv.renderer_views.values()).find(function (r) {{
+        return r.model.data_source && r.model.data_source.data.img; }});
+      if (!gv) {{ return; }}
+      var ev = pv.canvas_view.events_el, b = ev.getBoundingClientRect();
+      var o = {{bubbles: true, cancelable: true, composed: true, clientX: b.left + gv.glyph.sx[0],
+               clientY: b.top + gv.glyph.sy[0], pointerId: 1, pointerType: "mouse", isPrimary: true, buttons: 1}};
+      ev.dispatchEvent(new w.PointerEvent("pointerdown", o));
+      ev.dispatchEvent(new w.PointerEvent("pointerup", Object.assign({{}}, o, {{buttons: 0}})));
+    }});
+  }} catch (e) {{ res.browser_error = String(e); }}
+  setTimeout(function () {{
+    res.browsers_showing_frames = boxes.filter(function (box) {{
+      var img = box.querySelector(".trex-panel img");
+      return img && img.complete && img.naturalWidth > 0;
+    }}).length;
+    done(res);
+  }}, 700);
+}}
+function done(res) {{
   document.getElementById("out").textContent = "RESULT" + JSON.stringify(res) + "END";
 }}
 f.onload = function () {{
@@ -155,6 +186,7 @@ def main(argv=None) -> int:
         print(f"FAIL pages with the same title: {sorted({t for t in titles if titles.count(t) > 1})}")
     for page, r in res.items():
         bad = "error" in r or r["broken"] or r["external"] or r["untypeset"] or r["wide"] or r["cropped"]
+        bad = bad or r.get("browsers_showing_frames", 0) < r.get("browsers", 0)
         bad = bad or ("cells/" in page and (r["images"] < a.min_images or r["csv"] < 1))
         failed |= bool(bad)
         print(f"{'FAIL' if bad else 'ok  '} {page}: {r}")

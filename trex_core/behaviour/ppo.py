@@ -65,13 +65,22 @@ class PPOConfig:
     0: uniform from the start."""
     curriculum_concentration: float = 20.0
     """The Dirichlet concentration c at the start of the curriculum (20: w1 within 0.5 ± 0.08 for 2 objectives)."""
+    curriculum_centre: tuple[float, ...] | None = None
+    """Where the curriculum starts: the mean preference m of its first Dirichlet, one positive weight per objective
+    (None: the simplex's centre). Each α_i = (c n m_i)^(1 - f) falls to 1 as the curriculum's fraction f of its
+    budget passes. A corner first (the Hopper's forward speed, where its balanced preferences pay most for
+    standing still) lets a gait be learnt where it pays before the policy meets the preferences where it does not."""
 
-    def concentration(self, step: int) -> float:
-        """The Dirichlet concentration of the preference curriculum at training step ``step`` (1: uniform)."""
-        if not self.curriculum:
-            return 1.0
-        frac = min(1.0, step / (self.curriculum * self.steps))
-        return float(self.curriculum_concentration ** (1.0 - frac))
+    def concentration(self, step: int, n_obj: int | None = None) -> float | np.ndarray:
+        """The Dirichlet concentration of the preference curriculum at training step ``step`` (1: uniform): one
+        number, or with :attr:`curriculum_centre` one per objective (``n_obj`` of them)."""
+        frac = min(1.0, step / (self.curriculum * self.steps)) if self.curriculum else 1.0
+        if self.curriculum_centre is None:
+            return float(self.curriculum_concentration ** (1.0 - frac)) if self.curriculum else 1.0
+        m = np.asarray(self.curriculum_centre, float)
+        if n_obj is not None and (len(m) != n_obj or (m <= 0).any()):
+            raise ValueError(f"curriculum_centre {self.curriculum_centre}: expected {n_obj} positive weights")
+        return (self.curriculum_concentration * len(m) * m / m.sum()) ** (1.0 - frac)
 
 
 class GaussianPolicy(ExportedPolicy):
@@ -113,9 +122,9 @@ class GaussianPolicy(ExportedPolicy):
 
 class PreferenceConditioned(gym.Wrapper):
     """A multi-objective environment as the single-objective one PPO trains on: at every reset a preference
-    ω ~ Dirichlet(concentration) (uniform on the simplex at 1) is drawn (seeded); the observation is s ⊕ ω and
-    the reward ω·r. With ``terminate_unhealthy``, an episode also ends when the body is unhealthy
-    (``unwrapped.is_healthy``), for training only."""
+    ω ~ Dirichlet(concentration) (uniform on the simplex at 1; one number or one per objective) is drawn
+    (seeded); the observation is s ⊕ ω and the reward ω·r. With ``terminate_unhealthy``, an episode also ends when
+    the body is unhealthy (``unwrapped.is_healthy``), for training only."""
 
     def __init__(self, env: gym.Env, seed=0, terminate_unhealthy: bool = True):
         super().__init__(env)
@@ -130,7 +139,8 @@ class PreferenceConditioned(gym.Wrapper):
 
     def reset(self, **kwargs):
         obs, info = self.env.reset(**kwargs)
-        self.w = self.rng.dirichlet(np.full(self.n_obj, self.concentration)).astype(np.float32)
+        alpha = np.broadcast_to(np.asarray(self.concentration, np.float64), (self.n_obj,))
+        self.w = self.rng.dirichlet(alpha).astype(np.float32)
         return np.concatenate([obs, self.w]).astype(np.float32), info
 
     def step(self, action):
@@ -149,6 +159,8 @@ def train(env: str, s: PPOConfig, seed: int, key: dict, out_dir: Path) -> Gaussi
         from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
     except ImportError as e:  # pragma: no cover - depends on the optional extra
         raise ImportError("training a PPO behaviour policy needs stable-baselines3: pip install '.[experts]'") from e
+    n_obj = envs.spec(env).n_obj
+    s.concentration(0, n_obj)  # a curriculum centre that does not fit the objectives: an error before any work
     out_dir.mkdir(parents=True, exist_ok=True)
     final, resume, norm_path = out_dir / "behaviour.pt", out_dir / "ppo_resume.zip", out_dir / "ppo_norm.npz"
     log_path, best_path = out_dir / "behaviour.json", out_dir / "behaviour_best.pt"
@@ -191,7 +203,7 @@ def train(env: str, s: PPOConfig, seed: int, key: dict, out_dir: Path) -> Gaussi
         n = min(chunk, s.steps - meta["step"])
         t0 = time.time()
         for e in norm.venv.envs:
-            e.concentration = s.concentration(meta["step"])
+            e.concentration = s.concentration(meta["step"], n_obj)
         model.learn(n, reset_num_timesteps=False)
         meta["step"] += n
         meta["wall_s"] += time.time() - t0

@@ -1,5 +1,6 @@
 """How good a shipped expert is, from its card: its returns at the paper's preferences against the paper's
-expert, the bar it must meet, its front's response to ω, its hypervolume beside PEDA's, and an ARS population.
+expert, the bar it must meet, its front's response to ω, how each objective's return follows its weight
+(controllability), its hypervolume beside PEDA's, and an ARS population.
 
 The experts chapter and the README's expert table are built from these (``trexbook.generated`` in the checkout).
 """
@@ -151,6 +152,36 @@ def describe_response(resp: pd.DataFrame) -> str:
             how = "does not respond to ω" if len(what) == 2 else "responds to ω on one objective only"
             out.append(f"the {r.env} expert {how} ({why}; R^1 {r1[0]:.0f} → {r1[-1]:.0f})")
     return "Across ω = (0.25, 0.75), (0.5, 0.5), (0.75, 0.25): " + "; ".join(out) + "."
+
+
+#: the least rank correlation of w_i with R^i over an expert's evaluation grid for objective i to count as
+#: controllable (:func:`controllability`)
+CONTROL = 0.8
+
+
+def controllability(cards: dict[str, dict]) -> pd.DataFrame:
+    """Does each objective's return rise with its weight? Per expert and objective i, Spearman's rank correlation
+    of w_i with R^i over the card's evaluation grid (the Das-Dennis preferences; the paper's three left out, so no
+    preference counts twice), and whether it reaches :data:`CONTROL`."""
+    from scipy.stats import spearmanr
+
+    rows = []
+    for env, card in cards.items():
+        ev = pd.DataFrame(card["evaluation"])
+        ev = ev[~ev.paper]
+        n_obj = sum(1 for c in ev.columns if c.startswith("w") and c[1:].isdigit())
+        for i in range(1, n_obj + 1):
+            rho = float(spearmanr(ev[f"w{i}"], ev[f"R{i}"]).statistic)
+            rows.append(
+                {
+                    "env": paper.NAMES.get(env, env),
+                    "objective": i,
+                    "preferences": len(ev),
+                    "rank correlation of w_i and R^i": rho,
+                    f"at least {CONTROL:g}": rho >= CONTROL,
+                }
+            )
+    return pd.DataFrame(rows)
 
 
 def population(card: dict) -> pd.DataFrame | None:

@@ -76,6 +76,13 @@ class ExpertConfig:
 RECIPES: dict[str, dict] = {
     "halfcheetah": {"behaviour": {"learner": "ppo", "ppo": {"curriculum": 0.5}}},
     "ant": {"behaviour": {"learner": "ppo"}},
+    # balanced and energy-weighted preferences pay most for standing still; forward speed first, then all of them
+    "mo-hopper-v5": {
+        "behaviour": {
+            "learner": "ppo",
+            "ppo": {"steps": 3_072_000, "curriculum": 0.5, "curriculum_centre": (0.8, 0.1, 0.1)},
+        }
+    },
     "swimmer": {
         "behaviour": {"learner": "ars", "capql": {"gamma": 0.9999}, "ppo": {"gamma": 0.9999}},
         # a candidate every 250 steps scored on 5 episodes per probe preference: with one episode every 500 steps
