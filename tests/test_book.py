@@ -98,6 +98,7 @@ def test_pages_and_images_load(html):
         if page.startswith("book/cells/"):
             assert r["images"] >= 4, (page, r)  # figures + a strip and a GIF per cluster
             assert r["csv"] >= 1, (page, r)  # the cell's table, to take away
+            assert r["browsers"] == 1 and r["browsers_showing_frames"] == 1, (page, r)  # a click shows frames
     assert res["book/method.html"]["math"] > 10  # the method page's formulas, typeset
     titles = [r["title"] for r in res.values()]
     assert len(set(titles)) == len(titles), (

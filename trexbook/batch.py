@@ -30,8 +30,9 @@ from .profiles import (
     load_cell,
     pref_tag,
     profile_name,
-    sampled,
+    samples,
 )
+from .results import cell_results, notebook_results
 
 
 def jobs() -> list[tuple[str, Path, dict]]:
@@ -95,12 +96,6 @@ def recorded(profile: str | None = None) -> list[str]:
         for c in record_jobs(profile, ["claims.ipynb", "validation.ipynb"])
         if records.current(c, profile)
     ]
-
-
-def samples(profile: str | None = None) -> list[tuple[str, tuple, int]]:
-    """(env, preference, sampling seed) of every recorded attribution the summary chapters read: the nine paper
-    cells on each of the profile's samples of D_k (seed 0's is computed by the cell's page)."""
-    return [(env, w, s) for s in range(SAMPLES[profile_name(profile)][0]) for env, w in sampled(profile, s)]
 
 
 def default_tree(profile: str | None) -> Path | None:
@@ -216,64 +211,9 @@ def run(
     record(profile, book_dir)
 
 
-def cell_results(env: str, preference, profile: str | None = None, res=None) -> dict:
-    """What a cell computed, recorded in its executed notebook (so the README's blocks are generated from the
-    committed book, not from a cache): its table, the table of its first training run alone (the paper's kind of
-    evidence) and its stages' wall times when they were computed."""
-    from trex_core import attribution
-
-    res = load_cell(env, preference, profile) if res is None else res
-    return {
-        "table": res.table.to_csv(index=False),
-        "single_run_table": attribution.single_run_table(res).to_csv(index=False),
-        "timings": res.timings,
-    }
-
-
-def stability_results(profile: str | None = None) -> dict:
-    """What the samples of D_k without a page cost, recorded in the stability chapter's executed notebook: each
-    one's stage wall times when it was computed ({"halfcheetah 0.5;0.5 seed1": {stage: s}}, from the records)."""
-    from .profiles import load_record
-
-    return {
-        "timings": {
-            f"{env} {paper.tag(w)} seed{s}": load_record(env, w, profile, s).timings
-            for env, w, s in samples(profile)
-            if s > 0
-        }
-    }
-
-
-def validation_results(profile: str | None = None) -> dict:
-    """What the validation page computed, recorded in its executed notebook: the agreement of warm starts with
-    retraining (:func:`trex_core.agreement.agreement`) over the paper's cells recorded both ways, and how many."""
-    from trex_core import agreement
-
-    from .profiles import validation_configs
-
-    tables, name = {"retrain": {}, "warm-start": {}}, profile_name(profile)
-    for env in paper.ENVS:
-        for w in paper.PREFERENCES:
-            cfgs = validation_configs(env, w, profile)
-            if all(records.current(c, name) for c in cfgs.values()):  # the cells recorded both ways so far
-                for m, cfg in cfgs.items():
-                    tables[m][(env, paper.tag(w))] = records.load(cfg, name).table
-    return {"agreement": agreement.agreement(tables["retrain"], tables["warm-start"]), "cells": len(tables["retrain"])}
-
-
-def _results(template: str, params: dict, profile: str) -> dict | None:
-    """What a notebook records of its computation (:func:`cell_results`, :func:`stability_results`), if anything."""
-    if template == "pla.ipynb":
-        return cell_results(params["env"], params["preference"], profile)
-    if template == "stability.ipynb":
-        return stability_results(profile)
-    if template == "validation.ipynb":
-        return validation_results(profile)
-    return None
-
-
 def record(profile: str | None = None, book_dir: Path | None = None) -> int:
-    """Add what each executed, up-to-date notebook computed (:func:`_results`) where it lacks it; returns how many."""
+    """Add what each executed, up-to-date notebook computed (:func:`trexbook.results.notebook_results`) where it
+    lacks it; returns how many."""
     profile, book_dir = profile_name(profile), Path(book_dir or ROOT / "book")
     n = 0
     for (template, rel, params), key in zip(jobs(), keys(profile)):
@@ -281,7 +221,7 @@ def record(profile: str | None = None, book_dir: Path | None = None) -> int:
         if not path.exists() or _recorded_key(path) != key:
             continue
         nb = json.loads(path.read_text())
-        if "results" in nb["metadata"]["trex"] or (results := _results(template, params, profile)) is None:
+        if "results" in nb["metadata"]["trex"] or (results := notebook_results(template, params, profile)) is None:
             continue
         nb["metadata"]["trex"]["results"] = results
         path.write_text(json.dumps(nb, indent=1))
@@ -337,7 +277,7 @@ def _execute(template: str, target: Path, params: dict, key: str, env: dict) -> 
         res.table.to_csv(data, index=False)
         results = cell_results(params["env"], params["preference"], params["profile"], res)
     else:
-        results = _results(template, params, params["profile"])
+        results = notebook_results(template, params, params["profile"])
     results = {} if results is None else {"results": results}
     nb["metadata"]["trex"] = results | {
         "key": key,

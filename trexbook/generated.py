@@ -145,7 +145,7 @@ def _recorded(book_dir: Path | None = None):
 
 def recorded_cells(book_dir: Path | None = None) -> dict[tuple[str, str], dict]:
     """The results each executed, up-to-date cell notebook of the paper's nine recorded
-    (:func:`trexbook.batch.cell_results`): {(env, "w1;w2"): {"table", "single_run_table", "timings"}}."""
+    (:func:`trexbook.results.cell_results`): {(env, "w1;w2"): {"table", "single_run_table", "timings"}}."""
     import io
 
     return {

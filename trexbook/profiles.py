@@ -159,6 +159,12 @@ def validation_configs(env: str, preference, profile: str | None = None) -> dict
     return {m: replace(base, proxy_method=m, **given) for m in ("retrain", "warm-start")}
 
 
+def samples(profile: str | None = None) -> list[tuple[str, tuple, int]]:
+    """(env, preference, sampling seed) of every recorded attribution the summary chapters read: the nine paper
+    cells on each of the profile's samples of D_k (seed 0's is computed by the cell's page)."""
+    return [(env, w, s) for s in range(SAMPLES[profile_name(profile)][0]) for env, w in sampled(profile, s)]
+
+
 def load_cell(env: str, preference, profile: str | None = None):
     """The caches of one of the book's cells, read only (:func:`trex_core.pipeline.load_cell`: D_k, its
     sub-trajectories, every proxy's returns), for a page that needs more than the cell's record (its motion, its
