@@ -13,7 +13,7 @@ Every proxy is a MODT(P) of the same size and budget trained on a part of D_k
 All of them share one :class:`~trex_core.training.Conditioning` (state
 normalisation and target-return regression) fitted once on all of D_k, as the
 authors' code does, so removing a cluster changes the proxy's training data
-only. Replicate s is trained with seed ``proxy.seed + 1000 s``. Each proxy is
+only. Replicate s is trained with seed ``seeding.derive("replicate", proxy.seed, s)``. Each proxy is
 its own cached item of the cell's ``policies`` stage (checkpoint and report
 returns), so a killed cell keeps every finished proxy.
 

@@ -30,7 +30,7 @@ class SampleConfig:
     T: int = 500
     """Maximum episode length."""
     seed: int = 0
-    """Episode j is reset with seed + j; the ε draws use seed as well."""
+    """Episode j is reset with seed + j (:func:`trex_core.seeding.episode_seeds`); the ε draws use seed as well."""
 
 
 @dataclass
