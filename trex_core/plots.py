@@ -8,6 +8,7 @@ import matplotlib.pyplot as plt
 import numpy as np
 import pandas as pd
 
+from . import paper
 from .clustering import Clusters
 
 
@@ -154,21 +155,22 @@ def effects(df: pd.DataFrame, ax=None, title: str = "", legend: bool = True):
 def controllability(cards: dict[str, dict], names: dict[str, str] | None = None):
     """Each expert's R^i against its weight w_i over the card's evaluation grid, one row per expert, one panel per
     objective, with the rank correlation in the panel's title (:func:`trex_core.experts.quality.controllability`)."""
-    from scipy.stats import spearmanr
+    from .experts.quality import controllability as table
 
-    evs = {env: pd.DataFrame(card["evaluation"]).query("~paper") for env, card in cards.items()}
-    n = {env: sum(1 for c in ev.columns if c[0] == "w" and c[1:].isdigit()) for env, ev in evs.items()}
-    cols = max(n.values(), default=1)
-    fig, axes = plt.subplots(len(evs), cols, figsize=(3.2 * cols, 2.4 * len(evs)), layout="constrained", squeeze=False)
-    for row, (env, ev) in zip(axes, evs.items()):
+    rho = table(cards).groupby("env")
+    cols = int(rho.size().max()) if cards else 1
+    size = (3.2 * cols, 2.4 * len(cards))
+    fig, axes = plt.subplots(len(cards), cols, figsize=size, layout="constrained", squeeze=False)
+    for row, (env, card) in zip(axes, cards.items()):
+        ev = pd.DataFrame(card["evaluation"]).query("~paper")
+        mine = rho.get_group(paper.NAMES.get(env, env)).set_index("objective")["rank correlation of w_i and R^i"]
         for i, ax in enumerate(row, start=1):
-            if i > n[env]:
+            if i not in mine.index:
                 ax.set_visible(False)
                 continue
             ax.scatter(ev[f"w{i}"], ev[f"R{i}"], s=10, color=f"C{i - 1}")
-            rho = spearmanr(ev[f"w{i}"], ev[f"R{i}"]).statistic
             name = (names or {}).get(env, env)
-            ax.set(xlabel=f"$w_{i}$", ylabel=f"$R^{i}$", title=f"{name}: ρ = {rho:.2f}")
+            ax.set(xlabel=f"$w_{i}$", ylabel=f"$R^{i}$", title=f"{name}: ρ = {mine[i]:.2f}")
             ax.title.set_fontsize(9)
     return fig
 

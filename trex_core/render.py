@@ -111,15 +111,18 @@ def replay(
     size=(240, 320),
     every: int = 1,
     segmentation: bool = False,
+    offsets=None,
 ) -> np.ndarray:
-    """Frames of steps [start, start + length) of one episode of D_k: RGB (n, H, W, 3), or with ``segmentation``
-    the body id of every pixel (n, H, W). Raises a RuntimeError if the replay leaves the recorded episode."""
+    """Frames of steps [start, start + length) of one episode of D_k, every ``every``-th (or only those at
+    ``offsets`` from ``start``): RGB (n, H, W, 3), or with ``segmentation`` the body id of every pixel (n, H, W).
+    Raises a RuntimeError if the replay leaves the recorded episode."""
+    wanted = set(range(0, length, every) if offsets is None else (int(o) for o in offsets))
     cam = Camera(episodes.env_id, size)
     obs, _ = cam.env.reset(seed=int(episodes.seeds[episode]))
     frames = []
     try:
         for t in range(start + length):
-            if t >= start and (t - start) % every == 0:
+            if t - start in wanted:
                 frames.append(cam.render(segmentation))
             if not np.allclose(obs, episodes.obs[episode, t], atol=1e-4):
                 raise RuntimeError(f"replay of episode {episode} diverged from the recorded observations at step {t}")
@@ -130,10 +133,10 @@ def replay(
 
 
 def segment_frames(
-    episodes: Episodes, episode: int, start: int, length: int, size=(240, 320), every: int = 1
+    episodes: Episodes, episode: int, start: int, length: int, size=(240, 320), every: int = 1, offsets=None
 ) -> np.ndarray:
-    """RGB frames (n, H, W, 3) of steps [start, start + length) of one episode of D_k."""
-    return replay(episodes, episode, start, length, size, every)
+    """RGB frames (n, H, W, 3) of steps [start, start + length) of one episode of D_k (:func:`replay`)."""
+    return replay(episodes, episode, start, length, size, every, offsets=offsets)
 
 
 def label(frames: np.ndarray, steps) -> np.ndarray:

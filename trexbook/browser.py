@@ -50,7 +50,7 @@ def frames_uri(episodes, episode: int, start: int, length: int, frames: int = 3,
     from trex_core import render
 
     pick = np.unique(np.linspace(0, length - 1, frames).round().astype(int))
-    shot = render.segment_frames(episodes, episode, start, length, size=size)[pick]
+    shot = render.segment_frames(episodes, episode, start, length, size=size, offsets=pick)
     return jpeg_uri(render.strip(render.label(shot, start + pick)))
 
 
