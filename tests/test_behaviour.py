@@ -69,9 +69,9 @@ def test_population_policy_acts_with_the_policy_best_for_the_preference():
     np.testing.assert_allclose(q(obs, w), p(obs, w))
 
 
-def test_ars_population_trains_resumes_and_refuses_other_settings(tmp_path):
-    pop = behaviour.train(TINY_ARS, tmp_path)
-    meta = artifacts.load_json(tmp_path / "behaviour.json")
+def test_ars_population_trains_resumes_and_starts_afresh_on_other_settings(tmp_path):
+    pop, run = behaviour.train(TINY_ARS, tmp_path), tmp_path / "behaviour"
+    meta = artifacts.load_json(run / "behaviour.json")
     assert meta["step"] == 900 and [p["w"] for p in meta["policies"]] == [[0.0, 1.0], [0.5, 0.5], [1.0, 0.0]]
     assert len(meta["chunks"]) == 1 and len(meta["chunks"][0]["probe_R"]) == 3
     assert behaviour.collector(meta) == ars_learner.COLLECTOR
@@ -84,17 +84,21 @@ def test_ars_population_trains_resumes_and_refuses_other_settings(tmp_path):
         j = int(np.argmax(R @ np.array(w)))
         np.testing.assert_allclose(pop(obs, np.array(w)), np.clip(pop.W[j].numpy() @ obs[0], -1, 1)[None], rtol=1e-5)
     # a run killed after the second policy resumes at the third and keeps the first two
-    (tmp_path / "behaviour.pt").unlink()
-    (tmp_path / "policy_02.pt").unlink()
+    (run / "behaviour.pt").unlink()
+    (run / "policy_02.pt").unlink()
     meta["policies"], meta["step"] = meta["policies"][:2], 600
-    artifacts.save_json(tmp_path / "behaviour.json", meta)
+    artifacts.save_json(run / "behaviour.json", meta)
     again = behaviour.train(TINY_ARS, tmp_path)
     torch.testing.assert_close(again.W[:2], pop.W[:2])
-    assert artifacts.load_json(tmp_path / "behaviour.json")["step"] == 900
-    with pytest.raises(ValueError, match="holds an ARS run"):
-        behaviour.train(
-            BehaviourConfig(env="swimmer", learner="ars", ars=ARSConfig(steps=900, chunk=150, grid=5)), tmp_path
-        )
+    assert artifacts.load_json(run / "behaviour.json")["step"] == 900
+    # other settings (an ARS budget included: it is split over the grid) are another run: the stage is emptied,
+    # with a warning naming it, and trained afresh
+    for other in (ARSConfig(steps=900, chunk=150, grid=5), ARSConfig(steps=1200, chunk=150, grid=3)):
+        with pytest.warns(UserWarning, match="behaviour holds results not computed with these settings"):
+            behaviour.train(BehaviourConfig(env="swimmer", learner="ars", ars=other), tmp_path)
+        meta = artifacts.load_json(run / "behaviour.json")
+        assert len(meta["policies"]) == other.grid and meta["step"] == other.steps // other.grid * other.grid
+        assert not (run / f"policy_{other.grid:02d}.pt").exists()
 
 
 def test_ars_population_needs_two_objectives():
@@ -128,10 +132,10 @@ def test_preference_conditioned_env_appends_the_preference_and_scalarises():
     assert not PreferenceConditioned(envs.make("swimmer")).terminate_unhealthy  # no is_healthy: nothing to end
 
 
-def test_ppo_trains_exports_resumes_and_refuses_other_settings(tmp_path):
-    policy = behaviour.train(TINY_PPO, tmp_path)
+def test_ppo_trains_exports_resumes_and_starts_afresh_on_other_settings(tmp_path):
+    policy, run = behaviour.train(TINY_PPO, tmp_path), tmp_path / "behaviour"
     assert isinstance(policy, GaussianPolicy)
-    meta = artifacts.load_json(tmp_path / "behaviour.json")
+    meta = artifacts.load_json(run / "behaviour.json")
     assert meta["step"] == 512 and [c["step"] for c in meta["chunks"]] == [256, 512]
     assert behaviour.collector(meta) == ppo_learner.COLLECTOR
     best = int(np.argmax([c["probe_score"] for c in meta["chunks"]]))
@@ -139,8 +143,8 @@ def test_ppo_trains_exports_resumes_and_refuses_other_settings(tmp_path):
     # the exported torch policy is PPO's: same deterministic action on the normalised s ⊕ ω
     from stable_baselines3 import PPO
 
-    model = PPO.load(str(tmp_path / "ppo_resume.zip"), device="cpu")
-    last = ppo_learner.export(model, _norm(tmp_path), "ant", TINY_PPO.ppo)
+    model = PPO.load(str(run / "ppo_resume.zip"), device="cpu")
+    last = ppo_learner.export(model, _norm(run), "ant", TINY_PPO.ppo)
     rng = np.random.default_rng(0)
     obs, w = rng.normal(size=(5, 27)).astype(np.float32), np.array([0.3, 0.7], np.float32)
     x = np.concatenate([obs, np.tile(w, (5, 1))], 1)
@@ -150,13 +154,20 @@ def test_ppo_trains_exports_resumes_and_refuses_other_settings(tmp_path):
     q = behaviour.load_policy(policy.checkpoint())
     assert isinstance(q, GaussianPolicy)
     np.testing.assert_allclose(q(obs, w), policy(obs, w))
-    # a longer budget resumes from the last chunk; other settings are refused
+    # a longer budget resumes from the last chunk; a budget below the step reached is an error before any work
     longer = BehaviourConfig(env="ant", learner="ppo", ppo=PPOConfig(**{**TINY_PPO.ppo.__dict__, "steps": 768}))
     behaviour.train(longer, tmp_path)
-    assert [c["step"] for c in artifacts.load_json(tmp_path / "behaviour.json")["chunks"]] == [256, 512, 768]
-    with pytest.raises(ValueError, match="holds a PPO run"):
-        other = PPOConfig(**{**TINY_PPO.ppo.__dict__, "epochs": 3})
+    assert [c["step"] for c in artifacts.load_json(run / "behaviour.json")["chunks"]] == [256, 512, 768]
+    shorter = BehaviourConfig(env="ant", learner="ppo", ppo=PPOConfig(**{**TINY_PPO.ppo.__dict__, "steps": 256}))
+    with pytest.raises(ValueError, match=r"holds a run at step 768; this run's budget steps=256 is below it"):
+        behaviour.train(shorter, tmp_path)
+    assert (run / "ppo_resume.zip").exists()
+    # other settings are another run: the stage is emptied, with a warning naming it, and trained afresh
+    other = PPOConfig(**{**TINY_PPO.ppo.__dict__, "epochs": 3})
+    with pytest.warns(UserWarning, match="behaviour holds results not computed with these settings"):
         behaviour.train(BehaviourConfig(env="ant", learner="ppo", ppo=other), tmp_path)
+    meta = artifacts.load_json(run / "behaviour.json")
+    assert [c["step"] for c in meta["chunks"]] == [256, 512] and meta["config"]["ppo"]["epochs"] == 3
 
 
 def _norm(run_dir):

@@ -336,7 +336,7 @@ def test_three_objectives_end_to_end_expert_eval_and_pla(tmp_path, capsys):
             "--env",
             "mo-hopper-v5",
             "--expert",
-            str(work / "expert.pt"),
+            str(work / "modt" / "expert.pt"),
             "--out",
             str(work / "eval"),
             "--eval-points",
@@ -355,7 +355,16 @@ def test_three_objectives_end_to_end_expert_eval_and_pla(tmp_path, capsys):
     )
     assert rc == 0 and (work / "eval" / "front.png").exists()
     rc = cli.main(
-        ["expert", "eval", "--env", "mo-hopper-v5", "--expert", str(work / "expert.pt"), "--preferences", "0.5,0.5"]
+        [
+            "expert",
+            "eval",
+            "--env",
+            "mo-hopper-v5",
+            "--expert",
+            str(work / "modt" / "expert.pt"),
+            "--preferences",
+            "0.5,0.5",
+        ]
     )
     assert rc == 2 and "has 2 entries; expected 3" in capsys.readouterr().err
     rc = cli.main(
@@ -364,7 +373,7 @@ def test_three_objectives_end_to_end_expert_eval_and_pla(tmp_path, capsys):
             "--env",
             "mo-hopper-v5",
             "--expert",
-            str(work / "expert.pt"),
+            str(work / "modt" / "expert.pt"),
             "--preference",
             "0.4",
             "0.3",
@@ -408,7 +417,9 @@ def test_three_objectives_end_to_end_expert_eval_and_pla(tmp_path, capsys):
     out = tmp_path / "runs" / "mo-hopper-v5" / "0.4-0.3-0.3" / "seed0" / "attribution"
     table = __import__("pandas").read_csv(out / "table.csv")
     assert {"R3", "dR3", "dR3 lo", "dR3 beyond control"} <= set(table.columns) and (out / "tradeoff.png").exists()
-    rc = cli.main(["pla", "--env", "mo-hopper-v5", "--expert", str(work / "expert.pt"), "--preference", "0.5", "0.5"])
+    rc = cli.main(
+        ["pla", "--env", "mo-hopper-v5", "--expert", str(work / "modt" / "expert.pt"), "--preference", "0.5", "0.5"]
+    )
     assert rc == 2 and "has 2 entries; expected 3" in capsys.readouterr().err
 
 

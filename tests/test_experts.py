@@ -1,4 +1,5 @@
 import pickle
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -80,7 +81,7 @@ def test_tiny_recipe_end_to_end_and_resume(tmp_path):
     """CAPQL -> dataset in the D4MORL layout -> MODT(P) -> evaluation, then a rerun that redoes nothing."""
     model, info = experts.train_expert(TINY_RECIPE, tmp_path, progress=False)
     assert (tmp_path / "behaviour" / "behaviour.pt").exists()
-    tr = experts.load_d4morl(tmp_path / "dataset.pkl")
+    tr = experts.load_d4morl(tmp_path / "dataset" / "dataset.pkl")
     assert tr.obs.shape[0] == 3 and info["dataset"]["trajectories"] == 3
     assert len(info["evaluation"]) == 3 + 2 and "expert" in info["hypervolume"]
     # the preference -> return regression of the target returns was fitted on the dataset
@@ -89,17 +90,26 @@ def test_tiny_recipe_end_to_end_and_resume(tmp_path):
     assert info["training"]["behaviour_collector"] == behaviour.capql.COLLECTOR
     assert [p["step"] for p in info["training"]["behaviour_probes"]] == [150, 300]
     assert info["training"]["behaviour_exported_step"] in (150, 300)
-    stamp = (tmp_path / "expert.pt").stat().st_mtime_ns
+    stamp = (tmp_path / "modt" / "expert.pt").stat().st_mtime_ns
     experts.train_expert(TINY_RECIPE, tmp_path, progress=False)
-    assert (tmp_path / "expert.pt").stat().st_mtime_ns == stamp
-    # a resume checkpoint written with another configuration is refused
-    (tmp_path / "behaviour" / "behaviour.pt").unlink()
-    other_capql = CAPQLConfig(steps=600, chunk=150)
-    other = ExpertConfig(
-        **{**TINY_RECIPE.__dict__, "behaviour": BehaviourConfig(env="halfcheetah", learner="capql", capql=other_capql)}
+    assert (tmp_path / "modt" / "expert.pt").stat().st_mtime_ns == stamp
+    # each step is a stage keyed by its settings and the step before: another MODT budget retrains the MODT only
+    # (with a warning naming its stage), a longer behaviour budget trains on and collects a new dataset
+    behaviour_stamp = (tmp_path / "behaviour" / "behaviour.pt").stat().st_mtime_ns
+    dataset_stamp = (tmp_path / "dataset" / "dataset.pkl").stat().st_mtime_ns
+    longer_modt = replace(TINY_RECIPE, modt=replace(TINY_RECIPE.modt, steps=12))
+    with pytest.warns(UserWarning, match="modt holds results not computed with these settings"):
+        _, card = experts.train_expert(longer_modt, tmp_path, progress=False)
+    assert card["training"]["modt_steps"] == 12 and (tmp_path / "modt" / "expert.pt").stat().st_mtime_ns != stamp
+    assert (tmp_path / "behaviour" / "behaviour.pt").stat().st_mtime_ns == behaviour_stamp
+    assert (tmp_path / "dataset" / "dataset.pkl").stat().st_mtime_ns == dataset_stamp
+    longer = replace(
+        longer_modt, behaviour=replace(TINY_RECIPE.behaviour, capql=replace(TINY_RECIPE.behaviour.capql, steps=450))
     )
-    with pytest.raises(ValueError, match="holds a CAPQL run with"):
-        experts.train_expert(other, tmp_path, progress=False)
+    with pytest.warns(UserWarning, match="dataset holds results not computed with these settings"):
+        _, card = experts.train_expert(longer, tmp_path, progress=False)
+    assert [p["step"] for p in card["training"]["behaviour_probes"]] == [150, 300, 450]
+    assert (tmp_path / "dataset" / "dataset.pkl").stat().st_mtime_ns != dataset_stamp
 
 
 @pytest.mark.parametrize("env", ["halfcheetah", "ant", "swimmer", "mo-hopper-v5"])
@@ -137,11 +147,11 @@ def test_the_recipe_table_is_the_shipped_experts_recipe(env):
     assert asdict(ExpertConfig(**experts.card(env)["recipe"])) == asdict(experts.default_config(env))
 
 
-def test_dataset_reset_seeds_are_apart_from_every_other_kind(tmp_path):
+def test_dataset_reset_seeds_are_apart_from_every_other_kind():
     from trex_core import seeding
 
     first = seeding.seeds("dataset", TINY_RECIPE.dataset_seed)
-    data = experts.recipe.collect_dataset(lambda o, w, **kw: np.zeros((len(o), 6)), TINY_RECIPE, tmp_path / "d.pkl")
+    data = experts.recipe.collect_dataset(lambda o, w, **kw: np.zeros((len(o), 6)), TINY_RECIPE)
     assert len(data) == TINY_RECIPE.n_trajectories
     dataset = range(first, first + TINY_RECIPE.n_trajectories)
     kinds = {k: range(seeding.seeds(k), seeding.seeds(k) + 1000) for k in seeding.BASES if k != "dataset"}

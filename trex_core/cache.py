@@ -29,6 +29,12 @@ the stage before it).
   without a version bump fails there (re-record with
   ``TREX_RECORD_FINGERPRINTS=1 pytest tests/test_fingerprints.py`` after the bump).
   The book's notebook keys include :data:`VERSIONS` too.
+* **One rule everywhere.** The expert recipe's steps are stages of the same kind in its work directory
+  (``behaviour/``, ``dataset/``, ``modt/``, :mod:`trex_core.experts.recipe`); the book's notebook keys are the
+  same :func:`~trex_core.artifacts.digest` of the same parts. A folder opened with another key is emptied (a
+  warning names it when it held results: an hour of behaviour training is not removed silently) and computed
+  again. What trains for long (a behaviour policy, a MODT) also resumes inside its stage from its own log, under
+  the same key.
 """
 
 from __future__ import annotations
@@ -54,6 +60,14 @@ VERSIONS = {
     "warm-start": 1,  # π_c and the controls fine-tuned from π_k (CellConfig.proxy_method)
     "attribution": 3,  # 2: intervals and the random-removal control; 3: per-objective verdicts, the control as a null
 }
+#: version of each stage of the expert recipe (:func:`trex_core.experts.train_expert`); apart from
+#: :data:`VERSIONS`, which the cells' records and the book's notebook keys hold (a cell's key holds its expert's
+#: digest instead)
+RECIPE_VERSIONS = {
+    "behaviour": 1,  # the behaviour policy (its budget, where it can be trained on, is not in the key)
+    "dataset": 1,  # the D4MORL-layout dataset the behaviour policy collects
+    "modt": 1,  # the expert MODT(P) trained on it
+}
 
 
 def sha256(path: Path) -> str:
@@ -72,10 +86,11 @@ class Stage:
     raises :class:`NotComputed` (the book's summary chapters read the cells this way)."""
 
     def __init__(self, root: Path, name: str, *key_parts, readonly: bool = False):
-        if name not in VERSIONS:
-            raise ValueError(f"unknown stage {name!r}; expected one of {sorted(VERSIONS)}")
+        versions = {**VERSIONS, **RECIPE_VERSIONS}
+        if name not in versions:
+            raise ValueError(f"unknown stage {name!r}; expected one of {sorted(versions)}")
         self.name, self.dir = name, Path(root) / name
-        self.key = artifacts.digest(name, VERSIONS[name], *key_parts)
+        self.key = artifacts.digest(name, versions[name], *key_parts)
         key_file = self.dir / "key.json"
         try:
             old = artifacts.load_json(key_file).get("key") if key_file.exists() else None
@@ -86,9 +101,14 @@ class Stage:
             raise NotComputed(f"{self.dir} holds no results for these settings (stage {name!r} was not run with them)")
         if not self.reused:
             if self.dir.exists():
+                if any(p.name != "key.json" for p in self.dir.iterdir()):
+                    warnings.warn(
+                        f"{self.dir} holds results not computed with these settings (stage {name!r}); removing them",
+                        stacklevel=2,
+                    )
                 shutil.rmtree(self.dir)
             self.dir.mkdir(parents=True)
-            artifacts.save_json(key_file, {"key": self.key, "stage": name, "version": VERSIONS[name]})
+            artifacts.save_json(key_file, {"key": self.key, "stage": name, "version": versions[name]})
 
     @classmethod
     def at(cls, directory: Path) -> Stage:

@@ -20,7 +20,7 @@ from tqdm import tqdm
 
 from .. import artifacts, envs, sampling
 from ..seeding import derive, seed_everything, seeds
-from .common import ExportedPolicy, probe, score
+from .common import ExportedPolicy, probe, run_log, score
 
 #: how the ARS population is trained (stated in the expert's card)
 COLLECTOR = (
@@ -109,14 +109,9 @@ def train(env: str, s: ARSConfig, seed: int, key: dict, out_dir: Path) -> Popula
         raise ImportError("training an ARS behaviour policy needs sb3-contrib: pip install '.[experts]'") from e
     out_dir.mkdir(parents=True, exist_ok=True)
     final, log_path = out_dir / "behaviour.pt", out_dir / "behaviour.json"
-    meta = {"config": key, "step": 0, "wall_s": 0.0, "policies": [], "chunks": []}
-    if log_path.exists():
-        old = artifacts.load_json(log_path)
-        if old["config"] != key:
-            raise ValueError(f"{out_dir} holds an ARS run with {old['config']}; this run asks for {key}")
-        if final.exists():
-            return PopulationPolicy.from_checkpoint(artifacts.load_checkpoint(final))
-        meta = old
+    meta = run_log(log_path, key, s.steps, policies=[])
+    if final.exists():
+        return PopulationPolicy.from_checkpoint(artifacts.load_checkpoint(final))
     env_id, spec, ws = envs.resolve(env), envs.spec(env), grid(env, s)
     space = envs.make(env).action_space
     population = PopulationPolicy(spec.obs_dim, spec.n_obj, spec.act_dim, ws, space.low, space.high, s.action_noise)

@@ -24,7 +24,7 @@ from tqdm import tqdm
 
 from .. import artifacts, envs
 from ..seeding import derive, generator, seed_everything
-from .common import ExportedPolicy, check_resume, export_best, log_chunk, mlp
+from .common import ExportedPolicy, export_best, log_chunk, mlp, run_log
 
 #: how the data of CAPQL's updates are collected (stated in the expert's card)
 COLLECTOR = "trex: ω ~ Uniform(simplex) held per episode, actions sampled from the SAC policy"
@@ -77,23 +77,18 @@ class CAPQLPolicy(ExportedPolicy):
 def train(env: str, s: CAPQLConfig, seed: int, key: dict, out_dir: Path) -> CAPQLPolicy:
     """Train (or resume) CAPQL in ``out_dir``: ``capql_resume.tar`` every chunk, ``behaviour.pt`` at the end.
 
-    A resumed run must have the same settings (``key``), except that its budget ``steps`` may be larger (train
-    on) or smaller down to the step already reached (stop there)."""
+    ``out_dir`` is the run's stage (:func:`trex_core.behaviour.train`): a larger budget ``steps`` trains on from
+    the last chunk."""
     out_dir.mkdir(parents=True, exist_ok=True)
     final, resume, log_path = out_dir / "behaviour.pt", out_dir / "capql_resume.tar", out_dir / "behaviour.json"
     best_path = out_dir / "behaviour_best.pt"
-    meta = {"config": key, "step": 0, "wall_s": 0.0, "chunks": []}
-    if final.exists() and log_path.exists():
-        done = artifacts.load_json(log_path)
-        if done["config"] == key and done["step"] == s.steps:
-            return CAPQLPolicy.from_checkpoint(artifacts.load_checkpoint(final))
+    meta = run_log(log_path, key, s.steps)  # written after the resume file: a logged step has it
+    if final.exists() and meta["step"] == s.steps:
+        return CAPQLPolicy.from_checkpoint(artifacts.load_checkpoint(final))
     seed_everything(seed)
     agent = _agent(env, s, seed)
-    if resume.exists():
-        old = artifacts.load_json(log_path)
-        check_resume(old, key, s.steps, resume, "CAPQL")
+    if meta["step"]:
         agent.load(str(resume), load_replay_buffer=True)
-        meta = {**old, "config": key}
         agent.global_step = meta["step"]
         seed_everything(derive("resumed", seed, meta["step"]))
     env_id = envs.resolve(env)

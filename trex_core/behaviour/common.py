@@ -1,4 +1,4 @@
-"""What every behaviour learner shares: the probe of each chunk, the best-chunk export, the resume check and
+"""What every behaviour learner shares: the probe of each chunk, the best-chunk export, the run's log and
 the layout of the exported policies' checkpoints.
 
 A learner trains in chunks of environment steps; after every chunk its deterministic policy is rolled out once
@@ -83,18 +83,16 @@ def export_best(meta: dict, best_path: Path, final: Path, log_path: Path) -> dic
     return best
 
 
-def check_resume(old: dict, key: dict, steps: int, where: Path, learner: str) -> None:
-    """A run resumed in ``where`` must have the settings it was started with, except a budget ``steps`` at least
-    the step it reached; anything else is a clear error naming both."""
-    budget_free = [_without_steps(c) for c in (old["config"], key)]
-    if budget_free[0] != budget_free[1] or old["step"] > steps:
+def run_log(log_path: Path, key: dict, steps: int, **fresh) -> dict:
+    """The log of the run in a ``behaviour`` stage (whose key checked the settings): the one written there, or a
+    fresh one at step 0 (with ``fresh``'s entries). A budget ``steps`` below the step the run reached is an error:
+    trained steps are not undone."""
+    if not log_path.exists():
+        return {"config": key, "step": 0, "wall_s": 0.0, "chunks": [], **fresh}
+    old = artifacts.load_json(log_path)
+    if old["step"] > steps:
         raise ValueError(
-            f"{where} holds a {learner} run with {old['config']} (at step {old['step']}); this run asks for "
-            f"{key} (only a budget 'steps' >= the step reached may differ)"
+            f"{log_path.parent} holds a run at step {old['step']}; this run's budget steps={steps} is below it "
+            f"(expected steps >= {old['step']}, or another work directory)"
         )
-
-
-def _without_steps(d):
-    if isinstance(d, dict):
-        return {k: _without_steps(v) for k, v in d.items() if k != "steps"}
-    return d
+    return {**old, "config": key}

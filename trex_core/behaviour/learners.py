@@ -2,7 +2,9 @@
 
 A :class:`BehaviourConfig` names the environment, the learner and its training seed, and holds each learner's
 own settings (:class:`~.capql.CAPQLConfig`, :class:`~.ars.ARSConfig`, :class:`~.ppo.PPOConfig`); only the
-chosen learner's enter the run's key (:meth:`BehaviourConfig.key`), with the body it trains on.
+chosen learner's enter the run's key (:meth:`BehaviourConfig.key`), with the body it trains on. A run is the
+``behaviour`` stage of its work directory (:class:`trex_core.cache.Stage`): other settings empty it; a larger budget
+of a learner in :data:`EXTENDABLE` trains on from where the run stopped.
 """
 
 from __future__ import annotations
@@ -10,13 +12,16 @@ from __future__ import annotations
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
-from .. import envs
+from .. import cache, envs
 from . import ars, capql, ppo
 
 #: each learner's module: its settings, its exported policy and its ``train``
 LEARNERS = {"capql": capql, "ars": ars, "ppo": ppo}
 #: short names of the learners, as the cards and the book print them
 LABELS = {"capql": "CAPQL", "ars": "ARS population", "ppo": "PPO"}
+#: learners whose run trains on when its budget ``steps`` grows (so the budget is not in the stage's key); an ARS
+#: run splits its budget over its grid policies, so there the budget is part of the key
+EXTENDABLE = ("capql", "ppo")
 
 
 @dataclass
@@ -65,9 +70,14 @@ class BehaviourConfig:
         }
 
 
-def train(cfg: BehaviourConfig, out_dir: Path):
-    """Train (or resume) the behaviour policy of ``cfg.learner`` in ``out_dir``; returns the exported policy."""
-    return LEARNERS[cfg.learner].train(cfg.env, cfg.settings, cfg.seed, cfg.key(), Path(out_dir))
+def train(cfg: BehaviourConfig, workdir: Path):
+    """Train (or resume) the behaviour policy of ``cfg.learner`` in ``workdir/behaviour``; returns the exported
+    policy. The folder is a :class:`~trex_core.cache.Stage` keyed by the settings (without the budget where the
+    learner can train on)."""
+    key = cfg.key()
+    stage_key = {**key, cfg.learner: {k: v for k, v in key[cfg.learner].items() if k != "steps"}}
+    stage = cache.Stage(Path(workdir), "behaviour", stage_key if cfg.learner in EXTENDABLE else key)
+    return LEARNERS[cfg.learner].train(cfg.env, cfg.settings, cfg.seed, key, stage.dir)
 
 
 def load_policy(ckpt: dict) -> capql.CAPQLPolicy | ars.PopulationPolicy | ppo.GaussianPolicy:

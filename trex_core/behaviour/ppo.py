@@ -23,7 +23,7 @@ from tqdm import tqdm
 
 from .. import artifacts, envs
 from ..seeding import derive, seed_everything
-from .common import ExportedPolicy, check_resume, export_best, log_chunk, mlp
+from .common import ExportedPolicy, export_best, log_chunk, mlp, run_log
 
 #: how PPO's data are collected (stated in the expert's card)
 COLLECTOR = "stable-baselines3 PPO: ω ~ Uniform(simplex) per episode appended to the observation, reward ω·r"
@@ -152,8 +152,8 @@ class PreferenceConditioned(gym.Wrapper):
 
 def train(env: str, s: PPOConfig, seed: int, key: dict, out_dir: Path) -> GaussianPolicy:
     """Train (or resume) the policy in ``out_dir``: ``ppo_resume.zip`` (+ its observation and return
-    normalisation in ``ppo_norm.npz``) every chunk, ``behaviour.pt`` at the end. A resumed run must have the same
-    settings (``key``) except for a budget ``steps`` >= the step reached."""
+    normalisation in ``ppo_norm.npz``) every chunk, ``behaviour.pt`` at the end. ``out_dir`` is the run's stage
+    (:func:`trex_core.behaviour.train`): a larger budget ``steps`` trains on from the last chunk."""
     try:
         from stable_baselines3 import PPO
         from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
@@ -164,14 +164,9 @@ def train(env: str, s: PPOConfig, seed: int, key: dict, out_dir: Path) -> Gaussi
     out_dir.mkdir(parents=True, exist_ok=True)
     final, resume, norm_path = out_dir / "behaviour.pt", out_dir / "ppo_resume.zip", out_dir / "ppo_norm.npz"
     log_path, best_path = out_dir / "behaviour.json", out_dir / "behaviour_best.pt"
-    meta = {"config": key, "step": 0, "wall_s": 0.0, "chunks": []}
-    if log_path.exists():
-        old = artifacts.load_json(log_path)
-        check_resume(old, key, s.steps, out_dir, "PPO")
-        if final.exists() and old["step"] == s.steps:
-            return GaussianPolicy.from_checkpoint(artifacts.load_checkpoint(final))
-        if resume.exists():
-            meta = {**old, "config": key}
+    meta = run_log(log_path, key, s.steps)  # written after the resume files: a logged step has them
+    if final.exists() and meta["step"] == s.steps:
+        return GaussianPolicy.from_checkpoint(artifacts.load_checkpoint(final))
     seed_everything(derive("resumed", seed, meta["step"]))
     make = [
         lambda i=i: PreferenceConditioned(envs.make(env), [seed, meta["step"], i], s.terminate_unhealthy)

@@ -23,7 +23,7 @@ from pathlib import Path
 import numpy as np
 from tqdm import tqdm
 
-from .. import artifacts, envs
+from .. import artifacts, cache, envs
 from ..behaviour import BehaviourConfig, collector
 from ..behaviour import train as train_behaviour
 from ..modt import MODT
@@ -101,8 +101,8 @@ def default_config(env: str) -> ExpertConfig:
     return ExpertConfig(env=env, behaviour=behaviour, modt=replace(_modt(), **recipe.get("modt", {})))
 
 
-def collect_dataset(policy, cfg: ExpertConfig, path: Path) -> list[dict]:
-    """Roll the (stochastic) behaviour policy out at ω ~ Uniform(simplex); write the D4MORL layout."""
+def collect_dataset(policy, cfg: ExpertConfig) -> list[dict]:
+    """Roll the (stochastic) behaviour policy out at ω ~ Uniform(simplex); the trajectories in the D4MORL layout."""
     import torch
 
     n_obj = envs.spec(cfg.env).n_obj
@@ -116,7 +116,6 @@ def collect_dataset(policy, cfg: ExpertConfig, path: Path) -> list[dict]:
         ep = rollout(actor, envs.resolve(cfg.env), w, [first + i], T=cfg.T)
         n = int(ep.lengths[0])
         data.append(d4morl.trajectory(ep.obs[0, :n], ep.actions[0, :n], ep.rewards[0, :n], w))
-    d4morl.save(data, path)
     return data
 
 
@@ -125,39 +124,41 @@ def train_expert(
 ) -> tuple[MODT, dict]:
     """Run (or resume) the whole recipe in ``workdir``; returns the expert and its card.
 
-    With ``dataset`` (a D4MORL-layout file, e.g. PEDA's own) steps 1-2 are skipped.
+    Each step is a stage of ``workdir`` (:class:`trex_core.cache.Stage`, the cells' caching): ``behaviour/``,
+    ``dataset/dataset.pkl``, ``modt/expert.pt`` (with its training's resume files), each keyed by its settings
+    and the key of the step before; the card (``card.json``) and the evaluations (CSV) beside them. With
+    ``dataset`` (a D4MORL-layout file, e.g. PEDA's own) steps 1-2 are skipped.
     """
     workdir = Path(workdir)
     wall, behaviour, blog = {}, None, {}
     if dataset is None:
-        behaviour = train_behaviour(cfg.behaviour, workdir / "behaviour")
+        behaviour = train_behaviour(cfg.behaviour, workdir)
         blog = artifacts.load_json(workdir / "behaviour" / "behaviour.json")
         wall["behaviour_s"] = blog["wall_s"]
-        ds_path = workdir / "dataset.pkl"
-        ds_key = artifacts.digest(cfg.behaviour.key(), cfg.n_trajectories, cfg.T, cfg.dataset_seed)  # key has the body
-        key_file = workdir / "dataset.key.json"
-        if ds_path.exists() and key_file.exists() and artifacts.load_json(key_file).get("key") == ds_key:
-            data = d4morl.load(ds_path)
-        else:
+        ds = cache.Stage(workdir, "dataset", cfg.behaviour.key(), cfg.n_trajectories, cfg.T, cfg.dataset_seed)
+
+        def collect() -> dict:
             t0 = time.time()
-            data = d4morl.load(collect_dataset(behaviour, cfg, ds_path))
-            artifacts.save_json(key_file, {"key": ds_key, "wall_s": time.time() - t0})
-        wall["dataset_s"] = artifacts.load_json(key_file)["wall_s"]
+            d4morl.save(collect_dataset(behaviour, cfg), ds.path("dataset.pkl"))
+            ds.seal("dataset.pkl")
+            return {"wall_s": time.time() - t0}
+
+        if not ds.valid("dataset.pkl"):
+            ds.forget("collected.json")
+        wall["dataset_s"] = ds.item("collected.json", artifacts.load_json, collect, artifacts.save_json)["wall_s"]
+        data, ds_key = d4morl.load(ds.path("dataset.pkl")), ds.key
     else:
         data, ds_key = d4morl.load(dataset), artifacts.file_digest(dataset)
-    model_path = workdir / "expert.pt"
-    modt_key = artifacts.digest(ds_key, cfg.modt, envs.body(cfg.env))
-    ckpt = artifacts.load_checkpoint(model_path) if model_path.exists() else {}
-    if ckpt.get("recipe_key") == modt_key:
-        model, log = MODT.from_checkpoint(ckpt), ckpt["train_log"]
-    else:
-        resume = workdir / "modt_resume.pt"
+    st = cache.Stage(workdir, "modt", ds_key, cfg.modt, envs.body(cfg.env))
+
+    def fit() -> dict:
         select = probe_preferences(envs.spec(cfg.env).n_obj)  # two objectives: the paper's three
-        model, log = train(data, cfg.env, cfg.modt, select, cfg.T, resume, desc="training MODT(P)")
+        model, log = train(data, cfg.env, cfg.modt, select, cfg.T, st.path("resume.pt"), desc="training MODT(P)")
         log = {k: log[k] for k in ("best_step", "best_score", "wall_s", "evals")}
-        artifacts.save_checkpoint(
-            model_path, model.checkpoint(recipe_key=modt_key, train_log=log, body=envs.body(cfg.env))
-        )
+        return model.checkpoint(train_log=log, body=envs.body(cfg.env))
+
+    ckpt = st.item("expert.pt", artifacts.load_checkpoint, fit, artifacts.save_checkpoint)
+    model, log = MODT.from_checkpoint(ckpt), ckpt["train_log"]
     wall["modt_s"] = log["wall_s"]
     table = evaluate_expert(model, cfg, progress)
     table.to_csv(workdir / "evaluation.csv", index=False)

@@ -81,7 +81,7 @@ def card(env: str) -> dict:
 def ship(workdir: Path, env: str) -> Path:
     """Copy a trained expert and its card next to this file, making it the default for env."""
     name = envs.short_name(env)
-    ckpt = artifacts.load_checkpoint(Path(workdir) / "expert.pt")
+    ckpt = artifacts.load_checkpoint(Path(workdir) / "modt" / "expert.pt")  # the recipe's last stage
     ckpt = {"model": ckpt["model"], "config": ckpt["config"], "body": ckpt["body"]}
     artifacts.save_checkpoint(HERE / f"{name}.pt", ckpt)
     artifacts.save_json(HERE / f"{name}.json", artifacts.load_json(Path(workdir) / "card.json"))
