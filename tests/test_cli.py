@@ -329,6 +329,7 @@ def test_three_objectives_end_to_end_expert_eval_and_pla(tmp_path, capsys):
     card = json.loads((work / "card.json").read_text())
     assert len(card["hypervolume_reference"]) == 3 and len(card["evaluation"]) == 6  # the 3-point simplex grid
     assert {"w3", "R3", "R3 std"} <= set(card["evaluation"][0])
+    expert = str(work / "modt" / "expert.pt")  # the recipe's last stage
     rc = cli.main(
         [
             "expert",
@@ -336,7 +337,7 @@ def test_three_objectives_end_to_end_expert_eval_and_pla(tmp_path, capsys):
             "--env",
             "mo-hopper-v5",
             "--expert",
-            str(work / "modt" / "expert.pt"),
+            expert,
             "--out",
             str(work / "eval"),
             "--eval-points",
@@ -361,7 +362,7 @@ def test_three_objectives_end_to_end_expert_eval_and_pla(tmp_path, capsys):
             "--env",
             "mo-hopper-v5",
             "--expert",
-            str(work / "modt" / "expert.pt"),
+            expert,
             "--preferences",
             "0.5,0.5",
         ]
@@ -373,7 +374,7 @@ def test_three_objectives_end_to_end_expert_eval_and_pla(tmp_path, capsys):
             "--env",
             "mo-hopper-v5",
             "--expert",
-            str(work / "modt" / "expert.pt"),
+            expert,
             "--preference",
             "0.4",
             "0.3",
@@ -417,9 +418,7 @@ def test_three_objectives_end_to_end_expert_eval_and_pla(tmp_path, capsys):
     out = tmp_path / "runs" / "mo-hopper-v5" / "0.4-0.3-0.3" / "seed0" / "attribution"
     table = __import__("pandas").read_csv(out / "table.csv")
     assert {"R3", "dR3", "dR3 lo", "dR3 beyond control"} <= set(table.columns) and (out / "tradeoff.png").exists()
-    rc = cli.main(
-        ["pla", "--env", "mo-hopper-v5", "--expert", str(work / "modt" / "expert.pt"), "--preference", "0.5", "0.5"]
-    )
+    rc = cli.main(["pla", "--env", "mo-hopper-v5", "--expert", expert, "--preference", "0.5", "0.5"])
     assert rc == 2 and "has 2 entries; expected 3" in capsys.readouterr().err
 
 
