@@ -65,7 +65,9 @@ def test_interval_table_and_control_sentences():
         == "Against random removals of the same size, 0 of the 1 clusters move an objective."
     )
     styled = present.bold_beyond_control(shown, t).to_html()
-    assert "font-weight: bold" in styled
+    assert "font-weight: bold" in styled and "font-size: 0.8em" in styled  # the full table: smaller type
+    verdicts = present.bold_beyond_control(attribution.verdict_table(t), t, wide=False).to_html()
+    assert "font-size" not in verdicts and "nowrap" in verdicts  # the verdict table keeps the book's type
 
 
 def test_resample_sentence_counts_k_and_ari():

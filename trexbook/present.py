@@ -69,7 +69,10 @@ def bold_max(df: pd.DataFrame, cols=("dR", "RAS")):
     return df.style.apply(per_pref, subset=list(cols)).format(precision=3, na_rep="").hide(axis="index")
 
 
+#: a wide table's cells: they do not wrap, in a smaller type (at the book's, 0.7rem, its columns pass 1400 px)
 COMPACT = [{"selector": "td, th", "props": "white-space: nowrap; font-size: 0.8em; padding: 2px 5px"}]
+#: a narrow table's cells: they do not wrap, in the book's type
+NARROW = [{"selector": "td, th", "props": "white-space: nowrap; padding: 2px 5px"}]
 
 
 def compact(df: pd.DataFrame, precision: int = 3):
@@ -77,9 +80,10 @@ def compact(df: pd.DataFrame, precision: int = 3):
     return df.style.format(precision=precision, na_rep="").hide(axis="index").set_table_styles(COMPACT)
 
 
-def bold_beyond_control(display: pd.DataFrame, table: pd.DataFrame):
+def bold_beyond_control(display: pd.DataFrame, table: pd.DataFrame, wide: bool = True):
     """A Styler of :func:`interval_table` with ΔR(c) in bold where the cluster is beyond control (RAS likewise);
-    tables without the control fall back to the paper's rule (the largest in bold)."""
+    tables without the control fall back to the paper's rule (the largest in bold). ``wide=False`` (the verdict
+    table) keeps the book's type size."""
     if "beyond control" not in table:
         return bold_max(table)
 
@@ -88,7 +92,7 @@ def bold_beyond_control(display: pd.DataFrame, table: pd.DataFrame):
         return ["font-weight: bold" if table.loc[i, flag] is True else "" for i in col.index]
 
     styler = display.style.apply(col_style, subset=[c for c in ("dR", "RAS") if c in display]).hide(axis="index")
-    return styler.set_table_styles(COMPACT)
+    return styler.set_table_styles(COMPACT if wide else NARROW)
 
 
 def describe_control(table: pd.DataFrame) -> str:
