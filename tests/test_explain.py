@@ -19,6 +19,7 @@ def test_one_row_per_trained_cluster_with_every_action_dimension(cell):
     assert list(t.cluster) == list(trained)
     assert {f"da{j}" for j in range(envs.spec("halfcheetah").act_dim)} <= set(t.columns)
     assert (t["ΔA"] >= 0).all() and (t["ΔA lo"] <= t["ΔA"]).all() and (t["ΔA"] <= t["ΔA hi"]).all()
+    assert (t["ΔA lo"] >= 0).all()  # a mean of norms: its interval is clipped at 0
     assert t["in cluster"].dtype == bool and t["beyond control"].notna().all()
 
 
@@ -119,3 +120,13 @@ def test_the_manoeuvre_is_where_the_actions_depend_on_its_cluster(tmp_path):
     assert s.loc["c0", "beyond control inside"] > 0.5 > 0.1 > s.loc["c0", "beyond control outside"]
     top = explain.top_states(dep, 3)
     assert len(top) == 3 and (top.cluster == "c0").all() and (top.episode < 2).all()
+
+
+def test_interval_of_action_changes_is_clipped_at_zero():
+    """Three seeds' changes with a wide spread: the t-interval's lower end (mean - 4.30 sd/√3) is below 0, which
+    no mean of norms can be; it is reported as 0, the upper end unchanged."""
+    x = np.array([0.01, 0.02, 0.09])
+    lo, hi = explain._t_interval(x)
+    half = 4.302653 * x.std(ddof=1) / np.sqrt(3)
+    assert lo == 0.0 and hi == pytest.approx(x.mean() + half, rel=1e-6)
+    assert explain._t_interval(np.array([0.5, 0.51, 0.52]))[0] > 0.45  # a tight spread keeps its lower end

@@ -111,13 +111,15 @@ def _base(control: str, seeds: list[int]) -> str:
 
 
 def _t_interval(x: np.ndarray) -> tuple[float, float]:
-    """The 95% t-interval of the mean of ``x`` (its seeds); (nan, nan) with fewer than two."""
+    """The 95% t-interval of the mean of ``x`` (its seeds' action changes); (nan, nan) with fewer than two. A
+    change is a norm, so its mean is at least 0: the lower end is clipped there (the t-interval's symmetric lower
+    end can fall below 0 at N = 3, which no mean of norms can)."""
     from scipy import stats
 
     if len(x) < 2:
         return float("nan"), float("nan")
     half = stats.t.ppf(1 - (1 - statistics.LEVEL) / 2, len(x) - 1) * x.std(ddof=1) / np.sqrt(len(x))
-    return float(x.mean() - half), float(x.mean() + half)
+    return max(0.0, float(x.mean() - half)), float(x.mean() + half)
 
 
 def _member(cell, episode: int, step: int, c: int) -> bool:
