@@ -311,7 +311,35 @@ def power_block() -> str:
     if not cols:
         return "Not yet: no cell of the validation is recorded in the full profile.\n"
     t = pd.DataFrame(cols)
-    return t.rename_axis("at the recorded cells' noise").reset_index().to_markdown(index=False) + "\n"
+    table = t.rename_axis("at the recorded cells' noise").reset_index().to_markdown(index=False) + "\n"
+    return table + "\n" + _choice(t) + "\n"
+
+
+def _choice(power: pd.DataFrame) -> str:
+    """The book's N and R (:class:`trex_core.pipeline.CellConfig`'s defaults) and what they buy, from the power
+    table's retrained columns, beside R = 5 and its cost in proxies at k = 3."""
+    from trex_core import proxies
+    from trex_core.pipeline import CellConfig
+
+    cfg, k = CellConfig(env="swimmer", preference=(0.5, 0.5)), 3
+    retrained = [c for c in power.columns if c.startswith("retrain")]
+    if not retrained:
+        return ""
+
+    def at(r_, effect):
+        return ", ".join(power.loc[f"R = {r_}: power at ΔR^i = {effect:.2f}", c] for c in retrained)
+
+    def n_proxies(r_):  # π_k and every π_c per seed, R controls per cluster
+        return len(proxies.plan(np.repeat(np.arange(k), 100), cfg.proxy_seeds, r_, 0, 1)[0])
+
+    return (
+        f"**The book's choice: N = {cfg.proxy_seeds} seeds and R = {cfg.controls} random removals per cluster.** At "
+        f"the retrained cells' noise it finds an effect of 0.20 with power {at(cfg.controls, 0.20)} (R^1, R^2) and "
+        f"one of 0.10 with {at(cfg.controls, 0.10)}; R = 5 would raise the first to {at(5, 0.20)}, at "
+        f"{n_proxies(5)} proxies per cell of k = {k} instead of {n_proxies(cfg.controls)}. The cheaper proxy that "
+        "would have paid for it is not validated ({doc}`validation`), so the book keeps R = "
+        f"{cfg.controls} and reads a smaller effect as *undetermined*, never as absent."
+    )
 
 
 def bodies_block() -> str:
