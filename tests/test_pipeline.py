@@ -344,5 +344,9 @@ def test_warm_started_proxies_start_from_pi_k_of_their_seed_and_keep_the_retrain
     assert (log["config"]["steps"], log["config"]["eval_every"], log["config"]["warmup"]) == (3, 0, 0)
     again = pipeline.load_cell(warm_cfg)  # read only, from the caches
     pd.testing.assert_frame_equal(again.table, warm.table)
+    # the folder's timings hold both methods' stages; a retrained cell's result leaves the warm starts' out
+    assert "warm-start" in warm.timings and "warm-start" in json.loads((d / "timings.json").read_text())
+    for retrained in (pipeline.run_cell(cfg, progress=False), pipeline.load_cell(cfg)):
+        assert "warm-start" not in retrained.timings and "policies" in retrained.timings
     with pytest.raises(ValueError, match="proxy_method='refit'"):
         pipeline.run_cell(dataclasses.replace(cfg, proxy_method="refit"), progress=False)

@@ -321,9 +321,8 @@ def run_cell(
     ]
     df = pd.concat([df, pd.DataFrame(skipped_rows)], ignore_index=True) if skipped_rows else df
     if readonly:
-        return CellResult(
-            cfg, episodes, seg, emb, cl, returns, df, artifacts.load_json(root / "timings.json"), skipped, root
-        )
+        timings = _own(artifacts.load_json(root / "timings.json"), warm)
+        return CellResult(cfg, episodes, seg, emb, cl, returns, df, timings, skipped, root)
     _csv(df, root / "attribution" / ("table.csv" if cfg.proxy_method == "retrain" else f"table-{cfg.proxy_method}.csv"))
     timings["attribution"] = time.time() - t0
     try:  # every stage keeps the wall time of its last computation
@@ -331,7 +330,13 @@ def run_cell(
     except artifacts.ArtifactError:
         pass
     artifacts.save_json(root / "timings.json", timings)
-    return CellResult(cfg, episodes, seg, emb, cl, returns, df, timings, skipped, root)
+    return CellResult(cfg, episodes, seg, emb, cl, returns, df, _own(timings, warm), skipped, root)
+
+
+def _own(timings: dict[str, float], warm: bool) -> dict[str, float]:
+    """A cell's stage times without the other proxy method's: both methods share the cell's folder and its
+    ``timings.json``, so a retrained cell leaves out the ``warm-start`` stage that a validation run added."""
+    return timings if warm else {k: v for k, v in timings.items() if k != "warm-start"}
 
 
 def _proxies(jobs, stage, name, p_cfg, init, timings, readonly, run):
