@@ -52,3 +52,25 @@ def test_halves_need_two_seeds():
     h = agreement.halves(t)
     assert len(h) == 4 and {"half 0", "half 1"} <= set(h.columns)
     assert h["half 0"].to_numpy() == pytest.approx(h["half 1"].to_numpy(), abs=0.05)
+
+
+def test_the_outcome_passes_fails_or_cannot_judge():
+    ok = {"moving": {"retrain": 4, "new": 4}, "spearman": 0.9, "spearman_ceiling": 0.95, "opposite": 0}
+    assert agreement.outcome(ok | {"recall": 1.0, "precision": 0.8}) == "passes"
+    assert agreement.outcome(ok | {"recall": 0.5, "precision": 1.0}) == "fails"  # testable, misses recall
+    assert agreement.outcome(ok | {"recall": 1.0, "precision": 1.0, "opposite": 1}) == "fails"
+    assert agreement.outcome(ok | {"recall": 1.0, "precision": 1.0, "spearman": 0.8}) == "fails"  # 0.84 < 0.855
+    few = ok | {"moving": {"retrain": 2, "new": 5}, "recall": 0.0, "precision": 0.0}
+    assert agreement.outcome(few) == "cannot judge detection"
+    assert agreement.outcome(few | {"spearman": 0.5}) == "fails"  # the ranks alone can fail it
+
+
+def test_disagreements_list_the_moving_pairs_first():
+    ref, new = _tables([30, 0, 10], seed=0, noise=0.2), _tables([10, 0, 10 / 3], seed=1, noise=0.2)
+    d = agreement.disagreements(ref, new)
+    moving = d["verdict retrain"].isin({"up", "down"}) | d["verdict new"].isin({"up", "down"})
+    assert moving.any() and list(moving) == sorted(moving, reverse=True)  # the moving pairs first
+    assert np.allclose(d["difference"], d["dR new"] - d["dR retrain"])
+    assert (d[~moving]["difference"].abs() > 0.1).all()  # then only the pairs far apart
+    same = agreement.disagreements(ref, ref)  # one method against itself: only its moving pairs, no difference
+    assert same["verdict retrain"].isin({"up", "down"}).all() and (same["difference"] == 0).all()

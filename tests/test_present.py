@@ -193,3 +193,19 @@ def test_the_cluster_sentence_reads_the_descriptors():
     text = present.cluster_sentence(row)
     assert text.startswith("**Cluster c1** (63 sub-trajectories): per step R^1 3.21, R^2 4.05, action energy 0.93")
     assert "; pitch 12°; first step 250 on average; 5% random actions; 3% hold" in text
+
+
+def test_the_validation_leads_with_its_finding_and_its_cost():
+    from trexbook import present
+
+    few = {"moving": {"retrain": 2, "new": 2, "both": 0}, "recall": 0.0, "precision": 0.0, "opposite": 0}
+    few |= {"spearman": 0.68, "spearman_ceiling": 0.68, "pairs": 56, "within_noise": 0.82}
+    text = present.validation_sentences(few, 0.41, 9)
+    assert text.startswith("The validation **cannot judge detection**")
+    assert "**0.41** of retraining's, misses the target of 1/3. The book's headline numbers stay" in text
+    assert "Over the 9 cells' 56 (cluster, objective) pairs, retraining finds 2 moving" in text
+    good = few | {"moving": {"retrain": 5, "new": 5, "both": 5}, "recall": 1.0, "precision": 1.0}
+    assert present.validation_sentences(good, 0.3, 9).startswith("The warm start **passes** the validation; its cost")
+    assert "may use warm starts" in present.validation_sentences(good, 0.3, 9)
+    assert "stay with retraining" in present.validation_sentences(good, 0.5, 9)  # passes, but too dear
+    assert present.validation_sentences(few | {"pairs": 0}, float("nan"), 0).startswith("No cell is recorded")

@@ -49,7 +49,8 @@ def pairs(tables: dict, method: str) -> pd.DataFrame:
                         f"verdict {method}": r.get(f"dR{i} verdict"),
                     }
                 )
-    return pd.DataFrame(rows)
+    columns = ["cell", "cluster", "objective", f"dR {method}", f"se {method}", f"verdict {method}"]
+    return pd.DataFrame(rows, columns=columns)
 
 
 def _seeds(t: pd.DataFrame, row, i: int) -> list[int]:
@@ -78,7 +79,7 @@ def halves(tables: dict) -> pd.DataFrame:
                         "half 1": float(delta_r(k[f"R{i}"], rest)),
                     }
                 )
-    return pd.DataFrame(rows)
+    return pd.DataFrame(rows, columns=["cell", "cluster", "objective", "half 0", "half 1"])
 
 
 def agreement(reference: dict, other: dict) -> dict:
@@ -126,3 +127,38 @@ def training_seconds(directory) -> dict[str, float]:
         "retrain": seconds(d / "policies", "original.s*.json") + seconds(d / "policies", "c*.json"),
         "warm-start": seconds(d / "policies", "original.s*.json") + seconds(d / "warm-start", "c*.json"),
     }
+
+
+#: the validation's targets for a cheaper method: recall and precision of the moving pairs at least these
+TARGETS = {"recall": 0.8, "precision": 0.8}
+#: ... the rank correlation at least this share of its noise ceiling, and no pair found the opposite way
+CEILING_SHARE = 0.9
+#: detection is judged only when both methods find at least this many moving pairs (below it a recall or a
+#: precision is one or two coin flips)
+MIN_MOVING = 3
+
+
+def outcome(result: dict) -> str:
+    """The validation's verdict on :func:`agreement`'s ``result``: ``"passes"`` (the ranks agree within
+    :data:`CEILING_SHARE` of their ceiling, nothing opposite, and recall and precision reach :data:`TARGETS`),
+    ``"fails"`` (the ranks or the directions disagree, or detection is testable and misses a target) or
+    ``"cannot judge detection"`` (the ranks agree but a method finds fewer than :data:`MIN_MOVING` moving pairs)."""
+    testable = min(result["moving"]["retrain"], result["moving"]["new"]) >= MIN_MOVING
+    ranks = result["spearman"] >= CEILING_SHARE * result["spearman_ceiling"] and result["opposite"] == 0
+    detects = testable and all(result[k] >= v for k, v in TARGETS.items())
+    if ranks and detects:
+        return "passes"
+    return "fails" if testable or not ranks else "cannot judge detection"
+
+
+def disagreements(reference: dict, other: dict) -> pd.DataFrame:
+    """Where the methods part: every pair that either finds moving, then the other pairs whose cluster-mean ΔR^i
+    differ by more than 0.1, with both ΔR^i, their difference and both verdicts, the largest difference first."""
+    both = pairs(reference, "retrain").merge(pairs(other, "new"), on=["cell", "cluster", "objective"])
+    both["difference"] = both["dR new"] - both["dR retrain"]
+    moving = both["verdict retrain"].isin({"up", "down"}) | both["verdict new"].isin({"up", "down"})
+    out = both[moving | (both["difference"].abs() > 0.1)].copy()
+    out["moving"] = moving[out.index]
+    cols = ["cell", "cluster", "objective", "dR retrain", "dR new", "difference", "verdict retrain", "verdict new"]
+    order = out.assign(size=out["difference"].abs()).sort_values(["moving", "size"], ascending=False).index
+    return out.loc[order, cols].reset_index(drop=True)

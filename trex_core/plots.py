@@ -180,3 +180,29 @@ def _fig(ax, size):
         fig, ax = plt.subplots(figsize=size, layout="constrained")
         return fig, ax
     return ax.figure, ax
+
+
+def agreement(both: pd.DataFrame, ax=None):
+    """Retraining's cluster-mean ΔR^i against another method's, one point per (cluster, objective) pair with two
+    standard errors over the seeds each way, one colour per environment, and the diagonal
+    (:func:`trex_core.agreement.pairs` of both methods merged: ``dR retrain``, ``dR new``, ``se ...``)."""
+    fig, ax = _fig(ax, (6, 6))
+    for env in paper.ENVS:
+        part = both[np.array([c[0] == env for c in both.cell], dtype=bool)]
+        ax.errorbar(
+            part["dR retrain"],
+            part["dR new"],
+            xerr=2 * part["se retrain"],
+            yerr=2 * part["se new"],
+            fmt="o",
+            alpha=0.8,
+            label=paper.NAMES[env],
+            elinewidth=0.8,
+            capsize=0,
+        )
+    lim = max(both[["dR retrain", "dR new"]].abs().max()) * 1.1 if len(both) else 1.0
+    ax.plot([-lim, lim], [-lim, lim], color="grey", lw=0.8)
+    ax.set(xlabel="ΔR^i, retrained", ylabel="ΔR^i, warm-started", xlim=(-lim, lim), ylim=(-lim, lim))
+    ax.set_title("Each (cluster, objective): cluster-mean ΔR^i ± 2 standard errors over seeds", fontsize=9)
+    ax.legend()
+    return fig

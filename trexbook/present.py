@@ -276,3 +276,43 @@ def clusters_sentence(env: str, cells: dict) -> str:
         + f". {separated} of {len(paper.PREFERENCES)} clusterings have a silhouette of 0.25 or more (clusters that sit "
         "apart); the others split a continuum."
     )
+
+
+def validation_sentences(result: dict, ratio: float, cells: int) -> str:
+    """The validation's finding first (:func:`trex_core.agreement.outcome` and the cost), then its evidence: the
+    moving pairs of both methods, recall and precision, opposite directions, the rank correlation beside its
+    ceiling, and the share of pairs within their seeds' noise."""
+    import math
+
+    from trex_core import agreement
+
+    def share(x):
+        return "undefined" if math.isnan(x) else f"{x:.2f}"
+
+    if not result["pairs"]:
+        return "No cell is recorded both ways yet: nothing to compare."
+    outcome, cheap = agreement.outcome(result), ratio <= 1 / 3
+    verdict = {
+        "passes": "The warm start **passes** the validation",
+        "fails": "The warm start **fails** the validation",
+        "cannot judge detection": "The validation **cannot judge detection** (retraining at this N and R finds "
+        f"fewer than {agreement.MIN_MOVING} moving pairs, too few to measure recall and precision), so it does not "
+        "validate the warm start",
+    }[outcome]
+    head = f"{verdict}; its cost, **{ratio:.2f}** of retraining's, {'meets' if cheap else 'misses'} the target of 1/3. "
+    head += (
+        "The book's headline numbers may use warm starts."
+        if outcome == "passes" and cheap
+        else "The book's headline numbers stay with retraining."
+    )
+    moving = result["moving"]
+    return (
+        f"{head}\n\nOver the {cells} cells' {result['pairs']} (cluster, objective) pairs, retraining finds "
+        f"{moving['retrain']} moving and the warm start {moving['new']}, {moving['both']} of them the same way: "
+        f"recall {share(result['recall'])}, precision {share(result['precision'])} (targets "
+        f"{agreement.TARGETS['recall']:g} each), {result['opposite']} found the opposite way (target 0). The rank "
+        f"correlation of the cluster-mean ΔR^i is {result['spearman']:.2f} against a ceiling of "
+        f"{result['spearman_ceiling']:.2f} between two halves of retraining's seeds (target "
+        f"{agreement.CEILING_SHARE:.0%} of it); {share(result['within_noise'])} of the pairs agree within their "
+        "seeds' noise (about 0.95 if both methods estimate the same effect)."
+    )

@@ -203,6 +203,26 @@ def recorded_cells(profile: str | None = None, seed: int = 0) -> tuple[dict, lis
     return have, missing
 
 
+def recorded_both_ways(profile: str | None = None) -> tuple[dict, dict, pd.DataFrame, list[str]]:
+    """The validation's records (:func:`validation_configs`) of the nine cells: the retrained and the warm-started
+    tables of the cells recorded both ways ({(env, "w1;w2"): table} each), their proxies' training seconds per
+    method (one row per cell, each method from its own record) and the titles of the cells that are not."""
+    from . import records
+
+    name, ref, new, cost, missing = profile_name(profile), {}, {}, [], []
+    for env in paper.ENVS:
+        for w in paper.PREFERENCES:
+            cfgs = validation_configs(env, w, profile)
+            if not all(records.current(c, name) for c in cfgs.values()):
+                missing.append(cell_title(env, w))
+                continue
+            a, b = (records.load(cfgs[m], name) for m in ("retrain", "warm-start"))
+            ref[(env, paper.tag(w))], new[(env, paper.tag(w))] = a.table, b.table
+            seconds = {"retrain": a.training_seconds["retrain"], "warm-start": b.training_seconds["warm-start"]}
+            cost.append({"cell": cell_title(env, w), **seconds})
+    return ref, new, pd.DataFrame(cost, columns=["cell", "retrain", "warm-start"]), missing
+
+
 def cell_title(env: str, w) -> str:
     """A cell page's title (its heading, the browser's title, the table of contents and the previous/next links):
     the paper's name of the body without "MO-", and ω (thirds as 1/3)."""
