@@ -128,9 +128,9 @@ def test_describe_leads_with_the_findings():
     }
     returns |= {f"c0.control{r}": ret([99.0 + r, 80.0]) for r in range(3)}
     text = present.describe(attribution.attribute([0.5, 0.5], ret([100.0, 80.0]), returns, k=1))
-    assert (
-        text.startswith("Removing c0 moves R^1 down (ΔR^1 +0.39") and "Of 2 (cluster, objective) pairs, 1 move" in text
-    )
+    assert text.startswith("Removing c0 moves R^1 down (ΔR^1 +0.39")
+    assert "Of 2 (cluster, objective) pairs, 1 moves, " in text
+    assert " is shown to have no effect and " in text or " is undetermined." in text  # one pair left: singular
     assert "Descriptive, as in the paper: largest RAS: c0 (R^1 down 39" in text
 
 

@@ -48,9 +48,11 @@ def describe(table: pd.DataFrame) -> str:
     pairs = len(comp) * len(objs)
     text = "; ".join(moved)
     head = text[:1].upper() + text[1:] + "." if moved else "No removal moves an objective beyond its controls."
+    rest = pairs - len(moved) - none
     return (
-        f"{head} Of {pairs} (cluster, objective) pairs, {len(moved)} move, {none} are shown to have no effect and "
-        f"{pairs - len(moved) - none} are undetermined. Descriptive, as in the paper: {paper}."
+        f"{head} Of {pairs} (cluster, objective) pairs, {len(moved)} {'moves' if len(moved) == 1 else 'move'}, "
+        f"{none} {'is' if none == 1 else 'are'} shown to have no effect and {rest} {'is' if rest == 1 else 'are'} "
+        f"undetermined. Descriptive, as in the paper: {paper}."
     )
 
 
