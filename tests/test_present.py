@@ -56,7 +56,7 @@ def test_interval_table_and_control_sentences():
     assert shown.loc[2, "R1"].startswith("60 [") and shown.loc[2, "findings"].startswith("R^1 down, R^2 up")
     assert shown.loc[2, "RAS"].count(".") == 3  # three decimals, with its interval
     said = present.describe_control(t)
-    assert said.startswith("Against random removals of the same size, 1 of the 1 clusters move an objective: ")
+    assert said.startswith("Against random removals of the same size, 1 of the 1 clusters moves an objective: ")
     assert "c0 (5 sub-trajectories, R^1 down, R^2 up): ΔR" in said
     for i in (1, 2):
         t.loc[2, f"dR{i} verdict"] = "undetermined"

@@ -118,7 +118,8 @@ def describe_control(table: pd.DataFrame) -> str:
         for _, r in comp.iterrows()
         if moving[r.policy]
     ]
-    text = f"Against random removals of the same size, {len(named)} of the {len(comp)} clusters move an objective"
+    verb = "moves" if len(named) == 1 else "move"
+    text = f"Against random removals of the same size, {len(named)} of the {len(comp)} clusters {verb} an objective"
     text += (": " + "; ".join(named) + ".") if named else "."
     seeds = int(comp.seeds.iloc[0]) if "seeds" in comp else 1
     return text + ("" if seeds > 1 else " With one proxy seed, training-seed variation is not in the intervals.")
