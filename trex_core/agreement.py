@@ -82,29 +82,37 @@ def halves(tables: dict) -> pd.DataFrame:
     return pd.DataFrame(rows, columns=["cell", "cluster", "objective", "half 0", "half 1"])
 
 
+def both(reference: dict, other: dict) -> pd.DataFrame:
+    """:func:`pairs` of retraining (``reference``) and of the other method side by side, one row per (cell,
+    cluster, objective): ``dR retrain``, ``dR new``, their ``se`` and verdicts."""
+    return pairs(reference, "retrain").merge(pairs(other, "new"), on=["cell", "cluster", "objective"])
+
+
 def agreement(reference: dict, other: dict) -> dict:
     """Recall, precision, opposite, spearman and its ceiling of ``other``'s tables against ``reference``'s
     (retraining's), cell by cell ({cell: table}, the same cells and clusters)."""
-    both = pairs(reference, "retrain").merge(pairs(other, "new"), on=["cell", "cluster", "objective"])
+    joint = both(reference, other)
     moving = {"up", "down"}
-    ref_moves, new_moves = both["verdict retrain"].isin(moving), both["verdict new"].isin(moving)
-    same = ref_moves & new_moves & (both["verdict retrain"] == both["verdict new"])
-    opposite = ref_moves & new_moves & (both["verdict retrain"] != both["verdict new"])
+    ref_moves, new_moves = joint["verdict retrain"].isin(moving), joint["verdict new"].isin(moving)
+    same = ref_moves & new_moves & (joint["verdict retrain"] == joint["verdict new"])
+    opposite = ref_moves & new_moves & (joint["verdict retrain"] != joint["verdict new"])
     h = halves(reference)
     # within noise: the two cluster-mean ΔR^i apart by less than a 95% t-quantile of their standard errors
     # (each over its N seeds: 2(N-1) degrees of freedom)
-    n = both[["se retrain", "se new"]].notna().all(axis=1)
+    n = joint[["se retrain", "se new"]].notna().all(axis=1)
     dof = 2 * (_n_seeds(reference) - 1)
-    bound = (t_dist.ppf(0.975, dof) if dof > 0 else np.inf) * np.hypot(both["se retrain"], both["se new"])
-    within = (both["dR new"] - both["dR retrain"]).abs() <= bound
+    bound = (t_dist.ppf(0.975, dof) if dof > 0 else np.inf) * np.hypot(joint["se retrain"], joint["se new"])
+    within = (joint["dR new"] - joint["dR retrain"]).abs() <= bound
     return {
         "recall": float(same.sum() / ref_moves.sum()) if ref_moves.any() else float("nan"),
         "precision": float(same.sum() / new_moves.sum()) if new_moves.any() else float("nan"),
         "opposite": int(opposite.sum()),
         "moving": {"retrain": int(ref_moves.sum()), "new": int(new_moves.sum()), "both": int(same.sum())},
-        "spearman": float(spearmanr(both["dR retrain"], both["dR new"]).statistic) if len(both) > 2 else float("nan"),
+        "spearman": float(spearmanr(joint["dR retrain"], joint["dR new"]).statistic)
+        if len(joint) > 2
+        else float("nan"),
         "spearman_ceiling": float(spearmanr(h["half 0"], h["half 1"]).statistic) if len(h) > 2 else float("nan"),
-        "pairs": int(len(both)),
+        "pairs": int(len(joint)),
         "within_noise": float(within[n].mean()) if n.any() else float("nan"),
     }
 
@@ -136,6 +144,8 @@ CEILING_SHARE = 0.9
 #: detection is judged only when both methods find at least this many moving pairs (below it a recall or a
 #: precision is one or two coin flips)
 MIN_MOVING = 3
+#: ... and its proxies' training time at most this share of retraining's
+COST_TARGET = 1 / 3
 
 
 def outcome(result: dict) -> str:
@@ -154,10 +164,10 @@ def outcome(result: dict) -> str:
 def disagreements(reference: dict, other: dict) -> pd.DataFrame:
     """Where the methods part: every pair that either finds moving, then the other pairs whose cluster-mean ΔR^i
     differ by more than 0.1, with both ΔR^i, their difference and both verdicts, the largest difference first."""
-    both = pairs(reference, "retrain").merge(pairs(other, "new"), on=["cell", "cluster", "objective"])
-    both["difference"] = both["dR new"] - both["dR retrain"]
-    moving = both["verdict retrain"].isin({"up", "down"}) | both["verdict new"].isin({"up", "down"})
-    out = both[moving | (both["difference"].abs() > 0.1)].copy()
+    joint = both(reference, other)
+    joint["difference"] = joint["dR new"] - joint["dR retrain"]
+    moving = joint["verdict retrain"].isin({"up", "down"}) | joint["verdict new"].isin({"up", "down"})
+    out = joint[moving | (joint["difference"].abs() > 0.1)].copy()
     out["moving"] = moving[out.index]
     cols = ["cell", "cluster", "objective", "dR retrain", "dR new", "difference", "verdict retrain", "verdict new"]
     order = out.assign(size=out["difference"].abs()).sort_values(["moving", "size"], ascending=False).index

@@ -286,6 +286,7 @@ def validation_sentences(result: dict, ratio: float, cells: int) -> str:
     moving pairs of both methods, recall and precision, opposite directions, the rank correlation beside its
     ceiling, and the share of pairs within their seeds' noise."""
     import math
+    from fractions import Fraction
 
     from trex_core import agreement
 
@@ -294,7 +295,7 @@ def validation_sentences(result: dict, ratio: float, cells: int) -> str:
 
     if not result["pairs"]:
         return "No cell is recorded both ways yet: nothing to compare."
-    outcome, cheap = agreement.outcome(result), ratio <= 1 / 3
+    outcome, cheap = agreement.outcome(result), ratio <= agreement.COST_TARGET
     verdict = {
         "passes": "The warm start **passes** the validation",
         "fails": "The warm start **fails** the validation",
@@ -302,7 +303,8 @@ def validation_sentences(result: dict, ratio: float, cells: int) -> str:
         f"fewer than {agreement.MIN_MOVING} moving pairs, too few to measure recall and precision), so it does not "
         "validate the warm start",
     }[outcome]
-    head = f"{verdict}; its cost, **{ratio:.2f}** of retraining's, {'meets' if cheap else 'misses'} the target of 1/3. "
+    head = f"{verdict}; its cost, **{ratio:.2f}** of retraining's, {'meets' if cheap else 'misses'} the target of "
+    head += f"{Fraction(agreement.COST_TARGET).limit_denominator(12)}. "
     head += (
         "The book's headline numbers may use warm starts."
         if outcome == "passes" and cheap
