@@ -1,3 +1,5 @@
+import json
+
 import numpy as np
 import pytest
 import torch
@@ -190,7 +192,7 @@ def test_the_curriculum_concentrates_the_preferences_at_the_centre():
 
 
 def test_a_curriculum_from_a_corner_starts_there_and_ends_uniform(tmp_path):
-    """The Hopper's recipe: forward speed first. α = (c n m)^(1 - f): at the start the mean preference is the
+    """A curriculum from the forward-speed corner. α = (c n m)^(1 - f): at the start the mean preference is the
     centre m, at the curriculum's end every α_i is 1; a centre that does not fit the body's objectives is an error
     before any training."""
     from trex_core import envs
@@ -207,3 +209,51 @@ def test_a_curriculum_from_a_corner_starts_there_and_ends_uniform(tmp_path):
     with pytest.raises(ValueError, match=r"curriculum_centre \(0\.8, 0\.1, 0\.1\): expected 2 positive weights"):
         ppo_learner.train("swimmer", cur, 0, {}, tmp_path / "run")
     assert not (tmp_path / "run").exists()
+
+
+def test_ppo_population_acts_with_the_member_best_for_the_preference():
+    from trex_core.behaviour.ppo import PPOPopulation
+
+    grid = [[0.0, 1.0], [0.5, 0.5], [1.0, 0.0]]
+    p = PPOPopulation(obs_dim=2, n_obj=2, act_dim=1, net_arch=(4,), preferences=grid, low=[-1.0], high=[1.0])
+    for k, m in enumerate(p.members):  # member k acts k / 4 whatever the state
+        torch.nn.init.zeros_(m.action_net.weight)
+        torch.nn.init.constant_(m.action_net.bias, k / 4)
+    p.returns[:] = torch.tensor([[0.0, 10.0], [8.0, 8.0], [6.0, 1.0]])
+    obs = np.ones((4, 2))
+    w = np.array([[0.1, 0.9], [0.6, 0.4], [1.0, 0.0], [0.15, 0.85]])
+    np.testing.assert_allclose(p(obs, w)[:, 0], [0.0, 0.25, 0.25, 0.0])
+    q = behaviour.load_policy(p.checkpoint())
+    assert isinstance(q, PPOPopulation) and q.dims["kind"] == "ppo-population"
+    np.testing.assert_allclose(q(obs, w), p(obs, w))
+    # each member sees its own ω_j, the preference it was trained at, not the query's
+    seen = []
+    p.members[1].register_forward_pre_hook(lambda m, args: seen.append(np.asarray(args[1])))
+    p(obs[:1], np.array([0.6, 0.4]))
+    np.testing.assert_allclose(seen[0], [0.5, 0.5])
+
+
+def test_a_fixed_preference_is_every_episodes_preference():
+    env = PreferenceConditioned(envs.make("swimmer"), seed=3, preference=[0.25, 0.75])
+    assert {tuple(env.reset(seed=i)[0][-2:]) for i in range(4)} == {(0.25, 0.75)}
+
+
+def test_ppo_population_trains_each_member_at_its_preference_and_resumes(tmp_path):
+    tiny = PPOConfig(**{**TINY_PPO.ppo.__dict__, "steps": 3 * 256, "chunk": 256, "grid": 3})
+    cfg = BehaviourConfig(env="swimmer", learner="ppo", ppo=tiny)
+    policy = behaviour.train(cfg, tmp_path)
+    run = tmp_path / "behaviour"
+    meta = json.loads((run / "behaviour.json").read_text())
+    assert [m["w"] for m in meta["policies"]] == [[0.0, 1.0], [0.5, 0.5], [1.0, 0.0]]
+    assert meta["step"] == 3 * 256 and len(meta["chunks"]) == 1
+    for j, m in enumerate(meta["policies"]):  # probed and kept at its own ω_j alone
+        log = json.loads((run / f"member_{j:02d}" / "behaviour.json").read_text())
+        assert [len(c["probe_R"]) for c in log["chunks"]] == [1]
+        assert m["best_score"] == pytest.approx(float(np.dot(m["w"], m["best_R"])))
+    np.testing.assert_allclose(policy.returns.numpy(), [m["best_R"] for m in meta["policies"]])
+    again = behaviour.load_policy(torch.load(run / "behaviour.pt", weights_only=True))
+    obs = np.zeros((2, envs.spec("swimmer").obs_dim))
+    np.testing.assert_allclose(again(obs, np.array([0.3, 0.7])), policy(obs, np.array([0.3, 0.7])))
+    stamp = (run / "member_00" / "behaviour.pt").stat().st_mtime_ns
+    behaviour.train(cfg, tmp_path)  # finished members are not retrained
+    assert (run / "member_00" / "behaviour.pt").stat().st_mtime_ns == stamp

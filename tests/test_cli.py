@@ -264,6 +264,7 @@ def test_expert_train_learner_defaults_per_environment():
         assert cfg.behaviour.learner == learner and cfg == experts.default_config(env)
     assert experts.default_config("halfcheetah").behaviour.ppo.curriculum == 0.5  # the shipped expert's recipe
     assert experts.default_config("swimmer").modt.select_episodes == 5  # Swimmer's MODT(P) recipe
+    assert experts.default_config("mo-hopper-v5").behaviour.ppo.grid == 3  # the Hopper's: a PPO population
     cfg = _expert_config(build_parser().parse_args(["expert", "train", "--env", "swimmer", "--modt-steps", "10"]))
     assert cfg.modt == replace(experts.default_config("swimmer").modt, steps=10)  # only what is given changes
     assert _expert_config(build_parser().parse_args(["expert", "train", "--env", "ant"])).modt.select_episodes == 1
@@ -329,6 +330,8 @@ def test_three_objectives_end_to_end_expert_eval_and_pla(tmp_path, capsys):
     card = json.loads((work / "card.json").read_text())
     assert len(card["hypervolume_reference"]) == 3 and len(card["evaluation"]) == 6  # the 3-point simplex grid
     assert {"w3", "R3", "R3 std"} <= set(card["evaluation"][0])
+    population = card["training"]["behaviour_population"]  # one PPO policy per point of the 3-per-edge grid
+    assert len(population) == 6 and [1.0, 0.0, 0.0] in [m["w"] for m in population]
     expert = str(work / "modt" / "expert.pt")  # the recipe's last stage
     rc = cli.main(
         [

@@ -47,27 +47,37 @@ def mlp(d: int, net_arch, activation) -> tuple[nn.Sequential, int]:
     return nn.Sequential(*layers), d
 
 
-def probe(act, env_id: str, seed: int) -> list[list[float]]:
-    """Deterministic returns R of ``act(obs, w) -> actions`` at each probe preference, one episode each, on the
-    probe seeds of training seed ``seed`` (:func:`trex_core.seeding.seeds`)."""
+def probe(act, env_id: str, seed: int, preferences=None) -> list[list[float]]:
+    """Deterministic returns R of ``act(obs, w) -> actions`` at each probe preference (``preferences``; None:
+    :func:`trex_core.sampling.probe_preferences`), one episode each, on the probe seeds of training seed ``seed``
+    (:func:`trex_core.seeding.seeds`)."""
     spec, first = envs.spec(env_id), seeds("probe", seed)
+    prefs = sampling.probe_preferences(spec.n_obj) if preferences is None else preferences
     return [
         sampling.rollout(sampling.FunctionActor(act), spec.env_id, w, [first + i], T=spec.max_steps).returns[0].tolist()
-        for i, w in enumerate(sampling.probe_preferences(spec.n_obj))
+        for i, w in enumerate(prefs)
     ]
 
 
-def score(returns: list[list[float]]) -> float:
-    """Mean scalarised return w·R over the probe preferences."""
-    prefs = sampling.probe_preferences(len(returns[0]))
+def score(returns: list[list[float]], preferences=None) -> float:
+    """Mean scalarised return w·R over the probe preferences (``preferences``; None: the default ones)."""
+    prefs = sampling.probe_preferences(len(returns[0])) if preferences is None else preferences
     return float(np.mean([np.dot(w, R) for w, R in zip(prefs, returns)]))
 
 
-def log_chunk(meta: dict, act, export, env_id: str, seed: int, n: int, t0: float, best_path: Path) -> dict:
-    """After a chunk of n steps begun at ``t0``: probe ``act``, log the chunk in ``meta``, and save
-    ``export()`` (the policy's checkpoint) in ``best_path`` when its probe is the best so far."""
-    R = probe(act, env_id, seed)
-    chunk = {"step": meta["step"], "steps_per_s": n / (time.time() - t0), "probe_R": R, "probe_score": score(R)}
+def log_chunk(
+    meta: dict, act, export, env_id: str, seed: int, n: int, t0: float, best_path: Path, preferences=None
+) -> dict:
+    """After a chunk of n steps begun at ``t0``: probe ``act`` (at ``preferences``; None: the default probe
+    preferences), log the chunk in ``meta``, and save ``export()`` (the policy's checkpoint) in ``best_path``
+    when its probe is the best so far."""
+    R = probe(act, env_id, seed, preferences)
+    chunk = {
+        "step": meta["step"],
+        "steps_per_s": n / (time.time() - t0),
+        "probe_R": R,
+        "probe_score": score(R, preferences),
+    }
     meta["chunks"].append(chunk)
     if chunk["probe_score"] >= max(c.get("probe_score", -np.inf) for c in meta["chunks"]):
         artifacts.save_checkpoint(best_path, {**export().checkpoint(), "step": meta["step"]})

@@ -80,10 +80,15 @@ def train(cfg: BehaviourConfig, workdir: Path):
     return LEARNERS[cfg.learner].train(cfg.env, cfg.settings, cfg.seed, key, stage.dir)
 
 
-def load_policy(ckpt: dict) -> capql.CAPQLPolicy | ars.PopulationPolicy | ppo.GaussianPolicy:
+def load_policy(ckpt: dict) -> capql.CAPQLPolicy | ars.PopulationPolicy | ppo.GaussianPolicy | ppo.PPOPopulation:
     """Rebuild an exported behaviour policy of any learner from its checkpoint (``config["kind"]``; none: CAPQL)."""
     kind = ckpt["config"].get("kind", "capql")
-    cls = {"capql": capql.CAPQLPolicy, "ars": ars.PopulationPolicy, "ppo": ppo.GaussianPolicy}[kind]
+    cls = {
+        "capql": capql.CAPQLPolicy,
+        "ars": ars.PopulationPolicy,
+        "ppo": ppo.GaussianPolicy,
+        "ppo-population": ppo.PPOPopulation,
+    }[kind]
     return cls.from_checkpoint(ckpt)
 
 

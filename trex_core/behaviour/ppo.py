@@ -7,12 +7,19 @@ than SAC, which is what a walking Ant needs. Training-time episodes end when the
 ``is_healthy``: the Ant's torso leaves z ∈ [0.2, 1]), the usual shaping for Ant; the dataset and every
 evaluation use the PEDA environment unchanged. Every ``chunk`` steps the agent and its normalisation statistics
 are saved and the policy is probed; the best chunk is exported (:class:`GaussianPolicy`).
+
+With ``grid`` set, PPO trains a population instead (:class:`PPOPopulation`): one policy per preference ω_j of a
+simplex grid, each at its ω_j alone, and acting at ω uses the member whose return is best for ω, the way PGMORL's
+policy set (from which D4MORL's datasets were collected) covers the front. One conditioned policy can learn one
+gait for every ω where the preferences ask for different ones: the mo-hopper-v5 policy balanced at every
+preference when ω was uniform from the start and hopped at every preference after a forward-speed curriculum,
+while PPO at ω = (0, 0, 1) alone learns to stand still within its first chunk.
 """
 
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import gymnasium as gym
@@ -23,7 +30,7 @@ from tqdm import tqdm
 
 from .. import artifacts, envs
 from ..seeding import derive, seed_everything
-from .common import ExportedPolicy, export_best, log_chunk, mlp, run_log
+from .common import ExportedPolicy, export_best, log_chunk, mlp, probe, run_log, score
 
 #: how PPO's data are collected (stated in the expert's card)
 COLLECTOR = "stable-baselines3 PPO: ω ~ Uniform(simplex) per episode appended to the observation, reward ω·r"
@@ -68,8 +75,14 @@ class PPOConfig:
     curriculum_centre: tuple[float, ...] | None = None
     """Where the curriculum starts: the mean preference m of its first Dirichlet, one positive weight per objective
     (None: the simplex's centre). Each α_i = (c n m_i)^(1 - f) falls to 1 as the curriculum's fraction f of its
-    budget passes. A corner first (the Hopper's forward speed, where its balanced preferences pay most for
-    standing still) lets a gait be learnt where it pays before the policy meets the preferences where it does not."""
+    budget passes. A corner first lets a gait be learnt where it pays before the policy meets the preferences
+    where it does not (tried on the Hopper: the policy then hopped at every preference; its recipe is a
+    population, :attr:`grid`)."""
+    grid: int = 0
+    """0: one preference-conditioned policy. n >= 2: a population (:class:`PPOPopulation`), one policy per
+    preference ω_j of the simplex grid with n points along each edge (:func:`trex_core.sampling.simplex_grid`),
+    each trained at its ω_j alone for ``steps`` // (the grid's size) steps, probed and kept at its ω_j; the
+    curriculum does not apply."""
 
     def concentration(self, step: int, n_obj: int | None = None) -> float | np.ndarray:
         """The Dirichlet concentration of the preference curriculum at training step ``step`` (1: uniform): one
@@ -123,10 +136,11 @@ class GaussianPolicy(ExportedPolicy):
 class PreferenceConditioned(gym.Wrapper):
     """A multi-objective environment as the single-objective one PPO trains on: at every reset a preference
     ω ~ Dirichlet(concentration) (uniform on the simplex at 1; one number or one per objective) is drawn
-    (seeded); the observation is s ⊕ ω and the reward ω·r. With ``terminate_unhealthy``, an episode also ends when
-    the body is unhealthy (``unwrapped.is_healthy``), for training only."""
+    (seeded), or ω is ``preference`` in every episode; the observation is s ⊕ ω and the reward ω·r. With
+    ``terminate_unhealthy``, an episode also ends when the body is unhealthy (``unwrapped.is_healthy``), for
+    training only."""
 
-    def __init__(self, env: gym.Env, seed=0, terminate_unhealthy: bool = True):
+    def __init__(self, env: gym.Env, seed=0, terminate_unhealthy: bool = True, preference=None):
         super().__init__(env)
         self.n_obj = env.unwrapped.reward_space.shape[0]
         space = env.observation_space
@@ -135,12 +149,13 @@ class PreferenceConditioned(gym.Wrapper):
         self.rng = np.random.default_rng(seed)
         self.terminate_unhealthy = terminate_unhealthy and hasattr(env.unwrapped, "is_healthy")
         self.concentration = 1.0
+        self.preference = None if preference is None else np.asarray(preference, np.float32)
         self.w = self.rng.dirichlet(np.ones(self.n_obj)).astype(np.float32)
 
     def reset(self, **kwargs):
         obs, info = self.env.reset(**kwargs)
         alpha = np.broadcast_to(np.asarray(self.concentration, np.float64), (self.n_obj,))
-        self.w = self.rng.dirichlet(alpha).astype(np.float32)
+        self.w = self.rng.dirichlet(alpha).astype(np.float32) if self.preference is None else self.preference
         return np.concatenate([obs, self.w]).astype(np.float32), info
 
     def step(self, action):
@@ -150,10 +165,81 @@ class PreferenceConditioned(gym.Wrapper):
         return np.concatenate([obs, self.w]).astype(np.float32), float(self.w @ r), terminated, truncated, info
 
 
-def train(env: str, s: PPOConfig, seed: int, key: dict, out_dir: Path) -> GaussianPolicy:
-    """Train (or resume) the policy in ``out_dir``: ``ppo_resume.zip`` (+ its observation and return
+class PPOPopulation(ExportedPolicy):
+    """A population of PPO policies as one preference-conditioned policy: at ω, the member π_j whose probe return
+    R_j (one deterministic episode at its own ω_j) is best for ω (j = argmax_j ω·R_j, as
+    :class:`~.ars.PopulationPolicy`), acting as it was trained, with ω_j as its preference input."""
+
+    def __init__(self, obs_dim: int, n_obj: int, act_dim: int, net_arch, preferences, low, high):
+        super().__init__()
+        self.members = nn.ModuleList(
+            GaussianPolicy(obs_dim, n_obj, act_dim, net_arch, low, high) for _ in range(len(preferences))
+        )
+        self.register_buffer("preferences", torch.as_tensor(np.asarray(preferences, np.float32)))
+        self.register_buffer("returns", torch.zeros(len(self.preferences), n_obj))
+        self.dims = {
+            **self.members[0].dims,
+            "kind": "ppo-population",
+            "preferences": np.asarray(preferences).tolist(),
+        }
+
+    def select(self, w: torch.Tensor) -> torch.Tensor:
+        """Index j of the member with the best scalarised return ω·R_j, for each row of ω."""
+        return (w @ self.returns.T).argmax(1)
+
+    @torch.no_grad()
+    def forward(self, obs: np.ndarray, w: np.ndarray, stochastic: bool = False, generator=None) -> np.ndarray:
+        obs = np.asarray(obs, np.float32)
+        j = self.select(torch.as_tensor(w, dtype=torch.float32).expand(obs.shape[0], -1)).numpy()
+        a = np.empty((obs.shape[0], self.members[0].action_net.out_features), np.float32)
+        for k in np.unique(j):
+            a[j == k] = self.members[k](obs[j == k], self.preferences[k], stochastic, generator)
+        return a
+
+
+def train(env: str, s: PPOConfig, seed: int, key: dict, out_dir: Path) -> GaussianPolicy | PPOPopulation:
+    """Train (or resume) the policy in ``out_dir`` (:func:`train_one`), or with ``s.grid`` the population: member
+    j in ``out_dir/member_<j>`` at grid preference ω_j with seed ``derive("member", seed, j)``, then
+    ``behaviour.pt``. A larger budget ``steps`` trains every member on from its last chunk."""
+    if not s.grid:
+        return train_one(env, s, seed, key, out_dir)
+    from .. import sampling
+
+    spec, space = envs.spec(env), envs.make(env).action_space
+    ws = sampling.simplex_grid(s.grid, spec.n_obj)
+    member = replace(s, steps=s.steps // len(ws), grid=0, curriculum=0.0)
+    population = PPOPopulation(spec.obs_dim, spec.n_obj, spec.act_dim, s.net_arch, ws, space.low, space.high)
+    meta = {"config": key, "step": 0, "wall_s": 0.0, "policies": []}
+    for j, w in enumerate(ws):
+        mdir = out_dir / f"member_{j:02d}"
+        policy = train_one(env, member, derive("member", seed, j), {**key, "member": j}, mdir, w)
+        log = artifacts.load_json(mdir / "behaviour.json")
+        best = next(c for c in log["chunks"] if c["step"] == log["exported_step"])
+        population.members[j].load_state_dict(policy.state_dict())
+        population.returns[j] = torch.as_tensor(best["probe_R"][0])
+        meta["step"] += log["step"]
+        meta["wall_s"] += log["wall_s"]
+        meta["policies"].append(
+            {
+                "w": w.tolist(),
+                "best_step": log["exported_step"],
+                "best_R": best["probe_R"][0],
+                "best_score": best["probe_score"],
+            }
+        )
+    R = probe(population, envs.resolve(env), seed)
+    meta["chunks"] = [{"step": meta["step"], "probe_R": R, "probe_score": score(R)}]
+    meta["exported_step"] = meta["step"]
+    artifacts.save_checkpoint(out_dir / "behaviour.pt", population.checkpoint())
+    artifacts.save_json(out_dir / "behaviour.json", meta)
+    return population.eval()
+
+
+def train_one(env: str, s: PPOConfig, seed: int, key: dict, out_dir: Path, preference=None) -> GaussianPolicy:
+    """Train (or resume) one policy in ``out_dir``: ``ppo_resume.zip`` (+ its observation and return
     normalisation in ``ppo_norm.npz``) every chunk, ``behaviour.pt`` at the end. ``out_dir`` is the run's stage
-    (:func:`trex_core.behaviour.train`): a larger budget ``steps`` trains on from the last chunk."""
+    (:func:`trex_core.behaviour.train`): a larger budget ``steps`` trains on from the last chunk. With
+    ``preference``, ω is that preference in every episode and the policy is probed and kept at it alone."""
     try:
         from stable_baselines3 import PPO
         from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
@@ -169,7 +255,7 @@ def train(env: str, s: PPOConfig, seed: int, key: dict, out_dir: Path) -> Gaussi
         return GaussianPolicy.from_checkpoint(artifacts.load_checkpoint(final))
     seed_everything(derive("resumed", seed, meta["step"]))
     make = [
-        lambda i=i: PreferenceConditioned(envs.make(env), [seed, meta["step"], i], s.terminate_unhealthy)
+        lambda i=i: PreferenceConditioned(envs.make(env), [seed, meta["step"], i], s.terminate_unhealthy, preference)
         for i in range(s.n_envs)
     ]
     norm = VecNormalize(DummyVecEnv(make), gamma=s.gamma)
@@ -203,7 +289,8 @@ def train(env: str, s: PPOConfig, seed: int, key: dict, out_dir: Path) -> Gaussi
         meta["step"] += n
         meta["wall_s"] += time.time() - t0
         policy = export(model, norm, env, s)
-        chunk_log = log_chunk(meta, policy, lambda: policy, env_id, seed, n, t0, best_path)
+        probes = None if preference is None else [preference]
+        chunk_log = log_chunk(meta, policy, lambda: policy, env_id, seed, n, t0, best_path, probes)
         _save_norm(norm_path, norm)
         tmp = out_dir / ".ppo_resume.tmp.zip"
         model.save(str(tmp))

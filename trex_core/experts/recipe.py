@@ -76,13 +76,9 @@ class ExpertConfig:
 RECIPES: dict[str, dict] = {
     "halfcheetah": {"behaviour": {"learner": "ppo", "ppo": {"curriculum": 0.5}}},
     "ant": {"behaviour": {"learner": "ppo"}},
-    # balanced and energy-weighted preferences pay most for standing still; forward speed first, then all of them
-    "mo-hopper-v5": {
-        "behaviour": {
-            "learner": "ppo",
-            "ppo": {"steps": 3_072_000, "curriculum": 0.5, "curriculum_centre": (0.8, 0.1, 0.1)},
-        }
-    },
+    # one conditioned policy learnt one gait for every ω (balancing, or after a forward-first curriculum hopping):
+    # a population of six PPO policies instead, one per grid ω, 819,200 steps each
+    "mo-hopper-v5": {"behaviour": {"learner": "ppo", "ppo": {"steps": 6 * 819_200, "grid": 3}}},
     "swimmer": {
         "behaviour": {"learner": "ars", "capql": {"gamma": 0.9999}, "ppo": {"gamma": 0.9999}},
         # a candidate every 250 steps scored on 5 episodes per probe preference: with one episode every 500 steps
@@ -186,7 +182,7 @@ def train_expert(
             "behaviour_probes": [
                 {k: c[k] for k in ("step", "probe_R", "probe_score")} for c in blog.get("chunks", []) if "probe_R" in c
             ],
-            # an ARS population: each grid policy's preference, kept chunk and probe return R_j
+            # a population (ARS or PPO): each grid policy's preference, kept chunk and probe return R_j
             "behaviour_population": blog.get("policies"),
             "modt_steps": cfg.modt.steps,
             "modt_best_step": log["best_step"],
