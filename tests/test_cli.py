@@ -329,7 +329,7 @@ def test_three_objectives_end_to_end_expert_eval_and_pla(tmp_path, capsys):
     assert rc == 0
     card = json.loads((work / "card.json").read_text())
     assert len(card["hypervolume_reference"]) == 3 and len(card["evaluation"]) == 6  # the 3-point simplex grid
-    assert {"w3", "R3", "R3 std"} <= set(card["evaluation"][0])
+    assert {"w3", "R3", "R3 std", "velocity", "height max"} <= set(card["evaluation"][0])  # and the Hopper's gait
     population = card["training"]["behaviour_population"]  # one PPO policy per point of the 3-per-edge grid
     assert len(population) == 6 and [1.0, 0.0, 0.0] in [m["w"] for m in population]
     expert = str(work / "modt" / "expert.pt")  # the recipe's last stage

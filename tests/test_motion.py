@@ -34,3 +34,33 @@ def test_descriptors_tell_a_fast_cluster_from_a_slow_one(random_episodes):
     assert {"torso height", "pitch (°)", "random actions", "ends its episode"} <= set(d.columns)
     ends = (seg.start + 10 >= ep.lengths[seg.episode]) & (ep.lengths[seg.episode] < 60)
     assert d["ends its episode"].to_numpy() @ d["size"].to_numpy() == pytest.approx(ends.sum())
+
+
+@pytest.mark.parametrize("body", sorted(motion.GAIT))
+def test_the_gait_columns_are_the_torso_height_and_the_forward_velocity(body):
+    from trex_core import envs
+
+    env = envs.make(body)
+    obs, _ = env.reset(seed=0)
+    height, velocity = motion.GAIT[body]
+    for a in np.random.default_rng(0).uniform(-1, 1, (5, env.action_space.shape[0])):
+        obs, *_ = env.step(a)
+        data = env.unwrapped.data
+        assert obs[height] == pytest.approx(data.qpos[1]) and obs[velocity] == pytest.approx(data.qvel[0])
+
+
+def test_an_experts_evaluation_reports_the_gait_of_its_body():
+    """A hopper that does nothing stands at its start height and does not travel; a body without a known gait gets
+    returns only."""
+    from trex_core import envs, experts
+    from trex_core.experts.evaluation import evaluate_behaviour
+
+    cfg = experts.ExpertConfig(env="mo-hopper-v5", eval_points=2, eval_episodes=2, T=60)
+    table = evaluate_behaviour(lambda o, w: np.zeros((len(o), 3)), cfg)
+    z0 = envs.make("mo-hopper-v5").unwrapped.init_qpos[1]
+    assert len(table) == 3 and (table.velocity.abs() < 0.05).all()
+    assert ((table["height max"] - z0).abs() < 0.02).all()
+    swim = evaluate_behaviour(
+        lambda o, w: np.zeros((len(o), 2)), experts.ExpertConfig(env="swimmer", eval_points=2, eval_episodes=1, T=10)
+    )
+    assert "velocity" not in swim and "R2" in swim

@@ -18,6 +18,10 @@ def motion(episodes, height: int, velocity: int) -> dict[str, float]:
     }
 
 
+#: the observation columns of the torso's height and of its forward velocity, per body whose expert's evaluation
+#: reports its gait (gymnasium's observations leave the root's x out: qpos[1:], then qvel)
+GAIT = {"mo-hopper-v5": (0, 5), "halfcheetah": (0, 8)}
+
 #: observation columns with a physical meaning, per body (gymnasium's and PEDA's observations: the root's x is
 #: left out, so column 0 is the torso's height and column 1 its pitch, in radians)
 COLUMNS = {

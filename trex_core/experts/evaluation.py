@@ -1,18 +1,22 @@
 """An expert's (or a behaviour policy's) returns across preferences, and the hypervolume of its front.
 
 The evaluation grid is ``eval_points`` evenly spaced preferences of the simplex plus the paper's three, each
-rolled out for ``eval_episodes`` episodes on the expert-evaluation seeds (:mod:`trex_core.seeding`).
+rolled out for ``eval_episodes`` episodes on the expert-evaluation seeds (:mod:`trex_core.seeding`). For a body
+with a known gait (:data:`trex_core.motion.GAIT`) each row also says what the body does: its mean forward
+velocity and its torso's highest point over the steps alive, averaged over the episodes.
 """
 
 from __future__ import annotations
+
+from types import SimpleNamespace
 
 import numpy as np
 import pandas as pd
 from tqdm import tqdm
 
 from .. import envs, paper
-from ..evaluation import evaluate
-from ..modt import MODT
+from ..modt import MODT, MODTActor
+from ..motion import GAIT, motion
 from ..sampling import FunctionActor, check_preference, rollout, simplex_grid
 from ..seeding import episode_seeds
 
@@ -34,6 +38,19 @@ def _row(w, R: np.ndarray) -> dict:
     return row | {"w.R": float((R @ np.asarray(w)).mean()), "paper": w in paper.PREFERENCES}
 
 
+def _episodes_row(actor, cfg, w, seeds) -> dict:
+    """:func:`_row` of ``actor``'s episodes at ω, with the gait (``velocity``, ``height max``) if the body has one."""
+    ep = rollout(actor, envs.spec(cfg.env), w, list(seeds), T=cfg.T)
+    row, gait = _row(w, ep.returns), GAIT.get(envs.short_name(cfg.env))
+    if gait is None:
+        return row
+    each = [
+        motion(SimpleNamespace(obs=ep.obs[j : j + 1], lengths=ep.lengths[j : j + 1]), *gait)
+        for j in range(len(ep.lengths))
+    ]
+    return row | {k: float(np.mean([m[k] for m in each])) for k in ("velocity", "height max")}
+
+
 def objectives(table: pd.DataFrame) -> list[str]:
     """The return columns R1..Rn of an evaluation table."""
     return sorted((c for c in table.columns if c[0] == "R" and c[1:].isdigit()), key=lambda c: int(c[1:]))
@@ -41,21 +58,16 @@ def objectives(table: pd.DataFrame) -> list[str]:
 
 def evaluate_expert(model: MODT, cfg, progress: bool = True, preferences=None) -> pd.DataFrame:
     """Returns at the evaluation grid and the paper's preferences, ``eval_episodes`` each."""
-    seeds = episode_seeds(cfg.eval_seed, cfg.eval_episodes)
-    rows = []
-    for w in tqdm(grid(cfg, preferences), desc="evaluating expert", disable=not progress):
-        rows.append(_row(w, evaluate(model, cfg.env, w, seeds, cfg.T).per_episode))
-    return pd.DataFrame(rows)
+    seeds, actor = episode_seeds(cfg.eval_seed, cfg.eval_episodes), MODTActor(model)
+    points = tqdm(grid(cfg, preferences), desc="evaluating expert", disable=not progress)
+    return pd.DataFrame([_episodes_row(actor, cfg, w, seeds) for w in points])
 
 
 def evaluate_behaviour(policy, cfg) -> pd.DataFrame:
     """The deterministic behaviour policy's returns on the same grid and seeds as the expert's."""
     seeds = episode_seeds(cfg.eval_seed, cfg.eval_episodes)
     actor = FunctionActor(lambda o, w: policy(o, w))
-    rows = []
-    for w in grid(cfg):
-        rows.append(_row(w, rollout(actor, envs.resolve(cfg.env), w, seeds, cfg.T).returns))
-    return pd.DataFrame(rows)
+    return pd.DataFrame([_episodes_row(actor, cfg, w, seeds) for w in grid(cfg)])
 
 
 def reference_point(env: str, points: np.ndarray) -> np.ndarray:
