@@ -257,3 +257,11 @@ def test_ppo_population_trains_each_member_at_its_preference_and_resumes(tmp_pat
     stamp = (run / "member_00" / "behaviour.pt").stat().st_mtime_ns
     behaviour.train(cfg, tmp_path)  # finished members are not retrained
     assert (run / "member_00" / "behaviour.pt").stat().st_mtime_ns == stamp
+
+
+def test_a_ppo_populations_card_names_it():
+    card = {"recipe": {"behaviour": {"learner": "ppo", "ppo": {"grid": 3}}}}
+    assert behaviour.learner_label(card) == "PPO population"
+    assert behaviour.learner_label({"recipe": {"behaviour": {"learner": "ppo", "ppo": {"grid": 0}}}}) == "PPO"
+    meta = {"config": {"learner": "ppo", "ppo": {"grid": 3}}}
+    assert behaviour.collector(meta) == ppo_learner.POPULATION_COLLECTOR != ppo_learner.COLLECTOR

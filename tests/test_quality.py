@@ -49,6 +49,17 @@ def test_population_table_names_the_policy_used_at_each_paper_preference():
     assert quality.population({"training": {"behaviour_population": None}}) is None
 
 
+def test_a_three_objective_population_table_names_the_policy_used_at_given_preferences():
+    pop = [
+        {"w": [0.0, 0.0, 1.0], "best_R": [1000.0, 577.0, 999.0], "best_score": 999.0, "best_step": 204800},
+        {"w": [1.0, 0.0, 0.0], "best_R": [3284.0, 2588.0, 439.0], "best_score": 3284.0, "best_step": 819200},
+    ]
+    t = quality.population({"training": {"behaviour_population": pop}}, [(0.2, 0.2, 0.6), (0.1, 0.1, 0.8)])
+    assert list(t.columns[:4]) == ["trained at ω_j", "R1", "R2", "R3"] and t["trained at ω_j"][0] == "(0, 0, 1)"
+    # at (0.2, 0.2, 0.6) hopping pays 1438 against 915 for standing still; at (0.1, 0.1, 0.8) 938 against 957
+    assert list(t["acts at ω"]) == ["(0.1, 0.1, 0.8)", "(0.2, 0.2, 0.6)"]
+
+
 def test_controllability_is_the_rank_correlation_of_each_weight_with_its_return():
     """A three-objective grid where R^1 follows w_1 exactly, R^2 runs against w_2 and R^3 ignores w_3 (constant
     but for one preference); the paper's rows are left out of the grid."""

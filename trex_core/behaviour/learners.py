@@ -94,13 +94,17 @@ def load_policy(ckpt: dict) -> capql.CAPQLPolicy | ars.PopulationPolicy | ppo.Ga
 
 def learner_label(card: dict) -> str:
     """Short name of the learner of an expert card's behaviour policy (cards before the ARS learner: CAPQL)."""
-    return LABELS[card.get("recipe", {}).get("behaviour", {}).get("learner", "capql")]
+    b = card.get("recipe", {}).get("behaviour", {})
+    learner = b.get("learner", "capql")
+    return "PPO population" if learner == "ppo" and b.get("ppo", {}).get("grid") else LABELS[learner]
 
 
 def collector(meta: dict) -> str:
     """How the behaviour policy logged in ``meta`` (a behaviour.json) collected its data (CAPQL runs that predate
     trex's own collection loop have no probes)."""
     learner = meta.get("config", {}).get("learner", "capql")
+    if learner == "ppo" and meta["config"].get("ppo", {}).get("grid"):
+        return ppo.POPULATION_COLLECTOR
     if learner in ("ars", "ppo"):
         return LEARNERS[learner].COLLECTOR
     return capql.COLLECTOR if any("probe_R" in c for c in meta.get("chunks", [])) else capql.LEGACY_COLLECTOR

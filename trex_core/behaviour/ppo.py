@@ -34,6 +34,11 @@ from .common import ExportedPolicy, export_best, log_chunk, mlp, probe, run_log,
 
 #: how PPO's data are collected (stated in the expert's card)
 COLLECTOR = "stable-baselines3 PPO: ω ~ Uniform(simplex) per episode appended to the observation, reward ω·r"
+#: how a PPO population collects its data
+POPULATION_COLLECTOR = (
+    "stable-baselines3 PPO population: one policy per grid ω on the scalarised reward ω·r; at ω, the policy with the "
+    "best ω·R"
+)
 
 
 @dataclass

@@ -184,24 +184,29 @@ def controllability(cards: dict[str, dict]) -> pd.DataFrame:
     return pd.DataFrame(rows)
 
 
-def population(card: dict) -> pd.DataFrame | None:
-    """An ARS expert's behaviour population, one row per grid policy π_j: the preference ω_j it was trained
-    at, its probe return R_j, ω_j·R_j, the chunk that was kept, and the preferences of the paper at which
-    the population acts with π_j (its best ω·R_j); None for a CAPQL expert."""
+def population(card: dict, preferences=None) -> pd.DataFrame | None:
+    """A population expert's behaviour policies (ARS or PPO), one row per grid policy π_j: the preference ω_j it
+    was trained at, its probe return R_j, ω_j·R_j, the chunk that was kept, and the preferences (``preferences``;
+    default the paper's) at which the population acts with π_j (its best ω·R_j); None for one conditioned policy."""
     pop = card.get("training", {}).get("behaviour_population")
     if not pop:
         return None
     R = np.array([p["best_R"] for p in pop])
+    prefs = paper.PREFERENCES if preferences is None else [tuple(float(x) for x in w) for w in preferences]
     chosen = {j: [] for j in range(len(pop))}
-    for w in paper.PREFERENCES:
-        chosen[int(np.argmax(R @ np.array(w)))].append(f"({w[0]:g}, {w[1]:g})")
+    for w in prefs:
+        chosen[int(np.argmax(R @ np.array(w)))].append("(" + ", ".join(f"{x:.2g}" for x in w) + ")")
+    where = "the paper's ω" if preferences is None else "ω"
     return pd.DataFrame(
         {
-            "trained at w1": [p["w"][0] for p in pop],
-            "R1": R[:, 0],
-            "R2": R[:, 1],
+            **(
+                {"trained at w1": [p["w"][0] for p in pop]}
+                if R.shape[1] == 2
+                else {"trained at ω_j": ["(" + ", ".join(f"{x:.2g}" for x in p["w"]) + ")" for p in pop]}
+            ),
+            **{f"R{i + 1}": R[:, i] for i in range(R.shape[1])},
             "ω_j·R_j": [p["best_score"] for p in pop],
             "kept step": [p["best_step"] for p in pop],
-            "acts at the paper's ω": [", ".join(chosen[j]) for j in range(len(pop))],
+            f"acts at {where}": [", ".join(chosen[j]) for j in range(len(pop))],
         }
     )
