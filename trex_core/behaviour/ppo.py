@@ -28,7 +28,7 @@ import torch
 import torch.nn as nn
 from tqdm import tqdm
 
-from .. import artifacts, envs
+from .. import artifacts, envs, sampling
 from ..seeding import derive, seed_everything
 from .common import ExportedPolicy, export_best, log_chunk, mlp, probe, run_log, score
 
@@ -208,8 +208,6 @@ def train(env: str, s: PPOConfig, seed: int, key: dict, out_dir: Path) -> Gaussi
     ``behaviour.pt``. A larger budget ``steps`` trains every member on from its last chunk."""
     if not s.grid:
         return train_one(env, s, seed, key, out_dir)
-    from .. import sampling
-
     spec, space = envs.spec(env), envs.make(env).action_space
     ws = sampling.simplex_grid(s.grid, spec.n_obj)
     member = replace(s, steps=s.steps // len(ws), grid=0, curriculum=0.0)
