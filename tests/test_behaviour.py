@@ -259,6 +259,33 @@ def test_ppo_population_trains_each_member_at_its_preference_and_resumes(tmp_pat
     assert (run / "member_00" / "behaviour.pt").stat().st_mtime_ns == stamp
 
 
+def test_a_warm_started_member_starts_from_the_best_finished_member_for_its_preference(tmp_path):
+    """With ``warm_start`` the corners train first and the member at (0.5, 0.5) starts from the corner whose kept
+    return is best at (0.5, 0.5): after one chunk its weights are near that corner's last chunk and far from a
+    fresh start's."""
+    from stable_baselines3 import PPO
+
+    tiny = PPOConfig(**{**TINY_PPO.ppo.__dict__, "steps": 3 * 256, "chunk": 256, "grid": 3, "warm_start": True})
+    behaviour.train(BehaviourConfig(env="swimmer", learner="ppo", ppo=tiny), tmp_path)
+    run = tmp_path / "behaviour"
+    meta = json.loads((run / "behaviour.json").read_text())
+    corners = {0: np.asarray(meta["policies"][0]["best_R"]), 2: np.asarray(meta["policies"][2]["best_R"])}
+    best = max(corners, key=lambda i: float(np.dot([0.5, 0.5], corners[i])))
+    assert [m["start"] for m in meta["policies"]] == [None, meta["policies"][best]["w"], None]
+    assert json.loads((run / "member_01" / "behaviour.json").read_text())["config"]["start"] == best
+
+    def weights(d):
+        sd = PPO.load(str(d / "ppo_resume.zip"), device="cpu").policy.state_dict()
+        return torch.cat([v.flatten() for k, v in sd.items() if k.startswith("mlp_extractor.policy_net")])
+
+    warm = weights(run / "member_01")
+    fresh = PPOConfig(**{**tiny.__dict__, "warm_start": False})
+    behaviour.train(BehaviourConfig(env="swimmer", learner="ppo", ppo=fresh), tmp_path / "fresh")
+    cold = weights(tmp_path / "fresh" / "behaviour" / "member_01")
+    source = weights(run / f"member_{best:02d}")
+    assert (warm - source).norm() < 0.5 * (cold - source).norm()
+
+
 def test_a_ppo_populations_card_names_it():
     card = {"recipe": {"behaviour": {"learner": "ppo", "ppo": {"grid": 3}}}}
     assert behaviour.learner_label(card) == "PPO population"

@@ -88,6 +88,12 @@ class PPOConfig:
     preference ω_j of the simplex grid with n points along each edge (:func:`trex_core.sampling.simplex_grid`),
     each trained at its ω_j alone for ``steps`` // (the grid's size) steps, probed and kept at its ω_j; the
     curriculum does not apply."""
+    warm_start: bool = False
+    """With ``grid``: the members at the simplex's corners train first, from scratch; every other member then
+    starts from the last chunk (weights and normalisation) of the finished member whose kept return is best for
+    its ω_j (argmax ω_j·R_i), as PGMORL improves a policy of its set towards a new preference. From scratch, the
+    mo-hopper-v5 members at (0, 0.5, 0.5) and (0.5, 0.5, 0) stood still (the corner at (0, 0, 1)'s gait) although
+    the jumping and running members' gaits score higher there. False: every member from scratch."""
 
     def concentration(self, step: int, n_obj: int | None = None) -> float | np.ndarray:
         """The Dirichlet concentration of the preference curriculum at training step ``step`` (1: uniform): one
@@ -205,31 +211,46 @@ class PPOPopulation(ExportedPolicy):
 def train(env: str, s: PPOConfig, seed: int, key: dict, out_dir: Path) -> GaussianPolicy | PPOPopulation:
     """Train (or resume) the policy in ``out_dir`` (:func:`train_one`), or with ``s.grid`` the population: member
     j in ``out_dir/member_<j>`` at grid preference ω_j with seed ``derive("member", seed, j)``, then
-    ``behaviour.pt``. A larger budget ``steps`` trains every member on from its last chunk."""
+    ``behaviour.pt``. A larger budget ``steps`` trains every member on from its last chunk. With
+    ``s.warm_start`` the corners train first and every other member starts from the best finished member for
+    its ω_j (:attr:`PPOConfig.warm_start`)."""
     if not s.grid:
         return train_one(env, s, seed, key, out_dir)
     spec, space = envs.spec(env), envs.make(env).action_space
     ws = sampling.simplex_grid(s.grid, spec.n_obj)
     member = replace(s, steps=s.steps // len(ws), grid=0, curriculum=0.0)
     population = PPOPopulation(spec.obs_dim, spec.n_obj, spec.act_dim, s.net_arch, ws, space.low, space.high)
-    meta = {"config": key, "step": 0, "wall_s": 0.0, "policies": []}
-    for j, w in enumerate(ws):
-        mdir = out_dir / f"member_{j:02d}"
-        policy = train_one(env, member, derive("member", seed, j), {**key, "member": j}, mdir, w)
+    corner = [bool(np.isclose(w.max(), 1.0)) for w in ws]
+    order = sorted(range(len(ws)), key=lambda j: not corner[j]) if s.warm_start else range(len(ws))
+    kept: dict[int, dict] = {}
+    for j in order:
+        w, mdir = ws[j], out_dir / f"member_{j:02d}"
+        start = None
+        if s.warm_start and not corner[j]:
+            start = max(kept, key=lambda i: float(w @ np.asarray(kept[i]["best_R"])))
+        start_dir = None if start is None else out_dir / f"member_{start:02d}"
+        mkey = {**key, "member": j, "start": start}
+        policy = train_one(env, member, derive("member", seed, j), mkey, mdir, w, start_dir)
         log = artifacts.load_json(mdir / "behaviour.json")
         best = next(c for c in log["chunks"] if c["step"] == log["exported_step"])
         population.members[j].load_state_dict(policy.state_dict())
         population.returns[j] = torch.as_tensor(best["probe_R"][0])
-        meta["step"] += log["step"]
-        meta["wall_s"] += log["wall_s"]
-        meta["policies"].append(
-            {
-                "w": w.tolist(),
-                "best_step": log["exported_step"],
-                "best_R": best["probe_R"][0],
-                "best_score": best["probe_score"],
-            }
-        )
+        kept[j] = {
+            "w": w.tolist(),
+            "start": None if start is None else ws[start].tolist(),
+            "best_step": log["exported_step"],
+            "best_R": best["probe_R"][0],
+            "best_score": best["probe_score"],
+            "step": log["step"],
+            "wall_s": log["wall_s"],
+        }
+    policies = [kept[j] for j in range(len(ws))]
+    meta = {
+        "config": key,
+        "step": sum(m.pop("step") for m in policies),
+        "wall_s": sum(m.pop("wall_s") for m in policies),
+        "policies": policies,
+    }
     R = probe(population, envs.resolve(env), seed)
     meta["chunks"] = [{"step": meta["step"], "probe_R": R, "probe_score": score(R)}]
     meta["exported_step"] = meta["step"]
@@ -238,11 +259,15 @@ def train(env: str, s: PPOConfig, seed: int, key: dict, out_dir: Path) -> Gaussi
     return population.eval()
 
 
-def train_one(env: str, s: PPOConfig, seed: int, key: dict, out_dir: Path, preference=None) -> GaussianPolicy:
+def train_one(
+    env: str, s: PPOConfig, seed: int, key: dict, out_dir: Path, preference=None, start: Path | None = None
+) -> GaussianPolicy:
     """Train (or resume) one policy in ``out_dir``: ``ppo_resume.zip`` (+ its observation and return
     normalisation in ``ppo_norm.npz``) every chunk, ``behaviour.pt`` at the end. ``out_dir`` is the run's stage
     (:func:`trex_core.behaviour.train`): a larger budget ``steps`` trains on from the last chunk. With
-    ``preference``, ω is that preference in every episode and the policy is probed and kept at it alone."""
+    ``preference``, ω is that preference in every episode and the policy is probed and kept at it alone. With
+    ``start`` (another run's folder), a run at step 0 starts from that run's last chunk: its PPO weights (actor
+    and critic) and its normalisation statistics."""
     try:
         from stable_baselines3 import PPO
         from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
@@ -273,9 +298,10 @@ def train_one(env: str, s: PPOConfig, seed: int, key: dict, out_dir: Path, prefe
         seed=derive("resumed", seed, meta["step"]),
         device="cpu",
     )
-    if meta["step"]:
-        load_norm(norm_path, norm)
-        model = PPO.load(str(resume), env=norm, **kwargs)
+    if meta["step"] or start is not None:
+        base = out_dir if meta["step"] else start
+        load_norm(base / "ppo_norm.npz", norm)
+        model = PPO.load(str(base / "ppo_resume.zip"), env=norm, **kwargs)
     else:
         policy_kwargs = {"net_arch": list(s.net_arch), "log_std_init": s.log_std_init}
         model = PPO("MlpPolicy", norm, policy_kwargs=policy_kwargs, **kwargs)

@@ -72,13 +72,18 @@ class ExpertConfig:
 
 
 #: each shipped expert's recipe: what differs from the settings' defaults, for its behaviour policy (the learner
-#: and its settings) and for its MODT(P)
+#: and its settings), its dataset and its MODT(P)
 RECIPES: dict[str, dict] = {
     "halfcheetah": {"behaviour": {"learner": "ppo", "ppo": {"curriculum": 0.5}}},
     "ant": {"behaviour": {"learner": "ppo"}},
     # one conditioned policy learnt one gait for every ω (balancing, or after a forward-first curriculum hopping):
-    # a population of six PPO policies instead, one per grid ω, 819,200 steps each
-    "mo-hopper-v5": {"behaviour": {"learner": "ppo", "ppo": {"steps": 6 * 819_200, "grid": 3}}},
+    # a population of six PPO policies instead, one per grid ω, 819,200 steps each, the edges' members started
+    # from the best corner; three gaits over three objectives need more data and training than two objectives
+    "mo-hopper-v5": {
+        "behaviour": {"learner": "ppo", "ppo": {"steps": 6 * 819_200, "grid": 3, "warm_start": True}},
+        "n_trajectories": 600,
+        "modt": {"steps": 9000, "eval_every": 500, "select_episodes": 3},
+    },
     "swimmer": {
         "behaviour": {"learner": "ars", "capql": {"gamma": 0.9999}, "ppo": {"gamma": 0.9999}},
         # a candidate every 250 steps scored on 5 episodes per probe preference: with one episode every 500 steps
@@ -93,8 +98,8 @@ DEFAULT_RECIPE: dict = {"behaviour": {"learner": "ppo"}}
 def default_config(env: str) -> ExpertConfig:
     """The recipe of ``env``'s shipped expert (:data:`RECIPES`), else :data:`DEFAULT_RECIPE`."""
     recipe = copy.deepcopy(RECIPES.get(envs.short_name(env), DEFAULT_RECIPE))
-    behaviour = BehaviourConfig(env=env, **recipe["behaviour"])
-    return ExpertConfig(env=env, behaviour=behaviour, modt=replace(_modt(), **recipe.get("modt", {})))
+    behaviour = BehaviourConfig(env=env, **recipe.pop("behaviour"))
+    return ExpertConfig(env=env, behaviour=behaviour, modt=replace(_modt(), **recipe.pop("modt", {})), **recipe)
 
 
 def collect_dataset(policy, cfg: ExpertConfig) -> list[dict]:
