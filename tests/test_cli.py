@@ -265,6 +265,9 @@ def test_expert_train_learner_defaults_per_environment():
     assert experts.default_config("halfcheetah").behaviour.ppo.curriculum == 0.5  # the shipped expert's recipe
     assert experts.default_config("swimmer").modt.select_episodes == 5  # Swimmer's MODT(P) recipe
     assert experts.default_config("mo-hopper-v5").behaviour.ppo.grid == 3  # the Hopper's: a PPO population
+    assert experts.default_config("mo-hopper-v5").n_trajectories == 600  # and its dataset
+    cfg = _expert_config(build_parser().parse_args(["expert", "train", "--env", "mo-hopper-v5", "--T", "50"]))
+    assert (cfg.n_trajectories, cfg.T) == (600, 50)  # a dataset setting given changes only itself
     cfg = _expert_config(build_parser().parse_args(["expert", "train", "--env", "swimmer", "--modt-steps", "10"]))
     assert cfg.modt == replace(experts.default_config("swimmer").modt, steps=10)  # only what is given changes
     assert _expert_config(build_parser().parse_args(["expert", "train", "--env", "ant"])).modt.select_episodes == 1

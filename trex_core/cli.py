@@ -117,7 +117,7 @@ def build_parser() -> argparse.ArgumentParser:
     tr.add_argument(
         "--dataset", default=None, help="train MODT(P) on this D4MORL-layout file instead of collecting one"
     )
-    add_fields(tr, ExpertConfig, skip=("env",))
+    add_fields(tr, ExpertConfig, skip=("env",), decided_by=RECIPE)
     add_fields(tr, BehaviourConfig, prefix="behaviour-", skip=("env",), decided_by=RECIPE)
     for name, cls in (("capql", CAPQLConfig), ("ars", ARSConfig), ("ppo", PPOConfig)):
         add_fields(tr, cls, prefix=f"behaviour-{name}-", decided_by=RECIPE)
@@ -295,7 +295,8 @@ def _expert_config(args):
     top = {"learner": base.learner, "seed": base.seed, **given(args, "behaviour_", BehaviourConfig)}
     behaviour = BehaviourConfig(**{**top, "env": args.env, **parts})
     modt = dataclasses.replace(recipe.modt, **given(args, "modt_", TrainConfig))
-    return collect(args, ExpertConfig, env=args.env, behaviour=behaviour, modt=modt)
+    top = {k: v for k, v in given(args, "", ExpertConfig).items() if k != "env"}
+    return dataclasses.replace(recipe, **top, behaviour=behaviour, modt=modt)
 
 
 def _expert_train(args) -> int:

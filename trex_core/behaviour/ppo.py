@@ -91,9 +91,11 @@ class PPOConfig:
     warm_start: bool = False
     """With ``grid``: the members at the simplex's corners train first, from scratch; every other member then
     starts from the last chunk (weights and normalisation) of the finished member whose kept return is best for
-    its ω_j (argmax ω_j·R_i), as PGMORL improves a policy of its set towards a new preference. From scratch, the
-    mo-hopper-v5 members at (0, 0.5, 0.5) and (0.5, 0.5, 0) stood still (the corner at (0, 0, 1)'s gait) although
-    the jumping and running members' gaits score higher there. False: every member from scratch."""
+    its ω_j (argmax ω_j·R_i), as PGMORL improves a policy of its set towards a new preference. Tried on
+    mo-hopper-v5, whose members at (0, 0.5, 0.5) and (0.5, 0.5, 0) stood still from scratch: started from the
+    jumping and running members they jumped and ran, and the member at (0.5, 0.5, 0) came to score best at most
+    preferences, so the expert built on it ran at nearly every ω: a better front that answers ω less. False:
+    every member from scratch."""
 
     def concentration(self, step: int, n_obj: int | None = None) -> float | np.ndarray:
         """The Dirichlet concentration of the preference curriculum at training step ``step`` (1: uniform): one

@@ -77,10 +77,10 @@ RECIPES: dict[str, dict] = {
     "halfcheetah": {"behaviour": {"learner": "ppo", "ppo": {"curriculum": 0.5}}},
     "ant": {"behaviour": {"learner": "ppo"}},
     # one conditioned policy learnt one gait for every ω (balancing, or after a forward-first curriculum hopping):
-    # a population of six PPO policies instead, one per grid ω, 819,200 steps each, the edges' members started
-    # from the best corner; three gaits over three objectives need more data and training than two objectives
+    # a population of six PPO policies instead, one per grid ω, 819,200 steps each, every one from scratch (warm
+    # starts gave a better front that answered ω less); three gaits need more data and training than two objectives
     "mo-hopper-v5": {
-        "behaviour": {"learner": "ppo", "ppo": {"steps": 6 * 819_200, "grid": 3, "warm_start": True}},
+        "behaviour": {"learner": "ppo", "ppo": {"steps": 6 * 819_200, "grid": 3}},
         "n_trajectories": 600,
         "modt": {"steps": 9000, "eval_every": 500, "select_episodes": 3},
     },
