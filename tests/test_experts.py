@@ -139,7 +139,7 @@ def test_d4morl_loader_refuses_a_crafted_pickle(tmp_path, monkeypatch):
     assert not (tmp_path / "pwned_by_d4morl").exists()
 
 
-@pytest.mark.parametrize("env", ["halfcheetah", "ant", "swimmer"])
+@pytest.mark.parametrize("env", ["halfcheetah", "ant", "swimmer", "mo-hopper-v5"])
 def test_the_recipe_table_is_the_shipped_experts_recipe(env):
     """`trex expert train --env <env>` starts from the recipe the shipped expert was trained with (its card)."""
     from dataclasses import asdict
