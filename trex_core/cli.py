@@ -295,8 +295,8 @@ def _expert_config(args):
     top = {"learner": base.learner, "seed": base.seed, **given(args, "behaviour_", BehaviourConfig)}
     behaviour = BehaviourConfig(**{**top, "env": args.env, **parts})
     modt = dataclasses.replace(recipe.modt, **given(args, "modt_", TrainConfig))
-    top = {k: v for k, v in given(args, "", ExpertConfig).items() if k != "env"}
-    return dataclasses.replace(recipe, **top, behaviour=behaviour, modt=modt)
+    chosen = {k: v for k, v in given(args, "", ExpertConfig).items() if k != "env"}
+    return dataclasses.replace(recipe, **chosen, behaviour=behaviour, modt=modt)
 
 
 def _expert_train(args) -> int:

@@ -224,7 +224,7 @@ def train(env: str, s: PPOConfig, seed: int, key: dict, out_dir: Path) -> Gaussi
     population = PPOPopulation(spec.obs_dim, spec.n_obj, spec.act_dim, s.net_arch, ws, space.low, space.high)
     corner = [bool(np.isclose(w.max(), 1.0)) for w in ws]
     order = sorted(range(len(ws)), key=lambda j: not corner[j]) if s.warm_start else range(len(ws))
-    kept: dict[int, dict] = {}
+    meta, kept = {"config": key, "step": 0, "wall_s": 0.0}, {}
     for j in order:
         w, mdir = ws[j], out_dir / f"member_{j:02d}"
         start = None
@@ -243,16 +243,10 @@ def train(env: str, s: PPOConfig, seed: int, key: dict, out_dir: Path) -> Gaussi
             "best_step": log["exported_step"],
             "best_R": best["probe_R"][0],
             "best_score": best["probe_score"],
-            "step": log["step"],
-            "wall_s": log["wall_s"],
         }
-    policies = [kept[j] for j in range(len(ws))]
-    meta = {
-        "config": key,
-        "step": sum(m.pop("step") for m in policies),
-        "wall_s": sum(m.pop("wall_s") for m in policies),
-        "policies": policies,
-    }
+        meta["step"] += log["step"]
+        meta["wall_s"] += log["wall_s"]
+    meta["policies"] = [kept[j] for j in range(len(ws))]
     R = probe(population, envs.resolve(env), seed)
     meta["chunks"] = [{"step": meta["step"], "probe_R": R, "probe_score": score(R)}]
     meta["exported_step"] = meta["step"]
