@@ -13,7 +13,13 @@ def test_motion_reads_only_the_steps_alive():
     obs[0, :, 0], obs[1, :2, 0], obs[1, 2:, 0] = 1.0, 2.0, 9.0  # episode 1 ends after 2 steps: 9 is padding
     obs[..., 2] = 0.5
     m = motion.motion(SimpleNamespace(obs=obs, lengths=np.array([4, 2])), height=0, velocity=2)
-    assert m == {"length": 3.0, "height": pytest.approx(8 / 6), "height max": 2.0, "velocity": 0.5}
+    assert m == {
+        "length": 3.0,
+        "ended early": 0.5,
+        "height": pytest.approx(8 / 6),
+        "height max": 2.0,
+        "velocity": 0.5,
+    }
 
 
 def test_descriptors_tell_a_fast_cluster_from_a_slow_one(random_episodes):
