@@ -154,7 +154,8 @@ def effects(df: pd.DataFrame, ax=None, title: str = "", legend: bool = True):
 
 def controllability(cards: dict[str, dict], names: dict[str, str] | None = None):
     """Each expert's R^i against its weight w_i over the card's evaluation grid, one row per expert, one panel per
-    objective, with the rank correlation in the panel's title (:func:`trex_core.experts.quality.controllability`)."""
+    objective, with the rank correlation in the panel's title (:func:`trex_core.experts.quality.controllability`); grey
+    crosses are the behaviour policy it was distilled from, on the same grid."""
     from .experts.quality import controllability as table
 
     rho = table(cards).groupby("env")
@@ -168,10 +169,14 @@ def controllability(cards: dict[str, dict], names: dict[str, str] | None = None)
             if i not in mine.index:
                 ax.set_visible(False)
                 continue
-            ax.scatter(ev[f"w{i}"], ev[f"R{i}"], s=10, color=f"C{i - 1}")
+            if card.get("behaviour_evaluation"):
+                beh = pd.DataFrame(card["behaviour_evaluation"]).query("~paper")
+                ax.scatter(beh[f"w{i}"], beh[f"R{i}"], s=14, marker="x", color="0.6", label="behaviour policy")
+            ax.scatter(ev[f"w{i}"], ev[f"R{i}"], s=10, color=f"C{i - 1}", label="expert")
             name = (names or {}).get(env, env)
             ax.set(xlabel=f"$w_{i}$", ylabel=f"$R^{i}$", title=f"{name}: ρ = {mine[i]:.2f}")
             ax.title.set_fontsize(9)
+    axes[0, 0].legend(fontsize=7)
     return fig
 
 

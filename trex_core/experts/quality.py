@@ -162,26 +162,62 @@ CONTROL = 0.8
 def controllability(cards: dict[str, dict]) -> pd.DataFrame:
     """Does each objective's return rise with its weight? Per expert and objective i, Spearman's rank correlation
     of w_i with R^i over the card's evaluation grid (the Das-Dennis preferences; the paper's three left out, so no
-    preference counts twice), and whether it reaches :data:`CONTROL`."""
+    preference counts twice), and whether it reaches :data:`CONTROL`; beside it the same correlation for the
+    behaviour policy the expert was distilled from, over the same grid (``behaviour_evaluation``; NaN where the card
+    has none): an expert is not expected to follow a weight that its data does not follow."""
     from scipy.stats import spearmanr
+
+    def rho(evaluation, i):
+        ev = pd.DataFrame(evaluation)
+        ev = ev[~ev.paper]
+        return float(spearmanr(ev[f"w{i}"], ev[f"R{i}"]).statistic), len(ev)
 
     rows = []
     for env, card in cards.items():
-        ev = pd.DataFrame(card["evaluation"])
-        ev = ev[~ev.paper]
-        n_obj = sum(1 for c in ev.columns if c.startswith("w") and c[1:].isdigit())
+        n_obj = sum(1 for c in card["evaluation"][0] if c.startswith("w") and c[1:].isdigit())
         for i in range(1, n_obj + 1):
-            rho = float(spearmanr(ev[f"w{i}"], ev[f"R{i}"]).statistic)
+            r, n = rho(card["evaluation"], i)
             rows.append(
                 {
                     "env": paper.NAMES.get(env, env),
                     "objective": i,
-                    "preferences": len(ev),
-                    "rank correlation of w_i and R^i": rho,
-                    f"at least {CONTROL:g}": rho >= CONTROL,
+                    "preferences": n,
+                    "rank correlation of w_i and R^i": r,
+                    f"at least {CONTROL:g}": r >= CONTROL,
+                    "behaviour policy's": rho(card["behaviour_evaluation"], i)[0]
+                    if card.get("behaviour_evaluation")
+                    else np.nan,
                 }
             )
     return pd.DataFrame(rows)
+
+
+def describe_controllability(control: pd.DataFrame) -> str:
+    """The sentences under the controllability table (:func:`controllability`): which objectives are below the
+    bar, and for each whether its behaviour policy was below it too (its data did not follow the weight) or not
+    (the distillation into MODT(P) lost it)."""
+    rho, ok, beh = "rank correlation of w_i and R^i", f"at least {CONTROL:g}", "behaviour policy's"
+    short = control[~control[ok]]
+    if short.empty:
+        return "Every objective of every expert follows its weight."
+
+    def name(r):
+        return f"{r.env} objective {r.objective}"
+
+    out = "Below the bar: " + "; ".join(
+        f"{name(r)} (ρ = {r[rho]:.2f}" + ("" if np.isnan(r[beh]) else f"; its behaviour policy {r[beh]:.2f}") + ")"
+        for _, r in short.iterrows()
+    )
+    data = [name(r) for _, r in short.iterrows() if r[beh] < CONTROL]
+    lost = [name(r) for _, r in short.iterrows() if r[beh] >= CONTROL]
+    if data:
+        out += (
+            f". The behaviour policy is below the bar too for {', '.join(data)}: the data the expert was distilled "
+            "from does not follow that weight either"
+        )
+    if lost:
+        out += f". For {', '.join(lost)} the behaviour policy follows its weight and the distilled expert does not"
+    return out + "."
 
 
 def population(card: dict, preferences=None) -> pd.DataFrame | None:
