@@ -75,11 +75,11 @@ def test_controllability_is_the_rank_correlation_of_each_weight_with_its_return(
     rho = c["rank correlation of w_i and R^i"]
     assert rho[1] == pytest.approx(1.0) and rho[2] == pytest.approx(-1.0) and abs(rho[3]) < 0.8
     assert list(c[f"at least {quality.CONTROL:g}"]) == [True, False, False] and set(c.preferences) == {len(grid)}
-    assert c["behaviour policy's"].isna().all()
+    assert c["its behaviour policy's ρ"].isna().all()
     # the behaviour policy beside it: R^2 follows w_2 there, so the expert lost what its data had
     beh = [{**r, "R2": 10 * r["w2"]} for r in ev]
     c = quality.controllability({"mo-hopper-v5": {"evaluation": ev, "behaviour_evaluation": beh}})
-    assert c.set_index("objective")["behaviour policy's"][2] == pytest.approx(1.0)
+    assert c.set_index("objective")["its behaviour policy's ρ"][2] == pytest.approx(1.0)
 
 
 def test_describe_controllability_says_whether_the_data_or_the_distillation_missed_the_bar():
@@ -93,7 +93,13 @@ def test_describe_controllability_says_whether_the_data_or_the_distillation_miss
     ]
     control = pd.DataFrame(
         [
-            {"env": e, "objective": i, "rank correlation of w_i and R^i": r, ok: r >= 0.8, "behaviour policy's": b}
+            {
+                "env": e,
+                "objective": i,
+                "rank correlation of w_i and R^i": r,
+                ok: r >= 0.8,
+                "its behaviour policy's ρ": b,
+            }
             for e, i, r, b in rows
         ]
     )

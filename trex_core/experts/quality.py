@@ -184,7 +184,7 @@ def controllability(cards: dict[str, dict]) -> pd.DataFrame:
                     "preferences": n,
                     "rank correlation of w_i and R^i": r,
                     f"at least {CONTROL:g}": r >= CONTROL,
-                    "behaviour policy's": rho(card["behaviour_evaluation"], i)[0]
+                    "its behaviour policy's ρ": rho(card["behaviour_evaluation"], i)[0]
                     if card.get("behaviour_evaluation")
                     else np.nan,
                 }
@@ -196,7 +196,7 @@ def describe_controllability(control: pd.DataFrame) -> str:
     """The sentences under the controllability table (:func:`controllability`): which objectives are below the
     bar, and for each whether its behaviour policy was below it too (its data did not follow the weight) or not
     (the distillation into MODT(P) lost it)."""
-    rho, ok, beh = "rank correlation of w_i and R^i", f"at least {CONTROL:g}", "behaviour policy's"
+    rho, ok, beh = "rank correlation of w_i and R^i", f"at least {CONTROL:g}", "its behaviour policy's ρ"
     short = control[~control[ok]]
     if short.empty:
         return "Every objective of every expert follows its weight."
