@@ -209,3 +209,11 @@ def test_the_validation_leads_with_its_finding_and_its_cost():
     assert "may use warm starts" in present.validation_sentences(good, 0.3, 9)
     assert "stay with retraining" in present.validation_sentences(good, 0.5, 9)  # passes, but too dear
     assert present.validation_sentences(few | {"pairs": 0}, float("nan"), 0).startswith("No cell is recorded")
+
+
+def test_the_banner_counts_the_attributions_not_recorded_yet():
+    done = {0: ({("ant", "0.5;0.5"): object()}, []), 1: ({}, [])}
+    assert present.not_yet_complete(done) == ""
+    partial = {0: ({"a": 1, "b": 2}, []), 1: ({"a": 1}, [("swimmer", "0.5;0.5")]), 2: ({}, [("x", "y"), ("z", "w")])}
+    text = present.not_yet_complete(partial)
+    assert text.startswith("**Not yet complete**: 3 of the 6 attributions") and "on 3 samples of D_k" in text

@@ -67,6 +67,8 @@ def test_recorded_cells_says_what_is_missing(tmp_path, monkeypatch):
     monkeypatch.setattr(records, "RECORDS", tmp_path)
     have, missing = profiles.recorded_cells("full", 0)
     assert have == {} and len(missing) == 9 and ("halfcheetah", "0.5;0.5") in missing
+    recorded = profiles.recorded_samples("full")
+    assert sorted(recorded) == [0, 1, 2] and all(len(m) == 9 for _, m in recorded.values())
 
 
 def test_the_validation_compares_two_methods_on_the_same_evidence():

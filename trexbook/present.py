@@ -167,6 +167,19 @@ def attribution_sentence(verdicts: pd.DataFrame, per_sample: pd.DataFrame) -> st
     return text + "."
 
 
+def not_yet_complete(recorded: dict[int, tuple[dict, list]]) -> str:
+    """The banner of a page that reads the recorded attributions (:func:`trexbook.profiles.recorded_samples`):
+    how many of them are not recorded yet, or '' when every one is."""
+    missing = sum(len(m) for _, m in recorded.values())
+    if not missing:
+        return ""
+    total = missing + sum(len(h) for h, _ in recorded.values())
+    return (
+        f"**Not yet complete**: {missing} of the {total} attributions (the nine cells on {len(recorded)} samples of "
+        "D_k) are not recorded with the committed code and settings under this profile; what is recorded is shown."
+    )
+
+
 def cell_link(env: str, pref: str) -> str:
     """A MyST link to a paper cell's page from a page in ``book/`` (``pref``: "w1;w2"), titled as the page is."""
     from trex_core import paper

@@ -203,6 +203,12 @@ def recorded_cells(profile: str | None = None, seed: int = 0) -> tuple[dict, lis
     return have, missing
 
 
+def recorded_samples(profile: str | None = None) -> dict[int, tuple[dict, list[tuple[str, str]]]]:
+    """:func:`recorded_cells` on every sample of D_k the profile attributes: {sampling seed: (the records that
+    exist and are current, the cells that are not)}."""
+    return {s: recorded_cells(profile, seed=s) for s in range(SAMPLES[profile_name(profile)][0])}
+
+
 def recorded_both_ways(profile: str | None = None) -> tuple[dict, dict, pd.DataFrame, list[str]]:
     """The validation's records (:func:`validation_configs`) of the nine cells: the retrained and the warm-started
     tables of the cells recorded both ways ({(env, "w1;w2"): table} each), their proxies' training seconds per
