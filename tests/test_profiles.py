@@ -69,6 +69,9 @@ def test_recorded_cells_says_what_is_missing(tmp_path, monkeypatch):
     assert have == {} and len(missing) == 9 and ("halfcheetah", "0.5;0.5") in missing
     recorded = profiles.recorded_samples("full")
     assert sorted(recorded) == [0, 1, 2] and all(len(m) == 9 for _, m in recorded.values())
+    from trexbook import results
+
+    assert results.stability_results("full") == {"timings": {}}  # what is not recorded yet is left out
 
 
 def test_the_validation_compares_two_methods_on_the_same_evidence():

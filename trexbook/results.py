@@ -7,7 +7,7 @@ from __future__ import annotations
 from trex_core import paper
 
 from . import records
-from .profiles import load_cell, profile_name, samples
+from .profiles import load_cell, profile_name
 
 
 def cell_results(env: str, preference, profile: str | None = None, res=None) -> dict:
@@ -26,14 +26,16 @@ def cell_results(env: str, preference, profile: str | None = None, res=None) -> 
 
 def stability_results(profile: str | None = None) -> dict:
     """What the samples of D_k without a page cost, recorded in the stability chapter's executed notebook: each
-    one's stage wall times when it was computed ({"halfcheetah 0.5;0.5 seed1": {stage: s}}, from the records)."""
-    from .profiles import load_record
+    recorded one's stage wall times when it was computed ({"halfcheetah 0.5;0.5 seed1": {stage: s}}, from the
+    records; a sample not recorded yet is left out, as the chapter says)."""
+    from .profiles import recorded_samples
 
     return {
         "timings": {
-            f"{env} {paper.tag(w)} seed{s}": load_record(env, w, profile, s).timings
-            for env, w, s in samples(profile)
+            f"{env} {w} seed{s}": record.timings
+            for s, (have, _) in recorded_samples(profile).items()
             if s > 0
+            for (env, w), record in have.items()
         }
     }
 
