@@ -110,3 +110,16 @@ def test_the_batch_computes_records_asked_for_without_a_notebook(monkeypatch, tm
     monkeypatch.setattr(batch, "record", lambda *a: 0)
     batch.run("full", only=["validation-records"], book_dir=tmp_path / "book")
     assert len(ran) == 18 and {c.proxy_method for c in ran} == {"retrain", "warm-start"} and executed == []
+
+
+def test_a_new_record_makes_the_chapters_that_show_the_records_stale(monkeypatch):
+    from trexbook import batch
+
+    names = [t for t, _, _ in batch.jobs()]
+    monkeypatch.setattr(batch, "recorded", lambda profile=None: [])
+    before = dict(zip(names, batch.keys("full")))
+    monkeypatch.setattr(batch, "recorded", lambda profile=None: ["halfcheetah/0.5-0.5/seed1/retrain-N3-R3"])
+    after = dict(zip(names, batch.keys("full")))
+    changed = {n for n in before if before[n] != after[n]}
+    assert {"intro.ipynb", "validation.ipynb", "claims.ipynb", "stability.ipynb"} <= changed
+    assert "experts.ipynb" not in changed and "pla.ipynb" not in changed

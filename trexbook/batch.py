@@ -67,8 +67,9 @@ CELL_FREE = ("experts.ipynb", "paper_audit.ipynb")
 #: computes the missing ones before it runs them
 SAMPLE_READERS = ("claims.ipynb", "stability.ipynb")
 
-#: chapters that show what is recorded so far: their key covers which records are there (:func:`recorded`)
-PARTIAL_READERS = ("intro.ipynb", "validation.ipynb")
+#: chapters that show what is recorded so far: their key covers which records are there (:func:`recorded`), so
+#: a record added makes them stale (every chapter that reads the samples shows them so far)
+PARTIAL_READERS = ("intro.ipynb", "validation.ipynb", *SAMPLE_READERS)
 
 
 def record_jobs(profile: str, templates: list[str], only: list[str] | None = None) -> list:
