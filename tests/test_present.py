@@ -217,3 +217,12 @@ def test_the_banner_counts_the_attributions_not_recorded_yet():
     partial = {0: ({"a": 1, "b": 2}, []), 1: ({"a": 1}, [("swimmer", "0.5;0.5")]), 2: ({}, [("x", "y"), ("z", "w")])}
     text = present.not_yet_complete(partial)
     assert text.startswith("**Not yet complete**: 3 of the 6 attributions") and "on 3 samples of D_k" in text
+
+
+def test_the_motion_sentence_reads_pace_air_and_falls():
+    m = {"velocity": 2.08, "height": 1.26, "height max": 1.58, "ended early": 0.76, "episodes": 25, "length": 325.0}
+    text = present.motion_sentence(m, start=1.25, horizon=500)
+    assert text.startswith("travels forward at 2.08 per second, leaving the ground (torso up to 1.58")
+    assert "19 of 25 episodes end before 500 steps (mean length 325)" in text
+    still = {**m, "velocity": 0.02, "height max": 1.25}
+    assert present.motion_sentence(still, 1.25, 500).startswith("moves forward slowly at 0.02 per second, without")

@@ -260,6 +260,26 @@ def state_sentence(table: pd.DataFrame, episode: int, step: int) -> str:
     return head + "; ".join(parts) + tail
 
 
+#: a body "travels" at a mean forward velocity of at least this (length units per second), and "leaves the
+#: ground" when its torso's highest point is at least this above its start (the bar a hopping expert is held to)
+FAST, ABOVE = 1.0, 0.1
+
+
+def motion_sentence(m: dict, start: float, horizon: int) -> str:
+    """What a body does in one cell's D_k, from :func:`trex_core.motion.motion` (plus ``episodes``, their number):
+    its pace, whether it leaves the ground (torso ``start`` high at rest) and how many episodes end before
+    ``horizon`` steps."""
+    pace = (
+        "travels forward" if m["velocity"] >= FAST else "moves forward slowly" if m["velocity"] > 0 else "drifts back"
+    )
+    air = "leaving the ground" if m["height max"] >= start + ABOVE else "without leaving the ground"
+    return (
+        f"{pace} at {m['velocity']:.2f} per second, {air} (torso up to {m['height max']:.2f}, mean {m['height']:.2f}); "
+        f"{round(m['ended early'] * m['episodes'])} of {m['episodes']} episodes end before {horizon} steps "
+        f"(mean length {m['length']:.0f})"
+    )
+
+
 def cluster_sentence(row) -> str:
     """One cluster's descriptors (a row of :func:`trex_core.motion.descriptors`) as the caption of its strip."""
     per_step = ", ".join(f"{k.removesuffix(' per step')} {row[k]:.2f}" for k in row.index if k.endswith(" per step"))

@@ -167,26 +167,27 @@ def controllability(cards: dict[str, dict]) -> pd.DataFrame:
     has none): an expert is not expected to follow a weight that its data does not follow."""
     from scipy.stats import spearmanr
 
-    def rho(evaluation, i):
+    def grid(evaluation):
         ev = pd.DataFrame(evaluation)
-        ev = ev[~ev.paper]
-        return float(spearmanr(ev[f"w{i}"], ev[f"R{i}"]).statistic), len(ev)
+        return ev[~ev.paper]
 
     rows = []
     for env, card in cards.items():
-        n_obj = sum(1 for c in card["evaluation"][0] if c.startswith("w") and c[1:].isdigit())
+        ev = grid(card["evaluation"])
+        beh = grid(card["behaviour_evaluation"]) if card.get("behaviour_evaluation") else None
+        n_obj = sum(1 for c in ev.columns if c.startswith("w") and c[1:].isdigit())
         for i in range(1, n_obj + 1):
-            r, n = rho(card["evaluation"], i)
+            rho = float(spearmanr(ev[f"w{i}"], ev[f"R{i}"]).statistic)
             rows.append(
                 {
                     "env": paper.NAMES.get(env, env),
                     "objective": i,
-                    "preferences": n,
-                    "rank correlation of w_i and R^i": r,
-                    f"at least {CONTROL:g}": r >= CONTROL,
-                    "its behaviour policy's ρ": rho(card["behaviour_evaluation"], i)[0]
-                    if card.get("behaviour_evaluation")
-                    else np.nan,
+                    "preferences": len(ev),
+                    "rank correlation of w_i and R^i": rho,
+                    f"at least {CONTROL:g}": rho >= CONTROL,
+                    "its behaviour policy's ρ": np.nan
+                    if beh is None
+                    else float(spearmanr(beh[f"w{i}"], beh[f"R{i}"]).statistic),
                 }
             )
     return pd.DataFrame(rows)
