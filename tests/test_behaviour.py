@@ -259,6 +259,41 @@ def test_ppo_population_trains_each_member_at_its_preference_and_resumes(tmp_pat
     assert (run / "member_00" / "behaviour.pt").stat().st_mtime_ns == stamp
 
 
+def test_a_population_trained_two_members_at_a_time_is_the_one_trained_in_order(tmp_path):
+    """``jobs=2`` trains the members in two processes, each with the member's own seed and folder: the same
+    logs (keys, steps, kept chunk) as in order, and the same weights up to float reassociation (the workers run
+    one torch thread; the tolerance is far below one Adam step's change at lr 3e-4)."""
+    tiny = PPOConfig(**{**TINY_PPO.ppo.__dict__, "steps": 3 * 256, "chunk": 256, "grid": 3})
+    cfg = BehaviourConfig(env="swimmer", learner="ppo", ppo=tiny)
+    torch.set_num_threads(1)
+    try:
+        behaviour.train(cfg, tmp_path / "order")
+        behaviour.train(cfg, tmp_path / "jobs", jobs=2)
+    finally:
+        torch.set_num_threads(2)
+    for j in range(3):
+        logs = [
+            json.loads((tmp_path / d / "behaviour" / f"member_{j:02d}" / "behaviour.json").read_text())
+            for d in ("order", "jobs")
+        ]
+        assert logs[0]["config"] == logs[1]["config"] and logs[0]["step"] == logs[1]["step"] == 256
+        assert logs[0]["exported_step"] == logs[1]["exported_step"]
+        a, b = (
+            torch.load(tmp_path / d / "behaviour" / f"member_{j:02d}" / "behaviour.pt", weights_only=True)
+            for d in ("order", "jobs")
+        )
+        for k in a["model"]:
+            torch.testing.assert_close(a["model"][k], b["model"][k], atol=1e-5, rtol=1e-4)
+
+
+def test_jobs_must_be_positive_before_any_work(tmp_path, capsys):
+    from trex_core import cli
+
+    assert cli.main(["expert", "train", "--env", "swimmer", "--jobs", "0", "--workdir", str(tmp_path / "x")]) == 2
+    assert "--jobs 0: expected a positive number" in capsys.readouterr().err
+    assert not (tmp_path / "x").exists()
+
+
 def test_a_warm_started_member_starts_from_the_best_finished_member_for_its_preference(tmp_path):
     """With ``warm_start`` the corners train first and the member at (0.5, 0.5) starts from the corner whose kept
     return is best at (0.5, 0.5): after one chunk its weights are near that corner's last chunk and far from a

@@ -117,6 +117,13 @@ def build_parser() -> argparse.ArgumentParser:
     tr.add_argument(
         "--dataset", default=None, help="train MODT(P) on this D4MORL-layout file instead of collecting one"
     )
+    tr.add_argument(
+        "--jobs",
+        type=int,
+        default=1,
+        help="members of a PPO population (--behaviour-ppo-grid) trained at a time, one process and one torch thread "
+        "each; the result does not depend on it (default: 1)",
+    )
     add_fields(tr, ExpertConfig, skip=("env",), decided_by=RECIPE)
     add_fields(tr, BehaviourConfig, prefix="behaviour-", skip=("env",), decided_by=RECIPE)
     for name, cls in (("capql", CAPQLConfig), ("ars", ARSConfig), ("ppo", PPOConfig)):
@@ -303,12 +310,14 @@ def _expert_train(args) -> int:
     from . import envs, experts
 
     envs.resolve(args.env)
+    if args.jobs < 1:
+        raise ValueError(f"--jobs {args.jobs}: expected a positive number of processes")
     cfg = _expert_config(args)
     workdir = Path(args.workdir or f"runs/experts/{envs.short_name(args.env)}")
     if args.dataset:
         experts.load_d4morl(args.dataset)  # fail early on a bad file
         workdir.mkdir(parents=True, exist_ok=True)
-    model, info = experts.train_expert(cfg, workdir, dataset=args.dataset)
+    model, info = experts.train_expert(cfg, workdir, dataset=args.dataset, jobs=args.jobs)
     print(_format_eval(info))
     print(f"expert: {workdir / 'modt' / 'expert.pt'} (card: {workdir / 'card.json'})")
     if args.ship:

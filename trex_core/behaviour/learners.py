@@ -70,13 +70,16 @@ class BehaviourConfig:
         }
 
 
-def train(cfg: BehaviourConfig, workdir: Path):
+def train(cfg: BehaviourConfig, workdir: Path, jobs: int = 1):
     """Train (or resume) the behaviour policy of ``cfg.learner`` in ``workdir/behaviour``; returns the exported
     policy. The folder is a :class:`~trex_core.cache.Stage` keyed by the settings (without the budget where the
-    learner can train on)."""
+    learner can train on). ``jobs``: members of a PPO population trained at a time (not part of the key; other
+    learners train in one process)."""
     key = cfg.key()
     stage_key = {**key, cfg.learner: {k: v for k, v in key[cfg.learner].items() if k != "steps"}}
     stage = cache.Stage(Path(workdir), "behaviour", stage_key if cfg.learner in EXTENDABLE else key)
+    if cfg.learner == "ppo":
+        return ppo.train(cfg.env, cfg.settings, cfg.seed, key, stage.dir, jobs=jobs)
     return LEARNERS[cfg.learner].train(cfg.env, cfg.settings, cfg.seed, key, stage.dir)
 
 

@@ -210,17 +210,21 @@ class PPOPopulation(ExportedPolicy):
         return a
 
 
-def train(env: str, s: PPOConfig, seed: int, key: dict, out_dir: Path) -> GaussianPolicy | PPOPopulation:
+def train(env: str, s: PPOConfig, seed: int, key: dict, out_dir: Path, jobs: int = 1) -> GaussianPolicy | PPOPopulation:
     """Train (or resume) the policy in ``out_dir`` (:func:`train_one`), or with ``s.grid`` the population: member
     j in ``out_dir/member_<j>`` at grid preference ω_j with seed ``derive("member", seed, j)``, then
     ``behaviour.pt``. A larger budget ``steps`` trains every member on from its last chunk. With
     ``s.warm_start`` the corners train first and every other member starts from the best finished member for
-    its ω_j (:attr:`PPOConfig.warm_start`)."""
+    its ω_j (:attr:`PPOConfig.warm_start`). ``jobs`` > 1 trains that many members at a time, each in its own
+    process with one torch thread (members from scratch only: a warm start waits for the member it starts
+    from); a member's seed and folder do not depend on it, so the population is the one trained in order."""
     if not s.grid:
         return train_one(env, s, seed, key, out_dir)
     spec, space = envs.spec(env), envs.make(env).action_space
     ws = sampling.simplex_grid(s.grid, spec.n_obj)
     member = replace(s, steps=s.steps // len(ws), grid=0, curriculum=0.0)
+    if jobs > 1 and not s.warm_start:
+        _train_members(env, member, seed, key, out_dir, ws, jobs)
     population = PPOPopulation(spec.obs_dim, spec.n_obj, spec.act_dim, s.net_arch, ws, space.low, space.high)
     corner = [bool(np.isclose(w.max(), 1.0)) for w in ws]
     order = sorted(range(len(ws)), key=lambda j: not corner[j]) if s.warm_start else range(len(ws))
@@ -255,8 +259,37 @@ def train(env: str, s: PPOConfig, seed: int, key: dict, out_dir: Path) -> Gaussi
     return population.eval()
 
 
+def _member(args: tuple) -> int:
+    """One population member in a worker process (:func:`train`'s ``jobs``): one torch thread, no progress bar
+    of its own (the parent shows members finished)."""
+    env, member, seed, key, out_dir, w, j = args
+    torch.set_num_threads(1)
+    train_one(env, member, derive("member", seed, j), {**key, "member": j, "start": None}, out_dir, w, progress=False)
+    return j
+
+
+def _train_members(env: str, member: PPOConfig, seed: int, key: dict, out_dir: Path, ws, jobs: int) -> None:
+    """Train every member of a population from scratch, ``jobs`` processes at a time (spawned: MuJoCo and torch
+    are not fork-safe); each member resumes from its own chunks as :func:`train_one` does."""
+    import multiprocessing as mp
+    from concurrent.futures import ProcessPoolExecutor, as_completed
+
+    todo = [(env, member, seed, key, out_dir / f"member_{j:02d}", ws[j], j) for j in range(len(ws))]
+    with ProcessPoolExecutor(jobs, mp_context=mp.get_context("spawn")) as pool:
+        done = [pool.submit(_member, t) for t in todo]
+        for f in tqdm(as_completed(done), total=len(done), desc=f"PPO population ({jobs} at a time)", unit="member"):
+            f.result()
+
+
 def train_one(
-    env: str, s: PPOConfig, seed: int, key: dict, out_dir: Path, preference=None, start: Path | None = None
+    env: str,
+    s: PPOConfig,
+    seed: int,
+    key: dict,
+    out_dir: Path,
+    preference=None,
+    start: Path | None = None,
+    progress: bool = True,
 ) -> GaussianPolicy:
     """Train (or resume) one policy in ``out_dir``: ``ppo_resume.zip`` (+ its observation and return
     normalisation in ``ppo_norm.npz``) every chunk, ``behaviour.pt`` at the end. ``out_dir`` is the run's stage
@@ -304,7 +337,7 @@ def train_one(
     rollout = s.n_envs * s.n_steps
     chunk = -(-s.chunk // rollout) * rollout
     env_id = envs.resolve(env)
-    bar = tqdm(total=s.steps, initial=meta["step"], desc=f"PPO {env_id}", unit="step")
+    bar = tqdm(total=s.steps, initial=meta["step"], desc=f"PPO {env_id}", unit="step", disable=not progress)
     while meta["step"] < s.steps:
         n = min(chunk, s.steps - meta["step"])
         t0 = time.time()

@@ -121,19 +121,20 @@ def collect_dataset(policy, cfg: ExpertConfig) -> list[dict]:
 
 
 def train_expert(
-    cfg: ExpertConfig, workdir: Path, progress: bool = True, dataset: str | None = None
+    cfg: ExpertConfig, workdir: Path, progress: bool = True, dataset: str | None = None, jobs: int = 1
 ) -> tuple[MODT, dict]:
     """Run (or resume) the whole recipe in ``workdir``; returns the expert and its card.
 
     Each step is a stage of ``workdir`` (:class:`trex_core.cache.Stage`, the cells' caching): ``behaviour/``,
     ``dataset/dataset.pkl``, ``modt/expert.pt`` (with its training's resume files), each keyed by its settings
     and the key of the step before; the card (``card.json``) and the evaluations (CSV) beside them. With
-    ``dataset`` (a D4MORL-layout file, e.g. PEDA's own) steps 1-2 are skipped.
+    ``dataset`` (a D4MORL-layout file, e.g. PEDA's own) steps 1-2 are skipped. ``jobs``: members of a PPO
+    population trained at a time (:func:`trex_core.behaviour.ppo.train`).
     """
     workdir = Path(workdir)
     wall, behaviour, blog = {}, None, {}
     if dataset is None:
-        behaviour = train_behaviour(cfg.behaviour, workdir)
+        behaviour = train_behaviour(cfg.behaviour, workdir, jobs)
         blog = artifacts.load_json(workdir / "behaviour" / "behaviour.json")
         wall["behaviour_s"] = blog["wall_s"]
         ds = cache.Stage(workdir, "dataset", cfg.behaviour.key(), cfg.n_trajectories, cfg.T, cfg.dataset_seed)
