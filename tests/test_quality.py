@@ -1,6 +1,12 @@
 """The experts' quality against the paper's experts, and how they respond to ω."""
 
+import json
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
 import pytest
+from scipy.stats import spearmanr
 
 from trex_core.experts import quality
 
@@ -109,3 +115,24 @@ def test_describe_controllability_says_whether_the_data_or_the_distillation_miss
     assert "Hopper objective 1" not in text
     control[ok] = True
     assert quality.describe_controllability(control) == "Every objective of every expert follows its weight."
+
+
+def test_a_populations_controllability_follows_from_its_members_returns():
+    """On a hand-made population the chosen member, hence ρ, is known; on the shipped Hopper's card (a recorded
+    input) the prediction from its six members' probe returns (T = 1000, one episode) gives the ρ its behaviour
+    evaluation measured (T = 500, five episodes) to within 0.05: only the members' order on each objective
+    enters ρ, and the two horizons order these members alike."""
+    W = np.array([[1.0, 0.0], [0.75, 0.25], [0.5, 0.5], [0.25, 0.75], [0.0, 1.0]])
+    R = 10 * W / np.linalg.norm(W, axis=1, keepdims=True)  # a round front: each ω's best member is its own
+    np.testing.assert_allclose(quality.population_controllability(R, W), [1.0, 1.0])
+    flat = np.array([[10.0, 0.0], [0.0, 10.0], [0.0, 0.0]])  # only the corners: ties in the middle lower ρ
+    assert quality.population_controllability(flat, W)[0] < 1.0
+    with pytest.raises(ValueError, match="expected"):
+        quality.population_controllability(R, np.ones((5, 3)))
+    card = json.loads((Path(quality.__file__).parent / "mo-hopper-v5.json").read_text())
+    ev = pd.DataFrame(card["behaviour_evaluation"])
+    ev = ev[~ev.paper]
+    W = ev[["w1", "w2", "w3"]].values
+    predicted = quality.population_controllability([p["best_R"] for p in card["training"]["behaviour_population"]], W)
+    measured = [float(spearmanr(ev[f"w{i}"], ev[f"R{i}"]).statistic) for i in (1, 2, 3)]
+    np.testing.assert_allclose(predicted, measured, atol=0.05)

@@ -247,3 +247,19 @@ def population(card: dict, preferences=None) -> pd.DataFrame | None:
             f"acts at {where}": [", ".join(chosen[j]) for j in range(len(pop))],
         }
     )
+
+
+def population_controllability(returns, preferences) -> list[float]:
+    """The controllability a population would have, before any simulation: at each preference ω of
+    ``preferences`` (rows) the population acts with its member of best ω·R_j (:class:`~trex_core.behaviour.ppo.
+    PPOPopulation`), so its return there is that member's R_j (``returns``, one row per member, e.g. the probe
+    returns of a card's ``behaviour_population``); per objective i, Spearman's ρ of w_i with that R^i. It is what
+    the behaviour policy's evaluation measures up to each member's episode noise, and it decides whether a
+    population is worth distilling into MODT(P) (hours) before it is."""
+    from scipy.stats import spearmanr
+
+    R, W = np.asarray(returns, float), np.asarray(preferences, float)
+    if R.ndim != 2 or W.ndim != 2 or R.shape[1] != W.shape[1]:
+        raise ValueError(f"returns {R.shape} and preferences {W.shape}: expected (members, n) and (points, n)")
+    chosen = R[(W @ R.T).argmax(1)]
+    return [float(spearmanr(W[:, i], chosen[:, i]).statistic) for i in range(W.shape[1])]
