@@ -251,11 +251,11 @@ def population(card: dict, preferences=None) -> pd.DataFrame | None:
 
 def population_controllability(returns, preferences) -> list[float]:
     """The controllability a population would have, before any simulation: at each preference ω of
-    ``preferences`` (rows) the population acts with its member of best ω·R_j (:class:`~trex_core.behaviour.ppo.
-    PPOPopulation`), so its return there is that member's R_j (``returns``, one row per member, e.g. the probe
-    returns of a card's ``behaviour_population``); per objective i, Spearman's ρ of w_i with that R^i. It is what
-    the behaviour policy's evaluation measures up to each member's episode noise, and it decides whether a
-    population is worth distilling into MODT(P) (hours) before it is."""
+    ``preferences`` (rows) the population acts with its member of best ω·R_j
+    (:class:`~trex_core.behaviour.ppo.PPOPopulation`), so its return there is that member's R_j (``returns``, one
+    row per member, e.g. the probe returns of a card's ``behaviour_population``); per objective i, Spearman's ρ of
+    w_i with that R^i. It is what the behaviour policy's evaluation measures up to each member's episode noise, and
+    it decides whether a population is worth distilling into MODT(P) (an hour) before it is."""
     from scipy.stats import spearmanr
 
     R, W = np.asarray(returns, float), np.asarray(preferences, float)
