@@ -233,6 +233,65 @@ def test_ppo_population_acts_with_the_member_best_for_the_preference():
     np.testing.assert_allclose(seen[0], [0.5, 0.5])
 
 
+def test_on_a_common_scale_the_reward_and_the_choice_weigh_returns_divided_by_the_scale():
+    from trex_core.behaviour.ppo import PPOPopulation
+
+    s = np.array([2.0, 0.5])
+    env = PreferenceConditioned(envs.make("swimmer"), preference=[0.25, 0.75], scale=s)
+    raw = envs.make("swimmer")
+    env.reset(seed=0)
+    raw.reset(seed=0)
+    a = np.array([0.5, -0.3])
+    r = env.step(a)[1]
+    rr = raw.step(a)[1]
+    assert r == pytest.approx(float(np.array([0.25, 0.75]) @ (rr / s)))  # the same simulation, so the same floats
+    grid = [[0.0, 1.0], [1.0, 0.0]]
+    p = PPOPopulation(2, 2, 1, (4,), grid, [-1.0], [1.0], scale=[10.0, 1.0])
+    p.returns[:] = torch.tensor([[0.0, 1.0], [6.0, 0.0]])
+    raw_choice = PPOPopulation(2, 2, 1, (4,), grid, [-1.0], [1.0])
+    raw_choice.returns[:] = p.returns
+    # at (0.3, 0.7): ω·R is 0.7 and 1.8 (member 1), ω·(R/s) is 0.7 and 0.18 (member 0); at (0.9, 0.1) both pick 1
+    w = torch.tensor([[0.3, 0.7], [0.9, 0.1]])
+    assert p.select(w).tolist() == [0, 1] and raw_choice.select(w).tolist() == [1, 1]
+    q = behaviour.load_policy(p.checkpoint())
+    assert q.dims["scale"] == [10.0, 1.0] and q.select(w).tolist() == [0, 1]
+
+
+def test_corner_settings_without_a_warm_started_population_are_an_error():
+    for bad in ({"warm_steps": 128}, {"payoff_scale": True}, {"payoff_scale": True, "grid": 3}):
+        with pytest.raises(ValueError, match="expected them with a population that starts from its corners"):
+            PPOConfig(**bad)
+
+
+def test_a_population_on_a_common_scale_starts_from_its_corners_whatever_the_jobs(tmp_path):
+    """With ``payoff_scale`` the corners train first; s is each objective's range over their kept returns (over
+    the ranges' mean); the
+    member at (0.5, 0.5) starts from the corner best for ω·(R/s), trains ``warm_steps``, and the population
+    chooses by ω·(R/s). Trained two at a time it is the population trained in order (the same starts, scale,
+    steps and kept chunks: one torch thread in both)."""
+    settings = {"steps": 3 * 256, "chunk": 256, "grid": 3, "warm_start": True, "warm_steps": 128, "payoff_scale": True}
+    tiny = PPOConfig(**{**TINY_PPO.ppo.__dict__, **settings})
+    cfg = BehaviourConfig(env="swimmer", learner="ppo", ppo=tiny)
+    torch.set_num_threads(1)
+    try:
+        policy = behaviour.train(cfg, tmp_path / "order")
+        behaviour.train(cfg, tmp_path / "jobs", jobs=2)
+    finally:
+        torch.set_num_threads(2)
+    metas = [json.loads((tmp_path / d / "behaviour" / "behaviour.json").read_text()) for d in ("order", "jobs")]
+    meta = metas[0]
+    corners = np.array([meta["policies"][0]["best_R"], meta["policies"][2]["best_R"]])
+    s = (corners.max(0) - corners.min(0)) / (corners.max(0) - corners.min(0)).mean()
+    np.testing.assert_allclose(meta["scale"], s, rtol=1e-6)
+    best = [0, 2][int(np.argmax(corners / s @ [0.5, 0.5]))]
+    assert [m["start"] for m in meta["policies"]] == [None, meta["policies"][best]["w"], None]
+    member = json.loads((tmp_path / "order" / "behaviour" / "member_01" / "behaviour.json").read_text())
+    assert member["step"] == 128 and member["config"]["start"] == best
+    assert metas[1]["scale"] == meta["scale"] and metas[1]["policies"] == meta["policies"]
+    np.testing.assert_allclose(policy.scale.numpy(), s, rtol=1e-6)
+    assert behaviour.collector(meta) == ppo_learner.SCALED_POPULATION_COLLECTOR
+
+
 def test_a_fixed_preference_is_every_episodes_preference():
     env = PreferenceConditioned(envs.make("swimmer"), seed=3, preference=[0.25, 0.75])
     assert {tuple(env.reset(seed=i)[0][-2:]) for i in range(4)} == {(0.25, 0.75)}
@@ -294,7 +353,7 @@ def test_jobs_must_be_positive_before_any_work(tmp_path, capsys):
     assert not (tmp_path / "x").exists()
 
 
-def test_a_warm_started_member_starts_from_the_best_finished_member_for_its_preference(tmp_path):
+def test_a_warm_started_member_starts_from_the_best_corner_for_its_preference(tmp_path):
     """With ``warm_start`` the corners train first and the member at (0.5, 0.5) starts from the corner whose kept
     return is best at (0.5, 0.5): after one chunk its weights are near that corner's last chunk and far from a
     fresh start's."""

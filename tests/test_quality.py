@@ -8,6 +8,7 @@ import pandas as pd
 import pytest
 from scipy.stats import spearmanr
 
+from trex_core import sampling
 from trex_core.experts import quality
 
 
@@ -136,3 +137,19 @@ def test_a_populations_controllability_follows_from_its_members_returns():
     predicted = quality.population_controllability([p["best_R"] for p in card["training"]["behaviour_population"]], W)
     measured = [float(spearmanr(ev[f"w{i}"], ev[f"R{i}"]).statistic) for i in (1, 2, 3)]
     np.testing.assert_allclose(predicted, measured, atol=0.05)
+
+
+def test_a_populations_choice_on_a_common_scale_is_its_choice_on_scaled_returns():
+    """With a scale s the population chooses by ω·(R/s): on a front whose second objective pays a tenth of the
+    first, raw ω·R hands almost every ω to the first corner and R^2 barely follows w2; on the common scale the
+    front is round and both follow. ρ is a rank statistic, so choosing by ω·(R/s) and reporting R or R/s gives
+    the same ρ."""
+    W = sampling.simplex_grid(11, 2)
+    R = np.array([[10.0, 0.0], [8.0, 0.6], [6.0, 0.8], [0.0, 1.0]])
+    s = np.array([10.0, 1.0])
+    raw, scaled = quality.population_controllability(R, W), quality.population_controllability(R, W, s)
+    np.testing.assert_allclose(scaled, quality.population_controllability(R / s, W))
+    assert scaled[1] > raw[1] + 0.2
+    for bad in ([1.0], [1.0, 0.0]):
+        with pytest.raises(ValueError, match=r"scale .*: expected 2 positive numbers"):
+            quality.population_controllability(R, W, bad)

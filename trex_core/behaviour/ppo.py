@@ -39,6 +39,12 @@ POPULATION_COLLECTOR = (
     "stable-baselines3 PPO population: one policy per grid ω on the scalarised reward ω·r; at ω, the policy with the "
     "best ω·R"
 )
+#: how a PPO population on a common scale (:attr:`PPOConfig.payoff_scale`) collects its data
+SCALED_POPULATION_COLLECTOR = (
+    "stable-baselines3 PPO population on a common scale s (each objective's range over the corner members, trained "
+    "first on one objective each): every other member starts from the best corner and trains on ω·(r/s); at ω, the "
+    "policy with the best ω·(R/s)"
+)
 
 
 @dataclass
@@ -90,12 +96,35 @@ class PPOConfig:
     curriculum does not apply."""
     warm_start: bool = False
     """With ``grid``: the members at the simplex's corners train first, from scratch; every other member then
-    starts from the last chunk (weights and normalisation) of the finished member whose kept return is best for
-    its ω_j (argmax ω_j·R_i), as PGMORL improves a policy of its set towards a new preference. Tried on
-    mo-hopper-v5, whose members at (0, 0.5, 0.5) and (0.5, 0.5, 0) stood still from scratch: started from the
-    jumping and running members they jumped and ran, and the member at (0.5, 0.5, 0) came to score best at most
-    preferences, so the expert built on it ran at nearly every ω: a better front that answers ω less. False:
-    every member from scratch."""
+    starts from the last chunk (weights and normalisation) of the corner member whose kept return is best for its
+    ω_j (argmax ω_j·R_i, with :attr:`payoff_scale` on the common scale), as PGMORL improves a policy of its set
+    towards a new preference. Starting from a corner only, the members after the corners do not depend on each
+    other, so they train ``jobs`` at a time. Tried on mo-hopper-v5 without a common scale (each member then started
+    from the best finished member, corners and others): its members at (0, 0.5, 0.5) and (0.5, 0.5, 0) stood still
+    from scratch; started from the jumping and running members they jumped and ran, and the member at
+    (0.5, 0.5, 0) came to score best at most preferences, so the expert built on it ran at nearly every ω: a better
+    front that answered ω less. False: every member from scratch."""
+    warm_steps: int = 0
+    """With ``warm_start``: environment steps of each member that starts from a corner (0: a corner's budget,
+    ``steps`` // the grid's size). A member that starts from a gait fine-tunes it and needs fewer steps."""
+    payoff_scale: bool = False
+    """With ``warm_start``: put the objectives on one scale first. The corners (each trained on one objective alone,
+    where a scale changes nothing) form a payoff table; s_i is the range of R^i over them (ideal minus nadir),
+    divided by the mean range, so that a member's reward keeps the size of the corner's it starts from (whose
+    return normalisation and critic it inherits: with s the raw ranges, rewards a thousand times smaller than the
+    inherited normalisation expected made the members fall at once). Every other member then trains on
+    ω_j·(r/s), and the population acts at ω with the member of best ω·(R/s), so ω weighs returns on that common
+    scale rather than raw. Why: mo-hopper-v5's jump pays R^2 of about 4000 over
+    1000 steps where energy can pay at most 1000, so under raw ω·R the jump wins wherever w2 is not small and R^3
+    cannot rise with w3 (grid-4 population from scratch: ρ_3 = 0.40)."""
+
+    def __post_init__(self):
+        if (self.warm_steps or self.payoff_scale) and not (self.grid and self.warm_start):
+            raise ValueError(
+                f"warm_steps={self.warm_steps}, payoff_scale={self.payoff_scale}: expected them with a population "
+                f"that starts from its corners (grid >= 2 and warm_start=True; here grid={self.grid}, "
+                f"warm_start={self.warm_start})"
+            )
 
     def concentration(self, step: int, n_obj: int | None = None) -> float | np.ndarray:
         """The Dirichlet concentration of the preference curriculum at training step ``step`` (1: uniform): one
@@ -149,13 +178,14 @@ class GaussianPolicy(ExportedPolicy):
 class PreferenceConditioned(gym.Wrapper):
     """A multi-objective environment as the single-objective one PPO trains on: at every reset a preference
     ω ~ Dirichlet(concentration) (uniform on the simplex at 1; one number or one per objective) is drawn
-    (seeded), or ω is ``preference`` in every episode; the observation is s ⊕ ω and the reward ω·r. With
-    ``terminate_unhealthy``, an episode also ends when the body is unhealthy (``unwrapped.is_healthy``), for
-    training only."""
+    (seeded), or ω is ``preference`` in every episode; the observation is s ⊕ ω and the reward ω·r (with
+    ``scale``: ω·(r/s), :attr:`PPOConfig.payoff_scale`). With ``terminate_unhealthy``, an episode also ends when
+    the body is unhealthy (``unwrapped.is_healthy``), for training only."""
 
-    def __init__(self, env: gym.Env, seed=0, terminate_unhealthy: bool = True, preference=None):
+    def __init__(self, env: gym.Env, seed=0, terminate_unhealthy: bool = True, preference=None, scale=None):
         super().__init__(env)
         self.n_obj = env.unwrapped.reward_space.shape[0]
+        self.scale = np.ones(self.n_obj) if scale is None else np.asarray(scale, np.float64)
         space = env.observation_space
         lo, hi = np.zeros(self.n_obj, space.dtype), np.ones(self.n_obj, space.dtype)
         self.observation_space = gym.spaces.Box(np.concatenate([space.low, lo]), np.concatenate([space.high, hi]))
@@ -175,30 +205,35 @@ class PreferenceConditioned(gym.Wrapper):
         obs, r, terminated, truncated, info = self.env.step(action)
         if self.terminate_unhealthy and not self.env.unwrapped.is_healthy:
             terminated = True
-        return np.concatenate([obs, self.w]).astype(np.float32), float(self.w @ r), terminated, truncated, info
+        reward = float(self.w @ (r / self.scale))
+        return np.concatenate([obs, self.w]).astype(np.float32), reward, terminated, truncated, info
 
 
 class PPOPopulation(ExportedPolicy):
     """A population of PPO policies as one preference-conditioned policy: at ω, the member π_j whose probe return
-    R_j (one deterministic episode at its own ω_j) is best for ω (j = argmax_j ω·R_j, as
-    :class:`~.ars.PopulationPolicy`), acting as it was trained, with ω_j as its preference input."""
+    R_j (one deterministic episode at its own ω_j) is best for ω (j = argmax_j ω·(R_j/s), as
+    :class:`~.ars.PopulationPolicy`; s = 1 but with :attr:`PPOConfig.payoff_scale`), acting as it was trained, with
+    ω_j as its preference input."""
 
-    def __init__(self, obs_dim: int, n_obj: int, act_dim: int, net_arch, preferences, low, high):
+    def __init__(self, obs_dim: int, n_obj: int, act_dim: int, net_arch, preferences, low, high, scale=None):
         super().__init__()
+        scale = np.ones(n_obj) if scale is None else np.asarray(scale, float)
         self.members = nn.ModuleList(
             GaussianPolicy(obs_dim, n_obj, act_dim, net_arch, low, high) for _ in range(len(preferences))
         )
         self.register_buffer("preferences", torch.as_tensor(np.asarray(preferences, np.float32)))
         self.register_buffer("returns", torch.zeros(len(self.preferences), n_obj))
+        self.scale = torch.as_tensor(scale, dtype=torch.float32)
         self.dims = {
             **self.members[0].dims,
             "kind": "ppo-population",
             "preferences": np.asarray(preferences).tolist(),
+            "scale": scale.tolist(),
         }
 
     def select(self, w: torch.Tensor) -> torch.Tensor:
-        """Index j of the member with the best scalarised return ω·R_j, for each row of ω."""
-        return (w @ self.returns.T).argmax(1)
+        """Index j of the member with the best scalarised return ω·(R_j/s), for each row of ω."""
+        return (w @ (self.returns / self.scale).T).argmax(1)
 
     @torch.no_grad()
     def forward(self, obs: np.ndarray, w: np.ndarray, stochastic: bool = False, generator=None) -> np.ndarray:
@@ -214,42 +249,45 @@ def train(env: str, s: PPOConfig, seed: int, key: dict, out_dir: Path, jobs: int
     """Train (or resume) the policy in ``out_dir`` (:func:`train_one`), or with ``s.grid`` the population: member
     j in ``out_dir/member_<j>`` at grid preference ω_j with seed ``derive("member", seed, j)``, then
     ``behaviour.pt``. A larger budget ``steps`` trains every member on from its last chunk. With
-    ``s.warm_start`` the corners train first and every other member starts from the best finished member for
-    its ω_j (:attr:`PPOConfig.warm_start`). ``jobs`` > 1 trains that many members at a time, each in its own
-    process with one torch thread (members from scratch only: a warm start waits for the member it starts
-    from); a member's seed and folder do not depend on it, so the population is the one trained in order."""
+    ``s.warm_start`` the corners train first and every other member starts from the best corner for its ω_j
+    (:attr:`PPOConfig.warm_start`, on the common scale with :attr:`PPOConfig.payoff_scale`). ``jobs`` > 1 trains
+    that many members at a time, each in its own process with one torch thread; a member's seed, start and folder
+    do not depend on it, so the population is the one trained in order."""
     if not s.grid:
         return train_one(env, s, seed, key, out_dir)
     spec, space = envs.spec(env), envs.make(env).action_space
     ws = sampling.simplex_grid(s.grid, spec.n_obj)
-    member = replace(s, steps=s.steps // len(ws), grid=0, curriculum=0.0)
-    if jobs > 1 and not s.warm_start:
-        _train_members(env, member, seed, key, out_dir, ws, jobs)
-    population = PPOPopulation(spec.obs_dim, spec.n_obj, spec.act_dim, s.net_arch, ws, space.low, space.high)
+    member = replace(
+        s, steps=s.steps // len(ws), grid=0, curriculum=0.0, warm_start=False, warm_steps=0, payoff_scale=False
+    )
     corner = [bool(np.isclose(w.max(), 1.0)) for w in ws]
-    order = sorted(range(len(ws)), key=lambda j: not corner[j]) if s.warm_start else range(len(ws))
-    meta, kept = {"config": key, "step": 0, "wall_s": 0.0}, {}
-    for j in order:
-        w, mdir = ws[j], out_dir / f"member_{j:02d}"
-        start = None
-        if s.warm_start and not corner[j]:
-            start = max(kept, key=lambda i: float(w @ np.asarray(kept[i]["best_R"])))
-        start_dir = None if start is None else out_dir / f"member_{start:02d}"
-        mkey = {**key, "member": j, "start": start}
-        policy = train_one(env, member, derive("member", seed, j), mkey, mdir, w, start_dir)
-        log = artifacts.load_json(mdir / "behaviour.json")
-        best = next(c for c in log["chunks"] if c["step"] == log["exported_step"])
-        population.members[j].load_state_dict(policy.state_dict())
-        population.returns[j] = torch.as_tensor(best["probe_R"][0])
-        kept[j] = {
-            "w": w.tolist(),
-            "start": None if start is None else ws[start].tolist(),
-            "best_step": log["exported_step"],
-            "best_R": best["probe_R"][0],
-            "best_score": best["probe_score"],
-        }
+    first = [j for j in range(len(ws)) if corner[j] or not s.warm_start]
+    kept = _train_members(env, member, seed, key, out_dir, [(j, ws[j], None, None) for j in first], jobs)
+    scale = np.ones(spec.n_obj)
+    if s.payoff_scale:
+        table = np.array([kept[j]["best_R"] for j in first])
+        scale = table.max(0) - table.min(0)
+        if (scale <= 0).any():
+            raise ValueError(f"corner returns {table.tolist()}: expected every objective to differ between corners")
+        scale /= scale.mean()
+    if s.warm_start:
+        warm = replace(member, steps=s.warm_steps or member.steps)
+        todo = []
+        for j in (j for j in range(len(ws)) if not corner[j]):
+            start = max(first, key=lambda i: float(ws[j] @ (np.asarray(kept[i]["best_R"]) / scale)))
+            todo.append((j, ws[j], start, scale if s.payoff_scale else None))
+        kept |= _train_members(env, warm, seed, key, out_dir, todo, jobs)
+    population = PPOPopulation(spec.obs_dim, spec.n_obj, spec.act_dim, s.net_arch, ws, space.low, space.high, scale)
+    meta = {"config": key, "step": 0, "wall_s": 0.0, "scale": scale.tolist()}
+    for j in range(len(ws)):
+        log = artifacts.load_json(out_dir / f"member_{j:02d}" / "behaviour.json")
+        population.members[j].load_state_dict(
+            artifacts.load_checkpoint(out_dir / f"member_{j:02d}" / "behaviour.pt")["model"]
+        )
+        population.returns[j] = torch.as_tensor(kept[j]["best_R"])
         meta["step"] += log["step"]
         meta["wall_s"] += log["wall_s"]
+        kept[j]["start"] = None if kept[j]["start"] is None else ws[kept[j]["start"]].tolist()
     meta["policies"] = [kept[j] for j in range(len(ws))]
     R = probe(population, envs.resolve(env), seed)
     meta["chunks"] = [{"step": meta["step"], "probe_R": R, "probe_score": score(R)}]
@@ -259,26 +297,38 @@ def train(env: str, s: PPOConfig, seed: int, key: dict, out_dir: Path, jobs: int
     return population.eval()
 
 
-def _member(args: tuple) -> int:
-    """One population member in a worker process (:func:`train`'s ``jobs``): one torch thread, no progress bar
-    of its own (the parent shows members finished)."""
-    env, member, seed, key, out_dir, w, j = args
-    torch.set_num_threads(1)
-    train_one(env, member, derive("member", seed, j), {**key, "member": j, "start": None}, out_dir, w, progress=False)
-    return j
+def _member(args: tuple) -> tuple[int, dict]:
+    """Population member j (:func:`train`), from scratch or from member ``start``'s last chunk, on ω_j·(r/s) with
+    ``scale`` s (None: ω_j·r). In a worker process (``jobs`` > 1): one torch thread, no progress bar of its own
+    (the parent shows members finished)."""
+    env, member, seed, key, out_dir, (j, w, start, scale), worker = args
+    if worker:
+        torch.set_num_threads(1)
+    start_dir = None if start is None else out_dir / f"member_{start:02d}"
+    mkey = {**key, "member": j, "start": start}
+    mdir = out_dir / f"member_{j:02d}"
+    train_one(env, member, derive("member", seed, j), mkey, mdir, w, start_dir, not worker, scale)
+    log = artifacts.load_json(mdir / "behaviour.json")
+    best = next(c for c in log["chunks"] if c["step"] == log["exported_step"])
+    kept = {"w": np.asarray(w).tolist(), "start": start, "best_step": log["exported_step"]}
+    return j, {**kept, "best_R": best["probe_R"][0], "best_score": best["probe_score"]}
 
 
-def _train_members(env: str, member: PPOConfig, seed: int, key: dict, out_dir: Path, ws, jobs: int) -> None:
-    """Train every member of a population from scratch, ``jobs`` processes at a time (spawned: MuJoCo and torch
-    are not fork-safe); each member resumes from its own chunks as :func:`train_one` does."""
+def _train_members(env: str, member: PPOConfig, seed: int, key: dict, out_dir: Path, todo, jobs: int) -> dict:
+    """Train the members ``todo`` ((j, ω_j, start, scale) each, :func:`_member`) in order, or ``jobs`` processes
+    at a time (spawned: MuJoCo and torch are not fork-safe); each member resumes from its own chunks as
+    :func:`train_one` does. Returns each member's kept chunk: {j: {"w", "start", "best_step", "best_R",
+    "best_score"}}."""
     import multiprocessing as mp
     from concurrent.futures import ProcessPoolExecutor, as_completed
 
-    todo = [(env, member, seed, key, out_dir / f"member_{j:02d}", ws[j], j) for j in range(len(ws))]
+    args = [(env, member, seed, key, out_dir, t, jobs > 1 and len(todo) > 1) for t in todo]
+    if not args or not args[0][-1]:
+        return dict(_member(a) for a in args)
     with ProcessPoolExecutor(jobs, mp_context=mp.get_context("spawn")) as pool:
-        done = [pool.submit(_member, t) for t in todo]
-        for f in tqdm(as_completed(done), total=len(done), desc=f"PPO population ({jobs} at a time)", unit="member"):
-            f.result()
+        done = [pool.submit(_member, a) for a in args]
+        bar = tqdm(as_completed(done), total=len(done), desc=f"PPO population ({jobs} at a time)", unit="member")
+        return dict(f.result() for f in bar)
 
 
 def train_one(
@@ -290,13 +340,15 @@ def train_one(
     preference=None,
     start: Path | None = None,
     progress: bool = True,
+    scale=None,
 ) -> GaussianPolicy:
     """Train (or resume) one policy in ``out_dir``: ``ppo_resume.zip`` (+ its observation and return
     normalisation in ``ppo_norm.npz``) every chunk, ``behaviour.pt`` at the end. ``out_dir`` is the run's stage
     (:func:`trex_core.behaviour.train`): a larger budget ``steps`` trains on from the last chunk. With
     ``preference``, ω is that preference in every episode and the policy is probed and kept at it alone. With
     ``start`` (another run's folder), a run at step 0 starts from that run's last chunk: its PPO weights (actor
-    and critic) and its normalisation statistics."""
+    and critic) and its normalisation statistics. With ``scale`` s the reward is ω·(r/s)
+    (:attr:`PPOConfig.payoff_scale`)."""
     try:
         from stable_baselines3 import PPO
         from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
@@ -312,7 +364,9 @@ def train_one(
         return GaussianPolicy.from_checkpoint(artifacts.load_checkpoint(final))
     seed_everything(derive("resumed", seed, meta["step"]))
     make = [
-        lambda i=i: PreferenceConditioned(envs.make(env), [seed, meta["step"], i], s.terminate_unhealthy, preference)
+        lambda i=i: PreferenceConditioned(
+            envs.make(env), [seed, meta["step"], i], s.terminate_unhealthy, preference, scale
+        )
         for i in range(s.n_envs)
     ]
     norm = VecNormalize(DummyVecEnv(make), gamma=s.gamma)

@@ -224,15 +224,17 @@ def describe_controllability(control: pd.DataFrame) -> str:
 def population(card: dict, preferences=None) -> pd.DataFrame | None:
     """A population expert's behaviour policies (ARS or PPO), one row per grid policy π_j: the preference ω_j it
     was trained at, its probe return R_j, ω_j·R_j, the chunk that was kept, and the preferences (``preferences``;
-    default the paper's) at which the population acts with π_j (its best ω·R_j); None for one conditioned policy."""
+    default the paper's) at which the population acts with π_j (its best ω·R_j, or ω·(R_j/s) on the card's
+    common scale s); None for one conditioned policy."""
     pop = card.get("training", {}).get("behaviour_population")
     if not pop:
         return None
     R = np.array([p["best_R"] for p in pop])
+    scale = np.asarray(card["training"].get("behaviour_scale") or np.ones(R.shape[1]))
     prefs = paper.PREFERENCES if preferences is None else [tuple(float(x) for x in w) for w in preferences]
     chosen = {j: [] for j in range(len(pop))}
     for w in prefs:
-        chosen[int(np.argmax(R @ np.array(w)))].append("(" + ", ".join(f"{x:.2g}" for x in w) + ")")
+        chosen[int(np.argmax(R / scale @ np.array(w)))].append("(" + ", ".join(f"{x:.2g}" for x in w) + ")")
     where = "the paper's ω" if preferences is None else "ω"
     return pd.DataFrame(
         {
@@ -249,10 +251,10 @@ def population(card: dict, preferences=None) -> pd.DataFrame | None:
     )
 
 
-def population_controllability(returns, preferences) -> list[float]:
+def population_controllability(returns, preferences, scale=None) -> list[float]:
     """The controllability a population would have, before any simulation: at each preference ω of
-    ``preferences`` (rows) the population acts with its member of best ω·R_j
-    (:class:`~trex_core.behaviour.ppo.PPOPopulation`), so its return there is that member's R_j (``returns``, one
+    ``preferences`` (rows) the population acts with its member of best ω·R_j (ω·(R_j/s) with ``scale`` s,
+    :class:`~trex_core.behaviour.ppo.PPOPopulation`), so its return there is that member's R_j (``returns``, one
     row per member, e.g. the probe returns of a card's ``behaviour_population``); per objective i, Spearman's ρ of
     w_i with that R^i. It is what the behaviour policy's evaluation measures up to each member's episode noise, and
     it decides whether a population is worth distilling into MODT(P) (an hour) before it is."""
@@ -261,5 +263,8 @@ def population_controllability(returns, preferences) -> list[float]:
     R, W = np.asarray(returns, float), np.asarray(preferences, float)
     if R.ndim != 2 or W.ndim != 2 or R.shape[1] != W.shape[1]:
         raise ValueError(f"returns {R.shape} and preferences {W.shape}: expected (members, n) and (points, n)")
-    chosen = R[(W @ R.T).argmax(1)]
+    s = np.ones(R.shape[1]) if scale is None else np.asarray(scale, float)
+    if s.shape != (R.shape[1],) or (s <= 0).any():
+        raise ValueError(f"scale {s.tolist()}: expected {R.shape[1]} positive numbers")
+    chosen = R[(W @ (R / s).T).argmax(1)]
     return [float(spearmanr(W[:, i], chosen[:, i]).statistic) for i in range(W.shape[1])]

@@ -190,6 +190,8 @@ def train_expert(
             ],
             # a population (ARS or PPO): each grid policy's preference, kept chunk and probe return R_j
             "behaviour_population": blog.get("policies"),
+            # a population on a common scale: each objective's s_i (ω then weighs R^i / s_i)
+            "behaviour_scale": blog.get("scale"),
             "modt_steps": cfg.modt.steps,
             "modt_best_step": log["best_step"],
             "modt_evals": log["evals"],
