@@ -386,3 +386,48 @@ def test_a_ppo_populations_card_names_it():
     assert behaviour.learner_label({"recipe": {"behaviour": {"learner": "ppo", "ppo": {"grid": 0}}}}) == "PPO"
     meta = {"config": {"learner": "ppo", "ppo": {"grid": 3}}}
     assert behaviour.collector(meta) == ppo_learner.POPULATION_COLLECTOR != ppo_learner.COLLECTOR
+
+
+def test_a_population_worker_stops_when_the_run_that_started_it_is_stopped(tmp_path):
+    """A run stopped by a signal to its own process (``kill``, not Ctrl-C, which reaches the workers too) must not
+    leave its workers training on: the resumed run would train the same members in the same folders."""
+    import os
+    import subprocess
+    import sys
+    import time
+
+    script = tmp_path / "run.py"
+    script.write_text(
+        "import multiprocessing as mp, os, sys, time\n"
+        "from concurrent.futures import ProcessPoolExecutor\n"
+        "from trex_core.behaviour import ppo\n"
+        "def task(path):\n"
+        "    open(path, 'w').write(str(os.getpid()))\n"
+        "    time.sleep(600)\n"
+        "if __name__ == '__main__':\n"
+        "    pool = ProcessPoolExecutor(1, mp_context=mp.get_context('spawn'), initializer=ppo._worker,\n"
+        "                               initargs=(os.getpid(),))\n"
+        "    pool.submit(task, sys.argv[1])\n"
+        "    time.sleep(600)\n"
+    )
+    pid_file = tmp_path / "worker.pid"
+    run = subprocess.Popen([sys.executable, str(script), str(pid_file)])
+    try:
+        for _ in range(600):
+            if pid_file.exists() and pid_file.read_text():
+                break
+            time.sleep(0.1)
+        worker = int(pid_file.read_text())
+        run.kill()
+        run.wait()
+        for _ in range(100):
+            try:
+                os.kill(worker, 0)
+            except ProcessLookupError:
+                break
+            time.sleep(0.1)
+        else:
+            os.kill(worker, 9)
+            pytest.fail(f"worker {worker} still ran 10 s after its run was stopped")
+    finally:
+        run.kill()

@@ -18,6 +18,8 @@ while PPO at ω = (0, 0, 1) alone learns to stand still within its first chunk.
 
 from __future__ import annotations
 
+import os
+import threading
 import time
 from dataclasses import dataclass, replace
 from pathlib import Path
@@ -299,11 +301,9 @@ def train(env: str, s: PPOConfig, seed: int, key: dict, out_dir: Path, jobs: int
 
 def _member(args: tuple) -> tuple[int, dict]:
     """Population member j (:func:`train`), from scratch or from member ``start``'s last chunk, on ω_j·(r/s) with
-    ``scale`` s (None: ω_j·r). In a worker process (``jobs`` > 1): one torch thread, no progress bar of its own
+    ``scale`` s (None: ω_j·r). In a worker process (``jobs`` > 1, :func:`_worker`) no progress bar of its own
     (the parent shows members finished)."""
     env, member, seed, key, out_dir, (j, w, start, scale), worker = args
-    if worker:
-        torch.set_num_threads(1)
     start_dir = None if start is None else out_dir / f"member_{start:02d}"
     mkey = {**key, "member": j, "start": start}
     mdir = out_dir / f"member_{j:02d}"
@@ -312,6 +312,20 @@ def _member(args: tuple) -> tuple[int, dict]:
     best = next(c for c in log["chunks"] if c["step"] == log["exported_step"])
     kept = {"w": np.asarray(w).tolist(), "start": start, "best_step": log["exported_step"]}
     return j, {**kept, "best_R": best["probe_R"][0], "best_score": best["probe_score"]}
+
+
+def _worker(parent: int) -> None:
+    """A population worker's set-up: one torch thread, and an exit as soon as ``parent`` (the process that trains
+    the population) is gone, so that a stopped run leaves no orphan training on in the folders its resumed run
+    will train in (two writers of one member's resume files)."""
+    torch.set_num_threads(1)
+
+    def watch():
+        while os.getppid() == parent:
+            time.sleep(2)
+        os._exit(1)
+
+    threading.Thread(target=watch, daemon=True).start()
 
 
 def _train_members(env: str, member: PPOConfig, seed: int, key: dict, out_dir: Path, todo, jobs: int) -> dict:
@@ -325,7 +339,8 @@ def _train_members(env: str, member: PPOConfig, seed: int, key: dict, out_dir: P
     args = [(env, member, seed, key, out_dir, t, jobs > 1 and len(todo) > 1) for t in todo]
     if not args or not args[0][-1]:
         return dict(_member(a) for a in args)
-    with ProcessPoolExecutor(jobs, mp_context=mp.get_context("spawn")) as pool:
+    context = mp.get_context("spawn")
+    with ProcessPoolExecutor(jobs, mp_context=context, initializer=_worker, initargs=(os.getpid(),)) as pool:
         done = [pool.submit(_member, a) for a in args]
         bar = tqdm(as_completed(done), total=len(done), desc=f"PPO population ({jobs} at a time)", unit="member")
         return dict(f.result() for f in bar)
