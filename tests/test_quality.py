@@ -149,7 +149,7 @@ def test_a_populations_choice_on_a_common_scale_is_its_choice_on_scaled_returns(
     s = np.array([10.0, 1.0])
     raw, scaled = quality.population_controllability(R, W), quality.population_controllability(R, W, s)
     np.testing.assert_allclose(scaled, quality.population_controllability(R / s, W))
-    assert scaled[1] > raw[1] + 0.2
+    assert raw[1] < 0.8 < 0.95 < scaled[1]  # below the bar raw, well above it on the common scale
     for bad in ([1.0], [1.0, 0.0]):
         with pytest.raises(ValueError, match=r"scale .*: expected 2 positive numbers"):
             quality.population_controllability(R, W, bad)

@@ -256,8 +256,11 @@ def population_controllability(returns, preferences, scale=None) -> list[float]:
     ``preferences`` (rows) the population acts with its member of best ω·R_j (ω·(R_j/s) with ``scale`` s,
     :class:`~trex_core.behaviour.ppo.PPOPopulation`), so its return there is that member's R_j (``returns``, one
     row per member, e.g. the probe returns of a card's ``behaviour_population``); per objective i, Spearman's ρ of
-    w_i with that R^i. It is what the behaviour policy's evaluation measures up to each member's episode noise, and
-    it decides whether a population is worth distilling into MODT(P) (an hour) before it is."""
+    w_i with that R^i. It is what the behaviour policy's evaluation measures when the returns rank the members as the
+    evaluation's episodes do; probe returns (one episode of T = 1000 at ω_j) need not: a member that falls in some
+    episodes, or whose return comes late, changes places at the evaluation's T = 500 over five episodes. Given
+    returns measured as the evaluation measures, it decides whether a population is worth distilling into
+    MODT(P) (an hour) before it is."""
     from scipy.stats import spearmanr
 
     R, W = np.asarray(returns, float), np.asarray(preferences, float)
