@@ -431,3 +431,23 @@ def test_a_population_worker_stops_when_the_run_that_started_it_is_stopped(tmp_p
             pytest.fail(f"worker {worker} still ran 10 s after its run was stopped")
     finally:
         run.kill()
+
+
+def test_a_run_cached_before_the_common_scale_settings_existed_keeps_its_key(tmp_path):
+    """Settings added later stay out of a run's key at their defaults: the grid-4 Hopper population recorded in
+    ``records/experts`` (its stage key written before ``warm_steps`` and ``payoff_scale`` existed) is still the run
+    its command names, so its members are not trained again; set, the new settings make another run."""
+    from pathlib import Path
+
+    from trex_core import cache
+    from trex_core.experts import default_config
+
+    record = Path(__file__).parents[1] / "records" / "experts" / "mo-hopper-v5-grid4" / "behaviour" / "key.json"
+    cfg = default_config("mo-hopper-v5").behaviour
+    cfg.ppo = PPOConfig(**{**cfg.ppo.__dict__, "grid": 4, "steps": 8_192_000})
+    (tmp_path / "behaviour").mkdir()
+    (tmp_path / "behaviour" / "key.json").write_text(record.read_text())
+    assert cache.Stage(tmp_path, "behaviour", cfg.stage_key()).reused
+    scaled = PPOConfig(**{**cfg.ppo.__dict__, "warm_start": True, "payoff_scale": True})
+    assert "payoff_scale" in BehaviourConfig(env=cfg.env, ppo=scaled).key()["ppo"]
+    assert "payoff_scale" not in cfg.key()["ppo"]

@@ -22,6 +22,9 @@ LABELS = {"capql": "CAPQL", "ars": "ARS population", "ppo": "PPO"}
 #: learners whose run trains on when its budget ``steps`` grows (so the budget is not in the stage's key); an ARS
 #: run splits its budget over its grid policies, so there the budget is part of the key
 EXTENDABLE = ("capql", "ppo")
+#: settings added after runs were cached, with their defaults: at the default they stay out of the run's key, so a
+#: run cached before they existed keeps its key (and is not trained again)
+ADDED_LATER = {"ppo": {"warm_steps": 0, "payoff_scale": False}}
 
 
 @dataclass
@@ -60,7 +63,12 @@ class BehaviourConfig:
 
     def key(self) -> dict:
         """What defines the run: the environment, the learner, its seed and settings, and the body."""
-        s = {k: list(v) if isinstance(v, tuple) else v for k, v in asdict(self.settings).items()}
+        later = ADDED_LATER.get(self.learner, {})
+        s = {
+            k: list(v) if isinstance(v, tuple) else v
+            for k, v in asdict(self.settings).items()
+            if k not in later or v != later[k]
+        }
         return {
             "env": self.env,
             "learner": self.learner,
@@ -69,6 +77,14 @@ class BehaviourConfig:
             "body": envs.body(self.env),
         }
 
+    def stage_key(self) -> dict:
+        """The key of the run's ``behaviour`` stage: :meth:`key`, without the budget where the learner trains on
+        when it grows (:data:`EXTENDABLE`)."""
+        key = self.key()
+        if self.learner not in EXTENDABLE:
+            return key
+        return {**key, self.learner: {k: v for k, v in key[self.learner].items() if k != "steps"}}
+
 
 def train(cfg: BehaviourConfig, workdir: Path, jobs: int = 1):
     """Train (or resume) the behaviour policy of ``cfg.learner`` in ``workdir/behaviour``; returns the exported
@@ -76,8 +92,7 @@ def train(cfg: BehaviourConfig, workdir: Path, jobs: int = 1):
     learner can train on). ``jobs``: members of a PPO population trained at a time (not part of the key; other
     learners train in one process)."""
     key = cfg.key()
-    stage_key = {**key, cfg.learner: {k: v for k, v in key[cfg.learner].items() if k != "steps"}}
-    stage = cache.Stage(Path(workdir), "behaviour", stage_key if cfg.learner in EXTENDABLE else key)
+    stage = cache.Stage(Path(workdir), "behaviour", cfg.stage_key())
     if cfg.learner == "ppo":
         return ppo.train(cfg.env, cfg.settings, cfg.seed, key, stage.dir, jobs=jobs)
     return LEARNERS[cfg.learner].train(cfg.env, cfg.settings, cfg.seed, key, stage.dir)
