@@ -274,10 +274,13 @@ def train(env: str, s: PPOConfig, seed: int, key: dict, out_dir: Path, jobs: int
         scale /= scale.mean()
     if s.warm_start:
         warm = replace(member, steps=s.warm_steps or member.steps)
-        todo = []
-        for j in (j for j in range(len(ws)) if not corner[j]):
-            start = max(first, key=lambda i: float(ws[j] @ (np.asarray(kept[i]["best_R"]) / scale)))
-            todo.append((j, ws[j], start, scale if s.payoff_scale else None))
+
+        def best_corner(w):
+            return max(first, key=lambda i: float(w @ (np.asarray(kept[i]["best_R"]) / scale)))
+
+        todo = [
+            (j, ws[j], best_corner(ws[j]), scale if s.payoff_scale else None) for j in range(len(ws)) if not corner[j]
+        ]
         kept |= _train_members(env, warm, seed, key, out_dir, todo, jobs)
     population = PPOPopulation(spec.obs_dim, spec.n_obj, spec.act_dim, s.net_arch, ws, space.low, space.high, scale)
     meta = {"config": key, "step": 0, "wall_s": 0.0, "scale": scale.tolist()}
@@ -336,8 +339,9 @@ def _train_members(env: str, member: PPOConfig, seed: int, key: dict, out_dir: P
     import multiprocessing as mp
     from concurrent.futures import ProcessPoolExecutor, as_completed
 
-    args = [(env, member, seed, key, out_dir, t, jobs > 1 and len(todo) > 1) for t in todo]
-    if not args or not args[0][-1]:
+    parallel = jobs > 1 and len(todo) > 1
+    args = [(env, member, seed, key, out_dir, t, parallel) for t in todo]
+    if not parallel:
         return dict(_member(a) for a in args)
     context = mp.get_context("spawn")
     with ProcessPoolExecutor(jobs, mp_context=context, initializer=_worker, initargs=(os.getpid(),)) as pool:
