@@ -292,6 +292,46 @@ def test_a_population_on_a_common_scale_starts_from_its_corners_whatever_the_job
     assert behaviour.collector(meta) == ppo_learner.SCALED_POPULATION_COLLECTOR
 
 
+def test_members_measured_on_several_episodes_choose_scale_and_start_by_those_returns(tmp_path):
+    """With ``member_episodes`` each member's R_j is the mean of that many deterministic episodes of
+    ``member_T`` steps at its ω_j on the "member returns" seeds (rolled out here again from the member's exported
+    policy: the same returns); the scale, the warm start and the population's choice use it; the training probe
+    stays in the card as ``probe_R``; a second run measures nothing again."""
+    from trex_core import sampling, seeding
+
+    settings = {"steps": 3 * 256, "chunk": 256, "grid": 3, "warm_start": True, "payoff_scale": True}
+    tiny = PPOConfig(**{**TINY_PPO.ppo.__dict__, **settings, "member_episodes": 3, "member_T": 40})
+    cfg = BehaviourConfig(env="swimmer", learner="ppo", ppo=tiny, seed=5)
+    policy = behaviour.train(cfg, tmp_path)
+    run = tmp_path / "behaviour"
+    meta = json.loads((run / "behaviour.json").read_text())
+    first = seeding.seeds("member returns", 5)
+    for j, m in enumerate(meta["policies"]):
+        member = behaviour.load_policy(torch.load(run / f"member_{j:02d}" / "behaviour.pt", weights_only=True))
+        actor = sampling.FunctionActor(lambda o, w: member(o, w))
+        ep = sampling.rollout(actor, envs.resolve("swimmer"), m["w"], [first, first + 1, first + 2], T=40)
+        assert ep.lengths.tolist() == [40, 40, 40]
+        np.testing.assert_allclose(m["best_R"], ep.returns.mean(0), rtol=1e-5, atol=1e-6)
+        assert m["best_R"] != m["probe_R"]  # the probe is one episode of the body's 1000 steps
+    corners = np.array([meta["policies"][0]["best_R"], meta["policies"][2]["best_R"]])
+    s = (corners.max(0) - corners.min(0)) / (corners.max(0) - corners.min(0)).mean()
+    np.testing.assert_allclose(meta["scale"], s, rtol=1e-6)
+    best = [0, 2][int(np.argmax(corners / s @ [0.5, 0.5]))]
+    assert meta["policies"][1]["start"] == meta["policies"][best]["w"]
+    np.testing.assert_allclose(policy.returns.numpy(), [m["best_R"] for m in meta["policies"]], rtol=1e-6)
+    stamp = (run / "member_01" / "behaviour.json").stat().st_mtime_ns
+    behaviour.train(cfg, tmp_path)
+    assert (run / "member_01" / "behaviour.json").stat().st_mtime_ns == stamp
+
+
+@pytest.mark.parametrize(
+    "bad", [{"member_episodes": 3}, {"grid": 3, "member_T": 500}, {"grid": 3, "member_episodes": -1}]
+)
+def test_member_episodes_need_a_population_and_member_T_needs_them(bad):
+    with pytest.raises(ValueError, match="member_episodes"):
+        PPOConfig(**bad)
+
+
 def test_a_fixed_preference_is_every_episodes_preference():
     env = PreferenceConditioned(envs.make("swimmer"), seed=3, preference=[0.25, 0.75])
     assert {tuple(env.reset(seed=i)[0][-2:]) for i in range(4)} == {(0.25, 0.75)}

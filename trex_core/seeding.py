@@ -12,6 +12,7 @@ report              ``CellConfig.report_seed`` (200 000)     the reported return
 expert evaluation   ``ExpertConfig.eval_seed`` (300 000)     an expert's card
 dataset             400 000 + 1000 x dataset seed            the expert recipe's training trajectories
 probe               1 000 000 + training seed                a behaviour learner's probe of each chunk
+member returns      2 000 000 + training seed                the returns R_j of a PPO population's members
 =================== ======================================== ==========================================
 
 Every seed derived from another goes through :func:`derive` (an integer seed) or :func:`generator` (a NumPy
@@ -52,6 +53,7 @@ BASES = {
     "expert evaluation": 300_000,
     "dataset": 400_000,
     "probe": 1_000_000,
+    "member returns": 2_000_000,
 }
 #: the distance between the reset seeds of two cell (or dataset) seeds: at most this many episodes each
 STRIDE = 1000

@@ -24,7 +24,7 @@ LABELS = {"capql": "CAPQL", "ars": "ARS population", "ppo": "PPO"}
 EXTENDABLE = ("capql", "ppo")
 #: settings added after runs were cached, with their defaults: at the default they stay out of the run's key, so a
 #: run cached before they existed keeps its key (and is not trained again)
-ADDED_LATER = {"ppo": {"warm_steps": 0, "payoff_scale": False}}
+ADDED_LATER = {"ppo": {"warm_steps": 0, "payoff_scale": False, "member_episodes": 0, "member_T": 0}}
 
 
 @dataclass

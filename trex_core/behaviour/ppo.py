@@ -31,7 +31,7 @@ import torch.nn as nn
 from tqdm import tqdm
 
 from .. import artifacts, envs, sampling
-from ..seeding import derive, seed_everything
+from ..seeding import derive, episode_seeds, seed_everything, seeds
 from .common import ExportedPolicy, export_best, log_chunk, mlp, probe, run_log, score
 
 #: how PPO's data are collected (stated in the expert's card)
@@ -119,6 +119,17 @@ class PPOConfig:
     scale rather than raw. Why: mo-hopper-v5's jump pays R^2 of about 4000 over
     1000 steps where energy can pay at most 1000, so under raw ω·R the jump wins wherever w2 is not small and R^3
     cannot rise with w3 (grid-4 population from scratch: ρ_3 = 0.40)."""
+    member_episodes: int = 0
+    """With ``grid``: after its training, each member's return R_j is measured again on this many deterministic
+    episodes of :attr:`member_T` steps at its ω_j (reset seeds "member returns" of the training seed, the same
+    for every member), and R_j (their mean) is what the population chooses by, and with :attr:`payoff_scale` what
+    the scale and the warm starts are computed from. 0: R_j is the kept chunk's probe, one episode of the body's
+    longest episode. Why: on mo-hopper-v5 the common-scale member at (0, 2/3, 1/3) jumped in its one 1000-step
+    probe but fell in some of the card's 500-step episodes, and it acted at 20 of the card's 66 preferences:
+    R^2's rank correlation with w2 was 0.87 by the probes and 0.53 as measured."""
+    member_T: int = 0
+    """Episode length of the :attr:`member_episodes` episodes (0: the body's longest episode); the horizon the
+    population will be used at (the expert recipe's dataset: 500)."""
 
     def __post_init__(self):
         if (self.warm_steps or self.payoff_scale) and not (self.grid and self.warm_start):
@@ -127,6 +138,13 @@ class PPOConfig:
                 f"that starts from its corners (grid >= 2 and warm_start=True; here grid={self.grid}, "
                 f"warm_start={self.warm_start})"
             )
+        if self.member_episodes < 0 or self.member_T < 0 or (self.member_T and not self.member_episodes):
+            raise ValueError(
+                f"member_episodes={self.member_episodes}, member_T={self.member_T}: expected member_episodes >= 0, "
+                "and member_T >= 0 only with member_episodes > 0"
+            )
+        if self.member_episodes and not self.grid:
+            raise ValueError(f"member_episodes={self.member_episodes}: expected it with a population (grid >= 2)")
 
     def concentration(self, step: int, n_obj: int | None = None) -> float | np.ndarray:
         """The Dirichlet concentration of the preference curriculum at training step ``step`` (1: uniform): one
@@ -212,8 +230,9 @@ class PreferenceConditioned(gym.Wrapper):
 
 
 class PPOPopulation(ExportedPolicy):
-    """A population of PPO policies as one preference-conditioned policy: at ω, the member π_j whose probe return
-    R_j (one deterministic episode at its own ω_j) is best for ω (j = argmax_j ω·(R_j/s), as
+    """A population of PPO policies as one preference-conditioned policy: at ω, the member π_j whose return R_j at
+    its own ω_j (its kept chunk's probe, one deterministic episode, or :attr:`PPOConfig.member_episodes`) is best
+    for ω (j = argmax_j ω·(R_j/s), as
     :class:`~.ars.PopulationPolicy`; s = 1 but with :attr:`PPOConfig.payoff_scale`), acting as it was trained, with
     ω_j as its preference input."""
 
@@ -259,12 +278,12 @@ def train(env: str, s: PPOConfig, seed: int, key: dict, out_dir: Path, jobs: int
         return train_one(env, s, seed, key, out_dir)
     spec, space = envs.spec(env), envs.make(env).action_space
     ws = sampling.simplex_grid(s.grid, spec.n_obj)
-    member = replace(
-        s, steps=s.steps // len(ws), grid=0, curriculum=0.0, warm_start=False, warm_steps=0, payoff_scale=False
-    )
+    population_only = dict(warm_start=False, warm_steps=0, payoff_scale=False, member_episodes=0, member_T=0)
+    member = replace(s, steps=s.steps // len(ws), grid=0, curriculum=0.0, **population_only)
+    measure = (s.member_episodes, s.member_T or spec.max_steps, seeds("member returns", seed))
     corner = [bool(np.isclose(w.max(), 1.0)) for w in ws]
     first = [j for j in range(len(ws)) if corner[j] or not s.warm_start]
-    kept = _train_members(env, member, seed, key, out_dir, [(j, ws[j], None, None) for j in first], jobs)
+    kept = _train_members(env, member, seed, key, out_dir, [(j, ws[j], None, None) for j in first], jobs, measure)
     scale = np.ones(spec.n_obj)
     if s.payoff_scale:
         table = np.array([kept[j]["best_R"] for j in first])
@@ -281,7 +300,7 @@ def train(env: str, s: PPOConfig, seed: int, key: dict, out_dir: Path, jobs: int
         todo = [
             (j, ws[j], best_corner(ws[j]), scale if s.payoff_scale else None) for j in range(len(ws)) if not corner[j]
         ]
-        kept |= _train_members(env, warm, seed, key, out_dir, todo, jobs)
+        kept |= _train_members(env, warm, seed, key, out_dir, todo, jobs, measure)
     population = PPOPopulation(spec.obs_dim, spec.n_obj, spec.act_dim, s.net_arch, ws, space.low, space.high, scale)
     meta = {"config": key, "step": 0, "wall_s": 0.0, "scale": scale.tolist()}
     for j in range(len(ws)):
@@ -306,15 +325,25 @@ def _member(args: tuple) -> tuple[int, dict]:
     """Population member j (:func:`train`), from scratch or from member ``start``'s last chunk, on ω_j·(r/s) with
     ``scale`` s (None: ω_j·r). In a worker process (``jobs`` > 1, :func:`_worker`) no progress bar of its own
     (the parent shows members finished)."""
-    env, member, seed, key, out_dir, (j, w, start, scale), worker = args
+    env, member, seed, key, out_dir, (j, w, start, scale), (n, T, first), worker = args
     start_dir = None if start is None else out_dir / f"member_{start:02d}"
     mkey = {**key, "member": j, "start": start}
     mdir = out_dir / f"member_{j:02d}"
-    train_one(env, member, derive("member", seed, j), mkey, mdir, w, start_dir, not worker, scale)
+    policy = train_one(env, member, derive("member", seed, j), mkey, mdir, w, start_dir, not worker, scale)
     log = artifacts.load_json(mdir / "behaviour.json")
     best = next(c for c in log["chunks"] if c["step"] == log["exported_step"])
     kept = {"w": np.asarray(w).tolist(), "start": start, "best_step": log["exported_step"]}
-    return j, {**kept, "best_R": best["probe_R"][0], "best_score": best["probe_score"]}
+    if not n:
+        return j, {**kept, "best_R": best["probe_R"][0], "best_score": best["probe_score"]}
+    how = {"episodes": n, "T": T, "first_seed": first, "step": log["exported_step"]}
+    if {k: log.get("member_R", {}).get(k) for k in how} != how:  # measured once per kept chunk, in the member's log
+        actor = sampling.FunctionActor(lambda o, w_: policy(o, w_))
+        ep = sampling.rollout(actor, envs.resolve(env), w, episode_seeds(first, n), T=T)
+        log["member_R"] = {**how, "returns": ep.returns.tolist()}
+        artifacts.save_json(mdir / "behaviour.json", log)
+    R = np.mean(log["member_R"]["returns"], axis=0)
+    kept |= {"probe_R": best["probe_R"][0], "R_std": np.std(log["member_R"]["returns"], axis=0).tolist()}
+    return j, {**kept, "best_R": R.tolist(), "best_score": float(np.dot(w, R))}
 
 
 def _worker(parent: int) -> None:
@@ -331,16 +360,19 @@ def _worker(parent: int) -> None:
     threading.Thread(target=watch, daemon=True).start()
 
 
-def _train_members(env: str, member: PPOConfig, seed: int, key: dict, out_dir: Path, todo, jobs: int) -> dict:
+def _train_members(
+    env: str, member: PPOConfig, seed: int, key: dict, out_dir: Path, todo, jobs: int, measure=(0, 0, 0)
+) -> dict:
     """Train the members ``todo`` ((j, ω_j, start, scale) each, :func:`_member`) in order, or ``jobs`` processes
     at a time (spawned: MuJoCo and torch are not fork-safe); each member resumes from its own chunks as
-    :func:`train_one` does. Returns each member's kept chunk: {j: {"w", "start", "best_step", "best_R",
-    "best_score"}}."""
+    :func:`train_one` does. ``measure``: (episodes, T, first reset seed) of each member's return R_j
+    (:attr:`PPOConfig.member_episodes`; 0 episodes: the kept chunk's probe). Returns each member's kept chunk:
+    {j: {"w", "start", "best_step", "best_R", "best_score"}} (measured: also "probe_R" and "R_std")."""
     import multiprocessing as mp
     from concurrent.futures import ProcessPoolExecutor, as_completed
 
     parallel = jobs > 1 and len(todo) > 1
-    args = [(env, member, seed, key, out_dir, t, parallel) for t in todo]
+    args = [(env, member, seed, key, out_dir, t, tuple(measure), parallel) for t in todo]
     if not parallel:
         return dict(_member(a) for a in args)
     context = mp.get_context("spawn")
