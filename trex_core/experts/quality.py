@@ -223,9 +223,9 @@ def describe_controllability(control: pd.DataFrame) -> str:
 
 def population(card: dict, preferences=None) -> pd.DataFrame | None:
     """A population expert's behaviour policies (ARS or PPO), one row per grid policy π_j: the preference ω_j it
-    was trained at, its return R_j (its probe, or its mean over ``member_episodes``), ω_j·R_j, the chunk that was kept, and the preferences (``preferences``;
-    default the paper's) at which the population acts with π_j (its best ω·R_j, or ω·(R_j/s) on the card's
-    common scale s); None for one conditioned policy."""
+    was trained at, its return R_j (its probe, or its mean over ``member_episodes``), ω_j·R_j, the chunk that was
+    kept, and the preferences (``preferences``; default the paper's) at which the population acts with π_j (its
+    best ω·R_j, or ω·(R_j/s) on the card's common scale s); None for one conditioned policy."""
     pop = card.get("training", {}).get("behaviour_population")
     if not pop:
         return None
