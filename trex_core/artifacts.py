@@ -108,9 +108,32 @@ def load_checkpoint(path: Path) -> dict:
     return ckpt
 
 
+#: the metadata of a settings field added after results were cached under its dataclass
+#: (``field(default=..., metadata=ADDED_LATER)``): at its default the field stays out of keys (:func:`key_dict`), so
+#: what was cached before it existed keeps its key and is not computed again
+ADDED_LATER = {"added_later": True}
+
+
+def key_dict(obj: Any) -> Any:
+    """``dataclasses.asdict`` for keys: dataclasses (nested ones too, in lists and dicts) as dicts, without the
+    fields marked :data:`ADDED_LATER` that hold their default."""
+    if dataclasses.is_dataclass(obj) and not isinstance(obj, type):
+        return {
+            f.name: key_dict(getattr(obj, f.name))
+            for f in dataclasses.fields(obj)
+            if not (f.metadata.get("added_later") and getattr(obj, f.name) == f.default)
+        }
+    if isinstance(obj, (list, tuple)):
+        return type(obj)(key_dict(v) for v in obj)
+    if isinstance(obj, dict):
+        return {k: key_dict(v) for k, v in obj.items()}
+    return obj
+
+
 def digest(*parts: Any) -> str:
-    """A short hash of JSON-able parts (dataclasses are converted with asdict)."""
-    norm = [dataclasses.asdict(p) if dataclasses.is_dataclass(p) else p for p in parts]
+    """A short hash of JSON-able parts (dataclasses, also inside lists and dicts, are converted with
+    :func:`key_dict`)."""
+    norm = [key_dict(p) for p in parts]
     return hashlib.sha256(json.dumps(norm, sort_keys=True, default=_jsonable).encode()).hexdigest()[:12]
 
 

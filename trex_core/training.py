@@ -7,14 +7,15 @@ Windows of min(K, l) steps are drawn uniformly from the training data; the
 loss is the mean squared error of the predicted actions; AdamW with a linear
 warm-up. Every ``eval_every`` steps the policy is rolled out at ω on the
 *selection* seeds and the weights with the best scalarised return ω·R are
-kept; returns are then reported on separate *report* seeds (the paper
+kept (or, for an expert, those whose returns follow the weights best: ``TrainConfig.select``); returns are then reported on separate *report* seeds (the paper
 selects and reports on the same single episode, which is optimistic).
 """
 
 from __future__ import annotations
 
+import math
 import time
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -27,6 +28,9 @@ from .modt import MODT, ModelConfig, Size, safe_std
 from .sampling import Episodes
 from .seeding import seed_everything
 from .segments import Segments
+
+#: what a checkpoint selection can maximise (:attr:`TrainConfig.select`)
+SELECT = ("utility", "controllability")
 
 
 @dataclass
@@ -51,6 +55,21 @@ class TrainConfig(Size):
     """First seed of the selection episodes; keep it apart from the report seeds."""
     seed: int = 0
     """Seed of initialisation, window sampling and dropout."""
+    lr_final: float = field(default=1.0, metadata=artifacts.ADDED_LATER)
+    """The learning rate at the last step, as a fraction of ``lr``, reached by a cosine decay after the warm-up
+    (1: constant after the warm-up, as PEDA trains MODT(P)). A decay ends on weights that change little from one
+    evaluation to the next, so the selection chooses among settled policies."""
+    select: str = field(default="utility", metadata=artifacts.ADDED_LATER)
+    """What the checkpoint selection maximises over the selection preferences: ``'utility'``, the mean ω·R;
+    ``'controllability'``, the smallest over objectives i of Spearman's rank correlation of w_i with R^i across
+    them (ties broken by the utility), for an expert whose returns must follow each weight (it needs at least
+    three selection preferences that vary every weight)."""
+
+    def __post_init__(self):
+        if not 0 < self.lr_final <= 1:
+            raise ValueError(f"lr_final={self.lr_final}: expected a fraction of lr in (0, 1]")
+        if self.select not in SELECT:
+            raise ValueError(f"select={self.select!r}: expected one of {SELECT}")
 
 
 @dataclass
@@ -122,6 +141,26 @@ def build_model(
     return model
 
 
+def lr_factor(cfg: TrainConfig, step: int) -> float:
+    """The learning rate of ``step`` as a fraction of ``cfg.lr``: a linear warm-up, then constant or (``lr_final``
+    below 1) a cosine decay to ``lr_final`` at the last step."""
+    warm = min(1.0, (step + 1) / max(cfg.warmup, 1))
+    if cfg.lr_final == 1 or step < cfg.warmup:
+        return warm
+    p = min((step - cfg.warmup) / max(cfg.steps - cfg.warmup, 1), 1.0)
+    return cfg.lr_final + (1 - cfg.lr_final) * 0.5 * (1 + math.cos(math.pi * p))
+
+
+def controllability(preferences, returns) -> list[float]:
+    """Per objective i, Spearman's rank correlation of w_i with R^i over the rows of ``preferences`` and
+    ``returns``; 0 where R^i does not vary (it does not follow the weight)."""
+    from scipy.stats import spearmanr
+
+    W, R = np.asarray(preferences, float), np.asarray(returns, float)
+    rho = [spearmanr(W[:, i], R[:, i]).statistic if np.ptp(R[:, i]) > 0 else 0.0 for i in range(W.shape[1])]
+    return [float(r) for r in rho]
+
+
 def fit_return_regression(prefs: np.ndarray, returns: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Linear regression ω -> R (per objective). With a single preference it is the mean return."""
     if np.ptp(prefs, axis=0).max() < 1e-8:
@@ -174,16 +213,16 @@ def train(
     if init is not None:
         model.load_state_dict(init)
     opt = torch.optim.AdamW(model.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
-    sched = torch.optim.lr_scheduler.LambdaLR(opt, lambda s: min(1.0, (s + 1) / max(cfg.warmup, 1)))
+    sched = torch.optim.lr_scheduler.LambdaLR(opt, lambda s: lr_factor(cfg, s))
     rng = np.random.default_rng(cfg.seed)
     log = {"config": asdict(cfg), "loss": [], "evals": [], "best_step": None, "best_score": -np.inf, "wall_s": 0.0}
     best_state, step = None, 0
     if resume_path is not None and Path(resume_path).exists():
         state = artifacts.load_checkpoint(resume_path)
-        if state["train_config"] != asdict(cfg):
+        if state["train_config"] != artifacts.key_dict(cfg):
             raise ValueError(
                 f"resume checkpoint {resume_path} was written with {state['train_config']}; "
-                f"this run asks for {asdict(cfg)}"
+                f"this run asks for {artifacts.key_dict(cfg)}"
             )
         model.load_state_dict(state["model"])
         opt.load_state_dict(state["optimizer"])
@@ -193,6 +232,13 @@ def train(
         rng = seeding.generator("resumed", cfg.seed, step)
         torch.manual_seed(seeding.derive("resumed", cfg.seed, step))
     prefs = [np.asarray(w, np.float32) for w in (eval_preferences or [data.preference[0]])]
+    if cfg.select == "controllability" and cfg.eval_every:
+        P = np.array(prefs)
+        if len(P) < 3 or min(len(np.unique(P[:, i])) for i in range(P.shape[1])) < 2:
+            raise ValueError(
+                f"select='controllability' with selection preferences {P.tolist()}: expected at least three that "
+                "vary every weight"
+            )
     sel_seeds = seeding.episode_seeds(cfg.select_seed, cfg.select_episodes)
 
     def save():
@@ -208,7 +254,7 @@ def train(
                 "scheduler": sched.state_dict(),
                 "step": step,
                 "best_model": best_state,
-                "train_config": asdict(cfg),
+                "train_config": artifacts.key_dict(cfg),
             },
         )
 
@@ -232,9 +278,16 @@ def train(
             model.eval()
             rets = [evaluate(model, env, w_, sel_seeds, T) for w_ in prefs]
             score = float(np.mean([r.scalarised.mean() for r in rets]))
-            log["evals"].append({"step": step, "score": score, "returns": [r.mean.tolist() for r in rets]})
-            if score > log["best_score"]:
+            entry = {"step": step, "score": score, "returns": [r.mean.tolist() for r in rets]}
+            rank = [score]
+            if cfg.select == "controllability":
+                entry["rho"] = controllability(prefs, [r.mean for r in rets])
+                rank = [min(entry["rho"]), score]
+            log["evals"].append(entry)
+            if rank > log.get("best_rank", [log["best_score"]]):
                 log["best_score"], log["best_step"] = score, step
+                if cfg.select != "utility":
+                    log["best_rank"] = rank
                 best_state = {k: v.clone() for k, v in model.state_dict().items()}
         log["wall_s"] = time.time() - t0
         if time.time() - last_save > save_every_s:

@@ -19,7 +19,7 @@ machine, and the cells behind them are computed once, cell by cell, wherever the
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass, replace
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
@@ -70,7 +70,7 @@ def label(cfg: CellConfig) -> str:
 def key(cfg: CellConfig) -> str:
     """What a record's numbers depend on: every setting but where the caches go, the expert's digest (or the
     policy's name) and the stages' versions."""
-    settings = {k: v for k, v in asdict(cfg).items() if k != "runs"}
+    settings = {k: v for k, v in artifacts.key_dict(cfg).items() if k != "runs"}
     expert = cfg.policy or artifacts.file_digest(Path(cfg.expert) if cfg.expert else experts.default_path(cfg.env))
     return artifacts.digest(settings, expert, cache.VERSIONS)
 

@@ -9,10 +9,10 @@ of a learner in :data:`EXTENDABLE` trains on from where the run stopped.
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass, field
+from dataclasses import dataclass, field
 from pathlib import Path
 
-from .. import cache, envs
+from .. import artifacts, cache, envs
 from . import ars, capql, ppo
 
 #: each learner's module: its settings, its exported policy and its ``train``
@@ -22,9 +22,6 @@ LABELS = {"capql": "CAPQL", "ars": "ARS population", "ppo": "PPO"}
 #: learners whose run trains on when its budget ``steps`` grows (so the budget is not in the stage's key); an ARS
 #: run splits its budget over its grid policies, so there the budget is part of the key
 EXTENDABLE = ("capql", "ppo")
-#: settings added after runs were cached, with their defaults: at the default they stay out of the run's key, so a
-#: run cached before they existed keeps its key (and is not trained again)
-ADDED_LATER = {"ppo": {"warm_steps": 0, "payoff_scale": False, "member_episodes": 0, "member_T": 0}}
 
 
 @dataclass
@@ -63,12 +60,8 @@ class BehaviourConfig:
 
     def key(self) -> dict:
         """What defines the run: the environment, the learner, its seed and settings, and the body."""
-        later = ADDED_LATER.get(self.learner, {})
-        s = {
-            k: list(v) if isinstance(v, tuple) else v
-            for k, v in asdict(self.settings).items()
-            if k not in later or v != later[k]
-        }
+        # settings added after runs were cached stay out of the key at their defaults (artifacts.ADDED_LATER)
+        s = {k: list(v) if isinstance(v, tuple) else v for k, v in artifacts.key_dict(self.settings).items()}
         return {
             "env": self.env,
             "learner": self.learner,

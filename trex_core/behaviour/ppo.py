@@ -21,7 +21,7 @@ from __future__ import annotations
 import os
 import threading
 import time
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import gymnasium as gym
@@ -106,10 +106,10 @@ class PPOConfig:
     from scratch; started from the jumping and running members they jumped and ran, and the member at
     (0.5, 0.5, 0) came to score best at most preferences, so the expert built on it ran at nearly every ω: a better
     front that answered ω less. False: every member from scratch."""
-    warm_steps: int = 0
+    warm_steps: int = field(default=0, metadata=artifacts.ADDED_LATER)
     """With ``warm_start``: environment steps of each member that starts from a corner (0: a corner's budget,
     ``steps`` // the grid's size). A member that starts from a gait fine-tunes it and needs fewer steps."""
-    payoff_scale: bool = False
+    payoff_scale: bool = field(default=False, metadata=artifacts.ADDED_LATER)
     """With ``warm_start``: put the objectives on one scale first. The corners (each trained on one objective alone,
     where a scale changes nothing) form a payoff table; s_i is the range of R^i over them (ideal minus nadir),
     divided by the mean range, so that a member's reward keeps the size of the corner's it starts from (whose
@@ -119,7 +119,7 @@ class PPOConfig:
     scale rather than raw. Why: mo-hopper-v5's jump pays R^2 of about 4000 over
     1000 steps where energy can pay at most 1000, so under raw ω·R the jump wins wherever w2 is not small and R^3
     cannot rise with w3 (grid-4 population from scratch: ρ_3 = 0.40)."""
-    member_episodes: int = 0
+    member_episodes: int = field(default=0, metadata=artifacts.ADDED_LATER)
     """With ``grid``: after its training, each member's return R_j is measured again on this many deterministic
     episodes of :attr:`member_T` steps at its ω_j (reset seeds "member returns" of the training seed, the same
     for every member), and R_j (their mean) is what the population chooses by, and with :attr:`payoff_scale` what
@@ -127,7 +127,7 @@ class PPOConfig:
     longest episode. Why: on mo-hopper-v5 the common-scale member at (0, 2/3, 1/3) jumped in its one 1000-step
     probe but fell in some of the card's 500-step episodes, and it acted at 20 of the card's 66 preferences:
     R^2's rank correlation with w2 was 0.87 by the probes and 0.53 as measured."""
-    member_T: int = 0
+    member_T: int = field(default=0, metadata=artifacts.ADDED_LATER)
     """Episode length of the :attr:`member_episodes` episodes (0: the body's longest episode); the horizon the
     population will be used at (the expert recipe's dataset: 500)."""
 
