@@ -112,6 +112,27 @@ def test_tiny_recipe_end_to_end_and_resume(tmp_path):
     assert (tmp_path / "dataset" / "dataset.pkl").stat().st_mtime_ns != dataset_stamp
 
 
+def test_an_expert_selected_by_controllability_on_a_grid(tmp_path):
+    """``select_points`` gives MODT(P)'s selection the simplex grid and ``modt.select='controllability'`` keeps the
+    checkpoint of best (min ρ, utility): every logged evaluation has one ρ per objective over the grid's three
+    preferences. The grid is part of the MODT stage's key: the same dataset, another MODT."""
+    cfg = replace(TINY_RECIPE, select_points=3, modt=replace(TINY_RECIPE.modt, select="controllability"))
+    _, card = experts.train_expert(cfg, tmp_path, progress=False)
+    evals = card["training"]["modt_evals"]
+    assert [len(e["returns"]) for e in evals] == [3, 3] and [len(e["rho"]) for e in evals] == [2, 2]
+    assert card["training"]["modt_best_step"] == max(evals, key=lambda e: (min(e["rho"]), e["score"]))["step"]
+    assert card["recipe"]["select_points"] == 3
+    dataset = (tmp_path / "dataset" / "dataset.pkl").stat().st_mtime_ns
+    with pytest.warns(UserWarning, match="modt holds results not computed with these settings"):
+        _, card = experts.train_expert(replace(cfg, select_points=4), tmp_path, progress=False)
+    assert (tmp_path / "dataset" / "dataset.pkl").stat().st_mtime_ns == dataset
+    assert [len(e["returns"]) for e in card["training"]["modt_evals"]] == [4, 4]
+    with pytest.raises(ValueError, match="select_points=1: expected 0"):
+        replace(cfg, select_points=1)
+    with pytest.raises(ValueError, match="select_points=2 with modt.select='controllability'"):
+        replace(cfg, select_points=2)
+
+
 @pytest.mark.parametrize("env", ["halfcheetah", "ant", "swimmer", "mo-hopper-v5"])
 def test_every_shipped_expert_loads_on_its_body(env):
     """The paper's three bodies and the three-objective hopper: a missing or broken expert fails here."""

@@ -58,7 +58,6 @@ def test_selection_by_controllability_keeps_the_checkpoint_whose_returns_follow_
     (min ρ, utility), which the utility selection on the same run need not keep. Too few selection preferences
     are refused before any training."""
     import numpy as np
-
     from conftest import TINY
 
     data = Trajectories.from_episodes(random_episodes)

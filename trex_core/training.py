@@ -5,10 +5,12 @@ proxies of PLA: the original policy pi_k trained on all sub-trajectories of
 D_k and the complementary policies pi_c trained on D_k without cluster c.
 Windows of min(K, l) steps are drawn uniformly from the training data; the
 loss is the mean squared error of the predicted actions; AdamW with a linear
-warm-up. Every ``eval_every`` steps the policy is rolled out at ω on the
-*selection* seeds and the weights with the best scalarised return ω·R are
-kept (or, for an expert, those whose returns follow the weights best: ``TrainConfig.select``); returns are then reported on separate *report* seeds (the paper
-selects and reports on the same single episode, which is optimistic).
+warm-up (then constant, or a cosine decay: ``TrainConfig.lr_final``). Every
+``eval_every`` steps the policy is rolled out at ω on the *selection* seeds and
+the weights with the best scalarised return ω·R are kept (or, for an expert,
+those whose returns follow the weights best: ``TrainConfig.select``); returns
+are then reported on separate *report* seeds (the paper selects and reports on
+the same single episode, which is optimistic).
 """
 
 from __future__ import annotations

@@ -27,7 +27,7 @@ from .. import artifacts, cache, envs
 from ..behaviour import BehaviourConfig, collector
 from ..behaviour import train as train_behaviour
 from ..modt import MODT
-from ..sampling import FunctionActor, probe_preferences, rollout
+from ..sampling import FunctionActor, probe_preferences, rollout, simplex_grid
 from ..seeding import seeds
 from ..training import TrainConfig, train
 from . import d4morl
@@ -56,6 +56,11 @@ class ExpertConfig:
     """Seed of the dataset's preferences, action noise and reset seeds (:mod:`trex_core.seeding`)."""
     modt: TrainConfig = field(default_factory=_modt)
     """MODT(P) size and budget."""
+    select_points: int = 0
+    """The preferences of MODT(P)'s checkpoint selection: 0, the probe preferences (two objectives: the paper's
+    three; more: the centre and three points near the corners); n >= 2, the simplex grid with n points along each
+    edge (:func:`trex_core.sampling.simplex_grid`), which a selection by controllability
+    (``modt.select``) needs to see each weight vary."""
     eval_points: int = 11
     """Evenly spaced preferences of the evaluation (plus the paper's three)."""
     eval_episodes: int = 5
@@ -64,10 +69,17 @@ class ExpertConfig:
     """First seed of the evaluation episodes."""
 
     def __post_init__(self):
+        if self.select_points == 1 or self.select_points < 0:
+            raise ValueError(f"select_points={self.select_points}: expected 0 (the probe preferences) or at least 2")
         if isinstance(self.behaviour, dict):
             self.behaviour = BehaviourConfig(**self.behaviour)
         if isinstance(self.modt, dict):
             self.modt = TrainConfig(**self.modt)
+        if self.modt.select == "controllability" and self.select_points == 2:
+            raise ValueError(
+                "select_points=2 with modt.select='controllability': expected a grid of at least 3 points per edge "
+                "(two preferences per weight give no rank correlation), or 0"
+            )
         self.behaviour.env = self.env
 
 
@@ -151,10 +163,14 @@ def train_expert(
         data, ds_key = d4morl.load(ds.path("dataset.pkl")), ds.key
     else:
         data, ds_key = d4morl.load(dataset), artifacts.file_digest(dataset)
-    st = cache.Stage(workdir, "modt", ds_key, cfg.modt, envs.body(cfg.env))
+    n_obj = envs.spec(cfg.env).n_obj
+    select = probe_preferences(n_obj)
+    if cfg.select_points:
+        select = [tuple(map(float, w)) for w in simplex_grid(cfg.select_points, n_obj)]
+    # the selection grid is part of the key where it is not the probe preferences (cached experts keep theirs)
+    st = cache.Stage(workdir, "modt", ds_key, cfg.modt, envs.body(cfg.env), *([select] if cfg.select_points else []))
 
     def fit() -> dict:
-        select = probe_preferences(envs.spec(cfg.env).n_obj)  # two objectives: the paper's three
         model, log = train(data, cfg.env, cfg.modt, select, cfg.T, st.path("resume.pt"), desc="training MODT(P)")
         log = {k: log[k] for k in ("best_step", "best_score", "wall_s", "evals")}
         return model.checkpoint(train_log=log, body=envs.body(cfg.env))
