@@ -24,6 +24,10 @@ def test_settings_added_later_stay_out_of_keys_at_their_defaults():
     before = {k: v for k, v in asdict(cfg).items() if k not in ("lr_final", "select")}
     assert artifacts.key_dict(cfg) == before and artifacts.digest(cfg) == artifacts.digest(before)
     assert artifacts.digest({"proxy": cfg}) == artifacts.digest({"proxy": before})
+    old_repr = repr(cfg).replace(", lr_final=1.0, select='utility'", "")  # the book's notebook keys hold reprs
+    assert "lr_final" not in old_repr and artifacts.key_repr(cfg) == old_repr
+    assert artifacts.key_repr({"p": [cfg, (1,)]}) == "{'p': [" + old_repr + ", (1,)]}"
+    assert "lr_final=0.1" in artifacts.key_repr(training.TrainConfig(steps=40, lr_final=0.1))
     for changed in ({"lr_final": 0.1}, {"select": "controllability"}):
         other = training.TrainConfig(steps=40, **changed)
         assert artifacts.key_dict(other) == {**before, **changed} and artifacts.digest(other) != artifacts.digest(cfg)

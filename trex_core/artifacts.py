@@ -130,6 +130,25 @@ def key_dict(obj: Any) -> Any:
     return obj
 
 
+def key_repr(obj: Any) -> str:
+    """``repr`` for keys: a dataclass's repr (nested ones too) without the fields marked :data:`ADDED_LATER` that
+    hold their default, so a key written as a repr before a field existed is the same."""
+    if dataclasses.is_dataclass(obj) and not isinstance(obj, type):
+        shown = [
+            f"{f.name}={key_repr(getattr(obj, f.name))}"
+            for f in dataclasses.fields(obj)
+            if f.repr and not (f.metadata.get("added_later") and getattr(obj, f.name) == f.default)
+        ]
+        return f"{type(obj).__qualname__}({', '.join(shown)})"
+    if isinstance(obj, list):
+        return "[" + ", ".join(map(key_repr, obj)) + "]"
+    if isinstance(obj, tuple) and type(obj) is tuple:
+        return "(" + ", ".join(map(key_repr, obj)) + ("," if len(obj) == 1 else "") + ")"
+    if isinstance(obj, dict):
+        return "{" + ", ".join(f"{key_repr(k)}: {key_repr(v)}" for k, v in obj.items()) + "}"
+    return repr(obj)
+
+
 def digest(*parts: Any) -> str:
     """A short hash of JSON-able parts (dataclasses, also inside lists and dicts, are converted with
     :func:`key_dict`)."""

@@ -136,10 +136,10 @@ def keys(profile: str | None = None) -> list[str]:
         params = {**params, "profile": profile}
         experts_id = shipped.get(params["env"]) if "env" in params else shipped  # a cell depends on its own expert
         notebook_id = artifacts.file_digest(ROOT / "notebooks" / template)
-        settings = repr(PROFILES[profile]), STABILITY[profile], SAMPLES[profile]
+        settings = artifacts.key_repr(PROFILES[profile]), STABILITY[profile], SAMPLES[profile]
         # a cell's proxy may depend on its environment (proxies.PROXY); the other notebooks read every cell
         proxy = cell_config(params["env"], params["preference"], profile).proxy if "env" in params else proxies.PROXY
-        parts = params, *settings, repr(proxy), notebook_id, experts_id, cache.VERSIONS
+        parts = params, *settings, artifacts.key_repr(proxy), notebook_id, experts_id, cache.VERSIONS
         out.append(artifacts.digest(*parts, present) if template in PARTIAL_READERS else artifacts.digest(*parts))
     return out
 
