@@ -491,3 +491,27 @@ def test_a_run_cached_before_the_common_scale_settings_existed_keeps_its_key(tmp
     scaled = PPOConfig(**{**cfg.ppo.__dict__, "warm_start": True, "payoff_scale": True})
     assert "payoff_scale" in BehaviourConfig(env=cfg.env, ppo=scaled).key()["ppo"]
     assert "payoff_scale" not in cfg.key()["ppo"]
+
+
+def test_the_recorded_grid5_population_is_the_run_its_command_names(tmp_path):
+    """``records/experts/mo-hopper-v5-grid5`` holds finished members: its stage key is the key of the command its
+    README gives, so copied into a work directory they are reused; its members' logs hold the measured returns
+    the population chose by."""
+    from pathlib import Path
+
+    from trex_core import cache
+    from trex_core.experts import default_config
+
+    record = Path(__file__).parents[1] / "records" / "experts" / "mo-hopper-v5-grid5" / "behaviour"
+    cfg = default_config("mo-hopper-v5").behaviour
+    settings = dict(grid=5, steps=12_288_000, warm_start=True, payoff_scale=True, warm_steps=409_600)
+    cfg.ppo = PPOConfig(**{**cfg.ppo.__dict__, **settings, "member_episodes": 5, "member_T": 500})
+    (tmp_path / "behaviour").mkdir()
+    (tmp_path / "behaviour" / "key.json").write_text((record / "key.json").read_text())
+    assert cache.Stage(tmp_path, "behaviour", cfg.stage_key()).reused
+    meta = json.loads((record / "behaviour.json").read_text())
+    for j, m in enumerate(meta["policies"]):
+        log = json.loads((record / f"member_{j:02d}" / "behaviour.json").read_text())
+        assert len(log["member_R"]["returns"]) == 5 and log["member_R"]["T"] == 500
+        np.testing.assert_allclose(m["best_R"], np.mean(log["member_R"]["returns"], axis=0))
+        assert (record / f"member_{j:02d}" / "behaviour.pt").exists()
