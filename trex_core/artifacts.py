@@ -114,15 +114,19 @@ def load_checkpoint(path: Path) -> dict:
 ADDED_LATER = {"added_later": True}
 
 
+def _key_fields(obj) -> list[dataclasses.Field]:
+    """The fields of a dataclass instance that keys hold: all but those marked :data:`ADDED_LATER` at their
+    default."""
+    return [
+        f for f in dataclasses.fields(obj) if not (f.metadata.get("added_later") and getattr(obj, f.name) == f.default)
+    ]
+
+
 def key_dict(obj: Any) -> Any:
     """``dataclasses.asdict`` for keys: dataclasses (nested ones too, in lists and dicts) as dicts, without the
     fields marked :data:`ADDED_LATER` that hold their default."""
     if dataclasses.is_dataclass(obj) and not isinstance(obj, type):
-        return {
-            f.name: key_dict(getattr(obj, f.name))
-            for f in dataclasses.fields(obj)
-            if not (f.metadata.get("added_later") and getattr(obj, f.name) == f.default)
-        }
+        return {f.name: key_dict(getattr(obj, f.name)) for f in _key_fields(obj)}
     if isinstance(obj, (list, tuple)):
         return type(obj)(key_dict(v) for v in obj)
     if isinstance(obj, dict):
@@ -134,11 +138,7 @@ def key_repr(obj: Any) -> str:
     """``repr`` for keys: a dataclass's repr (nested ones too) without the fields marked :data:`ADDED_LATER` that
     hold their default, so a key written as a repr before a field existed is the same."""
     if dataclasses.is_dataclass(obj) and not isinstance(obj, type):
-        shown = [
-            f"{f.name}={key_repr(getattr(obj, f.name))}"
-            for f in dataclasses.fields(obj)
-            if f.repr and not (f.metadata.get("added_later") and getattr(obj, f.name) == f.default)
-        ]
+        shown = [f"{f.name}={key_repr(getattr(obj, f.name))}" for f in _key_fields(obj) if f.repr]
         return f"{type(obj).__qualname__}({', '.join(shown)})"
     if isinstance(obj, list):
         return "[" + ", ".join(map(key_repr, obj)) + "]"

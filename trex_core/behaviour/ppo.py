@@ -337,8 +337,7 @@ def _member(args: tuple) -> tuple[int, dict]:
         return j, {**kept, "best_R": best["probe_R"][0], "best_score": best["probe_score"]}
     how = {"episodes": n, "T": T, "first_seed": first, "step": log["exported_step"]}
     if {k: log.get("member_R", {}).get(k) for k in how} != how:  # measured once per kept chunk, in the member's log
-        actor = sampling.FunctionActor(lambda o, w_: policy(o, w_))
-        ep = sampling.rollout(actor, envs.resolve(env), w, episode_seeds(first, n), T=T)
+        ep = sampling.rollout(sampling.FunctionActor(policy), envs.resolve(env), w, episode_seeds(first, n), T=T)
         log["member_R"] = {**how, "returns": ep.returns.tolist()}
         artifacts.save_json(mdir / "behaviour.json", log)
     R = np.mean(log["member_R"]["returns"], axis=0)
@@ -372,7 +371,7 @@ def _train_members(
     from concurrent.futures import ProcessPoolExecutor, as_completed
 
     parallel = jobs > 1 and len(todo) > 1
-    args = [(env, member, seed, key, out_dir, t, tuple(measure), parallel) for t in todo]
+    args = [(env, member, seed, key, out_dir, t, measure, parallel) for t in todo]
     if not parallel:
         return dict(_member(a) for a in args)
     context = mp.get_context("spawn")
