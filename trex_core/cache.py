@@ -67,6 +67,7 @@ RECIPE_VERSIONS = {
     "behaviour": 1,  # the behaviour policy (its budget, where it can be trained on, is not in the key)
     "dataset": 1,  # the D4MORL-layout dataset the behaviour policy collects
     "modt": 1,  # the expert MODT(P) trained on it
+    "dagger": 1,  # its DAgger rounds (trex_core.experts.dagger)
 }
 
 

@@ -319,7 +319,7 @@ def _expert_train(args) -> int:
         workdir.mkdir(parents=True, exist_ok=True)
     model, info = experts.train_expert(cfg, workdir, dataset=args.dataset, jobs=args.jobs)
     print(_format_eval(info))
-    print(f"expert: {workdir / 'modt' / 'expert.pt'} (card: {workdir / 'card.json'})")
+    print(f"expert: {workdir / info['expert_checkpoint']} (card: {workdir / 'card.json'})")
     if args.ship:
         print(f"shipped as {experts.ship(workdir, args.env)}")
     return 0

@@ -13,6 +13,7 @@ expert evaluation   ``ExpertConfig.eval_seed`` (300 000)     an expert's card
 dataset             400 000 + 1000 x dataset seed            the expert recipe's training trajectories
 probe               1 000 000 + training seed                a behaviour learner's probe of each chunk
 member returns      2 000 000 + training seed                the returns R_j of a PPO population's members
+dagger              3 000 000 + 1000 x round                 an expert's DAgger rollouts of each round
 =================== ======================================== ==========================================
 
 Every seed derived from another goes through :func:`derive` (an integer seed) or :func:`generator` (a NumPy
@@ -28,6 +29,7 @@ purpose             derived seed                                 what it seeds
 ``alone``           base x 100 003 + reset seed                  ε draws of an episode sampled on its own
 ``control``         generator [cell seed, cluster, control]      which sub-trajectories a control removes
 ``power``           generator [N, R]                             the simulated draws of the control rule's power
+``dagger``          generator [dataset seed, round]              the preferences of a DAgger round's rollouts
 =================== ============================================ ============================================
 
 :func:`episode_seeds` gives the consecutive reset seeds of n episodes from the first of their range.
@@ -45,7 +47,7 @@ import random
 import numpy as np
 import torch
 
-#: the first reset seed of each kind of episode (D_k and dataset seeds add STRIDE x their own seed)
+#: the first reset seed of each kind of episode (D_k, dataset and dagger seeds add STRIDE x their own seed)
 BASES = {
     "D_k": 0,
     "selection": 100_000,
@@ -54,6 +56,7 @@ BASES = {
     "dataset": 400_000,
     "probe": 1_000_000,
     "member returns": 2_000_000,
+    "dagger": 3_000_000,
 }
 #: the distance between the reset seeds of two cell (or dataset) seeds: at most this many episodes each
 STRIDE = 1000
@@ -68,7 +71,7 @@ DERIVED = {
     "alone": lambda base, reset: base * 100_003 + reset,
 }
 #: generators seeded with a list: purpose -> how many integers it takes
-GENERATORS = {"resumed": 2, "control": 3, "power": 2}
+GENERATORS = {"resumed": 2, "control": 3, "power": 2, "dagger": 2}
 
 
 def derive(purpose: str, base: int, index: int) -> int:
@@ -102,7 +105,7 @@ def seeds(kind: str, index: int = 0) -> int:
     """The first reset seed of ``kind`` for its own seed ``index`` (a cell seed, a dataset seed, a training seed)."""
     if kind not in BASES:
         raise ValueError(f"unknown kind of seeds {kind!r}; expected one of {sorted(BASES)}")
-    return BASES[kind] + (STRIDE * index if kind in ("D_k", "dataset") else index)
+    return BASES[kind] + (STRIDE * index if kind in ("D_k", "dataset", "dagger") else index)
 
 
 def cell_ranges(cfg) -> dict[str, range]:

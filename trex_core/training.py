@@ -4,7 +4,8 @@ One trainer serves the expert (trajectories across preferences) and the
 proxies of PLA: the original policy pi_k trained on all sub-trajectories of
 D_k and the complementary policies pi_c trained on D_k without cluster c.
 Windows of min(K, l) steps are drawn uniformly from the training data; the
-loss is the mean squared error of the predicted actions; AdamW with a linear
+loss is the mean squared error of the predicted actions against the executed
+ones (or against ``Trajectories.labels``, DAgger's: :mod:`trex_core.experts.dagger`); AdamW with a linear
 warm-up (then constant, or a cosine decay: ``TrainConfig.lr_final``). Every
 ``eval_every`` steps the policy is rolled out at ω on the *selection* seeds and
 the weights with the best scalarised return ω·R are kept (or, for an expert,
@@ -85,6 +86,34 @@ class Trajectories:
     preference: np.ndarray  # (N, n_obj)
     lengths: np.ndarray  # (N,)
     returns: np.ndarray  # (N, n_obj) cumulative return R of the episode each row comes from
+    labels: np.ndarray | None = None  # (N, L, act_dim) the loss's target actions where they are not the executed ones
+
+    @property
+    def targets(self) -> np.ndarray:
+        """The actions the loss asks for: ``labels`` (DAgger's relabelled rollouts, :mod:`trex_core.experts.dagger`)
+        where given, else the executed ``actions`` (behaviour cloning)."""
+        return self.actions if self.labels is None else self.labels
+
+    @classmethod
+    def concat(cls, parts: list[Trajectories]) -> Trajectories:
+        """The rows of every part, padded to the longest L; each keeps its own targets."""
+        L = max(p.obs.shape[1] for p in parts)
+
+        def cat(get):
+            return np.concatenate(
+                [np.pad(a, [(0, 0), (0, L - a.shape[1])] + [(0, 0)] * (a.ndim - 2)) for a in map(get, parts)]
+            )
+
+        return cls(
+            cat(lambda p: p.obs),
+            cat(lambda p: p.actions),
+            cat(lambda p: p.rtg),
+            cat(lambda p: p.timesteps),
+            np.concatenate([p.preference for p in parts]),
+            np.concatenate([p.lengths for p in parts]),
+            np.concatenate([p.returns for p in parts]),
+            cat(lambda p: p.targets),
+        )
 
     @classmethod
     def from_segments(cls, seg: Segments) -> Trajectories:
@@ -180,7 +209,8 @@ def _windows(data: Trajectories, W: int, rng: np.random.Generator, batch: int):
     s = (rng.random(batch) * weights[i]).astype(np.int64)
     idx = s[:, None] + np.arange(W)
     t = lambda a: torch.as_tensor(a[i[:, None], idx])  # noqa: E731
-    return t(data.obs), t(data.actions), t(data.rtg), t(data.timesteps).long(), torch.as_tensor(data.preference[i])
+    w = torch.as_tensor(data.preference[i])
+    return t(data.obs), t(data.actions), t(data.rtg), t(data.timesteps).long(), w, t(data.targets)
 
 
 def train(
@@ -264,8 +294,8 @@ def train(
     bar = tqdm(total=cfg.steps, initial=step, desc=desc, leave=False, disable=not progress)
     while step < cfg.steps:
         model.train()
-        s, a, g, ts, w = _windows(data, W, rng, cfg.batch)
-        loss = torch.mean((model(s, a, g, ts, w) - a) ** 2)
+        s, a, g, ts, w, target = _windows(data, W, rng, cfg.batch)
+        loss = torch.mean((model(s, a, g, ts, w) - target) ** 2)
         opt.zero_grad(set_to_none=True)
         loss.backward()
         torch.nn.utils.clip_grad_norm_(model.parameters(), 0.25)

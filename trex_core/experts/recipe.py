@@ -6,7 +6,8 @@ The paper's expert is PEDA's MODT(P) trained on D4MORL, which cannot be obtained
 2. a dataset of trajectories collected with it, stochastically, at preferences drawn uniformly on the simplex,
    written in the D4MORL layout (:mod:`.d4morl`), so PEDA's real files can be used instead;
 3. MODT(P) trained on it with the pipeline's trainer; the preference -> return regression of the target returns
-   is fitted on the dataset;
+   is fitted on the dataset; optionally rounds of DAgger on MODT(P)'s own states (:mod:`.dagger`, not in the
+   paper);
 4. an evaluation across the simplex and at the paper's three preferences (:mod:`.evaluation`).
 
 :data:`RECIPES` is the recipe of each shipped expert (what differs from the settings' defaults); the command
@@ -30,7 +31,7 @@ from ..modt import MODT
 from ..sampling import FunctionActor, probe_preferences, rollout, simplex_grid
 from ..seeding import seeds
 from ..training import TrainConfig, train
-from . import d4morl
+from . import d4morl, dagger
 from .evaluation import evaluate_behaviour, evaluate_expert, hypervolume, objectives, reference_point
 
 
@@ -61,6 +62,16 @@ class ExpertConfig:
     three; more: the centre and three points near the corners); n >= 2, the simplex grid with n points along each
     edge (:func:`trex_core.sampling.simplex_grid`), which a selection by controllability
     (``modt.select``) needs to see each weight vary."""
+    dagger_rounds: int = 0
+    """Rounds of DAgger after MODT(P)'s behaviour cloning (:mod:`.dagger`): MODT(P) rolled out, its states labelled
+    with the behaviour policy's actions, trained on. 0: behaviour cloning alone, as PEDA and the paper. More rounds
+    later go on from the last one kept."""
+    dagger_trajectories: int = 100
+    """Rollouts of MODT(P) per DAgger round, one episode of ``T`` steps each at a preference drawn uniformly on the
+    simplex (at most 1000: the stride of the ``dagger`` reset seeds)."""
+    dagger_steps: int = 3000
+    """Gradient steps of each DAgger round, from the previous round's weights, on the dataset plus every round's
+    relabelled rollouts (MODT(P)'s other settings, its selection included, are ``modt``'s)."""
     eval_points: int = 11
     """Evenly spaced preferences of the evaluation (plus the paper's three)."""
     eval_episodes: int = 5
@@ -69,6 +80,11 @@ class ExpertConfig:
     """First seed of the evaluation episodes."""
 
     def __post_init__(self):
+        if self.dagger_rounds < 0 or self.dagger_steps < 1 or not 1 <= self.dagger_trajectories <= 1000:
+            raise ValueError(
+                f"dagger_rounds={self.dagger_rounds}, dagger_steps={self.dagger_steps}, dagger_trajectories="
+                f"{self.dagger_trajectories}: expected rounds >= 0, steps >= 1 and 1 to 1000 trajectories"
+            )
         if self.select_points == 1 or self.select_points < 0:
             raise ValueError(f"select_points={self.select_points}: expected 0 (the probe preferences) or at least 2")
         if isinstance(self.behaviour, dict):
@@ -138,12 +154,15 @@ def train_expert(
     """Run (or resume) the whole recipe in ``workdir``; returns the expert and its card.
 
     Each step is a stage of ``workdir`` (:class:`trex_core.cache.Stage`, the cells' caching): ``behaviour/``,
-    ``dataset/dataset.pkl``, ``modt/expert.pt`` (with its training's resume files), each keyed by its settings
+    ``dataset/dataset.pkl``, ``modt/expert.pt`` (with its training's resume files), with ``dagger_rounds``
+    ``dagger/round_<r>.pt`` (the card's ``expert_checkpoint`` names the last), each keyed by its settings
     and the key of the step before; the card (``card.json``) and the evaluations (CSV) beside them. With
     ``dataset`` (a D4MORL-layout file, e.g. PEDA's own) steps 1-2 are skipped. ``jobs``: members of a PPO
     population trained at a time (:func:`trex_core.behaviour.ppo.train`).
     """
     workdir = Path(workdir)
+    if cfg.dagger_rounds and dataset is not None:
+        raise ValueError("dagger_rounds needs the recipe's behaviour policy to label states; not with --dataset")
     wall, behaviour, blog = {}, None, {}
     if dataset is None:
         behaviour = train_behaviour(cfg.behaviour, workdir, jobs)
@@ -178,6 +197,12 @@ def train_expert(
     ckpt = st.item("expert.pt", artifacts.load_checkpoint, fit, artifacts.save_checkpoint)
     model, log = MODT.from_checkpoint(ckpt), ckpt["train_log"]
     wall["modt_s"] = log["wall_s"]
+    expert_file, rounds = "modt/expert.pt", []
+    if cfg.dagger_rounds:
+        dg = cache.Stage(workdir, "dagger", st.key, cfg.dagger_trajectories, cfg.dagger_steps)
+        model, rounds = dagger.run(model, behaviour, data, cfg, select, dg, progress)
+        expert_file = f"dagger/round_{cfg.dagger_rounds}.pt"
+        wall["dagger_s"] = sum(r["train_wall_s"] for r in rounds)
     table = evaluate_expert(model, cfg, progress)
     table.to_csv(workdir / "evaluation.csv", index=False)
     front = table[~table.paper][objectives(table)].values
@@ -188,6 +213,7 @@ def train_expert(
         "body": envs.body(cfg.env),
         "recipe": asdict(cfg),
         "dataset_file": str(dataset) if dataset else "collected by the recipe",
+        "expert_checkpoint": expert_file,
         "model": asdict(model.cfg),
         "n_params": model.n_params(),
         "dataset": {
@@ -211,6 +237,8 @@ def train_expert(
             "modt_steps": cfg.modt.steps,
             "modt_best_step": log["best_step"],
             "modt_evals": log["evals"],
+            # DAgger's rounds (dagger_rounds > 0): each round's rollouts, their distance to the labels, its training
+            "dagger": rounds,
             "wall_s": wall,
         },
         "hypervolume": {"expert": hypervolume(front, ref)},

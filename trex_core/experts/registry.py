@@ -81,8 +81,9 @@ def card(env: str) -> dict:
 def ship(workdir: Path, env: str) -> Path:
     """Copy a trained expert and its card next to this file, making it the default for env."""
     name = envs.short_name(env)
-    ckpt = artifacts.load_checkpoint(Path(workdir) / "modt" / "expert.pt")  # the recipe's last stage
+    card = artifacts.load_json(Path(workdir) / "card.json")
+    ckpt = artifacts.load_checkpoint(Path(workdir) / card.get("expert_checkpoint", "modt/expert.pt"))
     ckpt = {"model": ckpt["model"], "config": ckpt["config"], "body": ckpt["body"]}
     artifacts.save_checkpoint(HERE / f"{name}.pt", ckpt)
-    artifacts.save_json(HERE / f"{name}.json", artifacts.load_json(Path(workdir) / "card.json"))
+    artifacts.save_json(HERE / f"{name}.json", card)
     return HERE / f"{name}.pt"

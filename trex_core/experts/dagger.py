@@ -1,0 +1,120 @@
+"""DAgger for MODT(P) (Ross, Gordon & Bagnell, 2011): the expert's own states, labelled by the behaviour policy.
+
+Behaviour cloning trains MODT(P) on the states the behaviour policy visits. Rolled out, MODT(P)'s small errors
+take it to states the dataset never showed, where it errs more: the Hopper's expert, handed over from its
+standing population member after 100 steps, falls 145-200 steps later, although its cloning error on the
+standing windows is at the level the dataset's action noise sets (#26). A round of DAgger
+
+1. rolls the current MODT(P) out, deterministically, for one episode at each of ``dagger_trajectories``
+   preferences drawn as the dataset's (uniformly on the simplex; generator ``dagger`` [dataset seed, round], reset
+   seeds of kind ``dagger``: :mod:`trex_core.seeding`);
+2. labels every state it visited with the behaviour policy's deterministic action at that ω (for a population,
+   the member that acts at ω);
+3. trains MODT(P) on the dataset plus every round's relabelled rollouts for ``dagger_steps`` steps, from the
+   previous round's weights, with the recipe's checkpoint selection.
+
+A relabelled rollout's context is what MODT(P) saw while acting: its own executed actions and the return-to-go
+it was conditioned on (the target return minus the weighted rewards so far), not the hindsight return-to-go of
+the dataset's trajectories; only the loss's targets (:attr:`trex_core.training.Trajectories.labels`) are the
+behaviour policy's actions. The state normalisation and the preference -> return regression stay those fitted on
+the dataset, so the target returns do not move.
+
+Deviation from the paper: PEDA and the paper train MODT(P) by behaviour cloning alone; a shipped expert whose
+recipe sets ``dagger_rounds`` says so in its card.
+"""
+
+from __future__ import annotations
+
+from dataclasses import replace
+
+import numpy as np
+from tqdm import tqdm
+
+from .. import artifacts, envs, seeding
+from ..modt import MODT, MODTActor
+from ..sampling import rollout
+from ..training import Conditioning, Trajectories, train
+
+
+def preferences(n: int, n_obj: int, dataset_seed: int, round_: int) -> np.ndarray:
+    """The ``n`` preferences of round ``round_``'s rollouts, uniform on the simplex."""
+    w = seeding.generator("dagger", dataset_seed, round_).dirichlet(np.ones(n_obj), size=n).astype(np.float32)
+    return w / w.sum(1, keepdims=True)
+
+
+def relabel(model: MODT, policy, env: str, prefs: np.ndarray, first_seed: int, T: int, progress=True) -> Trajectories:
+    """One deterministic episode of ``model`` at each ω of ``prefs`` (reset seeds first_seed, first_seed + 1, ...),
+    every visited state labelled with ``policy(obs, ω)``, the behaviour policy's deterministic action."""
+    n_obj, act_dim = envs.spec(env).n_obj, envs.spec(env).act_dim
+    N = len(prefs)
+    obs, act = np.zeros((N, T, envs.spec(env).obs_dim), np.float32), np.zeros((N, T, act_dim), np.float32)
+    rtg, labels = np.zeros((N, T, n_obj), np.float32), np.zeros((N, T, act_dim), np.float32)
+    lengths, returns = np.zeros(N, np.int64), np.zeros((N, n_obj), np.float32)
+    for i, w in enumerate(tqdm(prefs, desc="DAgger rollouts", leave=False, disable=not progress)):
+        ep = rollout(MODTActor(model), envs.resolve(env), w, [first_seed + i], T=T)
+        n = int(ep.lengths[0])
+        seen = np.cumsum(ep.rewards[0, :n] * w, 0)  # what MODTActor subtracted from its target, step by step
+        rtg[i, :n] = model.target_return(w) - np.concatenate([np.zeros((1, n_obj)), seen[:-1]])
+        obs[i, :n], act[i, :n] = ep.obs[0, :n], ep.actions[0, :n]
+        labels[i, :n] = policy(ep.obs[0, :n], w)
+        lengths[i], returns[i] = n, ep.returns[0]
+    ts = np.broadcast_to(np.arange(T), (N, T)).copy()
+    return Trajectories(obs, act, rtg, ts, prefs.astype(np.float32), lengths, returns, labels)
+
+
+def conditioning(model: MODT) -> Conditioning:
+    """The state normalisation and target-return regression a model carries."""
+    b = {k: v.numpy() for k, v in model.state_dict().items()}
+    return Conditioning(b["state_mean"], b["state_std"], b["return_coef"], b["return_intercept"])
+
+
+def run(model: MODT, policy, data: Trajectories, cfg, select, stage, progress: bool = True) -> tuple[MODT, list]:
+    """``cfg.dagger_rounds`` rounds from ``model`` (MODT(P) cloned on ``data``) in ``stage`` (a
+    :class:`trex_core.cache.Stage`): round r's rollouts are ``round_<r>.npz`` and its model ``round_<r>.pt`` (with
+    its training's resume files), so an interrupted run resumes and more rounds go on from the last. Returns the
+    last round's model and one log entry per round."""
+    parts, log, cond = [data], [], conditioning(model)
+    for r in range(1, cfg.dagger_rounds + 1):
+        prefs = preferences(cfg.dagger_trajectories, data.preference.shape[1], cfg.dataset_seed, r)
+
+        def roll(m=model, prefs=prefs, r=r) -> Trajectories:
+            return relabel(m, policy, cfg.env, prefs, seeding.seeds("dagger", r), cfg.T, progress)
+
+        new = stage.arrays(f"round_{r}.npz", Trajectories, roll)
+        parts.append(new)
+
+        def fit(m=model, r=r) -> dict:
+            tc = replace(cfg.modt, steps=cfg.dagger_steps)
+            agg, resume = Trajectories.concat(parts), stage.path(f"round_{r}_resume.pt")
+            fitted, tlog = train(
+                agg,
+                cfg.env,
+                tc,
+                select,
+                cfg.T,
+                resume,
+                f"DAgger round {r}",
+                progress=progress,
+                conditioning=cond,
+                init=m.state_dict(),
+            )
+            tlog = {k: tlog[k] for k in ("best_step", "best_score", "wall_s", "evals")}
+            return fitted.checkpoint(train_log=tlog, body=envs.body(cfg.env))
+
+        ckpt = stage.item(f"round_{r}.pt", artifacts.load_checkpoint, fit, artifacts.save_checkpoint)
+        model = MODT.from_checkpoint(ckpt)
+        valid = np.arange(new.obs.shape[1])[None] < new.lengths[:, None]
+        gap = np.sqrt(((new.actions - new.labels) ** 2)[valid].mean())
+        log.append(
+            {
+                "round": r,
+                "trajectories": int(len(new.lengths)),
+                "transitions": int(new.lengths.sum()),
+                "rollout_mean_length": float(new.lengths.mean()),
+                "rollout_returns": new.returns.mean(0).tolist(),
+                "action_rms_to_labels": float(gap),
+                "best_step": ckpt["train_log"]["best_step"],
+                "train_wall_s": ckpt["train_log"]["wall_s"],
+            }
+        )
+    return model, log
