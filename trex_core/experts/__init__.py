@@ -1,6 +1,6 @@
 """Experts: the shipped ones (:mod:`.registry`), the recipe that builds one (:mod:`.recipe`), the D4MORL dataset
-layout (:mod:`.d4morl`), their evaluation and hypervolume (:mod:`.evaluation`) and how good they are against the
-paper's (:mod:`.quality`)."""
+layout (:mod:`.d4morl`), DAgger rounds after MODT(P)'s behaviour cloning (:mod:`.dagger`), their evaluation and
+hypervolume (:mod:`.evaluation`) and how good they are against the paper's (:mod:`.quality`)."""
 
 from .d4morl import load as load_d4morl
 from .evaluation import evaluate_behaviour, evaluate_expert, hypervolume, reference_point
