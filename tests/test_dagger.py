@@ -73,10 +73,10 @@ def test_training_fits_the_labels_not_the_executed_actions(random_episodes):
     np.testing.assert_array_equal(both.targets[len(bare.lengths) :], 0.5)
 
 
-def test_the_recipe_runs_dagger_rounds_resumes_and_goes_on(tmp_path):
+def test_the_recipe_runs_dagger_rounds_resumes_and_goes_on(tmp_path, monkeypatch):
     """dagger_rounds=1 after the tiny recipe: round 1's rollouts (on the dagger seeds) and model in ``dagger/``, the
     card names that model as the expert and logs the round; a rerun redoes nothing; two rounds keep round 1 and
-    add round 2, trained on the dataset plus both rounds' rollouts."""
+    add round 2, trained on the dataset plus both rounds' rollouts; shipping copies the last round's model."""
     cfg = replace(TINY_RECIPE, dagger_rounds=1, dagger_trajectories=2, dagger_steps=6)
     model, card = experts.train_expert(cfg, tmp_path, progress=False)
     assert card["expert_checkpoint"] == "dagger/round_1.pt" and card["recipe"]["dagger_rounds"] == 1
@@ -97,6 +97,12 @@ def test_the_recipe_runs_dagger_rounds_resumes_and_goes_on(tmp_path):
     assert (tmp_path / "dagger" / "round_1.pt").stat().st_mtime_ns == stamp
     assert [r["round"] for r in card["training"]["dagger"]] == [1, 2]
     assert card["expert_checkpoint"] == "dagger/round_2.pt"
+    monkeypatch.setattr(experts.registry, "HERE", tmp_path / "shipped")
+    (tmp_path / "shipped").mkdir()
+    shipped = artifacts.load_checkpoint(experts.ship(tmp_path, "halfcheetah"))
+    last = artifacts.load_checkpoint(tmp_path / "dagger" / "round_2.pt")
+    for k, v in last["model"].items():
+        torch.testing.assert_close(shipped["model"][k], v)
     assert seeding.seeds("dagger", 2) - seeding.seeds("dagger", 1) == seeding.STRIDE
 
 
