@@ -151,6 +151,12 @@ class Conditioning:
         coef, intercept = fit_return_regression(data.preference, data.returns)
         return cls(states.mean(0).astype(np.float32), safe_std(states).astype(np.float32), coef, intercept)
 
+    @classmethod
+    def of(cls, model: MODT) -> Conditioning:
+        """The conditioning a model carries in its buffers (a model trained on from it keeps its target returns)."""
+        b = {k: v.numpy() for k, v in model.state_dict().items()}
+        return cls(b["state_mean"], b["state_std"], b["return_coef"], b["return_intercept"])
+
 
 def build_model(
     cfg: TrainConfig, data: Trajectories, env_spec: envs.EnvSpec, conditioning: Conditioning | None = None

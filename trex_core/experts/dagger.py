@@ -45,10 +45,10 @@ def preferences(n: int, n_obj: int, dataset_seed: int, round_: int) -> np.ndarra
 def relabel(model: MODT, policy, env: str, prefs: np.ndarray, first_seed: int, T: int, progress=True) -> Trajectories:
     """One deterministic episode of ``model`` at each ω of ``prefs`` (reset seeds first_seed, first_seed + 1, ...),
     every visited state labelled with ``policy(obs, ω)``, the behaviour policy's deterministic action."""
-    n_obj, act_dim = envs.spec(env).n_obj, envs.spec(env).act_dim
-    N = len(prefs)
-    obs, act = np.zeros((N, T, envs.spec(env).obs_dim), np.float32), np.zeros((N, T, act_dim), np.float32)
-    rtg, labels = np.zeros((N, T, n_obj), np.float32), np.zeros((N, T, act_dim), np.float32)
+    spec, N = envs.spec(env), len(prefs)
+    n_obj = spec.n_obj
+    obs, act = np.zeros((N, T, spec.obs_dim), np.float32), np.zeros((N, T, spec.act_dim), np.float32)
+    rtg, labels = np.zeros((N, T, n_obj), np.float32), np.zeros((N, T, spec.act_dim), np.float32)
     lengths, returns = np.zeros(N, np.int64), np.zeros((N, n_obj), np.float32)
     for i, w in enumerate(tqdm(prefs, desc="DAgger rollouts", leave=False, disable=not progress)):
         ep = rollout(MODTActor(model), envs.resolve(env), w, [first_seed + i], T=T)
@@ -62,18 +62,12 @@ def relabel(model: MODT, policy, env: str, prefs: np.ndarray, first_seed: int, T
     return Trajectories(obs, act, rtg, ts, prefs.astype(np.float32), lengths, returns, labels)
 
 
-def conditioning(model: MODT) -> Conditioning:
-    """The state normalisation and target-return regression a model carries."""
-    b = {k: v.numpy() for k, v in model.state_dict().items()}
-    return Conditioning(b["state_mean"], b["state_std"], b["return_coef"], b["return_intercept"])
-
-
 def run(model: MODT, policy, data: Trajectories, cfg, select, stage, progress: bool = True) -> tuple[MODT, list]:
     """``cfg.dagger_rounds`` rounds from ``model`` (MODT(P) cloned on ``data``) in ``stage`` (a
     :class:`trex_core.cache.Stage`): round r's rollouts are ``round_<r>.npz`` and its model ``round_<r>.pt`` (with
     its training's resume files), so an interrupted run resumes and more rounds go on from the last. Returns the
     last round's model and one log entry per round."""
-    parts, log, cond = [data], [], conditioning(model)
+    parts, log, cond = [data], [], Conditioning.of(model)
     for r in range(1, cfg.dagger_rounds + 1):
         prefs = preferences(cfg.dagger_trajectories, data.preference.shape[1], cfg.dataset_seed, r)
 
