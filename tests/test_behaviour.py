@@ -515,3 +515,90 @@ def test_the_recorded_grid5_population_is_the_run_its_command_names(tmp_path):
         assert len(log["member_R"]["returns"]) == 5 and log["member_R"]["T"] == 500
         np.testing.assert_allclose(m["best_R"], np.mean(log["member_R"]["returns"], axis=0))
         assert (record / f"member_{j:02d}" / "behaviour.pt").exists()
+
+
+def test_the_nearest_choice_acts_with_the_member_trained_nearest_to_the_preference():
+    """With choice "nearest" the member of nearest ω_j acts, whatever the returns say (here the last member's
+    are best everywhere); halfway between two grid points the lower j acts; the checkpoint keeps the rule, and a
+    population of the best-return rule keeps the checkpoint it always had (no "choice" entry)."""
+    from trex_core.behaviour.ppo import PPOPopulation
+
+    grid = [[0.0, 1.0], [0.5, 0.5], [1.0, 0.0]]
+    p = PPOPopulation(2, 2, 1, (4,), grid, [-1.0], [1.0], choice="nearest")
+    p.returns[:] = torch.tensor([[0.0, 1.0], [1.0, 1.0], [10.0, 10.0]])
+    w = torch.tensor([[0.2, 0.8], [0.6, 0.4], [0.75, 0.25], [0.9, 0.1]])
+    assert p.select(w).tolist() == [0, 1, 1, 2]
+    q = behaviour.load_policy(p.checkpoint())
+    assert q.dims["choice"] == "nearest" and q.select(w).tolist() == [0, 1, 1, 2]
+    best = PPOPopulation(2, 2, 1, (4,), grid, [-1.0], [1.0])
+    best.returns[:] = p.returns
+    assert "choice" not in best.dims and best.select(w).tolist() == [2, 2, 2, 2]
+    with pytest.raises(ValueError, match="choice='closest': expected one of"):
+        PPOPopulation(2, 2, 1, (4,), grid, [-1.0], [1.0], choice="closest")
+
+
+@pytest.mark.parametrize(
+    "bad, match",
+    [
+        ({"improve": 0.1, "grid": 3}, "expected them with a population that starts from its corners"),
+        ({"improve": 1.0, "grid": 3, "warm_start": True}, r"improve=1.0: expected a fraction in \[0, 1\)"),
+        ({"improve": -0.1, "grid": 3, "warm_start": True}, r"improve=-0.1: expected a fraction"),
+        ({"choice": "closest", "grid": 3}, "choice='closest': expected one of"),
+        ({"choice": "nearest"}, r"choice='nearest': expected it with a population \(grid >= 2"),
+    ],
+)
+def test_bad_improve_and_choice_settings_are_named(bad, match):
+    with pytest.raises(ValueError, match=match):
+        PPOConfig(**bad)
+
+
+def test_members_beaten_at_their_own_preference_train_again_from_the_member_that_beats_them(tmp_path, monkeypatch):
+    """With ``improve`` a member j whose ω_j·(R_j/s) falls short of the best member's at ω_j by more than the
+    fraction trains once more at ω_j from that member's last chunk (``member_<j>_improved``, its own seed and
+    key) and replaces j only when it then scores better at ω_j. The members' first returns are set here so that
+    both middle members are beaten (member 1's second run, really trained, beats its first; member 2's is set
+    worse than its first); the population loads the kept runs' weights, counts every run's steps, acts with the
+    nearest member, and a second run trains nothing again."""
+    from trex_core import sampling
+
+    set_R = {(1, False): [-1e4, -1e4], (2, False): [-5e3, -5e3], (2, True): [-9e3, -9e3]}
+    real = ppo_learner._member
+    calls = []
+
+    def member(args):
+        j, kept = real(args)
+        calls.append((j, args[5][4]))
+        return j, {**kept, "best_R": set_R.get((j, args[5][4]), kept["best_R"])}
+
+    monkeypatch.setattr(ppo_learner, "_member", member)
+    settings = dict(steps=4 * 256, chunk=256, grid=4, warm_start=True, warm_steps=128, improve=0.1, choice="nearest")
+    cfg = BehaviourConfig(env="swimmer", learner="ppo", ppo=PPOConfig(**{**TINY_PPO.ppo.__dict__, **settings}))
+    policy = behaviour.train(cfg, tmp_path)
+    run = tmp_path / "behaviour"
+    meta = json.loads((run / "behaviour.json").read_text())
+    ws = sampling.simplex_grid(4, 2)
+    first = np.array([set_R.get((j, False), meta["policies"][j]["best_R"]) for j in range(4)])
+    s = np.asarray(meta["scale"])
+    U = ws @ (first / s).T
+    assert sorted(j for j, again in calls if again) == [1, 2]
+    for j in (1, 2):
+        log = json.loads((run / f"member_{j:02d}_improved" / "behaviour.json").read_text())
+        assert log["config"]["start"] == int(U[j].argmax()) and log["config"]["improved"] is True
+        assert log["step"] == 128
+    one, two = meta["policies"][1], meta["policies"][2]
+    assert one["improvement"]["kept"] is True and one["first_R"] == set_R[(1, False)]
+    assert one["improvement"]["from"] == ws[int(U[1].argmax())].tolist()
+    assert one["best_R"] == one["improvement"]["R"] != set_R[(1, False)]
+    assert two["improvement"] == {"from": ws[int(U[2].argmax())].tolist(), "R": set_R[(2, True)], "kept": False}
+    assert two["best_R"] == set_R[(2, False)] and "first_R" not in two
+    assert all("improvement" not in meta["policies"][j] for j in (0, 3))
+    for j, folder in ((1, "member_01_improved"), (2, "member_02")):
+        saved = artifacts.load_checkpoint(run / folder / "behaviour.pt")["model"]
+        for k, v in policy.members[j].state_dict().items():
+            torch.testing.assert_close(v, saved[k])
+    assert meta["step"] == 2 * 256 + 2 * 128 + 2 * 128
+    assert policy.choice == "nearest" and behaviour.load_policy(policy.checkpoint()).choice == "nearest"
+    assert "trains again from it; at ω, the policy trained at the grid ω nearest" in behaviour.collector(meta)
+    calls.clear()
+    behaviour.train(cfg, tmp_path)
+    assert json.loads((run / "behaviour.json").read_text())["policies"] == meta["policies"]

@@ -153,3 +153,18 @@ def test_a_populations_choice_on_a_common_scale_is_its_choice_on_scaled_returns(
     for bad in ([1.0], [1.0, 0.0]):
         with pytest.raises(ValueError, match=r"scale .*: expected 2 positive numbers"):
             quality.population_controllability(R, W, bad)
+
+
+def test_a_population_that_acts_with_its_nearest_member_follows_the_members_own_trade_offs():
+    """With ``members`` (each member's own ω_j) the member of nearest ω_j acts. A population whose middle members
+    are dominated (their returns lie inside the corners' line) never lets them act under the best-return choice,
+    so R jumps from corner to corner; acting with the nearest member, each objective's return rises with its
+    weight through the middle members (ρ = 1 on grid points between them, by construction)."""
+    P = sampling.simplex_grid(5, 2)
+    R = np.array([[0.0, 10.0], [2.0, 6.0], [4.0, 4.0], [6.0, 2.0], [10.0, 0.0]])  # R^1 rises with w1 along P
+    W = sampling.simplex_grid(21, 2)
+    best = quality.population_controllability(R, W)
+    near = quality.population_controllability(R, W, members=P)
+    assert min(near) > 0.95 > max(best)
+    with pytest.raises(ValueError, match=r"members \(3, 2\): expected one preference per member"):
+        quality.population_controllability(R, W, members=P[:3])

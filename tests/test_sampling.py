@@ -76,3 +76,13 @@ def test_each_bad_sample_setting_alone_is_an_error(kw):
     cfg = sampling.SampleConfig(**{"m": 2, "T": 5, **kw})
     with pytest.raises(ValueError, match="expected m>=1, T>=1, 0<=epsilon<=1"):
         sampling.sample(actor, "halfcheetah", [0.5, 0.5], cfg, progress=False)
+
+
+def test_the_nearest_grid_point_breaks_ties_to_the_lower_index_in_any_order():
+    """(0.1, 0.1, 0.8) is as near to (0, 0.25, 0.75) as to (0.25, 0, 0.75): the lower index wins whichever of the
+    two comes first, in float32 as in float64 (the sums are rounded before the comparison)."""
+    a, b, far = [0.0, 0.25, 0.75], [0.25, 0.0, 0.75], [1.0, 0.0, 0.0]
+    w = np.array([[0.1, 0.1, 0.8], [0.9, 0.05, 0.05], [0.2, 0.1, 0.7]])
+    for dtype in (np.float32, np.float64):
+        assert sampling.nearest(w.astype(dtype), np.array([a, b, far], dtype)).tolist() == [0, 2, 1]
+        assert sampling.nearest(w.astype(dtype), np.array([b, a, far], dtype)).tolist() == [0, 2, 0]

@@ -53,7 +53,7 @@ def add_fields(parser, cls, prefix: str = "", skip=(), defaults=None, decided_by
             type=kind,
             nargs="+" if str(f.type).startswith("tuple") else None,
             default=None if decided_by else default,
-            help=f"{docs.get(f.name, '')} (default: {shown})",
+            help=f"{docs.get(f.name, '')} (default: {shown})".replace("%", "%%"),  # argparse formats help with %
         )
 
 

@@ -240,3 +240,11 @@ def sample(
         seeds,
         env_id,
     )
+
+
+def nearest(w: np.ndarray, preferences: np.ndarray) -> np.ndarray:
+    """Index of the row of ``preferences`` nearest to each row of ``w`` (Euclidean). The squared distances are
+    taken in float64 and rounded to 1e-9 first, so that a tie (ω halfway between two grid points) goes to the
+    lower index whatever the order of the float sums on a machine."""
+    d = ((np.asarray(w, np.float64)[:, None, :] - np.asarray(preferences, np.float64)[None]) ** 2).sum(-1)
+    return np.round(d, 9).argmin(1)

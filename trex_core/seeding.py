@@ -19,18 +19,19 @@ dagger              3 000 000 + 1000 x round                 an expert's DAgger 
 Every seed derived from another goes through :func:`derive` (an integer seed) or :func:`generator` (a NumPy
 generator seeded with a list of integers), by purpose:
 
-=================== ============================================ ============================================
-purpose             derived seed                                 what it seeds
-=================== ============================================ ============================================
-``cell``            base + cell seed                             a cell's proxies' training and its K-means
-``replicate``       base + STRIDE x replicate                    training seed replicate s of a proxy
-``member``          base + j                                     ARS population member j (one per preference)
-``resumed``         base + step; generator [base, step]          a training resumed at ``step``
-``alone``           base x 100 003 + reset seed                  ε draws of an episode sampled on its own
-``control``         generator [cell seed, cluster, control]      which sub-trajectories a control removes
-``power``           generator [N, R]                             the simulated draws of the control rule's power
-``dagger``          generator [dataset seed, round]              the preferences of a DAgger round's rollouts
-=================== ============================================ ============================================
+=================== ======================================= ===============================================
+purpose             derived seed                            what it seeds
+=================== ======================================= ===============================================
+``cell``            base + cell seed                        a cell's proxies' training and its K-means
+``replicate``       base + STRIDE x replicate               training seed replicate s of a proxy
+``member``          base + j                                population member j (one per preference)
+``improved member`` base + 1000 + j                         a PPO population member j's second run
+``resumed``         base + step; generator [base, step]     a training resumed at ``step``
+``alone``           base x 100 003 + reset seed             ε draws of an episode sampled on its own
+``control``         generator [cell seed, cluster, control] which sub-trajectories a control removes
+``power``           generator [N, R]                        the simulated draws of the control rule's power
+``dagger``          generator [dataset seed, round]         the preferences of a DAgger round's rollouts
+=================== ======================================= ===============================================
 
 :func:`episode_seeds` gives the consecutive reset seeds of n episodes from the first of their range.
 
@@ -67,6 +68,7 @@ DERIVED = {
     "cell": lambda base, cell: base + cell,
     "replicate": lambda base, s: base + STRIDE * s,
     "member": lambda base, j: base + j,
+    "improved member": lambda base, j: base + 1000 + j,
     "resumed": lambda base, step: base + step,
     "alone": lambda base, reset: base * 100_003 + reset,
 }

@@ -115,8 +115,7 @@ def collector(meta: dict) -> str:
     trex's own collection loop have no probes)."""
     learner = meta.get("config", {}).get("learner", "capql")
     if learner == "ppo" and meta["config"].get("ppo", {}).get("grid"):
-        scaled = meta["config"]["ppo"].get("payoff_scale")
-        return ppo.SCALED_POPULATION_COLLECTOR if scaled else ppo.POPULATION_COLLECTOR
+        return ppo.population_collector(meta["config"]["ppo"])
     if learner in ("ars", "ppo"):
         return LEARNERS[learner].COLLECTOR
     return capql.COLLECTOR if any("probe_R" in c for c in meta.get("chunks", [])) else capql.LEGACY_COLLECTOR

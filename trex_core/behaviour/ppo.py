@@ -47,6 +47,24 @@ SCALED_POPULATION_COLLECTOR = (
     "first on one objective each): every other member starts from the best corner and trains on ω·(r/s); at ω, the "
     "policy with the best ω·(R/s)"
 )
+#: what a population's collector says instead of its closing rule with :attr:`PPOConfig.improve` and "nearest"
+IMPROVED = "; a member another beats at its own ω by more than the fraction improve trains again from it"
+NEAREST = "; at ω, the policy trained at the grid ω nearest to ω"
+
+
+def population_collector(ppo: dict) -> str:
+    """How a PPO population with settings ``ppo`` (a behaviour key's "ppo" entry) collected its data."""
+    text = SCALED_POPULATION_COLLECTOR if ppo.get("payoff_scale") else POPULATION_COLLECTOR
+    if ppo.get("choice", "best") == "nearest":
+        text = text[: text.rindex("; at ω")] + NEAREST
+    if ppo.get("improve"):
+        i = text.rindex("; at ω")
+        text = text[:i] + IMPROVED + text[i:]
+    return text
+
+
+#: how a population picks the member that acts at ω (:attr:`PPOConfig.choice`)
+CHOICES = ("best", "nearest")
 
 
 @dataclass
@@ -130,14 +148,39 @@ class PPOConfig:
     member_T: int = field(default=0, metadata=artifacts.ADDED_LATER)
     """Episode length of the :attr:`member_episodes` episodes (0: the body's longest episode); the horizon the
     population will be used at (the expert recipe's dataset: 500)."""
+    improve: float = field(default=0.0, metadata=artifacts.ADDED_LATER)
+    """With ``warm_start``: after every member has trained, a member j whose own scalarised return
+    u_jj = ω_j·(R_j/s) falls short of another member's at ω_j, max_i u_ji, by more than this fraction of
+    abs(max_i u_ji) trains once more at ω_j for ``warm_steps``, starting from that member i's last chunk (in
+    ``member_<j>_improved``, seed ``derive("improved member", seed, j)``), and replaces member j when its measured
+    return then scores better at ω_j; one such pass, as PGMORL moves a policy of its set that another beats towards
+    the preference it was meant for. 0: no second pass. Why: on mo-hopper-v5 (grid 5, common scale) the members at
+    (0.25, 0.25, 0.5) and (0.5, 0, 0.5) started from the standing corner and stood, although the run-jump member
+    scores 21% and 26% better at their own preferences; beside them the other members fall short by at most 5%,
+    within their episodes' spread. Under :attr:`choice` "best" a beaten member never acts, so this matters with
+    "nearest"."""
+    choice: str = field(default="best", metadata=artifacts.ADDED_LATER)
+    """With ``grid``: which member acts at ω. "best": the member of best ω·(R_j/s) (the population's convex
+    coverage set, as PGMORL's set is used). "nearest": the member trained at the grid preference ω_j nearest to ω
+    (Euclidean distance; ties, such as ω halfway between two grid points, go to the lower j), so that the
+    trade-off each member learnt is the one it answers. Why: on mo-hopper-v5 (grid 5, common scale) under "best"
+    the jump and run-jump members act at every preference with w3 below 0.7, so R^3 does not rise with w3 until the
+    population stands (ρ_3 = 0.65 over the card's 66 preferences), while the members' own R^3 rises with their
+    w3."""
 
     def __post_init__(self):
-        if (self.warm_steps or self.payoff_scale) and not (self.grid and self.warm_start):
+        if (self.warm_steps or self.payoff_scale or self.improve) and not (self.grid and self.warm_start):
             raise ValueError(
-                f"warm_steps={self.warm_steps}, payoff_scale={self.payoff_scale}: expected them with a population "
-                f"that starts from its corners (grid >= 2 and warm_start=True; here grid={self.grid}, "
-                f"warm_start={self.warm_start})"
+                f"warm_steps={self.warm_steps}, payoff_scale={self.payoff_scale}, improve={self.improve}: expected "
+                f"them with a population that starts from its corners (grid >= 2 and warm_start=True; here "
+                f"grid={self.grid}, warm_start={self.warm_start})"
             )
+        if not 0 <= self.improve < 1:
+            raise ValueError(f"improve={self.improve}: expected a fraction in [0, 1)")
+        if self.choice not in CHOICES:
+            raise ValueError(f"choice={self.choice!r}: expected one of {list(CHOICES)}")
+        if self.choice != "best" and not self.grid:
+            raise ValueError(f"choice={self.choice!r}: expected it with a population (grid >= 2; here grid=0)")
         if self.member_episodes < 0 or self.member_T < 0 or (self.member_T and not self.member_episodes):
             raise ValueError(
                 f"member_episodes={self.member_episodes}, member_T={self.member_T}: expected member_episodes >= 0, "
@@ -233,11 +276,17 @@ class PPOPopulation(ExportedPolicy):
     """A population of PPO policies as one preference-conditioned policy: at ω, the member π_j whose return R_j at
     its own ω_j (its kept chunk's probe, one deterministic episode, or :attr:`PPOConfig.member_episodes`) is best
     for ω (j = argmax_j ω·(R_j/s), as
-    :class:`~.ars.PopulationPolicy`; s = 1 but with :attr:`PPOConfig.payoff_scale`), acting as it was trained, with
-    ω_j as its preference input."""
+    :class:`~.ars.PopulationPolicy`; s = 1 but with :attr:`PPOConfig.payoff_scale`), or with ``choice``
+    "nearest" the member whose ω_j is nearest to ω (:attr:`PPOConfig.choice`), acting as it was trained, with ω_j
+    as its preference input."""
 
-    def __init__(self, obs_dim: int, n_obj: int, act_dim: int, net_arch, preferences, low, high, scale=None):
+    def __init__(
+        self, obs_dim: int, n_obj: int, act_dim: int, net_arch, preferences, low, high, scale=None, choice="best"
+    ):
         super().__init__()
+        if choice not in CHOICES:
+            raise ValueError(f"choice={choice!r}: expected one of {list(CHOICES)}")
+        self.choice = choice
         scale = np.ones(n_obj) if scale is None else np.asarray(scale, float)
         self.members = nn.ModuleList(
             GaussianPolicy(obs_dim, n_obj, act_dim, net_arch, low, high) for _ in range(len(preferences))
@@ -250,10 +299,15 @@ class PPOPopulation(ExportedPolicy):
             "kind": "ppo-population",
             "preferences": np.asarray(preferences).tolist(),
             "scale": scale.tolist(),
+            # only where it is not the rule every earlier population used, so their checkpoints stay as they were
+            **({"choice": choice} if choice != "best" else {}),
         }
 
     def select(self, w: torch.Tensor) -> torch.Tensor:
-        """Index j of the member with the best scalarised return ω·(R_j/s), for each row of ω."""
+        """Index j of the acting member for each row of ω: the best scalarised return ω·(R_j/s), or with
+        ``choice`` "nearest" the nearest ω_j (:func:`trex_core.sampling.nearest`)."""
+        if self.choice == "nearest":
+            return torch.as_tensor(sampling.nearest(w.numpy(), self.preferences.numpy()))
         return (w @ (self.returns / self.scale).T).argmax(1)
 
     @torch.no_grad()
@@ -271,19 +325,23 @@ def train(env: str, s: PPOConfig, seed: int, key: dict, out_dir: Path, jobs: int
     j in ``out_dir/member_<j>`` at grid preference ω_j with seed ``derive("member", seed, j)``, then
     ``behaviour.pt``. A larger budget ``steps`` trains every member on from its last chunk. With
     ``s.warm_start`` the corners train first and every other member starts from the best corner for its ω_j
-    (:attr:`PPOConfig.warm_start`, on the common scale with :attr:`PPOConfig.payoff_scale`). ``jobs`` > 1 trains
-    that many members at a time, each in its own process with one torch thread; a member's seed, start and folder
-    do not depend on it, so the population is the one trained in order."""
+    (:attr:`PPOConfig.warm_start`, on the common scale with :attr:`PPOConfig.payoff_scale`); with
+    :attr:`PPOConfig.improve` the members another beats at their own ω_j then train again from it. ``jobs`` > 1
+    trains that many members at a time, each in its own process with one torch thread; a member's seed, start and
+    folder do not depend on it, so the population is the one trained in order."""
     if not s.grid:
         return train_one(env, s, seed, key, out_dir)
     spec, space = envs.spec(env), envs.make(env).action_space
     ws = sampling.simplex_grid(s.grid, spec.n_obj)
-    population_only = dict(warm_start=False, warm_steps=0, payoff_scale=False, member_episodes=0, member_T=0)
+    population_only = dict(
+        warm_start=False, warm_steps=0, payoff_scale=False, member_episodes=0, member_T=0, improve=0.0, choice="best"
+    )
     member = replace(s, steps=s.steps // len(ws), grid=0, curriculum=0.0, **population_only)
     measure = (s.member_episodes, s.member_T or spec.max_steps, seeds("member returns", seed))
     corner = [bool(np.isclose(w.max(), 1.0)) for w in ws]
     first = [j for j in range(len(ws)) if corner[j] or not s.warm_start]
-    kept = _train_members(env, member, seed, key, out_dir, [(j, ws[j], None, None) for j in first], jobs, measure)
+    todo = [(j, ws[j], None, None, False) for j in first]
+    kept = _train_members(env, member, seed, key, out_dir, todo, jobs, measure)
     scale = np.ones(spec.n_obj)
     if s.payoff_scale:
         table = np.array([kept[j]["best_R"] for j in first])
@@ -298,19 +356,35 @@ def train(env: str, s: PPOConfig, seed: int, key: dict, out_dir: Path, jobs: int
             return max(first, key=lambda i: float(w @ (np.asarray(kept[i]["best_R"]) / scale)))
 
         todo = [
-            (j, ws[j], best_corner(ws[j]), scale if s.payoff_scale else None) for j in range(len(ws)) if not corner[j]
+            (j, ws[j], best_corner(ws[j]), scale if s.payoff_scale else None, False)
+            for j in range(len(ws))
+            if not corner[j]
         ]
         kept |= _train_members(env, warm, seed, key, out_dir, todo, jobs, measure)
-    population = PPOPopulation(spec.obs_dim, spec.n_obj, spec.act_dim, s.net_arch, ws, space.low, space.high, scale)
+    folders = {j: f"member_{j:02d}" for j in range(len(ws))}
+    if s.improve:
+        U = ws @ (np.array([kept[j]["best_R"] for j in range(len(ws))]) / scale).T  # U[j, i] = ω_j·(R_i/s)
+        beaten = [j for j in range(len(ws)) if U[j].max() - U[j, j] > s.improve * abs(U[j].max())]
+        todo = [(j, ws[j], int(U[j].argmax()), scale if s.payoff_scale else None, True) for j in beaten]
+        for j, again in _train_members(env, warm, seed, key, out_dir, todo, jobs, measure).items():
+            better = float(ws[j] @ (np.asarray(again["best_R"]) / scale)) > U[j, j]
+            tried = {"from": ws[again["start"]].tolist(), "R": again["best_R"], "kept": better}
+            if better:
+                again["start"], folders[j] = kept[j]["start"], f"member_{j:02d}_improved"
+                kept[j] = {**again, "first_R": kept[j]["best_R"]}
+            kept[j]["improvement"] = tried
+    population = PPOPopulation(
+        spec.obs_dim, spec.n_obj, spec.act_dim, s.net_arch, ws, space.low, space.high, scale, s.choice
+    )
     meta = {"config": key, "step": 0, "wall_s": 0.0, "scale": scale.tolist()}
     for j in range(len(ws)):
-        log = artifacts.load_json(out_dir / f"member_{j:02d}" / "behaviour.json")
-        population.members[j].load_state_dict(
-            artifacts.load_checkpoint(out_dir / f"member_{j:02d}" / "behaviour.pt")["model"]
-        )
+        population.members[j].load_state_dict(artifacts.load_checkpoint(out_dir / folders[j] / "behaviour.pt")["model"])
         population.returns[j] = torch.as_tensor(kept[j]["best_R"])
-        meta["step"] += log["step"]
-        meta["wall_s"] += log["wall_s"]
+        runs = [f"member_{j:02d}"] + ([f"member_{j:02d}_improved"] if "improvement" in kept[j] else [])
+        for folder in runs:  # every run a member took counts, kept or not
+            log = artifacts.load_json(out_dir / folder / "behaviour.json")
+            meta["step"] += log["step"]
+            meta["wall_s"] += log["wall_s"]
         kept[j]["start"] = None if kept[j]["start"] is None else ws[kept[j]["start"]].tolist()
     meta["policies"] = [kept[j] for j in range(len(ws))]
     R = probe(population, envs.resolve(env), seed)
@@ -323,13 +397,15 @@ def train(env: str, s: PPOConfig, seed: int, key: dict, out_dir: Path, jobs: int
 
 def _member(args: tuple) -> tuple[int, dict]:
     """Population member j (:func:`train`), from scratch or from member ``start``'s last chunk, on ω_j·(r/s) with
-    ``scale`` s (None: ω_j·r). In a worker process (``jobs`` > 1, :func:`_worker`) no progress bar of its own
+    ``scale`` s (None: ω_j·r); ``improved``: its second run (:attr:`PPOConfig.improve`), in
+    ``member_<j>_improved``. In a worker process (``jobs`` > 1, :func:`_worker`) no progress bar of its own
     (the parent shows members finished)."""
-    env, member, seed, key, out_dir, (j, w, start, scale), (n, T, first), worker = args
+    env, member, seed, key, out_dir, (j, w, start, scale, again), (n, T, first), worker = args
     start_dir = None if start is None else out_dir / f"member_{start:02d}"
-    mkey = {**key, "member": j, "start": start}
-    mdir = out_dir / f"member_{j:02d}"
-    policy = train_one(env, member, derive("member", seed, j), mkey, mdir, w, start_dir, not worker, scale)
+    mkey = {**key, "member": j, "start": start, **({"improved": True} if again else {})}
+    mdir = out_dir / (f"member_{j:02d}_improved" if again else f"member_{j:02d}")
+    mseed = derive("improved member" if again else "member", seed, j)
+    policy = train_one(env, member, mseed, mkey, mdir, w, start_dir, not worker, scale)
     log = artifacts.load_json(mdir / "behaviour.json")
     best = next(c for c in log["chunks"] if c["step"] == log["exported_step"])
     kept = {"w": np.asarray(w).tolist(), "start": start, "best_step": log["exported_step"]}
@@ -362,8 +438,8 @@ def _worker(parent: int) -> None:
 def _train_members(
     env: str, member: PPOConfig, seed: int, key: dict, out_dir: Path, todo, jobs: int, measure=(0, 0, 0)
 ) -> dict:
-    """Train the members ``todo`` ((j, ω_j, start, scale) each, :func:`_member`) in order, or ``jobs`` processes
-    at a time (spawned: MuJoCo and torch are not fork-safe); each member resumes from its own chunks as
+    """Train the members ``todo`` ((j, ω_j, start, scale, improved) each, :func:`_member`) in order, or ``jobs``
+    processes at a time (spawned: MuJoCo and torch are not fork-safe); each member resumes from its own chunks as
     :func:`train_one` does. ``measure``: (episodes, T, first reset seed) of each member's return R_j
     (:attr:`PPOConfig.member_episodes`; 0 episodes: the kept chunk's probe). Returns each member's kept chunk:
     {j: {"w", "start", "best_step", "best_R", "best_score"}} (measured: also "probe_R" and "R_std")."""

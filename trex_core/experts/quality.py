@@ -10,7 +10,7 @@ from __future__ import annotations
 import numpy as np
 import pandas as pd
 
-from .. import paper
+from .. import paper, sampling
 
 
 def quality(cards: dict[str, dict]) -> pd.DataFrame:
@@ -251,10 +251,12 @@ def population(card: dict, preferences=None) -> pd.DataFrame | None:
     )
 
 
-def population_controllability(returns, preferences, scale=None) -> list[float]:
+def population_controllability(returns, preferences, scale=None, members=None) -> list[float]:
     """The controllability a population would have, before any simulation: at each preference ω of
     ``preferences`` (rows) the population acts with its member of best ω·R_j (ω·(R_j/s) with ``scale`` s,
-    :class:`~trex_core.behaviour.ppo.PPOPopulation`), so its return there is that member's R_j (``returns``, one
+    :class:`~trex_core.behaviour.ppo.PPOPopulation`), or, given ``members`` (each member's own preference ω_j,
+    rows), with the member of nearest ω_j (choice "nearest"), so its return there is that member's R_j
+    (``returns``, one
     row per member, e.g. the probe returns of a card's ``behaviour_population``); per objective i, Spearman's ρ of
     w_i with that R^i. It is what the behaviour policy's evaluation measures when the returns rank the members as the
     evaluation's episodes do; probe returns (one episode of T = 1000 at ω_j) need not: a member that falls in some
@@ -269,5 +271,11 @@ def population_controllability(returns, preferences, scale=None) -> list[float]:
     s = np.ones(R.shape[1]) if scale is None else np.asarray(scale, float)
     if s.shape != (R.shape[1],) or (s <= 0).any():
         raise ValueError(f"scale {s.tolist()}: expected {R.shape[1]} positive numbers")
-    chosen = R[(W @ (R / s).T).argmax(1)]
+    if members is None:
+        chosen = R[(W @ (R / s).T).argmax(1)]
+    else:
+        P = np.asarray(members, float)
+        if P.shape != R.shape:
+            raise ValueError(f"members {P.shape}: expected one preference per member, {R.shape}")
+        chosen = R[sampling.nearest(W, P)]
     return [float(spearmanr(W[:, i], chosen[:, i]).statistic) for i in range(W.shape[1])]
