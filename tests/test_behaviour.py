@@ -517,6 +517,39 @@ def test_the_recorded_grid5_population_is_the_run_its_command_names(tmp_path):
         assert (record / f"member_{j:02d}" / "behaviour.pt").exists()
 
 
+def test_the_recorded_nearest_population_is_the_grid5_run_with_its_second_pass(tmp_path):
+    """``records/experts/mo-hopper-v5-grid5-nearest`` is the grid-5 run plus ``improve`` and ``choice``: its stage
+    key is that command's; its log names the two members trained again, from the member that beat them, and holds
+    their measured returns, which beat the first runs' at their own preferences (both kept)."""
+    from pathlib import Path
+
+    from trex_core import cache, sampling
+    from trex_core.experts import default_config
+
+    records = Path(__file__).parents[1] / "records" / "experts"
+    record = records / "mo-hopper-v5-grid5-nearest" / "behaviour"
+    cfg = default_config("mo-hopper-v5").behaviour
+    settings = dict(grid=5, steps=12_288_000, warm_start=True, payoff_scale=True, warm_steps=409_600)
+    settings |= dict(member_episodes=5, member_T=500, improve=0.1, choice="nearest")
+    cfg.ppo = PPOConfig(**{**cfg.ppo.__dict__, **settings})
+    (tmp_path / "behaviour").mkdir()
+    (tmp_path / "behaviour" / "key.json").write_text((record / "key.json").read_text())
+    assert cache.Stage(tmp_path, "behaviour", cfg.stage_key()).reused
+    meta = json.loads((record / "behaviour.json").read_text())
+    first = json.loads((records / "mo-hopper-v5-grid5" / "behaviour" / "behaviour.json").read_text())["policies"]
+    ws, s = sampling.simplex_grid(5, 3), np.asarray(meta["scale"])
+    improved = [j for j, m in enumerate(meta["policies"]) if "improvement" in m]
+    assert improved == [6, 9]
+    for j in improved:
+        m = meta["policies"][j]
+        log = json.loads((record / f"member_{j:02d}_improved" / "behaviour.json").read_text())
+        assert log["config"]["improved"] is True and m["improvement"]["from"] == ws[log["config"]["start"]].tolist()
+        np.testing.assert_allclose(m["best_R"], np.mean(log["member_R"]["returns"], axis=0))
+        assert m["first_R"] == first[j]["best_R"] and m["improvement"]["kept"]
+        assert ws[j] @ (np.asarray(m["best_R"]) / s) > ws[j] @ (np.asarray(m["first_R"]) / s)
+        assert (record / f"member_{j:02d}_improved" / "behaviour.pt").exists()
+
+
 def test_the_nearest_choice_acts_with_the_member_trained_nearest_to_the_preference():
     """With choice "nearest" the member of nearest ω_j acts, whatever the returns say (here the last member's
     are best everywhere); halfway between two grid points the lower j acts; the checkpoint keeps the rule, and a
