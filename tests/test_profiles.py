@@ -1,5 +1,6 @@
 """The book's profiles: each cell's settings, overrides by flat name, workers."""
 
+import numpy as np
 import pytest
 
 from trexbook import profiles
@@ -123,3 +124,12 @@ def test_a_new_record_makes_the_chapters_that_show_the_records_stale(monkeypatch
     changed = {n for n in before if before[n] != after[n]}
     assert {"intro.ipynb", "validation.ipynb", "claims.ipynb", "stability.ipynb"} <= changed
     assert "experts.ipynb" not in changed and "pla.ipynb" not in changed
+
+
+def test_a_preference_reads_as_a_reader_writes_it():
+    """The cell pages' ω: thirds as 1/3 (a parameter of 1/3 printed 0.3333333333333333 on the Hopper pages), the
+    paper's quarters and tenths as decimals, in the cell titles too."""
+    assert profiles.omega([1 / 3, 1 / 3, 1 / 3]) == "(1/3, 1/3, 1/3)"
+    assert profiles.omega((0.25, 0.75)) == "(0.25, 0.75)" and profiles.omega([0.6, 0.2, 0.2]) == "(0.6, 0.2, 0.2)"
+    assert profiles.omega(np.array([1.0, 0.0])) == "(1, 0)"
+    assert profiles.cell_title("mo-hopper-v5", [1 / 3] * 3).endswith("ω = (1/3, 1/3, 1/3)")

@@ -231,16 +231,20 @@ def recorded_both_ways(profile: str | None = None) -> tuple[dict, dict, pd.DataF
 
 def cell_title(env: str, w) -> str:
     """A cell page's title (its heading, the browser's title, the table of contents and the previous/next links):
-    the paper's name of the body without "MO-", and ω (thirds as 1/3)."""
+    the paper's name of the body without "MO-", and ω (:func:`omega`)."""
+    name = paper.NAMES[env].removeprefix("MO-") if env in paper.NAMES else env
+    return f"{name}, ω = {omega(w)}"
+
+
+def omega(w) -> str:
+    """A preference as a reader writes it: (0.25, 0.75), thirds as 1/3 (not 0.3333333333333333)."""
     from fractions import Fraction
 
-    name = paper.NAMES[env].removeprefix("MO-") if env in paper.NAMES else env
-
     def part(x: float) -> str:
-        f = Fraction(x).limit_denominator(12)
-        return f"{f.numerator}/{f.denominator}" if f.denominator not in (1, 2, 4, 5, 10) else f"{x:g}"
+        f = Fraction(float(x)).limit_denominator(12)
+        return f"{f.numerator}/{f.denominator}" if f.denominator not in (1, 2, 4, 5, 10) else f"{float(x):g}"
 
-    return f"{name}, ω = ({', '.join(part(x) for x in w)})"
+    return f"({', '.join(part(x) for x in w)})"
 
 
 def pref_tag(w) -> str:
