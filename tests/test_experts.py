@@ -177,3 +177,11 @@ def test_dataset_reset_seeds_are_apart_from_every_other_kind():
     dataset = range(first, first + TINY_RECIPE.n_trajectories)
     kinds = {k: range(seeding.seeds(k), seeding.seeds(k) + 1000) for k in seeding.BASES if k != "dataset"}
     seeding.check_disjoint({"dataset": dataset, **kinds})
+
+
+@pytest.mark.parametrize("n", [0, 1001])
+def test_a_dataset_larger_than_its_seed_range_is_refused_before_any_work(n):
+    """Dataset seed d's episodes reset on 400 000 + 1000 d onwards: more than 1000 trajectories would share
+    reset seeds with dataset seed d + 1."""
+    with pytest.raises(ValueError, match=f"n_trajectories={n}: expected 1 to 1000"):
+        ExpertConfig(n_trajectories=n)

@@ -29,7 +29,7 @@ from ..behaviour import BehaviourConfig, collector
 from ..behaviour import train as train_behaviour
 from ..modt import MODT
 from ..sampling import FunctionActor, probe_preferences, rollout, simplex_grid
-from ..seeding import seeds
+from ..seeding import STRIDE, seeds
 from ..training import TrainConfig, train
 from . import d4morl, dagger
 from .evaluation import evaluate_behaviour, evaluate_expert, hypervolume, objectives, reference_point
@@ -50,7 +50,8 @@ class ExpertConfig:
     behaviour: BehaviourConfig = field(default_factory=BehaviourConfig)
     """Behaviour-policy settings (env is copied from above)."""
     n_trajectories: int = 200
-    """Trajectories in the dataset."""
+    """Trajectories in the dataset (at most 1000: the stride of the ``dataset`` reset seeds, so that two dataset
+    seeds never share an episode)."""
     T: int = 500
     """Episode length of the dataset and of evaluations."""
     dataset_seed: int = 1
@@ -84,6 +85,10 @@ class ExpertConfig:
             raise ValueError(
                 f"dagger_rounds={self.dagger_rounds}, dagger_steps={self.dagger_steps}, dagger_trajectories="
                 f"{self.dagger_trajectories}: expected rounds >= 0, steps >= 1 and 1 to 1000 trajectories"
+            )
+        if not 1 <= self.n_trajectories <= STRIDE:
+            raise ValueError(
+                f"n_trajectories={self.n_trajectories}: expected 1 to {STRIDE} (the stride of the dataset reset seeds)"
             )
         if self.select_points == 1 or self.select_points < 0:
             raise ValueError(f"select_points={self.select_points}: expected 0 (the probe preferences) or at least 2")
