@@ -55,12 +55,9 @@ NEAREST = "; at ω, the policy trained at the grid ω nearest to ω"
 def population_collector(ppo: dict) -> str:
     """How a PPO population with settings ``ppo`` (a behaviour key's "ppo" entry) collected its data."""
     text = SCALED_POPULATION_COLLECTOR if ppo.get("payoff_scale") else POPULATION_COLLECTOR
-    if ppo.get("choice", "best") == "nearest":
-        text = text[: text.rindex("; at ω")] + NEAREST
-    if ppo.get("improve"):
-        i = text.rindex("; at ω")
-        text = text[:i] + IMPROVED + text[i:]
-    return text
+    training, rule = text.rsplit("; at ω", 1)  # how the members trained; how one is chosen at ω
+    rule = NEAREST if ppo.get("choice", "best") == "nearest" else "; at ω" + rule
+    return training + (IMPROVED if ppo.get("improve") else "") + rule
 
 
 #: how a population picks the member that acts at ω (:attr:`PPOConfig.choice`)
