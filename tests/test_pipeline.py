@@ -202,7 +202,18 @@ def test_a_killed_cell_resumes_with_what_it_finished(tmp_path, tiny_expert, unin
         assert root / "policies" / "original.s0.pt.sha256" in finished
     resumed = pipeline.run_cell(_cfg(tmp_path / "killed", tiny_expert), progress=False)
     assert {p: p.stat().st_mtime_ns for p in finished} == finished  # nothing finished was computed again
-    pd.testing.assert_frame_equal(resumed.table, uninterrupted)
+    _same_table(resumed.table, uninterrupted)
+
+
+def _same_table(got: pd.DataFrame, want: pd.DataFrame) -> None:
+    """``got`` is ``want`` up to float32 rounding: returns computed in another process (the killed run's) may
+    differ in their last bits, which the means hold to rtol 1e-5. A standard deviation is 1-Lipschitz in the
+    largest change of its values, so its columns are held to that much in absolute terms (1e-5 of the largest
+    |R|), not relative to themselves: a spread of 0.01 among returns of 10 is known to 1e-4, not to 1e-7."""
+    spread = [c for c in want.columns if c.endswith(" std")]
+    R = want[[c for c in want.columns if c[:1] == "R" and c[1:].isdigit()]].abs().to_numpy().max()
+    pd.testing.assert_frame_equal(got.drop(columns=spread), want.drop(columns=spread))
+    np.testing.assert_allclose(got[spread].to_numpy(float), want[spread].to_numpy(float), rtol=0, atol=1e-5 * R)
 
 
 @pytest.mark.parametrize("damage", ["truncate", "flip"])
