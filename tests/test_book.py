@@ -16,7 +16,7 @@ from trexbook import batch, checkbook, profiles
 @pytest.fixture(scope="module")
 def tree(tmp_path_factory):
     root = tmp_path_factory.mktemp("smoke_book")
-    batch.run("smoke", book_dir=batch.stage_tree(root))
+    batch.run("smoke", book_dir=batch.stage_tree(root), workers=profiles.cell_workers("smoke"))
     return root
 
 

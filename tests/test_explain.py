@@ -98,10 +98,16 @@ def _manoeuvre_cell(tmp_path, seeds=2, controls=3):
     )
 
 
-def test_the_cluster_that_alone_holds_a_manoeuvre_is_named_where_it_is_needed(tmp_path):
+@pytest.fixture(scope="module")
+def manoeuvre(tmp_path_factory):
+    """The hand-built cell of :func:`_manoeuvre_cell`, trained once for the tests that read it."""
+    return _manoeuvre_cell(tmp_path_factory.mktemp("manoeuvre"))
+
+
+def test_the_cluster_that_alone_holds_a_manoeuvre_is_named_where_it_is_needed(manoeuvre):
     """At a state of the manoeuvre only removing c0 changes the action beyond its random removals; at an ordinary
     state it does not stand out."""
-    cell = _manoeuvre_cell(tmp_path)
+    cell = manoeuvre
     here = explain.explain_state(cell, episode=0, step=25).set_index("cluster")
     assert here.loc["c0", "beyond control"] and here.loc["c0", "in cluster"]
     assert here["ΔA"].idxmax() == "c0" and here.loc["c0", "da0"] < -0.5  # without it, a[0] falls from +0.9
@@ -110,10 +116,10 @@ def test_the_cluster_that_alone_holds_a_manoeuvre_is_named_where_it_is_needed(tm
     assert not elsewhere.loc["c0", "beyond control"]
 
 
-def test_the_manoeuvre_is_where_the_actions_depend_on_its_cluster(tmp_path):
+def test_the_manoeuvre_is_where_the_actions_depend_on_its_cluster(manoeuvre):
     """Over every state of D_k: removing c0 changes the action beyond control mostly inside its own sub-trajectories,
     and the states whose actions depend most on one cluster are the manoeuvre's, naming c0."""
-    cell = _manoeuvre_cell(tmp_path)
+    cell = manoeuvre
     dep = explain.dependence(cell)
     assert len(dep) == len(cell.segments) * cell.segments.obs.shape[1] * 3
     s = explain.summary(dep).set_index("cluster")

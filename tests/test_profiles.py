@@ -37,7 +37,7 @@ def test_cell_workers_per_profile(monkeypatch):
     assert (
         profiles.cell_workers("quick") == 4
         and profiles.cell_workers("full") == 1
-        and profiles.cell_workers("smoke") == 1
+        and profiles.cell_workers("smoke") == 4
     )
     assert profiles.cell_workers("full", 3) == 3
 

@@ -65,12 +65,12 @@ def proxy_workers(profile: str | None = None, workers: int | None = None) -> int
 
 
 def cell_workers(profile: str | None = None, workers: int | None = None) -> int:
-    """Cells run at once by :func:`run`: ``workers`` if given, else one per CPU for the quick profile (whose
-    cells are short and leave cores idle while a notebook starts, renders and plots) and 1 otherwise (the
-    full profile's cells already keep every core busy with their proxy workers)."""
+    """Cells run at once by :func:`run`: ``workers`` if given, else one per CPU for the quick and smoke profiles
+    (whose cells are short and leave cores idle while a notebook starts, renders and plots) and 1 for the full
+    profile (its cells already keep every core busy with their proxy workers)."""
     if workers is not None:
         return workers
-    return (os.cpu_count() or 1) if profile_name(profile) == "quick" else 1
+    return 1 if profile_name(profile) == "full" else (os.cpu_count() or 1)
 
 
 def profile_name(name: str | None = None) -> str:
