@@ -33,6 +33,7 @@ lint: setup
 	$(BIN)/ruff format --check .
 
 test: lint                      ## what CI runs (.ci/run)
+	$(BIN)/python -m trexbook.generated --check  # in seconds: a page or README block out of date (tests/test_generated.py)
 	$(BIN)/pytest -q tests
 	TREX_PROFILE=smoke $(BIN)/pytest -q --nbval-lax notebooks
 
