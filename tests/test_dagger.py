@@ -104,6 +104,29 @@ def test_the_recipe_runs_dagger_rounds_resumes_and_goes_on(tmp_path, monkeypatch
     for k, v in last["model"].items():
         torch.testing.assert_close(shipped["model"][k], v)
     assert seeding.seeds("dagger", 2) - seeding.seeds("dagger", 1) == seeding.STRIDE
+    with pytest.warns(UserWarning, match="not computed with these settings"):  # another draw: the rounds again
+        _, card = experts.train_expert(replace(cfg, dagger_boundary=0.5), tmp_path, progress=False)
+    assert card["recipe"]["dagger_boundary"] == 0.5
+    assert (tmp_path / "dagger" / "round_1.pt").stat().st_mtime_ns != stamp
+
+
+def test_a_fraction_of_the_rollouts_lies_on_the_simplex_boundary():
+    """``dagger_boundary`` = 0 draws what the rounds drew before the option existed; 0.25 of 200 moves 50 of them
+    onto a face of the simplex (exactly one weight 0, each of the three faces used), keeping the ratios of their
+    other weights, and leaves the other 150 as they were; with two objectives the faces are the corners."""
+    before = dagger.preferences(200, 3, dataset_seed=1, round_=1)
+    np.testing.assert_array_equal(dagger.preferences(200, 3, 1, 1, boundary=0.0), before)
+    assert not (before == 0).any()
+    w = dagger.preferences(200, 3, 1, 1, boundary=0.25)
+    on = (w == 0).any(1)
+    assert on.sum() == 50 and ((w == 0).sum(1) <= 1).all()
+    assert set(np.argwhere(w == 0)[:, 1]) == {0, 1, 2}
+    np.testing.assert_array_equal(w[~on], before[~on])
+    np.testing.assert_allclose(w.sum(1), 1, rtol=1e-6)
+    kept = np.where(w[on] == 0, 0, before[on])
+    np.testing.assert_allclose(w[on], kept / kept.sum(1, keepdims=True), rtol=1e-5)
+    corners = dagger.preferences(10, 2, 1, 1, boundary=1.0)
+    assert {tuple(c) for c in corners} <= {(1.0, 0.0), (0.0, 1.0)}
 
 
 @pytest.mark.parametrize(
@@ -112,6 +135,7 @@ def test_the_recipe_runs_dagger_rounds_resumes_and_goes_on(tmp_path, monkeypatch
         ({"dagger_rounds": -1}, "dagger_rounds=-1"),
         ({"dagger_steps": 0}, "dagger_steps=0"),
         ({"dagger_trajectories": 1001}, "dagger_trajectories=1001"),
+        ({"dagger_boundary": 1.5}, "dagger_boundary=1.5"),
     ],
 )
 def test_bad_dagger_settings_are_refused_before_any_work(bad, match):

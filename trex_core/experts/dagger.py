@@ -7,7 +7,8 @@ standing windows is at the level the dataset's action noise sets (#26). A round 
 
 1. rolls the current MODT(P) out, deterministically, for one episode at each of ``dagger_trajectories``
    preferences drawn as the dataset's (uniformly on the simplex; generator ``dagger`` [dataset seed, round], reset
-   seeds of kind ``dagger``: :mod:`trex_core.seeding`);
+   seeds of kind ``dagger``: :mod:`trex_core.seeding`), a fraction ``dagger_boundary`` of them moved to the
+   simplex's boundary (below);
 2. labels every state it visited with the behaviour policy's deterministic action at that ω (for a population,
    the member that acts at ω);
 3. trains MODT(P) on the dataset plus every round's relabelled rollouts for ``dagger_steps`` steps, from the
@@ -18,6 +19,15 @@ it was conditioned on (the target return minus the weighted rewards so far), not
 the dataset's trajectories; only the loss's targets (:attr:`trex_core.training.Trajectories.labels`) are the
 behaviour policy's actions. The state normalisation and the preference -> return regression stay those fitted on
 the dataset, so the target returns do not move.
+
+The boundary. A uniform draw never lands on the simplex's boundary (a weight exactly 0), yet users ask for such
+preferences (the paper's corners; 30 of the 66 Das-Dennis points of a three-objective card), and there MODT(P)
+conditions on a ω it has only seen approached. The Hopper's experts fell there: every MODT(P) of the grid-5
+population after 3 to 10 rounds fell within about 40 steps at ω = (0.4 to 0.6, 0, 0.6 to 0.4) while the ω with
+w2 = 0.1 beside them ran (records/experts). With ``dagger_boundary`` > 0 that fraction of a round's preferences
+(rows chosen by generator ``dagger boundary`` [dataset seed, round]) has one weight, chosen uniformly, set to 0
+and the rest renormalised: uniform on that face, since the other weights of a flat Dirichlet, renormalised, are
+a flat Dirichlet. With two objectives the faces are the corners.
 
 Deviation from the paper: PEDA and the paper train MODT(P) by behaviour cloning alone; a shipped expert whose
 recipe sets ``dagger_rounds`` says so in its card.
@@ -36,9 +46,15 @@ from ..sampling import rollout
 from ..training import Conditioning, Trajectories, train
 
 
-def preferences(n: int, n_obj: int, dataset_seed: int, round_: int) -> np.ndarray:
-    """The ``n`` preferences of round ``round_``'s rollouts, uniform on the simplex."""
+def preferences(n: int, n_obj: int, dataset_seed: int, round_: int, boundary: float = 0.0) -> np.ndarray:
+    """The ``n`` preferences of round ``round_``'s rollouts, uniform on the simplex; ``round(boundary * n)`` of them
+    uniform on a face of it instead (one weight 0, which one uniform). ``boundary`` = 0 draws what it drew before
+    the option existed."""
     w = seeding.generator("dagger", dataset_seed, round_).dirichlet(np.ones(n_obj), size=n).astype(np.float32)
+    if boundary:
+        on = seeding.generator("dagger boundary", dataset_seed, round_)
+        rows = on.permutation(n)[: round(boundary * n)]
+        w[rows, on.integers(n_obj, size=len(rows))] = 0
     return w / w.sum(1, keepdims=True)
 
 
@@ -69,7 +85,7 @@ def run(model: MODT, policy, data: Trajectories, cfg, select, stage, progress: b
     last round's model and one log entry per round."""
     parts, log, cond = [data], [], Conditioning.of(model)
     for r in range(1, cfg.dagger_rounds + 1):
-        prefs = preferences(cfg.dagger_trajectories, data.preference.shape[1], cfg.dataset_seed, r)
+        prefs = preferences(cfg.dagger_trajectories, data.preference.shape[1], cfg.dataset_seed, r, cfg.dagger_boundary)
 
         def roll(m=model, prefs=prefs, r=r) -> Trajectories:
             return relabel(m, policy, cfg.env, prefs, seeding.seeds("dagger", r), cfg.T, progress)

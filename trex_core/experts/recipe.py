@@ -73,6 +73,9 @@ class ExpertConfig:
     dagger_steps: int = 3000
     """Gradient steps of each DAgger round, from the previous round's weights, on the dataset plus every round's
     relabelled rollouts (MODT(P)'s other settings, its selection included, are ``modt``'s)."""
+    dagger_boundary: float = field(default=0.0, metadata=artifacts.ADDED_LATER)
+    """Fraction of each DAgger round's preferences drawn on the simplex's boundary (one weight 0) instead of inside
+    it, where a uniform draw never lands (:mod:`.dagger`). 0: all uniform, as before the option existed."""
     eval_points: int = 11
     """Evenly spaced preferences of the evaluation (plus the paper's three)."""
     eval_episodes: int = 5
@@ -81,6 +84,8 @@ class ExpertConfig:
     """First seed of the evaluation episodes."""
 
     def __post_init__(self):
+        if not 0 <= self.dagger_boundary <= 1:
+            raise ValueError(f"dagger_boundary={self.dagger_boundary}: expected a fraction in [0, 1]")
         if self.dagger_rounds < 0 or self.dagger_steps < 1 or not 1 <= self.dagger_trajectories <= 1000:
             raise ValueError(
                 f"dagger_rounds={self.dagger_rounds}, dagger_steps={self.dagger_steps}, dagger_trajectories="
@@ -204,7 +209,8 @@ def train_expert(
     wall["modt_s"] = log["wall_s"]
     expert_file, rounds = "modt/expert.pt", []
     if cfg.dagger_rounds:
-        dg = cache.Stage(workdir, "dagger", st.key, cfg.dagger_trajectories, cfg.dagger_steps)
+        boundary = [cfg.dagger_boundary] if cfg.dagger_boundary else []  # at 0 the key it had before the option
+        dg = cache.Stage(workdir, "dagger", st.key, cfg.dagger_trajectories, cfg.dagger_steps, *boundary)
         model, rounds = dagger.run(model, behaviour, data, cfg, select, dg, progress)
         expert_file = f"dagger/round_{cfg.dagger_rounds}.pt"
         wall["dagger_s"] = sum(r["train_wall_s"] for r in rounds)
