@@ -69,7 +69,7 @@ class ExpertConfig:
     later go on from the last one kept."""
     dagger_trajectories: int = 100
     """Rollouts of MODT(P) per DAgger round, one episode of ``T`` steps each at a preference drawn uniformly on the
-    simplex (at most 1000: the stride of the ``dagger`` reset seeds)."""
+    simplex, or on its boundary (``dagger_boundary``) (at most 1000: the stride of the ``dagger`` reset seeds)."""
     dagger_steps: int = 3000
     """Gradient steps of each DAgger round, from the previous round's weights, on the dataset plus every round's
     relabelled rollouts (MODT(P)'s other settings, its selection included, are ``modt``'s)."""
