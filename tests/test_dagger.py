@@ -108,6 +108,9 @@ def test_the_recipe_runs_dagger_rounds_resumes_and_goes_on(tmp_path, monkeypatch
         _, card = experts.train_expert(replace(cfg, dagger_boundary=0.5), tmp_path, progress=False)
     assert card["recipe"]["dagger_boundary"] == 0.5
     assert (tmp_path / "dagger" / "round_1.pt").stat().st_mtime_ns != stamp
+    with pytest.warns(UserWarning, match="not computed with these settings"):
+        _, card = experts.train_expert(replace(cfg, dagger_boundary=0.5, dagger_vertices=0.5), tmp_path, progress=False)
+    assert card["recipe"]["dagger_vertices"] == 0.5
 
 
 def test_a_fraction_of_the_rollouts_lies_on_the_simplex_boundary():
@@ -129,6 +132,26 @@ def test_a_fraction_of_the_rollouts_lies_on_the_simplex_boundary():
     assert {tuple(c) for c in corners} <= {(1.0, 0.0), (0.0, 1.0)}
 
 
+def test_a_fraction_of_the_rollouts_lies_on_the_simplex_vertices():
+    """``dagger_vertices`` = 0.1 of 200 puts 20 rollouts on a vertex (one weight 1, each of the three used), the
+    boundary's 50 rows and the other 130 as they were without it; boundary and vertices together may fill a round
+    (2 objectives: every row a corner) but not more."""
+    edges = dagger.preferences(200, 3, 1, 1, boundary=0.25)
+    w = dagger.preferences(200, 3, 1, 1, boundary=0.25, vertices=0.1)
+    vertex = (w == 1).any(1)
+    assert vertex.sum() == 20 and ((w[vertex] == 0).sum(1) == 2).all()
+    assert set(np.argwhere(w[vertex] == 1)[:, 1]) == {0, 1, 2}
+    np.testing.assert_array_equal(w[~vertex], edges[~vertex])
+    assert ((edges[vertex] == 0).sum(1) == 0).all()  # taken from the inside, never from the boundary's rows
+    alone = dagger.preferences(200, 3, 1, 1, vertices=0.1)
+    assert (alone == 1).any(1).sum() == 20 and ((alone == 0).sum(1) != 1).all()
+    corners = dagger.preferences(10, 2, 1, 1, boundary=0.5, vertices=0.5)
+    assert {tuple(c) for c in corners} <= {(1.0, 0.0), (0.0, 1.0)}
+    ExpertConfig(dagger_boundary=0.25, dagger_vertices=0.75)
+    with pytest.raises(ValueError, match=r"dagger_vertices=0.8: expected a fraction in \[0, 1 - dagger_boundary"):
+        ExpertConfig(dagger_boundary=0.25, dagger_vertices=0.8)
+
+
 @pytest.mark.parametrize(
     "bad, match",
     [
@@ -136,6 +159,7 @@ def test_a_fraction_of_the_rollouts_lies_on_the_simplex_boundary():
         ({"dagger_steps": 0}, "dagger_steps=0"),
         ({"dagger_trajectories": 1001}, "dagger_trajectories=1001"),
         ({"dagger_boundary": 1.5}, "dagger_boundary=1.5"),
+        ({"dagger_vertices": -0.1}, "dagger_vertices=-0.1"),
     ],
 )
 def test_bad_dagger_settings_are_refused_before_any_work(bad, match):

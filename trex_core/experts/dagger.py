@@ -8,7 +8,7 @@ standing windows is at the level the dataset's action noise sets (#26). A round 
 1. rolls the current MODT(P) out, deterministically, for one episode at each of ``dagger_trajectories``
    preferences drawn as the dataset's (uniformly on the simplex; generator ``dagger`` [dataset seed, round], reset
    seeds of kind ``dagger``: :mod:`trex_core.seeding`), a fraction ``dagger_boundary`` of them moved to the
-   simplex's boundary (below);
+   simplex's boundary and a fraction ``dagger_vertices`` to its vertices (below);
 2. labels every state it visited with the behaviour policy's deterministic action at that ω (for a population,
    the member that acts at ω);
 3. trains MODT(P) on the dataset plus every round's relabelled rollouts for ``dagger_steps`` steps, from the
@@ -29,6 +29,12 @@ w2 = 0.1 beside them ran (records/experts). With ``dagger_boundary`` > 0 that fr
 and the rest renormalised: uniform on that face, since the other weights of a flat Dirichlet, renormalised, are
 a flat Dirichlet. With two objectives the faces are the corners.
 
+The vertices. With three or more objectives a face's draw never lands on a vertex (two weights 0), where users
+ask too (the paper's "only this objective"): the Hopper's MODT(P)s at ω = (1, 0, 0) ran faster than their teacher
+(2.1-2.2 m/s against its 1.9) and fell (R1 468-764, the population's 1368), after uniform and after boundary draws
+alike (records/experts). ``dagger_vertices`` puts that fraction of a round's preferences on a vertex (which one
+uniform), the rows following the boundary's in the same shuffle.
+
 Deviation from the paper: PEDA and the paper train MODT(P) by behaviour cloning alone; a shipped expert whose
 recipe sets ``dagger_rounds`` says so in its card.
 """
@@ -46,15 +52,21 @@ from ..sampling import rollout
 from ..training import Conditioning, Trajectories, train
 
 
-def preferences(n: int, n_obj: int, dataset_seed: int, round_: int, boundary: float = 0.0) -> np.ndarray:
+def preferences(
+    n: int, n_obj: int, dataset_seed: int, round_: int, boundary: float = 0.0, vertices: float = 0.0
+) -> np.ndarray:
     """The ``n`` preferences of round ``round_``'s rollouts, uniform on the simplex; ``round(boundary * n)`` of them
-    uniform on a face of it instead (one weight 0, which one uniform). ``boundary`` = 0 draws what it drew before
-    the option existed."""
+    uniform on a face of it instead (one weight 0, which one uniform), the next ``round(vertices * n)`` of the same
+    shuffled rows on a vertex (one weight 1, which one uniform). At 0 each option draws what was drawn before it
+    existed."""
     w = seeding.generator("dagger", dataset_seed, round_).dirichlet(np.ones(n_obj), size=n).astype(np.float32)
-    if boundary:
+    if boundary or vertices:
         on = seeding.generator("dagger boundary", dataset_seed, round_)
-        rows = on.permutation(n)[: round(boundary * n)]
+        order = on.permutation(n)
+        rows = order[: round(boundary * n)]
         w[rows, on.integers(n_obj, size=len(rows))] = 0
+        corners = order[len(rows) : len(rows) + round(vertices * n)]
+        w[corners] = np.eye(n_obj, dtype=np.float32)[on.integers(n_obj, size=len(corners))]
     return w / w.sum(1, keepdims=True)
 
 
@@ -85,7 +97,8 @@ def run(model: MODT, policy, data: Trajectories, cfg, select, stage, progress: b
     last round's model and one log entry per round."""
     parts, log, cond = [data], [], Conditioning.of(model)
     for r in range(1, cfg.dagger_rounds + 1):
-        prefs = preferences(cfg.dagger_trajectories, data.preference.shape[1], cfg.dataset_seed, r, cfg.dagger_boundary)
+        n_obj, rows = data.preference.shape[1], cfg.dagger_trajectories
+        prefs = preferences(rows, n_obj, cfg.dataset_seed, r, cfg.dagger_boundary, cfg.dagger_vertices)
 
         def roll(m=model, prefs=prefs, r=r) -> Trajectories:
             return relabel(m, policy, cfg.env, prefs, seeding.seeds("dagger", r), cfg.T, progress)

@@ -69,13 +69,18 @@ class ExpertConfig:
     later go on from the last one kept."""
     dagger_trajectories: int = 100
     """Rollouts of MODT(P) per DAgger round, one episode of ``T`` steps each at a preference drawn uniformly on the
-    simplex, or on its boundary (``dagger_boundary``) (at most 1000: the stride of the ``dagger`` reset seeds)."""
+    simplex, or on its boundary or vertices (``dagger_boundary``, ``dagger_vertices``) (at most 1000: the stride of
+    the ``dagger`` reset seeds)."""
     dagger_steps: int = 3000
     """Gradient steps of each DAgger round, from the previous round's weights, on the dataset plus every round's
     relabelled rollouts (MODT(P)'s other settings, its selection included, are ``modt``'s)."""
     dagger_boundary: float = field(default=0.0, metadata=artifacts.ADDED_LATER)
     """Fraction of each DAgger round's preferences drawn on the simplex's boundary (one weight 0) instead of inside
     it, where a uniform draw never lands (:mod:`.dagger`). 0: all uniform, as before the option existed."""
+    dagger_vertices: float = field(default=0.0, metadata=artifacts.ADDED_LATER)
+    """Fraction of each DAgger round's preferences put on a vertex of the simplex (one weight 1), where neither a
+    uniform nor a boundary draw lands with three or more objectives (:mod:`.dagger`). 0: none, as before the option
+    existed. With ``dagger_boundary`` at most 1."""
     eval_points: int = 11
     """Evenly spaced preferences of the evaluation (plus the paper's three)."""
     eval_episodes: int = 5
@@ -86,6 +91,11 @@ class ExpertConfig:
     def __post_init__(self):
         if not 0 <= self.dagger_boundary <= 1:
             raise ValueError(f"dagger_boundary={self.dagger_boundary}: expected a fraction in [0, 1]")
+        if not 0 <= self.dagger_vertices <= 1 - self.dagger_boundary:
+            raise ValueError(
+                f"dagger_vertices={self.dagger_vertices}: expected a fraction in [0, 1 - dagger_boundary = "
+                f"{1 - self.dagger_boundary:g}]"
+            )
         if self.dagger_rounds < 0 or self.dagger_steps < 1 or not 1 <= self.dagger_trajectories <= 1000:
             raise ValueError(
                 f"dagger_rounds={self.dagger_rounds}, dagger_steps={self.dagger_steps}, dagger_trajectories="
@@ -209,8 +219,10 @@ def train_expert(
     wall["modt_s"] = log["wall_s"]
     expert_file, rounds = "modt/expert.pt", []
     if cfg.dagger_rounds:
-        boundary = [cfg.dagger_boundary] if cfg.dagger_boundary else []  # at 0 the key it had before the option
-        dg = cache.Stage(workdir, "dagger", st.key, cfg.dagger_trajectories, cfg.dagger_steps, *boundary)
+        # each option at 0 keeps the key the stage had before it (vertices named, so never read as a boundary)
+        boundary = [cfg.dagger_boundary] if cfg.dagger_boundary else []
+        vertices = [{"vertices": cfg.dagger_vertices}] if cfg.dagger_vertices else []
+        dg = cache.Stage(workdir, "dagger", st.key, cfg.dagger_trajectories, cfg.dagger_steps, *boundary, *vertices)
         model, rounds = dagger.run(model, behaviour, data, cfg, select, dg, progress)
         expert_file = f"dagger/round_{cfg.dagger_rounds}.pt"
         wall["dagger_s"] = sum(r["train_wall_s"] for r in rounds)
