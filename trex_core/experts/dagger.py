@@ -31,9 +31,9 @@ a flat Dirichlet. With two objectives the faces are the corners.
 
 The vertices. With three or more objectives a face's draw never lands on a vertex (two weights 0), where users
 ask too (the paper's "only this objective"): the Hopper's MODT(P)s at ω = (1, 0, 0) ran as fast as their teacher
-(1.9-2.2 m/s, its 2.3) but fell (R1 468-764, the population's 1368), after uniform and after boundary draws alike
-(records/experts). ``dagger_vertices`` puts that fraction of a round's preferences on a vertex (which one
-uniform), the rows following the boundary's in the same shuffle.
+and fell, after uniform and after boundary draws alike (the cards in records/experts). ``dagger_vertices`` puts
+that fraction of a round's preferences on a vertex (which one uniform), the rows following the boundary's in the
+same shuffle.
 
 Deviation from the paper: PEDA and the paper train MODT(P) by behaviour cloning alone; a shipped expert whose
 recipe sets ``dagger_rounds`` says so in its card.
