@@ -91,7 +91,8 @@ class ExpertConfig:
     def __post_init__(self):
         if not 0 <= self.dagger_boundary <= 1:
             raise ValueError(f"dagger_boundary={self.dagger_boundary}: expected a fraction in [0, 1]")
-        if not 0 <= self.dagger_vertices <= 1 - self.dagger_boundary:
+        # the sum, not 1 - dagger_boundary: in floats 1 - 0.9 < 0.1
+        if not 0 <= self.dagger_vertices or self.dagger_boundary + self.dagger_vertices > 1 + 1e-9:
             raise ValueError(
                 f"dagger_vertices={self.dagger_vertices}: expected a fraction in [0, 1 - dagger_boundary = "
                 f"{1 - self.dagger_boundary:g}]"
