@@ -104,6 +104,20 @@ def test_the_recipe_runs_dagger_rounds_resumes_and_goes_on(tmp_path, monkeypatch
     for k, v in last["model"].items():
         torch.testing.assert_close(shipped["model"][k], v)
     assert seeding.seeds("dagger", 2) - seeding.seeds("dagger", 1) == seeding.STRIDE
+    assert [r["kept"] for r in card["training"]["dagger"]] == [False, True]
+    # keeping the best round: the same rounds (nothing retrained), the expert the one its selection ranked highest
+    model, card = experts.train_expert(replace(cfg, dagger_rounds=2, dagger_keep="best"), tmp_path, progress=False)
+    assert (tmp_path / "dagger" / "round_1.pt").stat().st_mtime_ns == stamp
+    log = card["training"]["dagger"]
+    for r in log:
+        tlog = artifacts.load_checkpoint(tmp_path / "dagger" / f"round_{r['round']}.pt")["train_log"]
+        assert r["selection"] == dagger.selection_rank(tlog) and len(r["selection"]) == 1  # utility selection
+    best = max(log, key=lambda r: (r["selection"], r["round"]))
+    assert [r["kept"] for r in log] == [r is best for r in log]
+    assert card["expert_checkpoint"] == f"dagger/round_{best['round']}.pt" and card["recipe"]["dagger_keep"] == "best"
+    kept = artifacts.load_checkpoint(tmp_path / card["expert_checkpoint"])
+    for k, v in kept["model"].items():
+        torch.testing.assert_close(model.state_dict()[k], v)
     with pytest.warns(UserWarning, match="not computed with these settings"):  # another draw: the rounds again
         _, card = experts.train_expert(replace(cfg, dagger_boundary=0.5), tmp_path, progress=False)
     assert card["recipe"]["dagger_boundary"] == 0.5
@@ -152,6 +166,22 @@ def test_a_fraction_of_the_rollouts_lies_on_the_simplex_vertices():
         ExpertConfig(dagger_boundary=0.25, dagger_vertices=0.8)
 
 
+def test_the_selection_rank_of_a_round_is_its_kept_checkpoints():
+    """Under controllability the smallest ρ ranks first and the utility breaks ties; under utility the utility;
+    without selection nothing (every round ties and the later is kept)."""
+    evals = [{"step": 5, "score": 9.0, "rho": [0.9, 0.2]}, {"step": 10, "score": 1.0, "rho": [0.5, 0.6]}]
+    assert dagger.selection_rank({"evals": evals, "best_step": 10}) == [0.5, 1.0]
+    assert dagger.selection_rank({"evals": [{"step": 5, "score": 2.0}], "best_step": 5}) == [2.0]
+    assert dagger.selection_rank({"evals": [], "best_step": 30}) == []
+    log = [
+        {"round": 1, "selection": [0.5, 1.0]},
+        {"round": 2, "selection": [0.2, 9.0]},
+        {"round": 3, "selection": [0.5, 1.0]},
+    ]
+    assert dagger.kept_round(log[:2], "best") == 1 and dagger.kept_round(log[:2], "last") == 2
+    assert dagger.kept_round(log, "best") == 3  # a tie: the later round
+
+
 @pytest.mark.parametrize(
     "bad, match",
     [
@@ -160,6 +190,7 @@ def test_a_fraction_of_the_rollouts_lies_on_the_simplex_vertices():
         ({"dagger_trajectories": 1001}, "dagger_trajectories=1001"),
         ({"dagger_boundary": 1.5}, "dagger_boundary=1.5"),
         ({"dagger_vertices": -0.1}, "dagger_vertices=-0.1"),
+        ({"dagger_keep": "first"}, "dagger_keep='first': expected one of"),
     ],
 )
 def test_bad_dagger_settings_are_refused_before_any_work(bad, match):

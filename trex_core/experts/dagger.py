@@ -35,6 +35,12 @@ and fell, after uniform and after boundary draws alike (the cards in records/exp
 that fraction of a round's preferences on a vertex (which one uniform), the rows following the boundary's in the
 same shuffle.
 
+The kept round. Each round's checkpoint selection ranks its candidates on the same selection preferences and
+episodes, so the ranks of different rounds compare; a round's selection never sees the card's grid, and from one
+round to the next the Hopper's experts gained at some preferences and fell at others (the per-round evaluations in
+records/experts). ``dagger_keep='best'`` makes the expert the round its selection ranked highest instead of the
+last (the rounds themselves, and so their cache, are the same either way).
+
 Deviation from the paper: PEDA and the paper train MODT(P) by behaviour cloning alone; a shipped expert whose
 recipe sets ``dagger_rounds`` says so in its card.
 """
@@ -50,6 +56,9 @@ from .. import artifacts, envs, seeding
 from ..modt import MODT, MODTActor
 from ..sampling import rollout
 from ..training import Conditioning, Trajectories, train
+
+#: which round a recipe keeps as its expert (:attr:`trex_core.experts.ExpertConfig.dagger_keep`)
+KEEP = ("last", "best")
 
 
 def preferences(
@@ -90,12 +99,23 @@ def relabel(model: MODT, policy, env: str, prefs: np.ndarray, first_seed: int, T
     return Trajectories(obs, act, rtg, ts, prefs.astype(np.float32), lengths, returns, labels)
 
 
+def selection_rank(train_log: dict) -> list[float]:
+    """What a training's checkpoint selection ranked its kept checkpoint by (:func:`trex_core.training.train`):
+    ``[min_i ρ_i, utility]`` under ``select='controllability'``, ``[utility]`` under ``'utility'``, ``[]`` without
+    selection (the last weights kept)."""
+    entry = next((e for e in train_log["evals"] if e["step"] == train_log["best_step"]), None)
+    if entry is None:
+        return []
+    return [min(entry["rho"]), entry["score"]] if "rho" in entry else [entry["score"]]
+
+
 def run(model: MODT, policy, data: Trajectories, cfg, select, stage, progress: bool = True) -> tuple[MODT, list]:
     """``cfg.dagger_rounds`` rounds from ``model`` (MODT(P) cloned on ``data``) in ``stage`` (a
     :class:`trex_core.cache.Stage`): round r's rollouts are ``round_<r>.npz`` and its model ``round_<r>.pt`` (with
     its training's resume files), so an interrupted run resumes and more rounds go on from the last. Returns the
-    last round's model and one log entry per round."""
-    parts, log, cond = [data], [], Conditioning.of(model)
+    kept round's model (``cfg.dagger_keep``: the last, or the one its checkpoint selection ranked highest) and one log
+    entry per round, ``kept`` true for that round."""
+    parts, log, models, cond = [data], [], [], Conditioning.of(model)
     for r in range(1, cfg.dagger_rounds + 1):
         n_obj, rows = data.preference.shape[1], cfg.dagger_trajectories
         prefs = preferences(rows, n_obj, cfg.dataset_seed, r, cfg.dagger_boundary, cfg.dagger_vertices)
@@ -126,6 +146,7 @@ def run(model: MODT, policy, data: Trajectories, cfg, select, stage, progress: b
 
         ckpt = stage.item(f"round_{r}.pt", artifacts.load_checkpoint, fit, artifacts.save_checkpoint)
         model = MODT.from_checkpoint(ckpt)
+        models.append(model)
         valid = np.arange(new.obs.shape[1])[None] < new.lengths[:, None]
         gap = np.sqrt(((new.actions - new.labels) ** 2)[valid].mean())
         log.append(
@@ -137,7 +158,19 @@ def run(model: MODT, policy, data: Trajectories, cfg, select, stage, progress: b
                 "rollout_returns": new.returns.mean(0).tolist(),
                 "action_rms_to_labels": float(gap),
                 "best_step": ckpt["train_log"]["best_step"],
+                "selection": selection_rank(ckpt["train_log"]),
                 "train_wall_s": ckpt["train_log"]["wall_s"],
             }
         )
-    return model, log
+    kept = kept_round(log, cfg.dagger_keep)
+    for e in log:
+        e["kept"] = e["round"] == kept
+    return models[kept - 1], log
+
+
+def kept_round(log: list[dict], keep: str) -> int:
+    """The round :func:`run` keeps from its log: the last (``keep='last'``), or the one whose ``selection`` rank
+    is highest (``'best'``; ties go to the later round)."""
+    if keep == "last":
+        return log[-1]["round"]
+    return max(log, key=lambda e: (e["selection"], e["round"]))["round"]

@@ -81,6 +81,11 @@ class ExpertConfig:
     """Fraction of each DAgger round's preferences put on a vertex of the simplex (one weight 1), where neither a
     uniform nor a boundary draw lands with three or more objectives (:mod:`.dagger`). 0: none, as before the option
     existed. With ``dagger_boundary`` at most 1."""
+    dagger_keep: str = field(default="last", metadata=artifacts.ADDED_LATER)
+    """Which DAgger round is the expert: ``'last'``, the last round, as before the option existed; ``'best'``, the
+    round whose checkpoint selection ranked highest (``modt.select`` on the selection preferences, the same
+    preferences and episodes in every round, so the scores compare; ties go to the later round). Rounds go on from
+    the last round either way (:mod:`.dagger`)."""
     eval_points: int = 11
     """Evenly spaced preferences of the evaluation (plus the paper's three)."""
     eval_episodes: int = 5
@@ -97,6 +102,8 @@ class ExpertConfig:
                 f"dagger_vertices={self.dagger_vertices}: expected a fraction in [0, 1 - dagger_boundary = "
                 f"{1 - self.dagger_boundary:g}]"
             )
+        if self.dagger_keep not in dagger.KEEP:
+            raise ValueError(f"dagger_keep={self.dagger_keep!r}: expected one of {dagger.KEEP}")
         if self.dagger_rounds < 0 or self.dagger_steps < 1 or not 1 <= self.dagger_trajectories <= 1000:
             raise ValueError(
                 f"dagger_rounds={self.dagger_rounds}, dagger_steps={self.dagger_steps}, dagger_trajectories="
@@ -225,7 +232,7 @@ def train_expert(
         vertices = [{"vertices": cfg.dagger_vertices}] if cfg.dagger_vertices else []
         dg = cache.Stage(workdir, "dagger", st.key, cfg.dagger_trajectories, cfg.dagger_steps, *boundary, *vertices)
         model, rounds = dagger.run(model, behaviour, data, cfg, select, dg, progress)
-        expert_file = f"dagger/round_{cfg.dagger_rounds}.pt"
+        expert_file = f"dagger/round_{next(r['round'] for r in rounds if r['kept'])}.pt"
         wall["dagger_s"] = sum(r["train_wall_s"] for r in rounds)
     table = evaluate_expert(model, cfg, progress)
     table.to_csv(workdir / "evaluation.csv", index=False)
