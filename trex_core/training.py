@@ -188,6 +188,12 @@ def lr_factor(cfg: TrainConfig, step: int) -> float:
     return cfg.lr_final + (1 - cfg.lr_final) * 0.5 * (1 + math.cos(math.pi * p))
 
 
+def selection_rank(entry: dict) -> list[float]:
+    """What checkpoint selection ranks a candidate by, from its ``evals`` entry (higher is better):
+    ``[min_i ρ_i, utility]`` under ``select='controllability'``, else ``[utility]``."""
+    return [min(entry["rho"]), entry["score"]] if "rho" in entry else [entry["score"]]
+
+
 def controllability(preferences, returns) -> list[float]:
     """Per objective i, Spearman's rank correlation of w_i with R^i over the rows of ``preferences`` and
     ``returns``; 0 where R^i does not vary (it does not follow the weight)."""
@@ -317,10 +323,9 @@ def train(
             rets = [evaluate(model, env, w_, sel_seeds, T) for w_ in prefs]
             score = float(np.mean([r.scalarised.mean() for r in rets]))
             entry = {"step": step, "score": score, "returns": [r.mean.tolist() for r in rets]}
-            rank = [score]
             if cfg.select == "controllability":
                 entry["rho"] = controllability(prefs, [r.mean for r in rets])
-                rank = [min(entry["rho"]), score]
+            rank = selection_rank(entry)
             log["evals"].append(entry)
             if rank > log.get("best_rank", [log["best_score"]]):
                 log["best_score"], log["best_step"] = score, step

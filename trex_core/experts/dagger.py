@@ -52,7 +52,7 @@ from dataclasses import replace
 import numpy as np
 from tqdm import tqdm
 
-from .. import artifacts, envs, seeding
+from .. import artifacts, envs, seeding, training
 from ..modt import MODT, MODTActor
 from ..sampling import rollout
 from ..training import Conditioning, Trajectories, train
@@ -104,9 +104,7 @@ def selection_rank(train_log: dict) -> list[float]:
     ``[min_i ρ_i, utility]`` under ``select='controllability'``, ``[utility]`` under ``'utility'``, ``[]`` without
     selection (the last weights kept)."""
     entry = next((e for e in train_log["evals"] if e["step"] == train_log["best_step"]), None)
-    if entry is None:
-        return []
-    return [min(entry["rho"]), entry["score"]] if "rho" in entry else [entry["score"]]
+    return [] if entry is None else training.selection_rank(entry)
 
 
 def run(model: MODT, policy, data: Trajectories, cfg, select, stage, progress: bool = True) -> tuple[MODT, list]:
