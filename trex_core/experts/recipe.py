@@ -133,12 +133,36 @@ RECIPES: dict[str, dict] = {
     "halfcheetah": {"behaviour": {"learner": "ppo", "ppo": {"curriculum": 0.5}}},
     "ant": {"behaviour": {"learner": "ppo"}},
     # one conditioned policy learnt one gait for every ω (balancing, or after a forward-first curriculum hopping):
-    # a population of six PPO policies instead, one per grid ω, 819,200 steps each, every one from scratch (warm
-    # starts gave a better front that answered ω less); three gaits need more data and training than two objectives
+    # a population of fifteen PPO policies instead, one per point of the grid-5 simplex, 819,200 steps each, the
+    # inner ones warm started from a corner on the objectives' common scale and retrained where another member
+    # beats its own at its ω by more than 10 %; the dataset's ω is played by the nearest member. The MODT(P) cloned
+    # from it answered ω too little (min ρ 0.32): six DAgger rounds relabel its own rollouts by that teacher, a
+    # quarter drawn near the simplex's edges and a tenth at its vertices, and the round the checkpoint selection
+    # ranks highest is kept
     "mo-hopper-v5": {
-        "behaviour": {"learner": "ppo", "ppo": {"steps": 6 * 819_200, "grid": 3}},
+        "behaviour": {
+            "learner": "ppo",
+            "ppo": {
+                "steps": 15 * 819_200,
+                "grid": 5,
+                "warm_start": True,
+                "warm_steps": 409_600,
+                "payoff_scale": True,
+                "member_episodes": 5,
+                "member_T": 500,
+                "improve": 0.1,
+                "choice": "nearest",
+            },
+        },
         "n_trajectories": 600,
-        "modt": {"steps": 9000, "eval_every": 500, "select_episodes": 3},
+        "modt": {"steps": 9000, "eval_every": 500, "select_episodes": 3, "select": "controllability"},
+        "select_points": 6,
+        "dagger_rounds": 6,
+        "dagger_trajectories": 200,
+        "dagger_steps": 3000,
+        "dagger_boundary": 0.25,
+        "dagger_vertices": 0.1,
+        "dagger_keep": "best",
     },
     "swimmer": {
         "behaviour": {"learner": "ars", "capql": {"gamma": 0.9999}, "ppo": {"gamma": 0.9999}},
