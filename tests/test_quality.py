@@ -56,6 +56,24 @@ def test_population_table_names_the_policy_used_at_each_paper_preference():
     assert quality.population({"training": {"behaviour_population": None}}) is None
 
 
+def test_a_nearest_choice_population_table_names_the_member_of_nearest_preference():
+    """Under the PPO choice "nearest" the table names the member trained nearest to each ω, whatever the returns
+    (here the first member's are best everywhere); an ARS card, whose recipe has PPO settings beside it, and a card
+    without the choice keep the best-return rule."""
+    pop = [
+        {"w": [0.0, 1.0], "best_R": [100.0, 150.0], "best_score": 150.0, "best_step": 0},
+        {"w": [1.0, 0.0], "best_R": [60.0, 30.0], "best_score": 60.0, "best_step": 5000},
+    ]
+    recipe = {"behaviour": {"learner": "ppo", "ppo": {"grid": 2, "choice": "nearest"}}}
+    card = {"recipe": recipe, "training": {"behaviour_population": pop}}
+    assert quality.population_choice(card) == "nearest"
+    assert list(quality.population(card)["acts at the paper's ω"]) == ["(0.25, 0.75), (0.5, 0.5)", "(0.75, 0.25)"]
+    for other in ({**recipe, "behaviour": {**recipe["behaviour"], "learner": "ars"}}, {}):
+        card = {"recipe": other, "training": {"behaviour_population": pop}}
+        assert quality.population_choice(card) == "best"
+        assert list(quality.population(card)["acts at the paper's ω"]) == ["(0.25, 0.75), (0.5, 0.5), (0.75, 0.25)", ""]
+
+
 def test_a_three_objective_population_table_names_the_policy_used_at_given_preferences():
     pop = [
         {"w": [0.0, 0.0, 1.0], "best_R": [1000.0, 577.0, 999.0], "best_score": 999.0, "best_step": 204800},
@@ -119,10 +137,11 @@ def test_describe_controllability_says_whether_the_data_or_the_distillation_miss
 
 
 def test_a_populations_controllability_follows_from_its_members_returns():
-    """On a hand-made population the chosen member, hence ρ, is known; on the shipped Hopper's card (a recorded
-    input) the prediction from its six members' probe returns (T = 1000, one episode) gives the ρ its behaviour
-    evaluation measured (T = 500, five episodes) to within 0.05: only the members' order on each objective
-    enters ρ, and the two horizons order these members alike."""
+    """On a hand-made population the chosen member, hence ρ, is known; on a recorded Hopper card (the grid-5
+    population of ``records/experts``, choosing by best return on the common scale) the prediction from its
+    fifteen members' returns (five episodes of T = 500 each) gives the ρ its behaviour evaluation measured (five
+    other episodes at each of 66 preferences) to within 0.05: only the members' order on each objective enters ρ,
+    and other episodes order these members alike."""
     W = np.array([[1.0, 0.0], [0.75, 0.25], [0.5, 0.5], [0.25, 0.75], [0.0, 1.0]])
     R = 10 * W / np.linalg.norm(W, axis=1, keepdims=True)  # a round front: each ω's best member is its own
     np.testing.assert_allclose(quality.population_controllability(R, W), [1.0, 1.0])
@@ -130,11 +149,14 @@ def test_a_populations_controllability_follows_from_its_members_returns():
     assert quality.population_controllability(flat, W)[0] < 1.0
     with pytest.raises(ValueError, match="expected"):
         quality.population_controllability(R, np.ones((5, 3)))
-    card = json.loads((Path(quality.__file__).parent / "mo-hopper-v5.json").read_text())
+    record = Path(__file__).parents[1] / "records" / "experts" / "mo-hopper-v5-grid5" / "card.json"
+    card = json.loads(record.read_text())
+    assert quality.population_choice(card) == "best"
     ev = pd.DataFrame(card["behaviour_evaluation"])
     ev = ev[~ev.paper]
     W = ev[["w1", "w2", "w3"]].values
-    predicted = quality.population_controllability([p["best_R"] for p in card["training"]["behaviour_population"]], W)
+    R = [p["best_R"] for p in card["training"]["behaviour_population"]]
+    predicted = quality.population_controllability(R, W, card["training"]["behaviour_scale"])
     measured = [float(spearmanr(ev[f"w{i}"], ev[f"R{i}"]).statistic) for i in (1, 2, 3)]
     np.testing.assert_allclose(predicted, measured, atol=0.05)
 
@@ -168,3 +190,34 @@ def test_a_population_that_acts_with_its_nearest_member_follows_the_members_own_
     assert min(near) > 0.95 > max(best)
     with pytest.raises(ValueError, match=r"members \(3, 2\): expected one preference per member"):
         quality.population_controllability(R, W, members=P[:3])
+
+
+def test_repeatability_is_each_repeats_controllability_and_the_sentence_follows_it():
+    """Each repeat's ρ is :func:`controllability`'s on the same grid; the sentence says whether the expert clears
+    the bar on every evaluation seed, on some or on none, and in how many training runs the recipe met it."""
+    import itertools
+
+    grid = [(a / 4, b / 4, 1 - (a + b) / 4) for a, b in itertools.product(range(5), repeat=2) if a + b <= 4]
+
+    def evaluation(noise):
+        rng = np.random.default_rng(0)
+        return [
+            {"w1": a, "w2": b, "w3": c, **{f"R{i}": w + noise * rng.normal() for i, w in enumerate((a, b, c), 1)}}
+            | {"paper": False}
+            for a, b, c in grid
+        ]
+
+    clean, noisy = evaluation(0.0), evaluation(1.0)
+    t = quality.repeatability({"card": clean, "seed 1": clean, "again": noisy}, trained_again=["again"])
+    assert list(t.repeat) == ["evaluation", "evaluation", "training"]
+    c = quality.controllability({"x": {"evaluation": noisy}})["rank correlation of w_i and R^i"]
+    np.testing.assert_allclose(t.loc[2, ["ρ1", "ρ2", "ρ3"]].astype(float), c)
+    assert t.loc[0, "min ρ"] == pytest.approx(1.0) and not t.loc[2, f"every ρ ≥ {quality.CONTROL:g}"]
+    said = quality.describe_repeatability(t)
+    assert "clears the bar on every one" in said and "met the bar in 1 of 2 training runs" in said
+    t = quality.repeatability({"card": clean, "seed 1": noisy})
+    assert "sits on the bar rather than clear of it (1 of 2 at or above it)" in quality.describe_repeatability(t)
+    t = quality.repeatability({"card": noisy})
+    assert "misses it on every one" in quality.describe_repeatability(t)
+    with pytest.raises(ValueError, match=r"trained_again=\['b'\]: expected labels"):
+        quality.repeatability({"card": clean}, trained_again=["b"])

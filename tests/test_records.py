@@ -52,3 +52,22 @@ def test_a_missing_or_stale_record_is_named(recorded):
 def test_the_key_ignores_where_the_caches_go(recorded):
     res, _ = recorded
     assert records.key(dataclasses.replace(res.config, runs="/elsewhere")) == records.key(res.config)
+
+
+def test_the_hopper_experts_repeats_are_of_the_shipped_expert(monkeypatch):
+    """The recorded repeats belong to the shipped Hopper expert (its record's evaluation is its card's), each is a
+    card-grid evaluation of 66 preferences, and the first row is the card's own controllability; an expert with no
+    repeats, or a record that is another expert's, is named."""
+    from trex_core import experts
+    from trex_core.experts import quality
+
+    t = records.expert_repeats("mo-hopper-v5")
+    assert list(t.repeat) == ["evaluation"] * 3 + ["training"] and set(t.preferences) == {66}
+    own = quality.controllability({"h": experts.card("mo-hopper-v5")})["rank correlation of w_i and R^i"]
+    np.testing.assert_allclose(t.loc[0, ["ρ1", "ρ2", "ρ3"]].astype(float), own)
+    with pytest.raises(ValueError, match="env='ant': expected one with recorded repeats"):
+        records.expert_repeats("ant")
+    card = experts.card("mo-hopper-v5")
+    monkeypatch.setattr(experts, "card", lambda env: {**card, "evaluation": card["evaluation"][1:]})
+    with pytest.raises(ValueError, match="not the shipped mo-hopper-v5 expert's card's"):
+        records.expert_repeats("mo-hopper-v5")

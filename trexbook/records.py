@@ -28,6 +28,7 @@ import pandas as pd
 from trex_core import artifacts, attribution, cache, envs, experts
 from trex_core.agreement import training_seconds
 from trex_core.clustering import Clusters
+from trex_core.experts import quality
 from trex_core.pipeline import CellConfig
 
 from . import provenance
@@ -167,6 +168,40 @@ def compute(cfg: CellConfig, profile: str, workers: int = 1) -> CellRecord:
     if not current(cfg, profile):
         save(run_cell(cfg, progress=False, workers=workers), profile)
     return load(cfg, profile)
+
+
+#: a shipped expert's repeats (``records/experts``): {env: (the record of the shipped expert's own training run,
+#: {label: its card-grid evaluation under another evaluation seed}, {label: the same recipe trained again})}
+EXPERT_REPEATS: dict[str, tuple[str, dict[str, str], dict[str, str]]] = {
+    "mo-hopper-v5": (
+        "experts/mo-hopper-v5-grid5-nearest/keep_best/card.json",
+        {
+            "evaluation seed 310000": "experts/mo-hopper-v5-grid5-nearest/keep_best/evaluation_seed310000.csv",
+            "evaluation seed 320000": "experts/mo-hopper-v5-grid5-nearest/keep_best/evaluation_seed320000.csv",
+        },
+        {"trained again, MODT(P) seed 1": "experts/mo-hopper-v5-grid5-nearest/keep_best_modt_seed1/card.json"},
+    )
+}
+
+
+def expert_repeats(env: str) -> pd.DataFrame:
+    """The shipped expert of ``env`` evaluated again and trained again (:data:`EXPERT_REPEATS`), each a card-grid
+    evaluation, its card's own first, as :func:`trex_core.experts.quality.repeatability`'s table. Raises
+    ValueError for an expert with no recorded repeats, and when the recorded run is not the shipped expert (its
+    card's evaluation differs: the repeats would be another expert's)."""
+    if env not in EXPERT_REPEATS:
+        raise ValueError(f"env={env!r}: expected one with recorded repeats, {sorted(EXPERT_REPEATS)}")
+    own, evaluated, trained = EXPERT_REPEATS[env]
+    card = experts.card(env)
+    if artifacts.load_json(RECORDS / own)["evaluation"] != card["evaluation"]:
+        raise ValueError(f"{RECORDS / own}: its evaluation is not the shipped {env} expert's card's")
+    out = {f"the card, evaluation seed {card['recipe']['eval_seed']}": pd.DataFrame(card["evaluation"])}
+    for label, rel in {**evaluated, **trained}.items():
+        path = RECORDS / rel
+        out[label] = (
+            pd.DataFrame(artifacts.load_json(path)["evaluation"]) if path.suffix == ".json" else pd.read_csv(path)
+        )
+    return quality.repeatability(out, list(trained))
 
 
 def main(argv=None) -> int:

@@ -193,6 +193,66 @@ def controllability(cards: dict[str, dict]) -> pd.DataFrame:
     return pd.DataFrame(rows)
 
 
+def repeatability(evaluations: dict[str, object], trained_again=()) -> pd.DataFrame:
+    """Does an expert's controllability hold when its evaluation, or its training, is repeated? One row per
+    evaluation (``{label: evaluation}``, a card's ``evaluation`` records or the frame ``trex expert eval`` writes;
+    the labels in ``trained_again`` are the same recipe trained again, the others the expert evaluated again):
+    Spearman's ρ of w_i with R^i over its grid (the paper's three left out, as :func:`controllability`), their
+    minimum, and whether every ρ reaches :data:`CONTROL`."""
+    from scipy.stats import spearmanr
+
+    unknown = set(trained_again) - set(evaluations)
+    if unknown:
+        raise ValueError(f"trained_again={sorted(unknown)}: expected labels of evaluations, {list(evaluations)}")
+    rows = []
+    for label, evaluation in evaluations.items():
+        ev = pd.DataFrame(evaluation)
+        ev = ev[~ev.paper.astype(bool)]
+        n_obj = sum(1 for c in ev.columns if c.startswith("w") and c[1:].isdigit())
+        rho = [float(spearmanr(ev[f"w{i}"], ev[f"R{i}"]).statistic) for i in range(1, n_obj + 1)]
+        rows.append(
+            {
+                "evaluation": label,
+                "repeat": "training" if label in trained_again else "evaluation",
+                "preferences": len(ev),
+                **{f"ρ{i + 1}": r for i, r in enumerate(rho)},
+                "min ρ": min(rho),
+                f"every ρ ≥ {CONTROL:g}": min(rho) >= CONTROL,
+            }
+        )
+    return pd.DataFrame(rows)
+
+
+def describe_repeatability(table: pd.DataFrame) -> str:
+    """The sentences under :func:`repeatability`'s table: over the evaluations of the expert itself, the range of
+    its smallest ρ and whether it clears :data:`CONTROL` on all, some or none; over the training runs (the expert's
+    own, the first evaluation row, and those trained again), how many meet the bar."""
+    ok = table[f"every ρ ≥ {CONTROL:g}"]
+    own = table.repeat == "evaluation"
+    lo, hi, n = table[own]["min ρ"].min(), table[own]["min ρ"].max(), int(own.sum())
+    where = (
+        "clears the bar on every one"
+        if ok[own].all()
+        else "misses it on every one"
+        if not ok[own].any()
+        else (f"sits on the bar rather than clear of it ({int(ok[own].sum())} of {n} at or above it)")
+    )
+    out = f"Over {n} evaluation seeds the expert's smallest ρ runs from {lo:.3f} to {hi:.3f}: it {where}."
+    again = table[~own]
+    if len(again):
+        runs, met = 1 + len(again), int(ok.iloc[0]) + int(ok[~own].sum())
+        out += (
+            f" Trained again, the recipe gives smallest ρ {', '.join(f'{r:.3f}' for r in again['min ρ'])}: it met "
+            f"the bar in {met} of {runs} training runs"
+            + (
+                ", so the shipped expert is the run that did, not what the recipe gives every time."
+                if met < runs
+                else "."
+            )
+        )
+    return out
+
+
 def describe_controllability(control: pd.DataFrame) -> str:
     """The sentences under the controllability table (:func:`controllability`): which objectives are below the
     bar, and for each whether its behaviour policy was below it too (its data did not follow the weight) or not
@@ -221,20 +281,33 @@ def describe_controllability(control: pd.DataFrame) -> str:
     return out + "."
 
 
+def population_choice(card: dict) -> str:
+    """Which member of a population card's behaviour acts at ω: "nearest" (the PPO population's ``choice``) or
+    "best" (the member of best ω·R_j: ARS populations, and PPO populations before ``choice`` existed)."""
+    behaviour = card.get("recipe", {}).get("behaviour", {})
+    return behaviour.get("ppo", {}).get("choice", "best") if behaviour.get("learner") == "ppo" else "best"
+
+
 def population(card: dict, preferences=None) -> pd.DataFrame | None:
     """A population expert's behaviour policies (ARS or PPO), one row per grid policy π_j: the preference ω_j it
     was trained at, its return R_j (its probe, or its mean over ``member_episodes``), ω_j·R_j, the chunk that was
-    kept, and the preferences (``preferences``; default the paper's) at which the population acts with π_j (its
-    best ω·R_j, or ω·(R_j/s) on the card's common scale s); None for one conditioned policy."""
+    kept, and the preferences (``preferences``; default the paper's) at which the population acts with π_j (by the
+    card's rule: its best ω·R_j, or ω·(R_j/s) on the card's common scale s; under the PPO choice "nearest" the π_j
+    of nearest ω_j); None for one conditioned policy."""
     pop = card.get("training", {}).get("behaviour_population")
     if not pop:
         return None
     R = np.array([p["best_R"] for p in pop])
     scale = np.asarray(card["training"].get("behaviour_scale") or np.ones(R.shape[1]))
     prefs = paper.PREFERENCES if preferences is None else [tuple(float(x) for x in w) for w in preferences]
+    W = np.array(prefs, float)
+    if population_choice(card) == "nearest":
+        acts = sampling.nearest(W, np.array([p["w"] for p in pop]))
+    else:
+        acts = (W @ (R / scale).T).argmax(1)
     chosen = {j: [] for j in range(len(pop))}
-    for w in prefs:
-        chosen[int(np.argmax(R / scale @ np.array(w)))].append("(" + ", ".join(f"{x:.2g}" for x in w) + ")")
+    for w, j in zip(prefs, acts):
+        chosen[int(j)].append("(" + ", ".join(f"{x:.2g}" for x in w) + ")")
     where = "the paper's ω" if preferences is None else "ω"
     return pd.DataFrame(
         {
