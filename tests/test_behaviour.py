@@ -484,7 +484,7 @@ def test_a_run_cached_before_the_common_scale_settings_existed_keeps_its_key(tmp
 
     record = Path(__file__).parents[1] / "records" / "experts" / "mo-hopper-v5-grid4" / "behaviour" / "key.json"
     cfg = default_config("mo-hopper-v5").behaviour
-    cfg.ppo = PPOConfig(**{**cfg.ppo.__dict__, "grid": 4, "steps": 8_192_000})
+    cfg.ppo = PPOConfig(grid=4, steps=8_192_000)  # the command's: every other PPO setting at its default
     (tmp_path / "behaviour").mkdir()
     (tmp_path / "behaviour" / "key.json").write_text(record.read_text())
     assert cache.Stage(tmp_path, "behaviour", cfg.stage_key()).reused
@@ -505,7 +505,7 @@ def test_the_recorded_grid5_population_is_the_run_its_command_names(tmp_path):
     record = Path(__file__).parents[1] / "records" / "experts" / "mo-hopper-v5-grid5" / "behaviour"
     cfg = default_config("mo-hopper-v5").behaviour
     settings = dict(grid=5, steps=12_288_000, warm_start=True, payoff_scale=True, warm_steps=409_600)
-    cfg.ppo = PPOConfig(**{**cfg.ppo.__dict__, **settings, "member_episodes": 5, "member_T": 500})
+    cfg.ppo = PPOConfig(**settings, member_episodes=5, member_T=500)  # the README's command, the rest defaults
     (tmp_path / "behaviour").mkdir()
     (tmp_path / "behaviour" / "key.json").write_text((record / "key.json").read_text())
     assert cache.Stage(tmp_path, "behaviour", cfg.stage_key()).reused
@@ -518,9 +518,10 @@ def test_the_recorded_grid5_population_is_the_run_its_command_names(tmp_path):
 
 
 def test_the_recorded_nearest_population_is_the_grid5_run_with_its_second_pass(tmp_path):
-    """``records/experts/mo-hopper-v5-grid5-nearest`` is the grid-5 run plus ``improve`` and ``choice``: its stage
-    key is that command's; its log names the two members trained again, from the member that beat them, and holds
-    their measured returns, which beat the first runs' at their own preferences (both kept)."""
+    """``records/experts/mo-hopper-v5-grid5-nearest`` is the grid-5 run plus ``improve`` and ``choice`` (the shipped
+    expert's behaviour population): its stage key is that command's; its log names the two members trained again,
+    from the member that beat them, and holds their measured returns, which beat the first runs' at their own
+    preferences (both kept)."""
     from pathlib import Path
 
     from trex_core import cache, sampling
@@ -528,10 +529,10 @@ def test_the_recorded_nearest_population_is_the_grid5_run_with_its_second_pass(t
 
     records = Path(__file__).parents[1] / "records" / "experts"
     record = records / "mo-hopper-v5-grid5-nearest" / "behaviour"
-    cfg = default_config("mo-hopper-v5").behaviour
+    cfg = default_config("mo-hopper-v5").behaviour  # the shipped expert's recipe is this command's
     settings = dict(grid=5, steps=12_288_000, warm_start=True, payoff_scale=True, warm_steps=409_600)
     settings |= dict(member_episodes=5, member_T=500, improve=0.1, choice="nearest")
-    cfg.ppo = PPOConfig(**{**cfg.ppo.__dict__, **settings})
+    assert cfg.ppo == PPOConfig(**settings)
     (tmp_path / "behaviour").mkdir()
     (tmp_path / "behaviour" / "key.json").write_text((record / "key.json").read_text())
     assert cache.Stage(tmp_path, "behaviour", cfg.stage_key()).reused

@@ -264,7 +264,9 @@ def test_expert_train_learner_defaults_per_environment():
         assert cfg.behaviour.learner == learner and cfg == experts.default_config(env)
     assert experts.default_config("halfcheetah").behaviour.ppo.curriculum == 0.5  # the shipped expert's recipe
     assert experts.default_config("swimmer").modt.select_episodes == 5  # Swimmer's MODT(P) recipe
-    assert experts.default_config("mo-hopper-v5").behaviour.ppo.grid == 3  # the Hopper's: a PPO population
+    hopper = experts.default_config("mo-hopper-v5")
+    assert hopper.behaviour.ppo.grid == 5 and hopper.behaviour.ppo.choice == "nearest"  # the Hopper's population
+    assert (hopper.dagger_rounds, hopper.dagger_keep) == (6, "best")  # and its DAgger rounds
     assert experts.default_config("mo-hopper-v5").n_trajectories == 600  # and its dataset
     cfg = _expert_config(build_parser().parse_args(["expert", "train", "--env", "mo-hopper-v5", "--T", "50"]))
     assert (cfg.n_trajectories, cfg.T) == (600, 50)  # a dataset setting given changes only itself
@@ -320,9 +322,25 @@ def test_three_objectives_end_to_end_expert_eval_and_pla(tmp_path, capsys):
             "1",
             "--behaviour-ppo-net-arch",
             "16",
+            "--behaviour-ppo-grid",
+            "3",
+            "--behaviour-ppo-warm-steps",
+            "128",
+            "--behaviour-ppo-member-episodes",
+            "1",
+            "--behaviour-ppo-member-T",
+            "20",
             "--n-trajectories",
             "3",
             *TINY_MODT,
+            "--select-points",
+            "3",
+            "--dagger-rounds",
+            "1",
+            "--dagger-trajectories",
+            "2",
+            "--dagger-steps",
+            "2",
             "--eval-points",
             "3",
             "--eval-episodes",
@@ -331,11 +349,12 @@ def test_three_objectives_end_to_end_expert_eval_and_pla(tmp_path, capsys):
     )
     assert rc == 0
     card = json.loads((work / "card.json").read_text())
+    assert len(card["training"]["dagger"]) == 1 and card["expert_checkpoint"] == "dagger/round_1.pt"
     assert len(card["hypervolume_reference"]) == 3 and len(card["evaluation"]) == 6  # the 3-point simplex grid
     assert {"w3", "R3", "R3 std", "velocity", "height max"} <= set(card["evaluation"][0])  # and the Hopper's gait
     population = card["training"]["behaviour_population"]  # one PPO policy per point of the 3-per-edge grid
     assert len(population) == 6 and [1.0, 0.0, 0.0] in [m["w"] for m in population]
-    expert = str(work / "modt" / "expert.pt")  # the recipe's last stage
+    expert = str(work / card["expert_checkpoint"])  # the recipe's last stage: its DAgger round
     rc = cli.main(
         [
             "expert",
