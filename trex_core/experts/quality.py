@@ -165,32 +165,33 @@ def controllability(cards: dict[str, dict]) -> pd.DataFrame:
     preference counts twice), and whether it reaches :data:`CONTROL`; beside it the same correlation for the
     behaviour policy the expert was distilled from, over the same grid (``behaviour_evaluation``; NaN where the card
     has none): an expert is not expected to follow a weight that its data does not follow."""
-    from scipy.stats import spearmanr
-
-    def grid(evaluation):
-        ev = pd.DataFrame(evaluation)
-        return ev[~ev.paper]
-
     rows = []
     for env, card in cards.items():
-        ev = grid(card["evaluation"])
-        beh = grid(card["behaviour_evaluation"]) if card.get("behaviour_evaluation") else None
-        n_obj = sum(1 for c in ev.columns if c.startswith("w") and c[1:].isdigit())
-        for i in range(1, n_obj + 1):
-            rho = float(spearmanr(ev[f"w{i}"], ev[f"R{i}"]).statistic)
+        n, rhos = _rank_correlations(card["evaluation"])
+        beh = _rank_correlations(card["behaviour_evaluation"])[1] if card.get("behaviour_evaluation") else None
+        for i, rho in enumerate(rhos, 1):
             rows.append(
                 {
                     "env": paper.NAMES.get(env, env),
                     "objective": i,
-                    "preferences": len(ev),
+                    "preferences": n,
                     "rank correlation of w_i and R^i": rho,
                     f"at least {CONTROL:g}": rho >= CONTROL,
-                    "its behaviour policy's ρ": np.nan
-                    if beh is None
-                    else float(spearmanr(beh[f"w{i}"], beh[f"R{i}"]).statistic),
+                    "its behaviour policy's ρ": np.nan if beh is None else beh[i - 1],
                 }
             )
     return pd.DataFrame(rows)
+
+
+def _rank_correlations(evaluation) -> tuple[int, list[float]]:
+    """An evaluation's grid (its rows without the paper's three preferences) and, per objective i, Spearman's ρ of
+    w_i with R^i over it: (the grid's size, [ρ_1, ..])."""
+    from scipy.stats import spearmanr
+
+    ev = pd.DataFrame(evaluation)
+    ev = ev[~ev.paper.astype(bool)]
+    n_obj = sum(1 for c in ev.columns if c.startswith("w") and c[1:].isdigit())
+    return len(ev), [float(spearmanr(ev[f"w{i}"], ev[f"R{i}"]).statistic) for i in range(1, n_obj + 1)]
 
 
 def repeatability(evaluations: dict[str, object], trained_again=()) -> pd.DataFrame:
@@ -199,22 +200,17 @@ def repeatability(evaluations: dict[str, object], trained_again=()) -> pd.DataFr
     the labels in ``trained_again`` are the same recipe trained again, the others the expert evaluated again):
     Spearman's ρ of w_i with R^i over its grid (the paper's three left out, as :func:`controllability`), their
     minimum, and whether every ρ reaches :data:`CONTROL`."""
-    from scipy.stats import spearmanr
-
     unknown = set(trained_again) - set(evaluations)
     if unknown:
         raise ValueError(f"trained_again={sorted(unknown)}: expected labels of evaluations, {list(evaluations)}")
     rows = []
     for label, evaluation in evaluations.items():
-        ev = pd.DataFrame(evaluation)
-        ev = ev[~ev.paper.astype(bool)]
-        n_obj = sum(1 for c in ev.columns if c.startswith("w") and c[1:].isdigit())
-        rho = [float(spearmanr(ev[f"w{i}"], ev[f"R{i}"]).statistic) for i in range(1, n_obj + 1)]
+        n, rho = _rank_correlations(evaluation)
         rows.append(
             {
                 "evaluation": label,
                 "repeat": "training" if label in trained_again else "evaluation",
-                "preferences": len(ev),
+                "preferences": n,
                 **{f"ρ{i + 1}": r for i, r in enumerate(rho)},
                 "min ρ": min(rho),
                 f"every ρ ≥ {CONTROL:g}": min(rho) >= CONTROL,
@@ -230,13 +226,12 @@ def describe_repeatability(table: pd.DataFrame) -> str:
     ok = table[f"every ρ ≥ {CONTROL:g}"]
     own = table.repeat == "evaluation"
     lo, hi, n = table[own]["min ρ"].min(), table[own]["min ρ"].max(), int(own.sum())
-    where = (
-        "clears the bar on every one"
-        if ok[own].all()
-        else "misses it on every one"
-        if not ok[own].any()
-        else (f"sits on the bar rather than clear of it ({int(ok[own].sum())} of {n} at or above it)")
-    )
+    if ok[own].all():
+        where = "clears the bar on every one"
+    elif ok[own].any():
+        where = f"sits on the bar rather than clear of it ({int(ok[own].sum())} of {n} at or above it)"
+    else:
+        where = "misses it on every one"
     out = f"Over {n} evaluation seeds the expert's smallest ρ runs from {lo:.3f} to {hi:.3f}: it {where}."
     again = table[~own]
     if len(again):
@@ -300,11 +295,8 @@ def population(card: dict, preferences=None) -> pd.DataFrame | None:
     R = np.array([p["best_R"] for p in pop])
     scale = np.asarray(card["training"].get("behaviour_scale") or np.ones(R.shape[1]))
     prefs = paper.PREFERENCES if preferences is None else [tuple(float(x) for x in w) for w in preferences]
-    W = np.array(prefs, float)
-    if population_choice(card) == "nearest":
-        acts = sampling.nearest(W, np.array([p["w"] for p in pop]))
-    else:
-        acts = (W @ (R / scale).T).argmax(1)
+    members = np.array([p["w"] for p in pop]) if population_choice(card) == "nearest" else None
+    acts = acting_members(np.array(prefs, float), R, scale, members)
     chosen = {j: [] for j in range(len(pop))}
     for w, j in zip(prefs, acts):
         chosen[int(j)].append("(" + ", ".join(f"{x:.2g}" for x in w) + ")")
@@ -344,11 +336,17 @@ def population_controllability(returns, preferences, scale=None, members=None) -
     s = np.ones(R.shape[1]) if scale is None else np.asarray(scale, float)
     if s.shape != (R.shape[1],) or (s <= 0).any():
         raise ValueError(f"scale {s.tolist()}: expected {R.shape[1]} positive numbers")
-    if members is None:
-        chosen = R[(W @ (R / s).T).argmax(1)]
-    else:
-        P = np.asarray(members, float)
-        if P.shape != R.shape:
-            raise ValueError(f"members {P.shape}: expected one preference per member, {R.shape}")
-        chosen = R[sampling.nearest(W, P)]
+    if members is not None and np.shape(members) != R.shape:
+        raise ValueError(f"members {np.shape(members)}: expected one preference per member, {R.shape}")
+    chosen = R[acting_members(W, R, s, members)]
     return [float(spearmanr(W[:, i], chosen[:, i]).statistic) for i in range(W.shape[1])]
+
+
+def acting_members(preferences, returns, scale, members=None) -> np.ndarray:
+    """The member a population acts with at each preference ω (rows of ``preferences``): the member of best
+    ω·(R_j/s) (``returns`` R_j one row per member, ``scale`` s), or, given ``members`` (each member's own ω_j), the
+    member of nearest ω_j (:func:`trex_core.sampling.nearest`, the PPO choice "nearest")."""
+    W = np.asarray(preferences, float)
+    if members is not None:
+        return sampling.nearest(W, np.asarray(members, float))
+    return (W @ (np.asarray(returns, float) / np.asarray(scale, float)).T).argmax(1)
