@@ -124,13 +124,20 @@ def stage_tree(dest: Path) -> Path:
     return dest / "book"
 
 
+#: the modules that turn recorded evidence into findings (:mod:`trex_core.findings`): a chapter that reads the
+#: records is stale when they change, a record never is
+RULE = ("findings.py", "evidence.py")
+
+
 def keys(profile: str | None = None) -> list[str]:
     """The key of every notebook of :func:`jobs` for ``profile``: its parameters, the profile's settings, its
     proxy (a cell's: its environment's under the full profile), its template, the shipped experts it reads and
-    the stages' versions."""
+    the stages' versions; a chapter's also the rule's modules (:data:`RULE`)."""
     profile = profile_name(profile)
     shipped = {p.stem: artifacts.file_digest(p) for p in sorted((ROOT / "trex_core" / "experts").glob("*.pt"))}
     present = recorded(profile)
+    # the chapters judge the records when they run (trexbook.records.load): the rule is one of their inputs
+    rule = [artifacts.file_digest(ROOT / "trex_core" / f) for f in RULE]
     out = []
     for template, _, params in jobs():
         params = {**params, "profile": profile}
@@ -140,6 +147,7 @@ def keys(profile: str | None = None) -> list[str]:
         # a cell's proxy may depend on its environment (proxies.PROXY); the other notebooks read every cell
         proxy = cell_config(params["env"], params["preference"], profile).proxy if "env" in params else proxies.PROXY
         parts = params, *settings, artifacts.key_repr(proxy), notebook_id, experts_id, cache.VERSIONS
+        parts += () if template == "pla.ipynb" else (rule,)
         out.append(artifacts.digest(*parts, present) if template in PARTIAL_READERS else artifacts.digest(*parts))
     return out
 

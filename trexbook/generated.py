@@ -22,7 +22,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from trex_core import artifacts, paper
+from trex_core import artifacts, envs, paper
 from trex_core.experts import quality
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -271,75 +271,76 @@ def recorded_attributions() -> str:
 
 
 def power_block() -> str:
-    """The control rule at the recorded cells' own noise, per proxy method and objective: for every (cluster,
-    objective) pair of the validation's recorded cells its seed-to-seed and removal-to-removal standard deviations of
-    ΔR^i (:func:`trex_core.statistics.spreads`), the rule simulated at them (:func:`trex_core.statistics.simulate`,
-    N = 3 seeds, R = 3, 5 and 8 random removals, 2000 draws each, seeded), and the median over the pairs of the
-    false-alarm rate and of the power at ΔR^i of 0.05, 0.10 and 0.20 (with the median spreads)."""
-    from trex_core import paper, seeding, statistics
+    """The rule of :mod:`trex_core.findings` on the full profile's retrained records: its false alarms on the real
+    nulls (every control played as a cluster against the model fitted without it, at the level calibrated on the
+    other records, :func:`trex_core.findings.real_nulls`), with cluster-bootstrap intervals over the attributions;
+    its power by simulation at each cell's fitted noise (N = R = 3, the cell's median removed fraction, 400 draws,
+    seeded); the share of pairs it decides beside the cells' own rule (:mod:`trex_core.statistics`, the recorded
+    tables)."""
+    from trex_core import findings
 
-    from . import profiles, records
+    from . import records
 
-    cols = {}
-    for m in ("retrain", "warm-start"):
-        cfgs = [profiles.validation_configs(e, w, "full")[m] for e in paper.ENVS for w in paper.PREFERENCES]
-        have = [records.load(c, "full") for c in cfgs if records.current(c, "full")]
-        if not have:
-            continue
-        sp = pd.concat([statistics.spreads(r.table) for r in have], ignore_index=True)
-        for i, part in sp.groupby("objective"):
-            part = part.dropna()
-            tau = np.sqrt(np.maximum(part["control sd"] ** 2 - part["sigma"] ** 2, 0.0))
-            col = {
-                "cells": f"{len(have)}",
-                "pairs": f"{len(part)}",
-                "σ (seeds), median": f"{part['sigma'].median():.3f}",
-                "τ (removals), median": f"{np.median(tau):.3f}",
+    method = "retrain-N3-R3"
+    evs = records.evidences("full", method)
+    if not evs:
+        return "Not yet: no attribution is recorded in the full profile.\n"
+    pairs = findings.pairs(evs)
+    model = findings.fit(pairs)
+    nulls = findings.real_nulls(pairs)
+    name = {e: envs.display_name(e) for e in pairs.env.unique()}
+
+    def pct(flags, groups):
+        lo, hi = findings.cluster_bootstrap(flags, groups)
+        return f"{flags.mean():.1%} [{lo:.1%}, {hi:.1%}]"
+
+    rows = []
+    for label, g in [("all", nulls), *[(name[e], g) for e, g in nulls.groupby("env")], ("removals over half", None)]:
+        g = nulls[nulls.fraction > 0.5] if g is None else g
+        rows.append(
+            {
+                "real nulls": label,
+                "controls": len(g),
+                "called up or down": pct(g.fires, g.record),
+                "beyond the controls": pct(g.beyond, g.record),
+                "beyond at the nominal 5%": pct(g["beyond nominal"], g.record),
+                "calibrated level": "" if label not in name.values() else f"{model.alpha(_env(name, label)):.3f}",
             }
-            for r_ in (3, 5, 8):
-                rng = seeding.generator("power", 3, r_)
-
-                def median_rate(effect):  # each pair at its own seed and removal spreads
-                    return np.median(
-                        [statistics.simulate(3, r_, sg, t, effect, 2000, rng) for sg, t in zip(part["sigma"], tau)]
-                    )
-
-                col[f"R = {r_}: false alarms"] = f"{median_rate(0.0):.3f}"
-                for effect in (0.05, 0.10, 0.20):
-                    col[f"R = {r_}: power at ΔR^i = {effect:.2f}"] = f"{median_rate(effect):.2f}"
-            cols[f"{m}, R^{i}"] = col
-    if not cols:
-        return "Not yet: no cell of the validation is recorded in the full profile.\n"
-    t = pd.DataFrame(cols)
-    table = t.rename_axis("at the recorded cells' noise").reset_index().to_markdown(index=False) + "\n"
-    return table + "\n" + _choice(t) + "\n"
-
-
-def _choice(power: pd.DataFrame) -> str:
-    """The book's N and R (:class:`trex_core.pipeline.CellConfig`'s defaults) and what they buy, from the power
-    table's retrained columns, beside R = 5 and its cost in proxies at k = 3."""
-    from trex_core import proxies
-    from trex_core.pipeline import CellConfig
-
-    cfg, k = CellConfig(env="swimmer", preference=(0.5, 0.5)), 3
-    retrained = [c for c in power.columns if c.startswith("retrain")]
-    if not retrained:
-        return ""
-
-    def at(r_, effect):
-        return ", ".join(power.loc[f"R = {r_}: power at ΔR^i = {effect:.2f}", c] for c in retrained)
-
-    def n_proxies(r_):  # π_k and every π_c per seed, R controls per cluster
-        return len(proxies.plan(np.repeat(np.arange(k), 100), cfg.proxy_seeds, r_, 0, 1)[0])
-
-    return (
-        f"**The book's choice: N = {cfg.proxy_seeds} seeds and R = {cfg.controls} random removals per cluster.** At "
-        f"the retrained cells' noise it finds an effect of 0.20 with power {at(cfg.controls, 0.20)} (R^1, R^2) and "
-        f"one of 0.10 with {at(cfg.controls, 0.10)}; R = 5 would raise the first to {at(5, 0.20)}, at "
-        f"{n_proxies(5)} proxies per cell of k = {k} instead of {n_proxies(cfg.controls)}. The cheaper proxy that "
-        "would have paid for it is not validated ({doc}`validation`), so the book keeps R = "
-        f"{cfg.controls} and reads a smaller effect as *undetermined*, never as absent."
+        )
+    validation = pd.DataFrame(rows).to_markdown(index=False)
+    cols = {}
+    for (cell, i), g in pairs.groupby(["cell", "objective"]):
+        f = float(g.fraction.median())
+        col = {"median |c| / |D_k|": f"{f:.2f}"}
+        for effect in (0.0, 0.05, 0.10, 0.20):
+            p = findings.power(model, cell, i, f, effect, 3, 3, 400, seed=int(effect * 100) + i)
+            col["false alarms" if effect == 0 else f"power at {effect:.2f}"] = f"{p:.2f}"
+        cols[f"{_cell_name(cell)}, R^{i}"] = col
+    power = pd.DataFrame(cols).T.rename_axis("cell, objective").reset_index().to_markdown(index=False)
+    judged = findings.decide(pairs, model)
+    own = []
+    for rec, g in judged.groupby("record"):
+        t = records._table(records.RECORDS / "full" / rec / "table.json").set_index("policy")
+        own += [t.loc[f"c{r.cluster}", f"dR{r.objective} verdict"] for r in g.itertuples()]
+    judged["own"] = own
+    two = judged[judged.objective.groupby(judged.record).transform("max") == 2]
+    share = (
+        f"Over the {two.record.nunique()} two-objective attributions ({len(two)} pairs) this rule decides "
+        f"{two.label.isin(findings.DECIDED).mean():.0%} of the pairs (up, down or no effect: "
+        + ", ".join(f"{(two.label == v).sum()} {v}" for v in findings.LABELS)
+        + f"); the cells' own rule, each pair against its own three controls, decided "
+        f"{two.own.isin(findings.DECIDED).mean():.0%} of them."
     )
+    return f"{validation}\n\n{power}\n\n{share}\n"
+
+
+def _env(name: dict, label: str) -> str:
+    return next(e for e, n in name.items() if n == label)
+
+
+def _cell_name(cell: str) -> str:
+    env, pref = cell.split("/")
+    return f"{envs.display_name(env)} ({pref.replace('-', ', ')})"
 
 
 def bodies_block() -> str:

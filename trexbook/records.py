@@ -4,8 +4,11 @@ A cell's caches (``runs/``: D_k, checkpoints of every π_k, π_c and control) st
 a cell costs minutes to hours, so the book keeps, per cell, sampling seed and proxy method, what its summary
 chapters read, in ``records/<profile>/<env>/<preference>/seed<n>/<method>/``:
 
-* ``table.json`` (and ``table.csv``, the same for a reader): the attribution table (per-seed returns
-  ``R<i> s<s>``, per-control effects ``dR<i> control<r>``, verdicts);
+* ``evidence.json``: what was measured, every proxy's report returns (:mod:`trex_core.evidence`); the table the
+  book reads is computed from it when a page runs (:func:`load`, :mod:`trex_core.findings`), so a change of the
+  rule is an edit of one module and a re-execution of the pages, never a retraining;
+* ``table.json`` (and ``table.csv``, the same for a reader): the attribution table as the cell computed it with
+  :func:`trex_core.attribution.attribute` (its own rule, without the environment's other records);
 * ``single_run.json`` (and ``.csv``): the same from replicate 0 alone (the paper's kind of evidence);
 * ``clusters.npz``: the cell's :class:`trex_core.clustering.Clusters` (labels, centroids, PCA);
 * ``record.json``: the key of the cell's settings (:func:`key`), the stages' wall times, each proxy method's
@@ -20,12 +23,14 @@ machine, and the cells behind them are computed once, cell by cell, wherever the
 from __future__ import annotations
 
 from dataclasses import dataclass, replace
+from functools import lru_cache
 from pathlib import Path
 
 import numpy as np
 import pandas as pd
 
-from trex_core import artifacts, attribution, cache, envs, experts
+from trex_core import artifacts, attribution, cache, envs, experts, findings
+from trex_core import evidence as evidence_
 from trex_core.agreement import training_seconds
 from trex_core.clustering import Clusters
 from trex_core.experts import quality
@@ -44,7 +49,8 @@ class CellRecord:
 
     config: CellConfig
     table: pd.DataFrame
-    """the attribution table, as ``CellResult.table``"""
+    """the attribution table with the findings of :mod:`trex_core.findings`, computed from the evidence with the
+    null model of the environment's records (:func:`judged`)"""
     single_run_table: pd.DataFrame
     """the table of replicate 0 alone (:func:`trex_core.attribution.single_run_table`)"""
     clusters: Clusters
@@ -59,6 +65,8 @@ class CellRecord:
     machine: dict
     """the CPU that computed it (:func:`trexbook.provenance.machine`)"""
     key: str
+    evidence: evidence_.Evidence | None = None
+    """what was measured (:mod:`trex_core.evidence`)"""
 
 
 def label(cfg: CellConfig) -> str:
@@ -94,6 +102,16 @@ def save(res, profile: str) -> Path:
     single = attribution.single_run_table(res)
     _save_table(out, "single_run", single)
     artifacts.save_arrays(out / "clusters.npz", res.clusters)
+    notes = {r.policy: r.note for r in res.table.itertuples() if isinstance(getattr(r, "note", None), str)}
+    actions = {
+        int(r["policy"][1:]): {a: r[a] for a in evidence_.ACTION_COLUMNS if a in r and pd.notna(r[a])}
+        for _, r in res.table[res.table.policy.str.fullmatch(r"c\d+")].iterrows()
+    }
+    ev = evidence_.from_returns(
+        res.config.preference, len(res.segments), res.clusters.labels, res.returns, notes, actions
+    )
+    evidence_.save(out / "evidence.json", ev)
+    judged.cache_clear()
     meta = {
         "key": key(res.config),
         "cell": f"{envs.short_name(res.config.spec)} {tuple(res.config.preference)} seed {res.config.seed}",
@@ -130,9 +148,10 @@ def load(cfg: CellConfig, profile: str) -> CellRecord:
             f"the record in {out} was computed with other settings or code versions (key {meta.get('key')}, "
             f"expected {key(cfg)}): recompute it with `python -m trexbook --profile {profile}`"
         )
+    ev = evidence_.load(out / "evidence.json")
     return CellRecord(
         config=cfg,
-        table=_table(out / "table.json"),
+        table=findings.table(ev, judged(profile, out.name)[str(out.relative_to(RECORDS / profile))]),
         single_run_table=_table(out / "single_run.json"),
         clusters=artifacts.load_arrays(Clusters, out / "clusters.npz"),
         timings=meta["timings"],
@@ -141,7 +160,31 @@ def load(cfg: CellConfig, profile: str) -> CellRecord:
         n_segments=meta["n_segments"],
         machine=meta["machine"],
         key=meta["key"],
+        evidence=ev,
     )
+
+
+def evidences(profile: str, method: str) -> dict[str, evidence_.Evidence]:
+    """{record path under ``records/<profile>``: its evidence} of every record of ``profile`` whose folder is
+    ``method`` (a :func:`label`, e.g. ``retrain-N3-R3``)."""
+    root = RECORDS / profile
+    return {
+        str(p.parent.relative_to(root)): evidence_.load(p)
+        for p in sorted(root.glob(f"*/*/seed*/{method}/evidence.json"))
+        if (p.parent / "record.json").exists()
+    }
+
+
+@lru_cache(maxsize=8)
+def judged(profile: str, method: str) -> dict[str, pd.DataFrame]:
+    """{record path: its pairs judged}: every record of ``profile`` and ``method`` judged by
+    :func:`trex_core.findings.decide` under the null model fitted on all of them (each environment's records
+    borrow strength from each other)."""
+    pairs = findings.pairs(evidences(profile, method))
+    if pairs.empty:
+        return {}
+    out = findings.decide(pairs, findings.fit(pairs))
+    return {rec: g for rec, g in out.groupby("record")}
 
 
 def _table(path: Path) -> pd.DataFrame:
