@@ -221,3 +221,10 @@ def test_changing_the_rule_changes_no_record_and_stales_the_chapters(monkeypatch
     changed = dict(zip([str(r) for _, r, _ in batch.jobs()], batch.keys("full")))
     for name in keys:
         assert (keys[name] != changed[name]) == (not name.startswith("cells/")), name
+
+
+def test_a_cell_without_any_usable_variance_shares_the_others_level():
+    s2 = [1e-4, 2e-4, 1.5e-4, 1e-4, np.nan]
+    priors = findings.fit_prior(s2, [2, 2, 2, 2, 0], [0.1] * 5, ["a", "a", "a", "a", "b"])
+    assert set(priors) == {"a", "b"} and priors["a"] == priors["b"]
+    assert findings.fit_prior([np.nan] * 3, [0] * 3, [0.1] * 3, ["a", "b", "b"])["b"].d0 == 0

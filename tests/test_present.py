@@ -226,3 +226,21 @@ def test_the_motion_sentence_reads_pace_air_and_falls():
     assert "19 of 25 episodes end before 500 steps (mean length 325)" in text
     still = {**m, "velocity": 0.02, "height max": 1.25}
     assert present.motion_sentence(still, 1.25, 500).startswith("moves forward slowly at 0.02 per second, without")
+
+
+def test_describe_names_the_pairs_that_move_like_random_removals():
+    from trex_core.evaluation import Returns
+
+    rng = np.random.default_rng(0)
+
+    def ret(m):
+        return Returns(np.asarray(m, float) + rng.standard_normal((8, 2)), np.arange(8), np.array([0.5, 0.5]))
+
+    returns = {f"original.s{s}": ret([100.0, 80.0]) for s in range(3)} | {
+        f"c0.s{s}": ret([60.0, 80.0]) for s in range(3)
+    }
+    returns |= {f"c0.control{r}": ret([99.0 + r, 80.0]) for r in range(3)}
+    table = attribution.attribute([0.5, 0.5], ret([100.0, 80.0]), returns, k=1)
+    table.loc[table.policy == "c0", "dR1 verdict"] = "like random removal"
+    text = present.describe(table)
+    assert "0 move, " in text and ", 1 moves as random removals of its size do, and " in text

@@ -1,13 +1,14 @@
 """A cell's record (trexbook.records) reads back as what the summary chapters read of the cell itself."""
 
 import dataclasses
+import re
 
 import numpy as np
 import pandas as pd
 import pytest
 from test_pipeline import RIGOUR, _cfg
 
-from trex_core import attribution, cache, pipeline
+from trex_core import attribution, cache, findings, pipeline
 from trexbook import claims, records
 
 
@@ -23,18 +24,27 @@ def test_a_record_reads_back_as_the_cell(recorded):
     res, folder = recorded
     assert folder.name == "retrain-N2-R1" and folder.parent.name == "seed0"
     rec = records.load(res.config, "smoke")
-    pd.testing.assert_frame_equal(rec.table, res.table)
+    # the evidence is what the cell measured: every proxy's report returns, per episode
+    for name, r in res.returns.items():
+        if name != "expert":
+            np.testing.assert_array_equal(rec.evidence.per_episode[rec.evidence.names.index(name)], r.per_episode)
+    np.testing.assert_array_equal(rec.evidence.expert_per_episode, res.returns["expert"].per_episode)
+    # the table is computed from it: what was measured is the cell's table's, the verdicts are the rule's
+    measured = [c for c in res.table.columns if re.fullmatch(r"(R\d+( s\d+)?|dR\d*|RAS|dR\d+ control\d*|size|ΔA.*)", c)]
+    pd.testing.assert_frame_equal(
+        rec.table[measured], res.table[measured], check_dtype=False, atol=1e-6
+    )  # float32 returns
+    assert set(rec.table["dR1 verdict"].dropna()) <= set(findings.LABELS)
     pd.testing.assert_frame_equal(rec.single_run_table, attribution.single_run_table(res))
-    pd.testing.assert_frame_equal(attribution.interval_table(rec.table), attribution.interval_table(res.table))
     for f in dataclasses.fields(res.clusters):
         np.testing.assert_array_equal(getattr(rec.clusters, f.name), getattr(res.clusters, f.name))
     assert rec.n_segments == len(res.segments) and rec.proxy_gap == pytest.approx(attribution.proxy_gap(res))
     assert rec.training_seconds["retrain"] > 0
-    # the claims read a record as they read the cell
+    # the claims read a record's table as they read the cell's
     key = ("halfcheetah", "0.5;0.5")
-    a = claims.check({key: res.table}, res.config.report_episodes)
-    b = claims.check({key: rec.table}, res.config.report_episodes)
-    assert [(c.verdict, c.why) for c in a] == [(c.verdict, c.why) for c in b]
+    assert [c.text for c in claims.check({key: rec.table}, res.config.report_episodes)] == [
+        c.text for c in claims.check({key: res.table}, res.config.report_episodes)
+    ]
 
 
 def test_a_missing_or_stale_record_is_named(recorded):

@@ -143,14 +143,16 @@ def fit_prior(s2: np.ndarray, d: np.ndarray, f: np.ndarray, cells) -> dict[str, 
     all where there are too few variances for that), one slope in f and one d0 shared (pairs with d = 0 or
     s² = 0 carry no information and are left out)."""
     s2, d, f, cells = *(np.asarray(v, float) for v in (s2, d, f)), np.asarray(cells)
+    every = sorted(set(cells))
     ok = (d > 0) & (s2 > 0) & np.isfinite(s2)
     s2, d, f, cells = s2[ok], d[ok], f[ok], cells[ok]
     names = sorted(set(cells))
-    if len(s2) < len(names) + 2 and len(names) > 1:  # too few to give each cell its level: one for all
-        one = fit_prior(s2, d, f, np.full(len(s2), names[0]))[names[0]]
-        return dict.fromkeys(names, one)
     if len(s2) < 3:  # nothing to borrow from: each pair keeps its own variance (d0 = 0)
-        return dict.fromkeys(names or ["-"], Prior(np.nan, 0.0, 0.0))
+        return dict.fromkeys(every, Prior(np.nan, 0.0, 0.0))
+    # too few variances to give each cell its level, or a cell without one: one level for all
+    if names != every or (len(names) > 1 and len(s2) < len(names) + 2):
+        one = fit_prior(s2, d, f, np.full(len(s2), every[0]))[every[0]]
+        return dict.fromkeys(every, one)
     # E[log s²] = log s0² + digamma(d/2) - log(d/2) (s² ~ s0² chi²_d / d)
     z = np.log(s2) - special.digamma(d / 2) + np.log(d / 2)
     X = np.column_stack([cells == c for c in names] + [f]).astype(float)
@@ -436,7 +438,7 @@ def table(ev: Evidence, judged: pd.DataFrame, seed: int = 0) -> pd.DataFrame:
     rows = [base("expert", ev.expert_mean[None], ev.expert_std)]
     rows[0]["seeds"] = 1
     mk = seeds_of(p.kind == "original")
-    rows.append(base("original", mk, spread("original")))
+    rows.append({"size": ev.n_segments, **base("original", mk, spread("original"))})
     k_est = _estimate(mk)
     for c in sorted(int(x[1:]) for x in ev.sizes):
         name = f"c{c}"

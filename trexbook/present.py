@@ -48,11 +48,13 @@ def describe(table: pd.DataFrame) -> str:
     pairs = len(comp) * len(objs)
     text = "; ".join(moved)
     head = text[:1].upper() + text[1:] + "." if moved else "No removal moves an objective beyond its controls."
-    rest = pairs - len(moved) - none
+    like = sum(int((comp[f"dR{i} verdict"] == "like random removal").sum()) for i in objs)
+    rest = pairs - len(moved) - none - like
+    alike = f", {like} {'moves' if like == 1 else 'move'} as random removals of its size do," if like else ""
     return (
         f"{head} Of {pairs} (cluster, objective) pairs, {len(moved)} {'moves' if len(moved) == 1 else 'move'}, "
-        f"{none} {'is' if none == 1 else 'are'} shown to have no effect and {rest} {'is' if rest == 1 else 'are'} "
-        f"undetermined. Descriptive, as in the paper: {paper}."
+        f"{none} {'is' if none == 1 else 'are'} shown to have no effect{alike} and {rest} "
+        f"{'is' if rest == 1 else 'are'} undetermined. Descriptive, as in the paper: {paper}."
     )
 
 
