@@ -115,7 +115,8 @@ def test_attribution_sentence_names_what_changes():
     assert "change for" not in present.attribution_sentence(verdicts, per_sample.iloc[:1])
 
 
-def test_describe_leads_with_the_findings():
+def _one_cluster_table():
+    """A cell with one cluster whose removal moves R^1 down by about 40%, and its three controls."""
     from trex_core.evaluation import Returns
 
     rng = np.random.default_rng(0)
@@ -127,7 +128,11 @@ def test_describe_leads_with_the_findings():
         f"c0.s{s}": ret([60.0, 80.0]) for s in range(3)
     }
     returns |= {f"c0.control{r}": ret([99.0 + r, 80.0]) for r in range(3)}
-    text = present.describe(attribution.attribute([0.5, 0.5], ret([100.0, 80.0]), returns, k=1))
+    return attribution.attribute([0.5, 0.5], ret([100.0, 80.0]), returns, k=1)
+
+
+def test_describe_leads_with_the_findings():
+    text = present.describe(_one_cluster_table())
     assert text.startswith("Removing c0 moves R^1 down (ΔR^1 +0.39")
     assert "Of 2 (cluster, objective) pairs, 1 moves, " in text
     assert " is shown to have no effect and " in text or " is undetermined." in text  # one pair left: singular
@@ -229,18 +234,7 @@ def test_the_motion_sentence_reads_pace_air_and_falls():
 
 
 def test_describe_names_the_pairs_that_move_like_random_removals():
-    from trex_core.evaluation import Returns
-
-    rng = np.random.default_rng(0)
-
-    def ret(m):
-        return Returns(np.asarray(m, float) + rng.standard_normal((8, 2)), np.arange(8), np.array([0.5, 0.5]))
-
-    returns = {f"original.s{s}": ret([100.0, 80.0]) for s in range(3)} | {
-        f"c0.s{s}": ret([60.0, 80.0]) for s in range(3)
-    }
-    returns |= {f"c0.control{r}": ret([99.0 + r, 80.0]) for r in range(3)}
-    table = attribution.attribute([0.5, 0.5], ret([100.0, 80.0]), returns, k=1)
+    table = _one_cluster_table()
     table.loc[table.policy == "c0", "dR1 verdict"] = "like random removal"
     text = present.describe(table)
     assert "0 move, " in text and ", 1 moves as random removals of its size do, and " in text
