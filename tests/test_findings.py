@@ -8,6 +8,7 @@ import pytest
 from scipy import stats
 
 from trex_core import evidence, findings
+from trex_core import nulls as nulls_
 from trexbook import batch, records
 
 RECORD = "halfcheetah/0.5-0.5/seed0/retrain-N3-R3"
@@ -140,10 +141,30 @@ def synthetic(rng, cells=3, records_=3, clusters=3, effect=0.0, noise=0.03) -> d
 
 def test_on_exchangeable_nulls_the_rule_rarely_calls_a_move():
     pairs = findings.pairs(synthetic(np.random.default_rng(2)))
-    nulls = findings.real_nulls(pairs)
+    nulls = nulls_.real_nulls(pairs)
     assert len(nulls) == len(pairs) * 3
     assert nulls.fires.mean() <= 0.05
     assert nulls.beyond.mean() <= 0.1
+
+
+def test_power_grows_with_the_effect_and_its_false_alarms_are_the_level():
+    pairs = findings.pairs(synthetic(np.random.default_rng(5)))
+    grid = nulls_.power_grid(pairs, findings.fit(pairs), effects=(0.0, 0.05, 0.3), reps=200)
+    assert len(grid) == pairs.groupby(["cell", "objective"]).ngroups
+    assert (grid[0.0] <= 0.1).all()  # 200 draws at a level of at most 5%: above 10% is 3 standard errors off
+    assert (grid[0.3] >= 0.8).all() and (grid[0.3] >= grid[0.05]).all()  # 0.3 is 10 noise SDs: always found
+
+
+def test_the_false_alarm_intervals_resample_whole_attributions():
+    played = pd.DataFrame(
+        {"record": ["a"] * 10 + ["b"] * 10, "fires": [True] * 10 + [False] * 10, "env": "e", "fraction": 0.2}
+    )
+    played["beyond"] = played["beyond nominal"] = played.fires
+    rates = nulls_.false_alarms(played, {"all": played.env.notna(), "a": played.record == "a"})
+    assert rates.set_index("nulls").loc["all", "fires"] == 0.5
+    # two attributions, all or nothing: a resample is 0, 0.5 or 1, so the interval spans [0, 1]
+    assert rates.loc[0, ["fires lo", "fires hi"]].tolist() == [0.0, 1.0]
+    assert rates.loc[1, ["fires", "fires lo", "fires hi"]].tolist() == [1.0, 1.0, 1.0]
 
 
 def test_a_large_effect_is_found_and_a_null_cluster_is_not():
@@ -156,7 +177,7 @@ def test_a_large_effect_is_found_and_a_null_cluster_is_not():
 
 
 def test_converted_evidence_gives_back_each_controls_effect():
-    t = records._table(records.RECORDS / "full" / RECORD / "table.json")
+    t = records.recorded_table("full", RECORD)
     ev = evidence.load(records.RECORDS / "full" / RECORD / "evidence.json")
     p = ev.proxies
     Rk = p[p.kind == "original"][["R1", "R2"]].mean().to_numpy()

@@ -77,21 +77,3 @@ def test_the_compute_sentence_adds_the_other_samples(monkeypatch):
     assert "10-10 min each), their 2 attributions on other samples of D_k 1.5 h more (a cell" in (
         generated._compute_sentence()
     )
-
-
-def test_the_choice_of_n_and_r_is_read_from_the_power_table():
-    import pandas as pd
-
-    from trexbook import generated
-
-    rows = {
-        f"R = {r}: power at ΔR^i = {e:.2f}": [f"{r / 10 + e:.2f}", f"{r / 10 + e + 0.01:.2f}", "0.99", "0.99"]
-        for r in (3, 5, 8)
-        for e in (0.05, 0.10, 0.20)
-    }
-    power = pd.DataFrame(rows, index=["retrain, R^1", "retrain, R^2", "warm-start, R^1", "warm-start, R^2"]).T
-    text = generated._choice(power)
-    assert "N = 3 seeds and R = 3 random removals" in text
-    assert "power 0.50, 0.51 (R^1, R^2)" in text and "one of 0.10 with 0.40, 0.41" in text  # R = 3, retrained only
-    assert "raise the first to 0.70, 0.71, at 27 proxies per cell of k = 3 instead of 21" in text
-    assert generated._choice(power[["warm-start, R^1"]]) == ""  # no retrained column: nothing to say

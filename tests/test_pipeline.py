@@ -209,11 +209,20 @@ def _same_table(got: pd.DataFrame, want: pd.DataFrame) -> None:
     """``got`` is ``want`` up to float32 rounding: returns computed in another process (the killed run's) may
     differ in their last bits, which the means hold to rtol 1e-5. A standard deviation is 1-Lipschitz in the
     largest change of its values, so its columns are held to that much in absolute terms (1e-5 of the largest
-    |R|), not relative to themselves: a spread of 0.01 among returns of 10 is known to 1e-4, not to 1e-7."""
+    |R|), not relative to themselves: a spread of 0.01 among returns of 10 is known to 1e-4, not to 1e-7.
+    ΔR^i = (R^i_k - R^i_c)/|R^i_k| (and ΔR, RAS, built from it) is a difference of two such returns: it is
+    known to 1e-5 (|R^i_k| + |R^i_c|)/|R^i_k| absolutely, however small it is (a ΔR of 0.002 is not known to
+    rtol 1e-5), so those columns are held to that bound, taken at its largest over the table."""
+    returns = [c for c in want.columns if c[:1] == "R" and c[1:].isdigit()]
     spread = [c for c in want.columns if c.endswith(" std")]
-    R = want[[c for c in want.columns if c[:1] == "R" and c[1:].isdigit()]].abs().to_numpy().max()
-    pd.testing.assert_frame_equal(got.drop(columns=spread), want.drop(columns=spread))
-    np.testing.assert_allclose(got[spread].to_numpy(float), want[spread].to_numpy(float), rtol=0, atol=1e-5 * R)
+    delta = [c for c in want.columns if c.split(" ")[0].startswith(("dR", "RAS")) and c not in spread]
+    delta = [c for c in delta if pd.api.types.is_float_dtype(want[c])]
+    R = want[returns].abs().to_numpy(float)
+    R_k = R[list(want.policy).index("original")]
+    pd.testing.assert_frame_equal(got.drop(columns=spread + delta), want.drop(columns=spread + delta))
+    np.testing.assert_allclose(got[spread].to_numpy(float), want[spread].to_numpy(float), rtol=0, atol=1e-5 * R.max())
+    bound = 1e-5 * np.sqrt(len(returns)) * (1 + np.nanmax(R / R_k))  # ΔR's norm: √n times one objective's bound
+    np.testing.assert_allclose(got[delta].to_numpy(float), want[delta].to_numpy(float), rtol=0, atol=bound)
 
 
 @pytest.mark.parametrize("damage", ["truncate", "flip"])

@@ -22,10 +22,10 @@ collapsed seed widens its own pair, not the environment's prior).
 size: d = x̄ - ȳ has variance Var(x̄) + Ṽ_y / R, with Var(x̄) the larger of a random removal's variance Ṽ_y (a
 removal's own effect plus one seed's noise) and π_c's moderated seed variance over N, s̃_x² / N; Student's t
 with Welch-Satterthwaite degrees of freedom. A control played as a cluster (N = 1) meets exactly the
-exchangeable null, which is how :func:`real_nulls` checks the false alarms. The proxies' returns are heavier-tailed
-than the model's t (at the nominal 5% the test calls about a tenth of the real nulls beyond their controls), so
-the test's level is calibrated per environment on its own controls played as clusters (:func:`calibrate`): the 5%
-quantile of their p-values, never above 5%.
+exchangeable null, which is how :func:`trex_core.nulls.real_nulls` checks the false alarms. The proxies'
+returns are heavier-tailed than the model's t (at the nominal 5% the test calls more real nulls beyond their
+controls than 5%: the method page says how many), so the test's level is calibrated per environment on its own
+controls played as clusters (:func:`calibrate`): the 5% quantile of their p-values, never above 5%.
 
 **ΔR^i's own interval**: Var(ΔR^i) = s̃_x² / N + s̃_q² / N (π_c's and π_k's moderated seed variances), t with
 Welch-Satterthwaite degrees of freedom.
@@ -303,87 +303,6 @@ def decide(pairs_: pd.DataFrame, model: NullModel | None = None) -> pd.DataFrame
     model = fit(pairs_) if model is None else model
     judged = pd.DataFrame([judge(row, model) for _, row in pairs_.iterrows()], index=pairs_.index)
     return pd.concat([pairs_[["record", "env", "cell", "cluster", "objective", "size", "fraction"]], judged], axis=1)
-
-
-def real_nulls(pairs_: pd.DataFrame, level: float = LEVEL) -> pd.DataFrame:
-    """Every control played as a cluster against its pair's other controls, under the null model fitted without
-    it (its pair keeps the other R - 1 controls): one row per (pair, control) with the test's ``z``, ``dof`` and
-    ``p``; ``alpha``, the level :func:`calibrate` gives on the *other* records' nulls of its environment;
-    ``beyond nominal`` (p below 1 - level), ``beyond`` (p below alpha) and ``fires`` (beyond and ΔR^i's interval
-    excluding 0: what would be called up or down). A correct rule fires at most 1 - level of the time."""
-    rows = []
-    for idx, row in pairs_.iterrows():
-        y = np.asarray(row["y"], float)
-        if len(y) < 3:
-            continue
-        for j in range(len(y)):
-            held = pairs_.copy()
-            held.at[idx, "y"] = np.delete(y, j)
-            model = fit(held, calibrated=False)
-            played = {**row.to_dict(), "x": y[[j]], "y": np.delete(y, j)}
-            out = judge(played, model, level, alpha=1 - level)
-            rows.append(
-                {
-                    "record": row["record"],
-                    "env": row["env"],
-                    "cluster": row["cluster"],
-                    "objective": row["objective"],
-                    "fraction": row["fraction"],
-                    "control": j,
-                    **{k: out[k] for k in ("z", "dof", "p", "excludes zero")},
-                }
-            )
-    out = pd.DataFrame(rows)
-    # the calibrated level of each record's environment from the other records' nulls alone
-    out["alpha"] = [
-        calibrate(out[(out.env == r.env) & (out.record != r.record)], level).get(r.env, 1 - level)
-        for r in out[["env", "record"]].itertuples()
-    ]
-    out["beyond nominal"] = out.p < 1 - level
-    out["beyond"] = out.p < out.alpha
-    out["fires"] = out.beyond & out["excludes zero"]
-    return out
-
-
-def cluster_bootstrap(flags: pd.Series, groups: pd.Series, draws: int = 2000, seed: int = 0) -> tuple[float, float]:
-    """95% interval of the mean of ``flags`` resampling whole ``groups`` (attributions) with replacement."""
-    rng = np.random.default_rng(seed)
-    g = pd.DataFrame({"f": flags.astype(float).to_numpy(), "g": groups.to_numpy()}).groupby("g").f
-    sums, counts = g.sum().to_numpy(), g.count().to_numpy()
-    pick = rng.integers(0, len(sums), (draws, len(sums)))
-    rates = sums[pick].sum(1) / counts[pick].sum(1)
-    return float(np.percentile(rates, 2.5)), float(np.percentile(rates, 97.5))
-
-
-def power(
-    model: NullModel,
-    cell: str,
-    objective: int,
-    fraction: float,
-    effect: float,
-    n: int,
-    r: int,
-    reps: int,
-    seed: int = 0,
-) -> float:
-    """How often the full verdict calls ``up`` or ``down`` for a cluster whose ΔR^i is ``effect`` beyond random
-    removals of its size, by simulation at the fitted noise of ``cell`` and ``objective`` (the trend's variances
-    at ``fraction``; N seeds of π_c and of π_k, R controls)."""
-    rng = np.random.default_rng(seed)
-    s2 = {s: float(model.prior(cell, objective, s).s0(0.0 if s == "q" else fraction)) for s in SPREADS}
-    hits = 0
-    for _ in range(reps):
-        row = {
-            "env": cell.split("/")[0],
-            "cell": cell,
-            "objective": objective,
-            "fraction": fraction,
-            "x": effect + rng.normal(0, np.sqrt(s2["x"]), n),
-            "y": rng.normal(0, np.sqrt(s2["y"]), r),
-            "q": rng.normal(0, np.sqrt(s2["q"]), n),
-        }
-        hits += judge(row, model)["label"] in ("up", "down")
-    return hits / reps
 
 
 def _estimate(seed_means: np.ndarray):

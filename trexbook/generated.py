@@ -272,12 +272,11 @@ def recorded_attributions() -> str:
 
 def power_block() -> str:
     """The rule of :mod:`trex_core.findings` on the full profile's retrained records: its false alarms on the real
-    nulls (every control played as a cluster against the model fitted without it, at the level calibrated on the
-    other records, :func:`trex_core.findings.real_nulls`), with cluster-bootstrap intervals over the attributions;
-    its power by simulation at each cell's fitted noise (N = R = 3, the cell's median removed fraction, 400 draws,
-    seeded); the share of pairs it decides beside the cells' own rule (:mod:`trex_core.statistics`, the recorded
-    tables)."""
-    from trex_core import findings
+    nulls (:func:`trex_core.nulls.real_nulls`) with cluster-bootstrap intervals over the attributions, its power
+    by simulation at each cell's fitted noise (:func:`trex_core.nulls.power_grid`: N = R = 3, the cell's median
+    removed fraction, 400 draws, seeded), and the share of pairs it decides beside the cells' own rule (the
+    recorded tables, :func:`trexbook.records.recorded_table`)."""
+    from trex_core import findings, nulls
 
     from . import records
 
@@ -287,40 +286,38 @@ def power_block() -> str:
         return "Not yet: no attribution is recorded in the full profile.\n"
     pairs = findings.pairs(evs)
     model = findings.fit(pairs)
-    nulls = findings.real_nulls(pairs)
+    played = nulls.real_nulls(pairs)
     name = {e: envs.display_name(e) for e in pairs.env.unique()}
+    by = {"all": played.env.notna(), **{name[e]: played.env == e for e in name}}
+    rates = nulls.false_alarms(played, by | {"removals over half": played.fraction > 0.5})
 
-    def pct(flags, groups):
-        lo, hi = findings.cluster_bootstrap(flags, groups)
-        return f"{flags.mean():.1%} [{lo:.1%}, {hi:.1%}]"
+    def pct(r, col):
+        return f"{r[col]:.1%} [{r[col + ' lo']:.1%}, {r[col + ' hi']:.1%}]"
 
-    rows = []
-    for label, g in [("all", nulls), *[(name[e], g) for e, g in nulls.groupby("env")], ("removals over half", None)]:
-        g = nulls[nulls.fraction > 0.5] if g is None else g
-        rows.append(
-            {
-                "real nulls": label,
-                "controls": len(g),
-                "called up or down": pct(g.fires, g.record),
-                "beyond the controls": pct(g.beyond, g.record),
-                "beyond at the nominal 5%": pct(g["beyond nominal"], g.record),
-                "calibrated level": "" if label not in name.values() else f"{model.alpha(_env(name, label)):.3f}",
-            }
-        )
-    validation = pd.DataFrame(rows).to_markdown(index=False)
-    cols = {}
-    for (cell, i), g in pairs.groupby(["cell", "objective"]):
-        f = float(g.fraction.median())
-        col = {"median |c| / |D_k|": f"{f:.2f}"}
-        for effect in (0.0, 0.05, 0.10, 0.20):
-            p = findings.power(model, cell, i, f, effect, 3, 3, 400, seed=int(effect * 100) + i)
-            col["false alarms" if effect == 0 else f"power at {effect:.2f}"] = f"{p:.2f}"
-        cols[f"{_cell_name(cell)}, R^{i}"] = col
-    power = pd.DataFrame(cols).T.rename_axis("cell, objective").reset_index().to_markdown(index=False)
+    validation = pd.DataFrame(
+        {
+            "real nulls": r["nulls"],
+            "controls": r["controls"],
+            "called up or down": pct(r, "fires"),
+            "beyond the controls": pct(r, "beyond"),
+            "beyond at the nominal 5%": pct(r, "beyond nominal"),
+            "calibrated level": next((f"{model.alpha(e):.3f}" for e, n in name.items() if n == r["nulls"]), ""),
+        }
+        for r in rates.to_dict("records")
+    ).to_markdown(index=False)
+    grid = nulls.power_grid(pairs, model)
+    power = pd.DataFrame(
+        {
+            "cell, objective": f"{_cell_name(r['cell'])}, R^{r['objective']}",
+            "median |c| / |D_k|": f"{r['fraction']:.2f}",
+            **{("false alarms" if e == 0 else f"power at {e:.2f}"): f"{r[e]:.2f}" for e in (0.0, 0.05, 0.10, 0.20)},
+        }
+        for r in grid.to_dict("records")
+    ).to_markdown(index=False)
     judged = findings.decide(pairs, model)
     own = []
     for rec, g in judged.groupby("record"):
-        t = records._table(records.RECORDS / "full" / rec / "table.json").set_index("policy")
+        t = records.recorded_table("full", rec).set_index("policy")
         own += [t.loc[f"c{r.cluster}", f"dR{r.objective} verdict"] for r in g.itertuples()]
     judged["own"] = own
     two = judged[judged.objective.groupby(judged.record).transform("max") == 2]
@@ -332,10 +329,6 @@ def power_block() -> str:
         f"{two.own.isin(findings.DECIDED).mean():.0%} of them."
     )
     return f"{validation}\n\n{power}\n\n{share}\n"
-
-
-def _env(name: dict, label: str) -> str:
-    return next(e for e, n in name.items() if n == label)
 
 
 def _cell_name(cell: str) -> str:

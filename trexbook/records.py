@@ -187,6 +187,13 @@ def judged(profile: str, method: str) -> dict[str, pd.DataFrame]:
     return {rec: g for rec, g in out.groupby("record")}
 
 
+def recorded_table(profile: str, record: str) -> pd.DataFrame:
+    """The table the cell ``record`` (a path under ``records/<profile>``) wrote when it was computed: its
+    verdicts are the cells' own rule's of that time (:mod:`trex_core.statistics`, each pair against its own
+    controls), which the pages set beside the rule computed on read (:func:`load`)."""
+    return _table(RECORDS / profile / record / "table.json")
+
+
 def _table(path: Path) -> pd.DataFrame:
     """A recorded table as it was built: its values as JSON has them and its columns' dtypes (CSV loses which
     columns are text, which are flags, and which cells are empty rather than missing)."""
