@@ -57,6 +57,7 @@ VERSIONS = {
     "clustering": 1,
     "evaluation": 1,
     "policies": 2,  # 2: one conditioning for every proxy of a cell, seed replicates and controls
+    "policies-common": 1,  # the same proxies trained with common random numbers (CellConfig.coupling)
     "warm-start": 1,  # π_c and the controls fine-tuned from π_k (CellConfig.proxy_method)
     "attribution": 3,  # 2: intervals and the random-removal control; 3: per-objective verdicts, the control as a null
 }
@@ -65,6 +66,7 @@ VERSIONS = {
 #: digest instead)
 RECIPE_VERSIONS = {
     "behaviour": 1,  # the behaviour policy (its budget, where it can be trained on, is not in the key)
+    "behaviour_map": 1,  # its front and the map from ω to the behaviour it plays (trex_core.experts.targets)
     "dataset": 1,  # the D4MORL-layout dataset the behaviour policy collects
     "modt": 1,  # the expert MODT(P) trained on it
     "dagger": 1,  # its DAgger rounds (trex_core.experts.dagger)

@@ -24,15 +24,15 @@ from pathlib import Path
 import numpy as np
 from tqdm import tqdm
 
-from .. import artifacts, cache, envs
+from .. import artifacts, cache, envs, paper
 from ..behaviour import BehaviourConfig, collector
 from ..behaviour import train as train_behaviour
 from ..modt import MODT
-from ..sampling import FunctionActor, probe_preferences, rollout, simplex_grid
+from ..sampling import FunctionActor, SampleConfig, probe_preferences, rollout, simplex_grid
 from ..seeding import STRIDE, seeds
 from ..training import TrainConfig, train
-from . import d4morl, dagger
-from .evaluation import evaluate_behaviour, evaluate_expert, hypervolume, objectives, reference_point
+from . import d4morl, dagger, targets
+from .evaluation import evaluate_behaviour, evaluate_expert, hypervolume, objectives, reference_point, sampling_falls
 
 
 def _modt() -> TrainConfig:
@@ -86,6 +86,14 @@ class ExpertConfig:
     round whose checkpoint selection ranked highest (``modt.select`` on the selection preferences, the same
     preferences and episodes in every round, so the scores compare; ties go to the later round). Rounds go on from
     the last round either way (:mod:`.dagger`)."""
+    behaviour_map: str = field(default="", metadata=artifacts.ADDED_LATER)
+    """Which behaviour the expert plays at ω (:mod:`.targets`): ``""``, the behaviour policy's at ω itself (as
+    before the option existed); ``"paper"``, the behaviour of the body's front nearest the paper's expert at each of
+    the paper's preferences, linear in w_1 between them (the paper's environments, two objectives)."""
+    map_points: int = field(default=41, metadata=artifacts.ADDED_LATER)
+    """With ``behaviour_map``: evenly spaced preferences on which the behaviour policy's front is evaluated."""
+    map_episodes: int = field(default=3, metadata=artifacts.ADDED_LATER)
+    """With ``behaviour_map``: deterministic episodes per preference of that front."""
     eval_points: int = 11
     """Evenly spaced preferences of the evaluation (plus the paper's three)."""
     eval_episodes: int = 5
@@ -115,6 +123,18 @@ class ExpertConfig:
             )
         if self.select_points == 1 or self.select_points < 0:
             raise ValueError(f"select_points={self.select_points}: expected 0 (the probe preferences) or at least 2")
+        if self.behaviour_map not in targets.RULES:
+            raise ValueError(f"behaviour_map={self.behaviour_map!r}: expected one of {targets.RULES}")
+        if self.behaviour_map and (envs.short_name(self.env) not in paper.ENVS or envs.spec(self.env).n_obj != 2):
+            raise ValueError(
+                f"behaviour_map={self.behaviour_map!r} with env={self.env!r}: expected one of the paper's "
+                f"two-objective environments {paper.ENVS} (the rule reads the paper's expert returns)"
+            )
+        if self.behaviour_map and (self.map_points < 3 or self.map_episodes < 1):
+            raise ValueError(
+                f"map_points={self.map_points}, map_episodes={self.map_episodes}: expected at least 3 points "
+                "and 1 episode"
+            )
         if isinstance(self.behaviour, dict):
             self.behaviour = BehaviourConfig(**self.behaviour)
         if isinstance(self.modt, dict):
@@ -182,6 +202,28 @@ def default_config(env: str) -> ExpertConfig:
     return ExpertConfig(env=env, behaviour=behaviour, modt=replace(_modt(), **recipe.pop("modt", {})), **recipe)
 
 
+def _mapped(behaviour, cfg: ExpertConfig, workdir: Path) -> tuple[targets.Mapped, dict]:
+    """The behaviour policy under ``cfg.behaviour_map`` (:mod:`.targets`), its front evaluated once (stage
+    ``behaviour_map/``, keyed by the behaviour's key and the front's settings); the map and the front as the card
+    keeps them."""
+    st = cache.Stage(workdir, "behaviour_map", cfg.behaviour.key(), cfg.behaviour_map, cfg.map_points, cfg.map_episodes)
+
+    def evaluate() -> dict:
+        t0 = time.time()
+        front = evaluate_behaviour(behaviour, replace(cfg, eval_points=cfg.map_points, eval_episodes=cfg.map_episodes))
+        pmap, anchors = targets.paper_map(front, cfg.env)
+        return {
+            "rule": cfg.behaviour_map,
+            "map": asdict(pmap),
+            "anchors": anchors.to_dict(orient="records"),
+            "front": front.to_dict(orient="records"),
+            "wall_s": time.time() - t0,
+        }
+
+    mapping = st.item("map.json", artifacts.load_json, evaluate, artifacts.save_json)
+    return targets.Mapped(behaviour, targets.PreferenceMap(**mapping["map"])), mapping
+
+
 def collect_dataset(policy, cfg: ExpertConfig) -> list[dict]:
     """Roll the (stochastic) behaviour policy out at ω ~ Uniform(simplex); the trajectories in the D4MORL layout."""
     import torch
@@ -220,7 +262,11 @@ def train_expert(
         behaviour = train_behaviour(cfg.behaviour, workdir, jobs)
         blog = artifacts.load_json(workdir / "behaviour" / "behaviour.json")
         wall["behaviour_s"] = blog["wall_s"]
-        ds = cache.Stage(workdir, "dataset", cfg.behaviour.key(), cfg.n_trajectories, cfg.T, cfg.dataset_seed)
+        mapped = []
+        if cfg.behaviour_map:
+            behaviour, mapping = _mapped(behaviour, cfg, workdir)
+            mapped = [mapping["map"]]
+        ds = cache.Stage(workdir, "dataset", cfg.behaviour.key(), cfg.n_trajectories, cfg.T, cfg.dataset_seed, *mapped)
 
         def collect() -> dict:
             t0 = time.time()
@@ -260,6 +306,8 @@ def train_expert(
         wall["dagger_s"] = sum(r["train_wall_s"] for r in rounds)
     table = evaluate_expert(model, cfg, progress)
     table.to_csv(workdir / "evaluation.csv", index=False)
+    falls = sampling_falls(model, cfg.env, replace(SampleConfig(), T=cfg.T))
+    falls.to_csv(workdir / "sampling_falls.csv", index=False)
     front = table[~table.paper][objectives(table)].values
     ref = reference_point(cfg.env, front)
     first = seeds("dataset", cfg.dataset_seed)
@@ -299,7 +347,10 @@ def train_expert(
         "hypervolume": {"expert": hypervolume(front, ref)},
         "hypervolume_reference": [float(x) for x in ref],
         "evaluation": table.to_dict(orient="records"),
+        "sampling_falls": falls.to_dict(orient="records"),
     }
+    if cfg.behaviour_map and dataset is None:
+        info["behaviour_map"] = mapping
     if behaviour is not None:
         btable = evaluate_behaviour(behaviour, cfg)
         btable.to_csv(workdir / "behaviour_evaluation.csv", index=False)
