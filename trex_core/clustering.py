@@ -16,6 +16,8 @@ from sklearn.cluster import KMeans
 from sklearn.decomposition import PCA
 from sklearn.metrics import silhouette_score
 
+from . import checks
+
 
 @dataclass
 class ClusterConfig:
@@ -31,6 +33,18 @@ class ClusterConfig:
     """Seed of K-means and of the silhouette sample."""
     silhouette_sample: int = 5000
     """At most this many points score the silhouette (it is quadratic in S)."""
+
+    def check(self, prefix: str = "cluster.") -> None:
+        """Every setting in its range (:mod:`trex_core.checks`); k_min <= k_max is :func:`check_config`'s."""
+        checks.fields(
+            self,
+            prefix,
+            k_min=checks.at_least(2),
+            k_max=checks.at_least(2),
+            n_init=checks.at_least(1),
+            random_state=checks.SEED,
+            silhouette_sample=checks.at_least(2),
+        )
 
 
 @dataclass

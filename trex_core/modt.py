@@ -22,6 +22,8 @@ import torch
 import torch.nn as nn
 import torch.nn.functional as F
 
+from . import checks
+
 
 @dataclass(kw_only=True)
 class Size:
@@ -39,6 +41,15 @@ class Size:
     """K: timesteps of history the transformer sees."""
     dropout: float = 0.1
     """Dropout in embeddings, attention and MLP."""
+
+    def check_size(self, prefix: str = "", **rules) -> None:
+        """Check the size fields and ``rules`` for the config's other fields (:func:`trex_core.checks.fields`),
+        then that n_head divides n_embd (each head takes n_embd / n_head of the width)."""
+        one = checks.at_least(1)
+        size = dict(n_layer=one, n_embd=one, n_head=one, context=one, dropout=checks.within(0, 1, open_hi=True))
+        checks.fields(self, prefix, **size, **rules)
+        if self.n_embd % self.n_head:
+            raise ValueError(f"{prefix}n_head={self.n_head}: expected a divisor of {prefix}n_embd={self.n_embd}")
 
     def size(self) -> dict:
         """The size fields alone (to build a :class:`ModelConfig` from a trainer's config)."""

@@ -16,7 +16,7 @@ from typing import Protocol
 import numpy as np
 from tqdm import tqdm
 
-from . import envs, seeding
+from . import checks, envs, seeding
 
 
 @dataclass
@@ -31,6 +31,12 @@ class SampleConfig:
     """Maximum episode length."""
     seed: int = 0
     """Episode j is reset with seed + j (:func:`trex_core.seeding.episode_seeds`); the ε draws use seed as well."""
+
+    def check(self, prefix: str = "sample.") -> None:
+        """Every setting in its range (:mod:`trex_core.checks`), named ``prefix + field``."""
+        checks.fields(
+            self, prefix, m=checks.at_least(1), epsilon=checks.within(0, 1), T=checks.at_least(1), seed=checks.SEED
+        )
 
 
 @dataclass
@@ -92,6 +98,8 @@ def check_preference(w, n_obj: int) -> np.ndarray:
     w = np.asarray(w, dtype=np.float64).ravel()
     if w.shape != (n_obj,):
         raise ValueError(f"preference {w.tolist()} has {w.size} entries; expected {n_obj} (one per objective)")
+    if not np.isfinite(w).all():
+        raise ValueError(f"preference {w.tolist()} has a non-finite entry; expected finite entries >= 0 summing to 1")
     if (w < 0).any():
         raise ValueError(f"preference {w.tolist()} has negative entries; expected entries >= 0")
     if abs(w.sum() - 1) > 1e-6:

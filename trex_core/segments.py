@@ -11,6 +11,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from . import checks
 from .sampling import Episodes
 
 
@@ -22,6 +23,10 @@ class SegmentConfig:
     """Length of a sub-trajectory."""
     alpha: int = 5
     """Overlap of consecutive sub-trajectories (stride l - alpha)."""
+
+    def check(self, prefix: str = "segment.") -> None:
+        """Every setting in its range (:mod:`trex_core.checks`); l > alpha and l <= T are :func:`check_config`'s."""
+        checks.fields(self, prefix, l=checks.at_least(1), alpha=checks.at_least(0))
 
 
 @dataclass

@@ -25,7 +25,7 @@ import numpy as np
 import torch
 from tqdm import tqdm
 
-from . import artifacts, envs, seeding
+from . import artifacts, checks, envs, seeding
 from .evaluation import evaluate
 from .modt import MODT, ModelConfig, Size, safe_std
 from .sampling import Episodes
@@ -73,6 +73,23 @@ class TrainConfig(Size):
             raise ValueError(f"lr_final={self.lr_final}: expected a fraction of lr in (0, 1]")
         if self.select not in SELECT:
             raise ValueError(f"select={self.select!r}: expected one of {SELECT}")
+
+    def check(self, prefix: str = "proxy.") -> None:
+        """Every setting in its range (:mod:`trex_core.checks`), named ``prefix + field``."""
+        self.check_size(
+            prefix,
+            lr=checks.positive(),
+            weight_decay=checks.at_least(0),
+            warmup=checks.at_least(0),
+            batch=checks.at_least(1),
+            steps=checks.at_least(1),
+            eval_every=checks.at_least(0),
+            select_episodes=checks.at_least(1),
+            select_seed=checks.SEED,
+            seed=checks.SEED,
+            lr_final=checks.within(0, 1, open_lo=True),
+            select=checks.one_of(*SELECT),
+        )
 
 
 @dataclass
@@ -225,6 +242,34 @@ def _windows(data: Trajectories, W: int, rng: np.random.Generator, batch: int):
     return t(data.obs), t(data.actions), t(data.rtg), t(data.timesteps).long(), w, t(data.targets)
 
 
+def _common_windows(data: Trajectories, W: int, seed: int, step: int, batch: int, keep: np.ndarray):
+    """The windows of gradient step ``step`` from the stream common to every proxy of training seed ``seed``
+    (common random numbers): ``batch`` candidates (a row and a start, drawn as :func:`_windows` draws them from all
+    of ``data``) from the step's own generator; a candidate in a removed row (``keep`` False) is replaced, in
+    order, by the next kept candidate of the same stream. So every kept candidate sits in the same batch
+    position for π_k and for each π_c or control of the seed (and meets the same dropout mask), while each
+    position is still an independent draw from the kept rows alone, weighted as :func:`_windows` weighs them:
+    each proxy's training data is distributed as training on its own data (rejection sampling)."""
+    weights = np.maximum(data.lengths - W + 1, 0).astype(np.float64) * keep
+    if weights.sum() == 0:
+        raise ValueError(f"no kept row is at least {W} steps long ({int(keep.sum())} kept of {len(keep)})")
+    full = np.maximum(data.lengths - W + 1, 0).astype(np.float64)
+    p = full / full.sum()
+    rng = seeding.generator("windows", seed, step)
+    i, u = rng.choice(len(p), size=batch, p=p), rng.random(batch)
+    missing = ~keep[i]
+    while missing.any():
+        j, v = rng.choice(len(p), size=int(missing.sum()), p=p), rng.random(int(missing.sum()))
+        ok = keep[j]
+        at = np.flatnonzero(missing)[: int(ok.sum())]
+        i[at], u[at], missing[at] = j[ok], v[ok], False
+    s = (u * full[i]).astype(np.int64)
+    idx = s[:, None] + np.arange(W)
+    t = lambda a: torch.as_tensor(a[i[:, None], idx])  # noqa: E731
+    w = torch.as_tensor(data.preference[i])
+    return t(data.obs), t(data.actions), t(data.rtg), t(data.timesteps).long(), w, t(data.targets)
+
+
 def train(
     data: Trajectories,
     env: str,
@@ -237,6 +282,7 @@ def train(
     progress: bool = True,
     conditioning: Conditioning | None = None,
     init: dict | None = None,
+    keep: np.ndarray | None = None,
 ) -> tuple[MODT, dict]:
     """Behaviour-clone MODT(P) on ``data``; returns the selected model and a training log.
 
@@ -246,7 +292,10 @@ def train(
     ``save_every_s`` seconds and a run with the same configuration continues
     from it (another configuration is an error). ``conditioning``: the state normalisation and target-return
     regression to use (default: fitted on ``data``). ``init``: a state dict to start from instead of a fresh
-    initialisation (a warm-started proxy: :mod:`trex_core.proxies`).
+    initialisation (a warm-started proxy: :mod:`trex_core.proxies`). ``keep`` (a bool per row of ``data``): train
+    on the kept rows with the window stream common to every proxy of ``cfg.seed`` (:func:`_common_windows`), so
+    that proxies trained on parts of one ``data`` share their batches where their data agree; None: windows
+    from ``data``'s own stream.
     """
     spec = envs.spec(env)
     W = min(cfg.context, int(data.lengths.max()))
@@ -306,7 +355,10 @@ def train(
     bar = tqdm(total=cfg.steps, initial=step, desc=desc, leave=False, disable=not progress)
     while step < cfg.steps:
         model.train()
-        s, a, g, ts, w, target = _windows(data, W, rng, cfg.batch)
+        if keep is None:
+            s, a, g, ts, w, target = _windows(data, W, rng, cfg.batch)
+        else:
+            s, a, g, ts, w, target = _common_windows(data, W, cfg.seed, step, cfg.batch, keep)
         loss = torch.mean((model(s, a, g, ts, w) - target) ** 2)
         opt.zero_grad(set_to_none=True)
         loss.backward()
