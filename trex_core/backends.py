@@ -43,16 +43,19 @@ def train_all(
     backend: str = "process",
     ray_address: str | None = None,
     init: dict[str, bytes] | None = None,
+    common: bool = False,
 ) -> tuple[dict[str, MODT], dict[str, Returns]]:
     """Train (or load) every job, ``workers`` at a time; returns the models and their report returns by name.
 
     ``init`` ({job name: checkpoint bytes}): warm starts, each job from its checkpoint (π_k of the same seed,
-    :func:`trex_core.proxies.warm_start_of`), sent to the worker with the job."""
+    :func:`trex_core.proxies.warm_start_of`), sent to the worker with the job. ``common``: every job trains on
+    all of ``seg`` with its ``keep`` mask and the window stream of its seed (common random numbers,
+    :func:`trex_core.training.train`'s ``keep``), instead of on its subset alone."""
     if backend not in BACKENDS:
         raise ValueError(f"unknown backend {backend!r}; expected one of {BACKENDS}")
     args = [
-        (stage_dir, j.name, seg.subset(j.keep), env, w, seeded(p_cfg, j.replicate), T, report, conditioning)
-        + ((init[j.name],) if init is not None else ())
+        (stage_dir, j.name, seg if common else seg.subset(j.keep), env, w, seeded(p_cfg, j.replicate), T, report)
+        + (conditioning, init[j.name] if init is not None else None, j.keep if common else None)
         for j in jobs
     ]
     bar = tqdm(total=len(jobs), desc="proxies (pi_k, pi_c, controls)", disable=not progress)
@@ -114,10 +117,22 @@ def _train_ray(args: list, stage: cache.Stage, workers: int, address: str | None
 
 
 def _train_one(
-    stage_dir, name, seg: Segments, env, w, p_cfg: TrainConfig, T, report, conditioning, init=None, progress=False
+    stage_dir,
+    name,
+    seg: Segments,
+    env,
+    w,
+    p_cfg: TrainConfig,
+    T,
+    report,
+    conditioning,
+    init=None,
+    keep=None,
+    progress=False,
 ) -> None:
     """Train one proxy unless its checkpoint is cached, then evaluate it on the report seeds (a worker's job);
-    ``init``: the bytes of a checkpoint to start from (a warm start)."""
+    ``init``: the bytes of a checkpoint to start from (a warm start); ``keep``: train on those rows of ``seg``
+    with the common window stream."""
     stage, best = cache.Stage.at(stage_dir), {}
     start = torch.load(io.BytesIO(init), map_location="cpu", weights_only=True)["model"] if init else None
 
@@ -134,6 +149,7 @@ def _train_one(
             progress=progress,
             conditioning=conditioning,
             init=start,
+            keep=keep,
         )
         artifacts.save_json(stage.path(f"{name}.json"), log)
         best["step"] = log["best_step"]

@@ -25,7 +25,8 @@ from .modt import MODT
 def models(cell) -> dict[str, MODT]:
     """Every proxy of a finished cell (:class:`trex_core.pipeline.CellResult`), by item name, from its caches (the
     warm-started ones where the cell was attributed with warm starts)."""
-    stages = ["policies"] + (["warm-start"] if cell.config.proxy_method == "warm-start" else [])
+    first = "policies-common" if getattr(cell.config, "coupling", "independent") == "common" else "policies"
+    stages = [first] + (["warm-start"] if cell.config.proxy_method == "warm-start" else [])
     out = {}
     for stage in stages:
         for name in cell.returns:

@@ -25,6 +25,7 @@ from . import (
     attribution,
     backends,
     cache,
+    checks,
     clustering,
     encoding,
     envs,
@@ -84,6 +85,12 @@ class CellConfig:
     steps; :mod:`trex_core.proxies`)."""
     warm_fraction: float = 0.4
     """Fine-tuning steps of a warm-started π_c or control, as a fraction of the proxy's steps."""
+    coupling: str = field(default="independent", metadata=artifacts.ADDED_LATER)
+    """How the proxies of one training seed draw their batches: 'independent' (each from its own data's stream,
+    as the paper and every record before the option); 'common' (common random numbers: π_k, every π_c and every
+    control of seed s share one window stream, a removal taking its windows out of it, so their returns' noise is
+    shared and cancels in ΔR^i; :func:`trex_core.training._common_windows`). 'common' retrains every proxy (its
+    own stage, ``policies-common``)."""
 
     @property
     def warm_steps(self) -> int:
@@ -122,30 +129,42 @@ class CellConfig:
         return Path(self.runs) / envs.short_name(self.spec) / pref / f"seed{self.seed}"
 
     def validate(self) -> dict:
-        """Check every setting before any work starts; returns the environment resolved once (:class:`envs.EnvSpec`)."""
+        """Check every setting before any work starts (:mod:`trex_core.checks`: each settings dataclass's
+        ``check``, named as ``sample.epsilon``, ``proxy.steps``, ..., then the combinations); returns the
+        environment resolved once (:class:`envs.EnvSpec`)."""
+        checks.fields(
+            self,
+            "",
+            seed=checks.SEED,
+            report_episodes=checks.at_least(1),
+            proxy_seeds=checks.at_least(1),
+            controls=checks.at_least(0),
+            warm_fraction=checks.within(0, 1, open_lo=True),
+            report_seed=checks.SEED,
+            min_train_segments=checks.at_least(1),
+            encoder=checks.one_of(*sorted(ENCODERS)),
+            proxy_method=checks.one_of(*proxies.METHODS),
+            coupling=checks.one_of(*COUPLINGS),
+        )
+        if self.coupling != "independent" and self.proxy_method != "retrain":
+            raise ValueError(
+                f"coupling={self.coupling!r} with proxy_method={self.proxy_method!r}: expected proxy_method='retrain' "
+                "(a warm start already couples π_c to π_k through its weights)"
+            )
+        for name in NESTED:
+            getattr(self, name).check(f"{name}.")
         spec = self.spec
         sampling.check_preference(self.preference, spec.n_obj)
         segments.check_config(self.segment, self.sample.T)
-        if self.encoder not in ENCODERS:
-            raise ValueError(f"unknown encoder {self.encoder!r}; expected one of {sorted(ENCODERS)}")
         n_max = self.sample.m * ((self.sample.T - self.segment.l) // (self.segment.l - self.segment.alpha) + 1)
         clustering.check_config(self.cluster, n_max)
-        if self.proxy_method not in proxies.METHODS or not 0 < self.warm_fraction <= 1:
-            raise ValueError(
-                f"proxy_method={self.proxy_method!r}, warm_fraction={self.warm_fraction}; expected one of "
-                f"{proxies.METHODS} and 0 < warm_fraction <= 1"
-            )
-        if self.report_episodes < 1:
-            raise ValueError(f"report_episodes={self.report_episodes}; expected at least 1")
-        if self.proxy_seeds < 1 or self.controls < 0:
-            raise ValueError(
-                f"proxy_seeds={self.proxy_seeds}, controls={self.controls}; expected proxy_seeds >= 1 and controls >= 0"
-            )
         seeding.check_disjoint(seeding.cell_ranges(self))
         return spec
 
 
 ENCODERS = {"transformer", "features"}
+#: how the proxies of one seed draw their batches (:attr:`CellConfig.coupling`)
+COUPLINGS = ("independent", "common")
 #: the nested settings of a cell, by the prefix of their names in :func:`resolved`
 NESTED = ("sample", "segment", "cluster", "proxy")
 
@@ -270,7 +289,9 @@ def run_cell(
     returns = {"expert": ev.arrays("expert.npz", Returns, evaluate_expert)}
     p_cfg = TrainConfig(**{**asdict(cfg.proxy), "seed": seeding.derive("cell", cfg.proxy.seed, cfg.seed)})
     jobs, skipped = proxies.plan(cl.labels, cfg.proxy_seeds, cfg.controls, cfg.seed, cfg.min_train_segments)
-    po = cache.Stage(root, "policies", cs.key, p_cfg, report, cfg.min_train_segments, readonly=readonly)
+    common = cfg.coupling == "common"
+    stage_name = "policies-common" if common else "policies"
+    po = cache.Stage(root, stage_name, cs.key, p_cfg, report, cfg.min_train_segments, readonly=readonly)
     conditioning = training.Conditioning.fit(training.Trajectories.from_segments(seg))  # shared by every proxy
 
     def run(jobs_, stage, p_cfg_, init):
@@ -289,11 +310,12 @@ def run_cell(
             backend,
             ray_address,
             init,
+            common,
         )
 
     warm = cfg.proxy_method == "warm-start"
     first = [j for j in jobs if j.policy == "original"] if warm else jobs  # retraining: every proxy from scratch
-    models, proxy_returns = _proxies(first, po, "policies", p_cfg, None, timings, readonly, run)
+    models, proxy_returns = _proxies(first, po, stage_name, p_cfg, None, timings, readonly, run)
     if warm:  # π_c and the controls from π_k of the same seed
         ws = cache.Stage(root, "warm-start", po.key, cfg.warm_steps, readonly=readonly)
         rest = [j for j in jobs if j.policy != "original"]
@@ -321,22 +343,33 @@ def run_cell(
     ]
     df = pd.concat([df, pd.DataFrame(skipped_rows)], ignore_index=True) if skipped_rows else df
     if readonly:
-        timings = _own(artifacts.load_json(root / "timings.json"), warm)
+        timings = _own(artifacts.load_json(root / "timings.json"), cfg)
         return CellResult(cfg, episodes, seg, emb, cl, returns, df, timings, skipped, root)
-    _csv(df, root / "attribution" / ("table.csv" if cfg.proxy_method == "retrain" else f"table-{cfg.proxy_method}.csv"))
+    _csv(df, root / "attribution" / table_name(cfg))
     timings["attribution"] = time.time() - t0
     try:  # every stage keeps the wall time of its last computation
         timings = {**artifacts.load_json(root / "timings.json"), **timings}
     except artifacts.ArtifactError:
         pass
     artifacts.save_json(root / "timings.json", timings)
-    return CellResult(cfg, episodes, seg, emb, cl, returns, df, _own(timings, warm), skipped, root)
+    return CellResult(cfg, episodes, seg, emb, cl, returns, df, _own(timings, cfg), skipped, root)
 
 
-def _own(timings: dict[str, float], warm: bool) -> dict[str, float]:
-    """A cell's stage times without the other proxy method's: both methods share the cell's folder and its
-    ``timings.json``, so a retrained cell leaves out the ``warm-start`` stage that a validation run added."""
-    return timings if warm else {k: v for k, v in timings.items() if k != "warm-start"}
+def table_name(cfg: CellConfig) -> str:
+    """The attribution table's file of a cell: ``table.csv`` for retrained independent proxies, else named after
+    the proxy method (``table-warm-start.csv``) or the coupling (``table-common.csv``)."""
+    if cfg.proxy_method != "retrain":
+        return f"table-{cfg.proxy_method}.csv"
+    return "table.csv" if cfg.coupling == "independent" else f"table-{cfg.coupling}.csv"
+
+
+def _own(timings: dict[str, float], cfg: CellConfig) -> dict[str, float]:
+    """A cell's stage times without the other designs': every proxy method and coupling shares the cell's folder
+    and its ``timings.json``, so a retrained cell leaves out the ``warm-start`` stage that a validation run added,
+    and each coupling the other's proxies."""
+    other = {"policies" if cfg.coupling == "common" else "policies-common"}
+    other |= set() if cfg.proxy_method == "warm-start" else {"warm-start"}
+    return {k: v for k, v in timings.items() if k not in other}
 
 
 def _proxies(jobs, stage, name, p_cfg, init, timings, readonly, run):

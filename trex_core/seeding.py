@@ -73,7 +73,7 @@ DERIVED = {
     "alone": lambda base, reset: base * 100_003 + reset,
 }
 #: generators seeded with a list: purpose -> how many integers it takes
-GENERATORS = {"resumed": 2, "control": 3, "power": 2, "dagger": 2, "dagger boundary": 2}
+GENERATORS = {"resumed": 2, "control": 3, "power": 2, "dagger": 2, "dagger boundary": 2, "windows": 2}
 
 
 def derive(purpose: str, base: int, index: int) -> int:

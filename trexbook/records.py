@@ -71,8 +71,9 @@ class CellRecord:
 
 def label(cfg: CellConfig) -> str:
     """The record's folder name for the proxy method and the amount of evidence: ``retrain-N3-R3``,
-    ``warm-start0.4-N3-R8``."""
+    ``warm-start0.4-N3-R8``, ``retrain-common-N3-R3`` (common random numbers)."""
     method = cfg.proxy_method + (f"{cfg.warm_fraction:g}" if cfg.proxy_method == "warm-start" else "")
+    method += "" if cfg.coupling == "independent" else f"-{cfg.coupling}"
     return f"{method}-N{cfg.proxy_seeds}-R{cfg.controls}"
 
 
@@ -269,8 +270,12 @@ def main(argv=None) -> int:
     p.add_argument("--proxy-method", default=None, help="retrain or warm-start (default: the profile's)")
     p.add_argument("--proxy-seeds", type=int, default=None, help="N (default: the profile's)")
     p.add_argument("--controls", type=int, default=None, help="R (default: the profile's)")
+    p.add_argument(
+        "--coupling", default=None, help="independent or common (common random numbers; default: the profile's)"
+    )
     a = p.parse_args(argv)
     given = {"proxy_method": a.proxy_method, "proxy_seeds": a.proxy_seeds, "controls": a.controls}
+    given["coupling"] = a.coupling
     cfg = replace(
         cell_config(a.env, a.preference, a.profile, a.seed), **{k: v for k, v in given.items() if v is not None}
     )
