@@ -79,3 +79,14 @@ def test_a_coupled_cell_keeps_its_own_proxies_beside_the_independent_ones(tmp_pa
 def test_coupling_is_for_retrained_proxies():
     with pytest.raises(ValueError, match="coupling='common' with proxy_method='warm-start'"):
         pipeline.CellConfig(coupling="common", proxy_method="warm-start").validate()
+
+
+def test_the_coupled_stage_stales_no_independent_record():
+    from trex_core import cache
+    from trexbook import records
+
+    indep = pipeline.CellConfig()
+    common = pipeline.CellConfig(coupling="common")
+    assert "policies-common" in cache.VERSIONS and "policies-common" not in cache.versions()
+    assert records.key(indep) == records.key(pipeline.CellConfig()) != records.key(common)
+    assert records.label(common) == "retrain-common-N3-R3" and records.label(indep) == "retrain-N3-R3"

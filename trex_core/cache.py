@@ -61,6 +61,16 @@ VERSIONS = {
     "warm-start": 1,  # π_c and the controls fine-tuned from π_k (CellConfig.proxy_method)
     "attribution": 3,  # 2: intervals and the random-removal control; 3: per-objective verdicts, the control as a null
 }
+#: stages added after cells were recorded: a record's or a notebook's key holds their versions only where it uses
+#: them (:func:`versions`), so adding one stales nothing that does not
+OPTIONAL = {"policies-common"}
+
+
+def versions(*used: str) -> dict[str, int]:
+    """:data:`VERSIONS` as keys hold them: every stage but the :data:`OPTIONAL` ones not in ``used``."""
+    return {k: v for k, v in VERSIONS.items() if k not in OPTIONAL or k in used}
+
+
 #: version of each stage of the expert recipe (:func:`trex_core.experts.train_expert`); apart from
 #: :data:`VERSIONS`, which the cells' records and the book's notebook keys hold (a cell's key holds its expert's
 #: digest instead)

@@ -146,7 +146,7 @@ def keys(profile: str | None = None) -> list[str]:
         settings = artifacts.key_repr(PROFILES[profile]), STABILITY[profile], SAMPLES[profile]
         # a cell's proxy may depend on its environment (proxies.PROXY); the other notebooks read every cell
         proxy = cell_config(params["env"], params["preference"], profile).proxy if "env" in params else proxies.PROXY
-        parts = params, *settings, artifacts.key_repr(proxy), notebook_id, experts_id, cache.VERSIONS
+        parts = params, *settings, artifacts.key_repr(proxy), notebook_id, experts_id, cache.versions()
         parts += () if template == "pla.ipynb" else (rule,)
         out.append(artifacts.digest(*parts, present) if template in PARTIAL_READERS else artifacts.digest(*parts))
     return out

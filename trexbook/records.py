@@ -82,7 +82,8 @@ def key(cfg: CellConfig) -> str:
     policy's name) and the stages' versions."""
     settings = {k: v for k, v in artifacts.key_dict(cfg).items() if k != "runs"}
     expert = cfg.policy or artifacts.file_digest(Path(cfg.expert) if cfg.expert else experts.default_path(cfg.env))
-    return artifacts.digest(settings, expert, cache.VERSIONS)
+    used = ["policies-common"] if cfg.coupling == "common" else []
+    return artifacts.digest(settings, expert, cache.versions(*used))
 
 
 def folder(cfg: CellConfig, profile: str) -> Path:

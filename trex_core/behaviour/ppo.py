@@ -156,6 +156,11 @@ class PPOConfig:
     scores 21% and 26% better at their own preferences; beside them the other members fall short by at most 5%,
     within their episodes' spread. Under :attr:`choice` "best" a beaten member never acts, so this matters with
     "nearest"."""
+    epsilon: float = field(default=0.0, metadata=artifacts.ADDED_LATER)
+    """Probability that a training step's action is replaced by a uniformly random one (the cells' ε-greedy
+    sampling of D_k, :class:`trex_core.sampling.SampleConfig`), as noise of the environment: the gait learnt
+    survives the sampling. Why: on HalfCheetah the fast run learnt without it flips in most of D_k's episodes (the
+    experts chapter's table of episodes under the sampling). 0: no noise, as before the option existed."""
     choice: str = field(default="best", metadata=artifacts.ADDED_LATER)
     """With ``grid``: which member acts at ω. "best": the member of best ω·(R_j/s) (the population's convex
     coverage set, as PGMORL's set is used). "nearest": the member trained at the grid preference ω_j nearest to ω
@@ -166,6 +171,8 @@ class PPOConfig:
     w3."""
 
     def __post_init__(self):
+        if not 0 <= self.epsilon <= 1:
+            raise ValueError(f"epsilon={self.epsilon}: expected a probability in [0, 1]")
         if (self.warm_steps or self.payoff_scale or self.improve) and not (self.grid and self.warm_start):
             raise ValueError(
                 f"warm_steps={self.warm_steps}, payoff_scale={self.payoff_scale}, improve={self.improve}: expected "
@@ -242,8 +249,11 @@ class PreferenceConditioned(gym.Wrapper):
     ``scale``: ω·(r/s), :attr:`PPOConfig.payoff_scale`). With ``terminate_unhealthy``, an episode also ends when
     the body is unhealthy (``unwrapped.is_healthy``), for training only."""
 
-    def __init__(self, env: gym.Env, seed=0, terminate_unhealthy: bool = True, preference=None, scale=None):
+    def __init__(
+        self, env: gym.Env, seed=0, terminate_unhealthy: bool = True, preference=None, scale=None, epsilon=0.0
+    ):
         super().__init__(env)
+        self.epsilon = float(epsilon)
         self.n_obj = env.unwrapped.reward_space.shape[0]
         self.scale = np.ones(self.n_obj) if scale is None else np.asarray(scale, np.float64)
         space = env.observation_space
@@ -262,6 +272,8 @@ class PreferenceConditioned(gym.Wrapper):
         return np.concatenate([obs, self.w]).astype(np.float32), info
 
     def step(self, action):
+        if self.epsilon and self.rng.random() < self.epsilon:  # ε-greedy noise (PPOConfig.epsilon)
+            action = self.rng.uniform(self.action_space.low, self.action_space.high).astype(np.float32)
         obs, r, terminated, truncated, info = self.env.step(action)
         if self.terminate_unhealthy and not self.env.unwrapped.is_healthy:
             terminated = True
@@ -488,7 +500,7 @@ def train_one(
     seed_everything(derive("resumed", seed, meta["step"]))
     make = [
         lambda i=i: PreferenceConditioned(
-            envs.make(env), [seed, meta["step"], i], s.terminate_unhealthy, preference, scale
+            envs.make(env), [seed, meta["step"], i], s.terminate_unhealthy, preference, scale, s.epsilon
         )
         for i in range(s.n_envs)
     ]

@@ -28,6 +28,8 @@ from .. import envs, paper
 
 #: the rules an :class:`~trex_core.experts.recipe.ExpertConfig` may name ("": none, the behaviour plays at ω)
 RULES = ("", "paper")
+#: an objective is "like the paper's" within this share of the paper's expert's return
+WITHIN = 0.15
 
 
 @dataclass
@@ -68,7 +70,8 @@ class Mapped:
 def paper_map(front: pd.DataFrame, env: str) -> tuple[PreferenceMap, pd.DataFrame]:
     """The rule of this module for ``env`` (one of the paper's two-objective environments) on ``front`` (an
     evaluation table: ``w1``, ``R1``, ``R2``); returns the map and one row per paper preference: ω's w_1, the
-    paper's expert's returns, the front's nearest point (its w_1, R1, R2) and the distance. Where the nearest
+    paper's expert's returns, the front's nearest point (its w_1, R1, R2), the distance, and ``reachable``: whether
+    any point of the front is within ±:data:`WITHIN` of the paper's expert on both objectives. Where the nearest
     points' w_1 would fall as ω's w_1 rises (the front is noisy where it is flat) the later anchor takes the
     earlier one's w_1, so g stays monotone; the table then says so (``monotone``: False)."""
     if envs.short_name(env) not in paper.ENVS:
@@ -92,6 +95,7 @@ def paper_map(front: pd.DataFrame, env: str) -> tuple[PreferenceMap, pd.DataFram
                 "front R1": float(R[j, 0]),
                 "front R2": float(R[j, 1]),
                 "distance": float(d[j]),
+                "reachable": bool((np.abs(R / target - 1) <= WITHIN).all(1).any()),
                 "monotone": bool(g >= last),
             }
         )
@@ -99,3 +103,27 @@ def paper_map(front: pd.DataFrame, env: str) -> tuple[PreferenceMap, pd.DataFram
     table = pd.DataFrame(rows)
     at = [0.0, *table.w1, 1.0]
     return PreferenceMap(at=at, to=[0.0, *table["behaviour w1"], 1.0]), table
+
+
+def against_paper(evaluation: pd.DataFrame, env: str) -> pd.DataFrame:
+    """An expert's returns at the paper's preferences (rows of an evaluation table) against the paper's expert:
+    per preference R^1, R^2, the paper's, each as a share of the paper's, and whether both are within ±
+    :data:`WITHIN` of it."""
+    t, rows = paper.table(env), []
+    for w in paper.PREFERENCES:
+        e = evaluation[np.isclose(evaluation.w1, w[0]) & np.isclose(evaluation.w2, w[1])].iloc[0]
+        p = t[(t.preference == paper.tag(w)) & (t.policy == "expert")].iloc[0]
+        share = [float(e[f"R{i}"] / p[f"R{i}"]) for i in (1, 2)]
+        rows.append(
+            {
+                "preference": paper.tag(w),
+                "R1": float(e.R1),
+                "R2": float(e.R2),
+                "paper R1": float(p.R1),
+                "paper R2": float(p.R2),
+                "R1 % of paper's": 100 * share[0],
+                "R2 % of paper's": 100 * share[1],
+                "within ±15%": all(abs(x - 1) <= WITHIN for x in share),
+            }
+        )
+    return pd.DataFrame(rows)
