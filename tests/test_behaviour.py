@@ -428,9 +428,10 @@ def test_a_ppo_populations_card_names_it():
     assert behaviour.collector(meta) == ppo_learner.POPULATION_COLLECTOR != ppo_learner.COLLECTOR
 
 
-def test_a_population_worker_stops_when_the_run_that_started_it_is_stopped(tmp_path):
+def test_a_worker_stops_when_the_run_that_started_it_is_stopped(tmp_path):
     """A run stopped by a signal to its own process (``kill``, not Ctrl-C, which reaches the workers too) must not
-    leave its workers training on: the resumed run would train the same members in the same folders."""
+    leave its workers training on: the resumed run would train the same members (or proxies: the cells' workers
+    start with the same set-up, backends.worker_init) in the same folders."""
     import os
     import subprocess
     import sys
@@ -440,12 +441,12 @@ def test_a_population_worker_stops_when_the_run_that_started_it_is_stopped(tmp_p
     script.write_text(
         "import multiprocessing as mp, os, sys, time\n"
         "from concurrent.futures import ProcessPoolExecutor\n"
-        "from trex_core.behaviour import ppo\n"
+        "from trex_core import backends\n"
         "def task(path):\n"
         "    open(path, 'w').write(str(os.getpid()))\n"
         "    time.sleep(600)\n"
         "if __name__ == '__main__':\n"
-        "    pool = ProcessPoolExecutor(1, mp_context=mp.get_context('spawn'), initializer=ppo._worker,\n"
+        "    pool = ProcessPoolExecutor(1, mp_context=mp.get_context('spawn'), initializer=backends.worker_init,\n"
         "                               initargs=(os.getpid(),))\n"
         "    pool.submit(task, sys.argv[1])\n"
         "    time.sleep(600)\n"

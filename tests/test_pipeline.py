@@ -113,7 +113,7 @@ def test_small_cluster_is_reported(tmp_path, tiny_expert):
         ({"segment": SegmentConfig(l=50, alpha=5)}, "l=50 > episode length T=40"),
         ({"cluster": ClusterConfig(k_min=5, k_max=3)}, "empty"),
         ({"cluster": ClusterConfig(k_min=2, k_max=40)}, "only 12 sub-trajectories"),
-        ({"encoder": "lstm"}, "unknown encoder"),
+        ({"encoder": "lstm"}, "encoder='lstm': expected one of"),
     ],
 )
 def test_bad_input_fails_before_work(tmp_path, tiny_expert, kw, msg):
@@ -370,3 +370,47 @@ def test_warm_started_proxies_start_from_pi_k_of_their_seed_and_keep_the_retrain
         assert "warm-start" not in retrained.timings and "policies" in retrained.timings
     with pytest.raises(ValueError, match="proxy_method='refit'"):
         pipeline.run_cell(dataclasses.replace(cfg, proxy_method="refit"), progress=False)
+
+
+def test_a_runs_folder_that_cannot_hold_the_run_is_named_before_any_work(tmp_path, tiny_expert, monkeypatch):
+    import shutil
+
+    (tmp_path / "file").write_text("")
+    with pytest.raises(ValueError, match=r"file is a file: expected a folder"):
+        pipeline.run_cell(_cfg(tmp_path / "file" / "runs", tiny_expert), progress=False)
+    monkeypatch.setattr(artifacts.os, "access", lambda *a: False)  # as root every folder is writable: pretend
+    with pytest.raises(ValueError, match="is not writable by this user"):
+        pipeline.run_cell(_cfg(tmp_path / "ro", tiny_expert), progress=False)
+    monkeypatch.undo()
+    full = shutil.disk_usage(tmp_path)._replace(free=10)
+    monkeypatch.setattr(artifacts.shutil, "disk_usage", lambda p: full)
+    with pytest.raises(ValueError, match=r"disk has 0.0 MB free: this run needs about [\d.]+ MB"):
+        pipeline.run_cell(_cfg(tmp_path / "full", tiny_expert), progress=False)
+    assert not (tmp_path / "ro").exists() and not (tmp_path / "full").exists()
+
+
+def test_a_second_run_of_a_cell_at_once_is_refused_and_the_lock_goes_with_the_run(tmp_path, tiny_expert):
+    import subprocess
+    import sys
+
+    cfg = _cfg(tmp_path, tiny_expert)
+    cfg.directory.mkdir(parents=True)
+    holder = subprocess.Popen(
+        [
+            sys.executable,
+            "-c",
+            f"from trex_core import artifacts; import time; artifacts.hold(__import__('pathlib')"
+            f".Path({str(cfg.directory / 'run.lock')!r})); print('held', flush=True); time.sleep(60)",
+        ],
+        stdout=subprocess.PIPE,
+        text=True,
+    )
+    try:
+        assert holder.stdout.readline().strip() == "held"
+        with pytest.raises(ValueError, match=rf"in use by process {holder.pid}"):
+            pipeline.run_cell(cfg, progress=False)
+    finally:
+        holder.kill()
+        holder.wait()
+    pipeline.run_cell(cfg, progress=False)  # the holder's end released it
+    pipeline.run_cell(cfg, progress=False)  # and so did this process's own run

@@ -12,6 +12,7 @@ import dataclasses
 import hashlib
 import json
 import os
+import shutil
 import tempfile
 import zipfile
 from pathlib import Path
@@ -29,6 +30,66 @@ os.umask(_UMASK)
 
 class ArtifactError(RuntimeError):
     """A stage output or checkpoint is missing, truncated or of the wrong kind."""
+
+
+def check_room(path: Path, need: int) -> None:
+    """Before any work: the folder ``path`` (existing or to be made) can be written, and its disk has about
+    ``need`` bytes free; a ValueError in one line naming the place and the cause otherwise."""
+    path, base = Path(path), Path(path)
+    while not base.exists() and base != base.parent:
+        base = base.parent
+    if not base.is_dir():
+        raise ValueError(f"{base} is a file: expected a folder (or nothing) there to hold {path}")
+    if not os.access(base, os.W_OK | os.X_OK):
+        raise ValueError(f"{base} is not writable by this user: expected a writable folder to hold {path}")
+    free = shutil.disk_usage(base).free
+    if free < need:
+        raise ValueError(
+            f"{base}'s disk has {free / 1e6:.1f} MB free: this run needs about {need / 1e6:.1f} MB under {path}"
+        )
+
+
+#: the locks this process holds ({path: its open file}, :func:`hold`)
+_HELD: dict[str, Any] = {}
+
+
+def hold(path: Path):
+    """An exclusive lock on the file ``path`` (made if missing) until the function that took it returns
+    (:func:`releases_holds`) or the process ends (a SIGKILL included); another process gets a ValueError naming
+    the process that holds it. Holding it again from the same process replaces the old hold."""
+    import fcntl
+
+    if str(path) in _HELD:
+        _HELD.pop(str(path)).close()
+    f = open(path, "a+")
+    try:
+        fcntl.flock(f, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except BlockingIOError:
+        f.seek(0)
+        holder = f.read().strip() or "another process"
+        f.close()
+        raise ValueError(f"{path.parent} is in use by {holder}: wait for it to finish, or stop it") from None
+    f.truncate(0)
+    f.write(f"process {os.getpid()}")
+    f.flush()
+    _HELD[str(path)] = f
+    return f
+
+
+def releases_holds(fn):
+    """``fn`` releasing, when it returns or raises, every lock it took with :func:`hold`."""
+    import functools
+
+    @functools.wraps(fn)
+    def wrapper(*args, **kwargs):
+        before = set(_HELD)
+        try:
+            return fn(*args, **kwargs)
+        finally:
+            for path in set(_HELD) - before:
+                _HELD.pop(path).close()
+
+    return wrapper
 
 
 def atomic_write(path: Path, write) -> Path:

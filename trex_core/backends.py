@@ -12,6 +12,8 @@ from __future__ import annotations
 import io
 import multiprocessing
 import os
+import threading
+import time
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from pathlib import Path
 
@@ -26,6 +28,20 @@ from .segments import Segments
 from .training import Conditioning, TrainConfig
 
 BACKENDS = ("process", "ray")
+
+
+def worker_init(parent: int, threads: int = 1) -> None:
+    """A worker process's set-up: ``threads`` torch threads, and an exit as soon as ``parent`` (the process that
+    started it) is gone, so that a killed run (SIGKILL, an out-of-memory kill, a scheduler) leaves no orphan
+    training on in the folders its resumed run will train in (two writers of one proxy's resume files)."""
+    torch.set_num_threads(threads)
+
+    def watch():
+        while os.getppid() == parent:
+            time.sleep(1)
+        os._exit(1)
+
+    threading.Thread(target=watch, daemon=True).start()
 
 
 def train_all(
@@ -70,7 +86,7 @@ def train_all(
         threads = max(1, (os.cpu_count() or 1) // workers)
         ctx = multiprocessing.get_context("spawn")
         with ProcessPoolExecutor(
-            workers, mp_context=ctx, initializer=torch.set_num_threads, initargs=(threads,)
+            workers, mp_context=ctx, initializer=worker_init, initargs=(os.getpid(), threads)
         ) as pool:
             for fut in as_completed([pool.submit(_train_one, *a) for a in args]):
                 fut.result()

@@ -183,6 +183,7 @@ class CellResult:
     directory: Path
 
 
+@artifacts.releases_holds
 def run_cell(
     cfg: CellConfig,
     progress: bool = True,
@@ -235,7 +236,9 @@ def run_cell(
     w = np.asarray(cfg.preference, np.float32)
     root = cfg.directory if expert is not None else cfg.directory.with_name(f"{cfg.directory.name}-{_slug(expert_id)}")
     if not readonly:
+        artifacts.check_room(root, room(cfg, spec, workers))
         root.mkdir(parents=True, exist_ok=True)
+        artifacts.hold(root / "run.lock")  # a second run of this cell at once is refused, naming this process
         artifacts.save_json(root / "config.json", {**asdict(cfg), "expert_path": str(expert_path), "actor": expert_id})
     timings: dict[str, float] = {}
     seed_everything(cfg.seed)
@@ -353,6 +356,28 @@ def run_cell(
         pass
     artifacts.save_json(root / "timings.json", timings)
     return CellResult(cfg, episodes, seg, emb, cl, returns, df, _own(timings, cfg), skipped, root)
+
+
+def room(cfg: CellConfig, spec: envs.EnvSpec, workers: int = 1) -> int:
+    """About how many bytes a cell writes, at most: D_k and its sub-trajectories (float32 observations, actions,
+    rewards and returns-to-go; each step in about l / (l - α) sub-trajectories), and every proxy it may train (at
+    most k_max clusters, N seeds of π_k and of each π_c, R controls each) at 4 bytes a parameter, plus the resume
+    files of the ``workers`` proxies in training (weights, best weights and Adam's two moments)."""
+    from .modt import MODT, ModelConfig
+
+    size = ModelConfig(
+        state_dim=spec.obs_dim,
+        act_dim=spec.act_dim,
+        n_obj=spec.n_obj,
+        max_ep_len=max(spec.max_steps, 1),
+        **cfg.proxy.size(),
+    )
+    params = MODT(size).n_params()
+    per_step = 4 * (spec.obs_dim + spec.act_dim + 2 * spec.n_obj + 2)
+    copies = 1 + cfg.segment.l / max(cfg.segment.l - cfg.segment.alpha, 1)
+    data = cfg.sample.m * cfg.sample.T * per_step * copies
+    proxies_ = cfg.proxy_seeds * (1 + cfg.cluster.k_max) + cfg.controls * cfg.cluster.k_max
+    return int(data + 4 * params * (proxies_ + 4 * workers))
 
 
 def table_name(cfg: CellConfig) -> str:

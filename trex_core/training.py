@@ -78,7 +78,7 @@ class TrainConfig(Size):
         """Every setting in its range (:mod:`trex_core.checks`), named ``prefix + field``."""
         self.check_size(
             prefix,
-            lr=checks.positive(),
+            lr=checks.at_least(0),
             weight_decay=checks.at_least(0),
             warmup=checks.at_least(0),
             batch=checks.at_least(1),

@@ -19,7 +19,6 @@ while PPO at ω = (0, 0, 1) alone learns to stand still within its first chunk.
 from __future__ import annotations
 
 import os
-import threading
 import time
 from dataclasses import dataclass, field, replace
 from pathlib import Path
@@ -31,6 +30,7 @@ import torch.nn as nn
 from tqdm import tqdm
 
 from .. import artifacts, envs, sampling
+from ..backends import worker_init
 from ..seeding import derive, episode_seeds, seed_everything, seeds
 from .common import ExportedPolicy, export_best, log_chunk, mlp, probe, run_log, score
 
@@ -407,8 +407,8 @@ def train(env: str, s: PPOConfig, seed: int, key: dict, out_dir: Path, jobs: int
 def _member(args: tuple) -> tuple[int, dict]:
     """Population member j (:func:`train`), from scratch or from member ``start``'s last chunk, on ω_j·(r/s) with
     ``scale`` s (None: ω_j·r); ``improved``: its second run (:attr:`PPOConfig.improve`), in
-    ``member_<j>_improved``. In a worker process (``jobs`` > 1, :func:`_worker`) no progress bar of its own
-    (the parent shows members finished)."""
+    ``member_<j>_improved``. In a worker process (``jobs`` > 1, :func:`trex_core.backends.worker_init`) no
+    progress bar of its own (the parent shows members finished)."""
     env, member, seed, key, out_dir, (j, w, start, scale, again), (n, T, first), worker = args
     start_dir = None if start is None else out_dir / f"member_{start:02d}"
     mkey = {**key, "member": j, "start": start, **({"improved": True} if again else {})}
@@ -430,20 +430,6 @@ def _member(args: tuple) -> tuple[int, dict]:
     return j, {**kept, "best_R": R.tolist(), "best_score": float(np.dot(w, R))}
 
 
-def _worker(parent: int) -> None:
-    """A population worker's set-up: one torch thread, and an exit as soon as ``parent`` (the process that trains
-    the population) is gone, so that a stopped run leaves no orphan training on in the folders its resumed run
-    will train in (two writers of one member's resume files)."""
-    torch.set_num_threads(1)
-
-    def watch():
-        while os.getppid() == parent:
-            time.sleep(2)
-        os._exit(1)
-
-    threading.Thread(target=watch, daemon=True).start()
-
-
 def _train_members(
     env: str, member: PPOConfig, seed: int, key: dict, out_dir: Path, todo, jobs: int, measure=(0, 0, 0)
 ) -> dict:
@@ -460,7 +446,7 @@ def _train_members(
     if not parallel:
         return dict(_member(a) for a in args)
     context = mp.get_context("spawn")
-    with ProcessPoolExecutor(jobs, mp_context=context, initializer=_worker, initargs=(os.getpid(),)) as pool:
+    with ProcessPoolExecutor(jobs, mp_context=context, initializer=worker_init, initargs=(os.getpid(),)) as pool:
         done = [pool.submit(_member, a) for a in args]
         bar = tqdm(as_completed(done), total=len(done), desc=f"PPO population ({jobs} at a time)", unit="member")
         return dict(f.result() for f in bar)
