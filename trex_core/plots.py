@@ -77,13 +77,17 @@ def front(points: dict[str, np.ndarray], ax=None, title: str = "", objectives: t
     return fig
 
 
-def paper_front(front: pd.DataFrame, experts: dict[str, pd.DataFrame], paper_points: np.ndarray, ax=None, title=""):
-    """What a body allows against the paper's expert: the behaviour policy's front (a line through its evaluated
-    preferences, in the order of w_1), each expert's returns at the paper's preferences ({label: rows with R1,
-    R2}, joined in the order of ω) and the paper's expert points (3, 2), numbered 1-3 in the paper's order."""
+def paper_front(
+    fronts: dict[str, pd.DataFrame], experts: dict[str, pd.DataFrame], paper_points: np.ndarray, ax=None, title=""
+):
+    """What a body allows against the paper's expert: behaviour policies' fronts ({label: evaluation rows}, each a
+    grey line through its preferences in the order of w_1), each expert's returns at the paper's preferences
+    ({label: rows with R1, R2}, joined in the order of ω) and the paper's expert points (3, 2), numbered 1-3 in
+    the paper's order."""
     fig, ax = _fig(ax, (5, 4))
-    f = front.sort_values("w1")
-    ax.plot(f.R1, f.R2, "-", color="0.6", lw=1, marker=".", ms=4, label="behaviour policy's front")
+    for n, (label, front) in enumerate(fronts.items()):
+        f = front.sort_values("w1")
+        ax.plot(f.R1, f.R2, ["-", "--", ":"][n % 3], color="0.6", lw=1, marker=".", ms=4, label=label)
     for c, (label, e) in enumerate(experts.items()):
         ax.plot(e.R1, e.R2, "o-", color=f"C{c}", ms=6, lw=1, label=label)
     ax.scatter(paper_points[:, 0], paper_points[:, 1], marker="*", s=160, color="k", zorder=5, label="paper's expert")
