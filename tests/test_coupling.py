@@ -70,6 +70,10 @@ def test_a_coupled_cell_keeps_its_own_proxies_beside_the_independent_ones(tmp_pa
     pd.testing.assert_frame_equal(independent.table.iloc[:1], common.table.iloc[:1])
     assert not np.array_equal(independent.returns["original.s0"].mean, common.returns["original.s0"].mean)
     assert "policies-common" in common.timings and "policies" not in common.timings
+    from trex_core import agreement
+
+    spent = agreement.training_seconds(root)
+    assert spent["common"] > 0 and spent["retrain"] > 0  # each design's proxies from its own stage
     # a rerun trains nothing
     stamps = {p: p.stat().st_mtime_ns for p in (root / "policies-common").glob("*.pt")}
     pipeline.run_cell(_cfg(tmp_path, tiny_expert, coupling="common", **RIGOUR), progress=False)

@@ -124,8 +124,9 @@ def _n_seeds(tables: dict) -> int:
 
 
 def training_seconds(directory) -> dict[str, float]:
-    """The training wall time of a cell's proxies both ways, from each proxy's log (``<name>.json``): retraining
-    (every proxy of the ``policies`` stage) and warm starts (its π_k, retrained, and the ``warm-start`` stage)."""
+    """The training wall time of a cell's proxies every way, from each proxy's log (``<name>.json``): retraining
+    (every proxy of the ``policies`` stage), warm starts (its π_k, retrained, and the ``warm-start`` stage) and
+    retraining with common random numbers (the ``policies-common`` stage)."""
 
     def seconds(folder: Path, pattern: str) -> float:
         return float(sum(json.loads(p.read_text())["wall_s"] for p in sorted(folder.glob(pattern))))
@@ -134,6 +135,7 @@ def training_seconds(directory) -> dict[str, float]:
     return {
         "retrain": seconds(d / "policies", "original.s*.json") + seconds(d / "policies", "c*.json"),
         "warm-start": seconds(d / "policies", "original.s*.json") + seconds(d / "warm-start", "c*.json"),
+        "common": seconds(d / "policies-common", "original.s*.json") + seconds(d / "policies-common", "c*.json"),
     }
 
 
