@@ -1,6 +1,11 @@
 """Benchmark one proxy policy (run by hand, not in CI): where its time goes and what the levers give.
 
     python benchmarks/proxy.py [--env halfcheetah] [--preference 0.5 0.5] [--steps 1000]
+    python benchmarks/proxy.py --split [--env halfcheetah]
+
+``--split``: where one proxy's time goes, at the environment's own proxy settings (``proxies.proxy_config``):
+its training steps, its checkpoint selection's evaluations (``eval_every``, ``select_episodes``), its report
+evaluation (``--report-episodes``) and the rest, each timed in this run on one torch thread.
 
 Samples D_k from the shipped expert at the paper's parameters (m=25, T=500, l=20, α=5), then trains the
 default proxy (2 x 64, 1000 steps) and each variant side by side in this run, on one torch thread: the
@@ -29,6 +34,7 @@ def main() -> None:
     p.add_argument("--preference", type=float, nargs="+", default=[0.5, 0.5])
     p.add_argument("--steps", type=int, default=TrainConfig.steps)
     p.add_argument("--report-episodes", type=int, default=10)
+    p.add_argument("--split", action="store_true", help="time one proxy's parts instead of the variants")
     args = p.parse_args()
     torch.set_num_threads(1)
     w = np.asarray(args.preference, np.float32)
@@ -36,6 +42,8 @@ def main() -> None:
     eps = sampling.sample(MODTActor(expert), args.env, w, sampling.SampleConfig(), progress=False)
     seg = segments.split(eps, segments.SegmentConfig())
     data = training.Trajectories.from_segments(seg)
+    if args.split:
+        return split(data, args, w)
     base = TrainConfig(steps=args.steps, eval_every=args.steps // 4)
     own = {f"{args.env}'s proxy (proxies.PROXY)": replace(proxies.proxy_config(args.env), steps=args.steps)}
     variants = {
@@ -57,6 +65,43 @@ def main() -> None:
             f"{name:34s} {wall:7.1f} s  ({wall / first:.2f} of the default)  "
             f"π_k w·R {wr:8.1f}  best step {log['best_step']}"
         )
+
+
+def split(data, args, w) -> None:
+    """One proxy at the environment's settings: its wall time split into training steps, selection evaluations,
+    the report evaluation and the rest (the selection's evaluations are timed by wrapping the trainer's
+    ``evaluate``)."""
+    cfg = replace(proxies.proxy_config(args.env), steps=args.steps)
+    spent = {"selection": 0.0}
+    inner = training.evaluate
+
+    def timed(*a, **k):
+        t0 = time.time()
+        out = inner(*a, **k)
+        spent["selection"] += time.time() - t0
+        return out
+
+    training.evaluate = timed
+    t0 = time.time()
+    model, log = training.train(data, args.env, cfg, [w], progress=False)
+    total = time.time() - t0
+    training.evaluate = inner
+    t0 = time.time()
+    evaluation.evaluate(model, args.env, w, [200_000 + j for j in range(args.report_episodes)])
+    report = time.time() - t0
+    steps = log["wall_s"] - spent["selection"]
+    n_evals = len(log["evals"])
+    print(f"one {args.env} proxy: {cfg.steps} steps, {n_evals} selection evaluations of {cfg.select_episodes} episodes")
+    rows = {
+        "training steps": steps,
+        "selection evaluations": spent["selection"],
+        "report evaluation": report,
+        "rest (set-up, copies)": total - log["wall_s"],
+    }
+    whole = sum(rows.values())
+    for name, sec in rows.items():
+        print(f"{name:24s} {sec:7.1f} s  ({sec / whole:.0%})")
+    print(f"{'all':24s} {whole:7.1f} s")
 
 
 if __name__ == "__main__":
