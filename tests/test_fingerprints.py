@@ -56,6 +56,7 @@ TOL = {
     "clustering": (1e-4, 1e-5),
     "evaluation": (1e-4, 1e-5),
     "policies": (1e-4, 1e-4),
+    "policies-common": (1e-4, 1e-4),
     "warm-start": (1e-4, 1e-4),
     "attribution": (1e-9, 1e-12),
 }
@@ -134,6 +135,23 @@ def run_policies(inp, perturb=None, steps=6):
     return out
 
 
+def run_policies_common(inp, perturb=None, steps=6):
+    """The same control as :func:`run_policies` trained with common random numbers: on all of D_k, its windows
+    from the stream common to its seed (``keep``: its mask)."""
+    seg = inp.segments(perturb)
+    labels = inp.arrays("clustering")["labels"]
+    jobs, _ = proxies.plan(labels, seeds=2, controls=1, cell_seed=0, min_train=2)
+    data = training.Trajectories.from_segments(seg)
+    cfg = dataclasses.replace(_train_config(), steps=steps)
+    pi, log = training.train(
+        data, ENV, cfg, [W], T=30, progress=False, conditioning=training.Conditioning.fit(data), keep=jobs[-1].keep
+    )
+    out = {f"state.{k}": v.numpy() for k, v in pi.state_dict().items()}
+    out["best_step"] = np.asarray(log["best_step"])
+    out["scores"] = np.asarray([e["score"] for e in log["evals"]])
+    return out
+
+
 def run_warm_start(inp, perturb=None, steps=3):
     """A warm-started π_c: the recorded π of the policies stage fine-tuned on D_k without a cluster."""
     seg = inp.segments(perturb)
@@ -182,6 +200,7 @@ STAGES = {
     "clustering": run_clustering,
     "evaluation": run_evaluation,
     "policies": run_policies,
+    "policies-common": run_policies_common,
     "warm-start": run_warm_start,
     "attribution": run_attribution,
 }
@@ -193,11 +212,12 @@ MUTANTS = {
     "clustering": {"k_max": 2},
     "evaluation": {"T": 29},
     "policies": {"steps": 5},
+    "policies-common": {"steps": 5},
     "warm-start": {"steps": 2},
     "attribution": {"seed": 1},
 }
 #: stages whose float input a perturbation can reach (segments copies, attribution is fixed arithmetic)
-PERTURBABLE = ["sampling", "encoding", "clustering", "evaluation", "policies", "warm-start"]
+PERTURBABLE = ["sampling", "encoding", "clustering", "evaluation", "policies", "policies-common", "warm-start"]
 
 
 def _flat(obj) -> dict[str, np.ndarray]:

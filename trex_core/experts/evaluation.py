@@ -63,18 +63,20 @@ def evaluate_expert(model: MODT, cfg, progress: bool = True, preferences=None) -
     return pd.DataFrame([_episodes_row(actor, cfg, w, seeds) for w in points])
 
 
-def sampling_falls(model: MODT, env: str, config=None, progress: bool = False) -> pd.DataFrame:
+def sampling_falls(model, env: str, config=None, progress: bool = False) -> pd.DataFrame:
     """How the expert fares under the cells' sampling of D_k (:class:`trex_core.sampling.SampleConfig`, default
     m = 25 episodes at ε = 0.05, the cells' settings and seeds): at each of the paper's preferences of its number
     of objectives (the probe preferences for others), the episodes that end before T (the body fell: the
     environment's own termination) and the mean episode length. An expert that falls under ε explains, in
-    its cells, the motion of a body that tumbles."""
+    its cells, the motion of a body that tumbles. ``model``: a MODT(P), or a behaviour policy (called as
+    ``model(obs, ω)``, deterministic)."""
     from ..sampling import SampleConfig, probe_preferences, sample
 
     cfg = config or SampleConfig()
     rows = []
     for w in probe_preferences(envs.spec(env).n_obj):
-        ep = sample(MODTActor(model), env, w, cfg, progress=progress)
+        actor = MODTActor(model) if isinstance(model, MODT) else FunctionActor(lambda o, w_: model(o, w_))
+        ep = sample(actor, env, w, cfg, progress=progress)
         rows.append(
             {
                 **{f"w{i + 1}": float(x) for i, x in enumerate(w)},

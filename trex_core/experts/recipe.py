@@ -356,5 +356,7 @@ def train_expert(
         btable.to_csv(workdir / "behaviour_evaluation.csv", index=False)
         info["hypervolume"]["behaviour"] = hypervolume(btable[~btable.paper][objectives(btable)].values, ref)
         info["behaviour_evaluation"] = btable.to_dict(orient="records")
+        bfalls = sampling_falls(behaviour, cfg.env, replace(SampleConfig(), T=cfg.T))
+        info["behaviour_sampling_falls"] = bfalls.to_dict(orient="records")
     artifacts.save_json(workdir / "card.json", info)
     return model, info
