@@ -1,3 +1,4 @@
+import argparse
 import json
 from dataclasses import replace
 
@@ -484,3 +485,20 @@ def test_dry_run_prints_every_setting_with_its_source_and_does_no_work(tmp_path,
 def test_dry_run_checks_the_settings_first(tmp_path, capsys):
     assert cli.main(["pla", "--env", "ant", "--preference", "0.7", "0.7", "--dry-run"]) == 2
     assert "preference" in capsys.readouterr().err
+
+
+def test_no_help_text_shows_a_doubled_percent_sign():
+    """argparse %-formats option help but prints a description as written: a "%%" there reaches the reader."""
+    parser = cli.build_parser()
+    subs = [parser.pla, *(a for a in parser._actions if isinstance(a, argparse._SubParsersAction))]
+    pages = [parser.format_help(), parser.pla.format_help()]
+    for action in subs[1:]:
+        for sub in action.choices.values():
+            pages.append(sub.format_help())
+            pages += [
+                s.format_help()
+                for a in sub._actions
+                if isinstance(a, argparse._SubParsersAction)
+                for s in a.choices.values()
+            ]
+    assert len(pages) >= 5 and not [p for p in pages if "%%" in p]

@@ -98,7 +98,7 @@ def build_parser() -> argparse.ArgumentParser:
         help="which cluster's removal changes the action at one state of D_k (a finished cell, no training)",
         description="Read a cell that `trex pla` finished (the same options key it), take the state of D_k at "
         "--episode and --step with its history window, and compare the action of pi_k with that of every pi_c and "
-        "control per seed: per cluster the action change with its 95%% interval, against the cluster's random "
+        "control per seed: per cluster the action change with its 95% interval, against the cluster's random "
         "removals. Prints the table and writes a figure.",
     )
     add_cell_options(xs)
