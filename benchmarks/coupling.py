@@ -1,9 +1,12 @@
 """Common random numbers against independent proxies on real cells (run by hand, not in CI).
 
-    python benchmarks/coupling.py [--profile full]
+    python benchmarks/coupling.py --run --env ant --preference 0.5 0.5 [--profile full]   # train both designs
+    python benchmarks/coupling.py                                                          # compare them
 
-For every cell recorded under both designs (``records/<profile>/<env>/<ω>/seed<n>/retrain-N<N>-R<R>`` and
-``retrain-common-N<N>-R<R>``, :attr:`trex_core.pipeline.CellConfig.coupling`), from the records' evidence alone:
+``--run``: one book cell under both designs (:attr:`trex_core.pipeline.CellConfig.coupling`) in one run folder,
+so on one D_k and one clustering (its cache; the book's record of the cell may hold another D_k, sampled on
+another machine), each design's evidence written to ``records/coupling/<env>/<ω>/seed<n>/<design>/`` with the
+clusters' digest. Without it, for every cell recorded there under both designs, from the evidence alone:
 
 * the seed-to-seed variance of ΔR^i: per training seed s, d_s = (R^i_{k,s} - R^i_{c,s}) / |R̄^i_k| (π_k and π_c
   of the same seed; coupled under common random numbers, merely paired by index under independent ones);
@@ -71,18 +74,41 @@ def ratio(a: tuple[float, int], b: tuple[float, int]) -> tuple[float, float, flo
     return r, r / stats.f.ppf(0.975, da, db), r / stats.f.ppf(0.025, da, db)
 
 
-def compare(profile: str = "full", root: Path = ROOT) -> pd.DataFrame:
-    """One row per cell recorded under both designs and objective (the module's docstring)."""
+def run(env: str, preference, profile: str, seed: int = 0, root: Path = ROOT) -> None:
+    """Both designs of one book cell in one run folder; each one's evidence under ``root/coupling/``."""
+    from dataclasses import replace
+
+    from trex_core import artifacts, pipeline
+    from trexbook.profiles import cell_config
+
+    base = cell_config(env, preference, profile, seed)
+    for design in ("common", "independent"):
+        res = pipeline.run_cell(replace(base, coupling=design), progress=True)
+        ev = evidence.from_returns(base.preference, len(res.segments), res.clusters.labels, res.returns)
+        out = root / "coupling" / res.directory.relative_to(Path(base.runs)) / design
+        out.mkdir(parents=True, exist_ok=True)
+        evidence.save(out / "evidence.json", ev)
+        artifacts.save_json(out / "clusters.json", {"labels digest": artifacts.digest(res.clusters.labels.tolist())})
+        print(f"[coupling] {design}: {out}")
+
+
+def compare(root: Path = ROOT) -> pd.DataFrame:
+    """One row per cell and objective recorded under both designs on one D_k (the module's docstring)."""
+    import json
+
     rows = []
-    for common in sorted((root / profile).glob("*/*/seed*/retrain-common-N*-R*/evidence.json")):
-        folder = common.parent
-        indep = folder.parent / folder.name.replace("retrain-common-", "retrain-") / "evidence.json"
+    for common in sorted((root / "coupling").glob("*/*/seed*/common/evidence.json")):
+        folder = common.parent.parent
+        indep = folder / "independent" / "evidence.json"
         if not indep.exists():
             continue
+        same = {
+            json.loads((folder / d / "clusters.json").read_text())["labels digest"] for d in ("common", "independent")
+        }
+        if len(same) != 1:
+            raise ValueError(f"{folder}: the two designs were trained on different clusterings")
         a, b = per_seed(evidence.load(common)), per_seed(evidence.load(indep))
-        if set(a.cluster) != set(b.cluster):
-            continue  # other clusters: not the same D_k
-        cell = str(folder.parent.relative_to(root / profile))
+        cell = str(folder.relative_to(root / "coupling"))
         for i in sorted(a.objective.unique()):
             ai, bi = a[a.objective == i], b[b.objective == i]
             row = {"cell": cell, "objective": f"R^{i}"}
@@ -103,10 +129,16 @@ def main() -> None:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--profile", default="full")
     p.add_argument("--records", type=Path, default=ROOT, help="the records folder (default: the repository's)")
+    p.add_argument("--run", action="store_true", help="train both designs of one cell (--env, --preference)")
+    p.add_argument("--env", default="halfcheetah")
+    p.add_argument("--preference", type=float, nargs="+", default=[0.5, 0.5])
     args = p.parse_args()
-    table = compare(args.profile, args.records)
+    if args.run:
+        run(args.env, args.preference, args.profile, root=args.records)
+        return
+    table = compare(args.records)
     if table.empty:
-        print(f"no cell of records/{args.profile} is recorded under both designs")
+        print(f"no cell of {args.records / 'coupling'} is recorded under both designs")
         return
     print(table.to_markdown(index=False))
 
