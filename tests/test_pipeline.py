@@ -414,3 +414,15 @@ def test_a_second_run_of_a_cell_at_once_is_refused_and_the_lock_goes_with_the_ru
         holder.wait()
     pipeline.run_cell(cfg, progress=False)  # the holder's end released it
     pipeline.run_cell(cfg, progress=False)  # and so did this process's own run
+
+
+def test_a_cell_whose_proxies_are_cached_needs_no_ray(tmp_path, tiny_expert, monkeypatch):
+    import sys
+
+    cfg = _cfg(tmp_path, tiny_expert)
+    first = pipeline.run_cell(cfg, progress=False)
+    monkeypatch.setitem(sys.modules, "ray", None)  # as if Ray were not installed: importing it fails
+    again = pipeline.run_cell(cfg, progress=False, backend="ray")
+    pd.testing.assert_frame_equal(again.table, first.table)
+    with pytest.raises(ValueError, match="needs Ray, which is not installed"):
+        pipeline.run_cell(_cfg(tmp_path / "other", tiny_expert), progress=False, backend="ray")

@@ -112,10 +112,12 @@ def _ray_job(*args) -> dict[str, bytes]:
 
 
 def _train_ray(args: list, stage: cache.Stage, workers: int, address: str | None, bar) -> None:
+    if not args:  # every proxy is cached: nothing to connect for
+        return
     try:
         import ray
-    except ImportError as e:
-        raise ImportError("--backend ray needs Ray: pip install 'trex-core[ray]'") from e
+    except ImportError:
+        raise ValueError("--backend ray needs Ray, which is not installed: pip install 'trex-core[ray]'") from None
     address = address or os.environ.get("RAY_ADDRESS")
     if not ray.is_initialized():
         kw = {"address": address} if address else {"num_cpus": workers}
