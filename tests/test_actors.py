@@ -96,3 +96,33 @@ def test_a_policy_cell_never_shares_the_expert_cells_folder(tmp_path):
     )
     assert res.directory != other.directory != cfg.directory
     assert res.directory.parent == cfg.directory.parent and res.directory.name.startswith("seed0-ant-ppo-")
+
+
+class _Drifting:
+    """Zero actions, then at step 5 a NaN (or, with ``wide``, actions twice the range from the start)."""
+
+    def __init__(self, act_dim, wide=False):
+        self.act_dim, self.wide = act_dim, wide
+
+    def reset(self, n, w):
+        self.t = 0
+
+    def act(self, obs):
+        self.t += 1
+        a = np.full((len(obs), self.act_dim), 2.0 if self.wide else 0.0)
+        if not self.wide and self.t == 6:
+            a[0, 0] = np.nan
+        return a
+
+    def update(self, actions, rewards):
+        pass
+
+
+def test_your_policy_is_checked_at_every_step_before_anything_is_cached(tmp_path):
+    act_dim = envs.spec("ant").act_dim
+    cfg = _smoke(tmp_path)
+    with pytest.raises(ValueError, match=r"actor 'drift': at step 5, 1 of \d+ action entries are not finite"):
+        pipeline.run_cell(cfg, actor=_Drifting(act_dim), actor_id="drift", progress=False)
+    assert not list(tmp_path.rglob("episodes.npz"))  # the NaN D_k was not cached
+    with pytest.warns(UserWarning, match=r"actor 'wide': \d+ of \d+ actions had an entry outside the action space"):
+        pipeline.run_cell(cfg, actor=_Drifting(act_dim, wide=True), actor_id="wide", progress=False, until="clustering")

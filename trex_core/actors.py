@@ -92,6 +92,44 @@ def check(actor, env, what: str = "the policy") -> None:
         raise ValueError(f"{what}: actions {actions.tolist()} are not finite")
 
 
+class Checked:
+    """An actor whose every step is checked (your own policy, in a cell): its actions must have shape
+    (observations, act_dim) and be finite, else a ValueError naming the policy and the step, raised before the
+    episodes are cached; actions outside the action space (which the sampler clips) are counted
+    (``out_of_range`` of ``actions``)."""
+
+    def __init__(self, actor, env, what: str = "the policy"):
+        e = envs.make(envs.spec(env))
+        space = e.action_space
+        e.close()
+        self.actor, self.what, self.low, self.high = actor, what, space.low, space.high
+        self.step, self.out_of_range, self.actions = 0, 0, 0
+
+    def reset(self, n, preference):
+        self.step = 0
+        return self.actor.reset(n, preference)
+
+    def act(self, obs):
+        a = np.asarray(self.actor.act(obs), dtype=np.float64)
+        if a.shape != (len(obs), len(self.low)):
+            raise ValueError(
+                f"{self.what}: at step {self.step}, actions of shape {a.shape} for {len(obs)} observations; "
+                f"expected ({len(obs)}, {len(self.low)})"
+            )
+        if not np.isfinite(a).all():
+            raise ValueError(
+                f"{self.what}: at step {self.step}, {int((~np.isfinite(a)).sum())} of {a.size} action entries "
+                "are not finite; expected finite actions"
+            )
+        self.out_of_range += int(((a < self.low) | (a > self.high)).any(axis=1).sum())
+        self.actions += len(a)
+        self.step += 1
+        return a
+
+    def update(self, actions, rewards):
+        return self.actor.update(actions, rewards)
+
+
 def _import(name: str):
     if name.endswith(".py"):
         path = Path(name).resolve()

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import re
 import time
+import warnings
 from dataclasses import asdict, dataclass, field
 from functools import cached_property
 from pathlib import Path
@@ -228,6 +229,7 @@ def run_cell(
             )
         actor = actors.as_actor(actor, f"actor {actor_id!r}")
         actors.check(actor, spec, f"actor {actor_id!r}")
+        actor = actors.Checked(actor, spec, f"actor {actor_id!r}")
         expert, expert_path, expert_id, encoder = None, None, actor_id, "features"
     else:
         expert_path = Path(cfg.expert) if cfg.expert else experts.default_path(cfg.env)
@@ -263,6 +265,12 @@ def run_cell(
         lambda: sampling.sample(actor, spec, w, s_cfg, progress=progress, workers=sample_workers),
     )
     episodes = st.arrays("episodes.npz", Episodes, sample)
+    if isinstance(actor, actors.Checked) and actor.out_of_range:
+        warnings.warn(
+            f"{actor.what}: {actor.out_of_range} of {actor.actions} actions had an entry outside the action space "
+            f"[{actor.low.min():g}, {actor.high.max():g}]; the sampler clipped them",
+            stacklevel=2,
+        )
     # 2. segmentation
     sg = cache.Stage(root, "segments", st.key, cfg.segment, readonly=readonly)
     seg = sg.arrays("segments.npz", Segments, timed("segments", lambda: segments.split(episodes, cfg.segment)))
