@@ -502,3 +502,28 @@ def test_no_help_text_shows_a_doubled_percent_sign():
                 for s in a.choices.values()
             ]
     assert len(pages) >= 5 and not [p for p in pages if "%%" in p]
+
+
+def test_show_and_explain_state_read_a_run_folder(tmp_path, tiny_expert, capsys):
+    from test_pipeline import _cfg
+
+    from trex_core import pipeline
+
+    cfg = _cfg(tmp_path, tiny_expert, proxy_seeds=1, controls=1)
+    res = pipeline.run_cell(cfg, progress=False)
+    assert cli.main(["show", "--run", str(res.directory)]) == 0
+    out = capsys.readouterr().out
+    assert "recorded (config.json)" in out and "policies" in out and "the cell is finished" in out
+    figure = tmp_path / "state.png"
+    args = ["explain-state", "--run", str(res.directory), "--episode", "0", "--step", "12", "--out", str(figure)]
+    assert cli.main(args) == 0 and figure.exists()
+    # the retyped form that finds nothing says what the folder holds
+    assert (
+        cli.main(
+            ["explain-state", "--env", "halfcheetah", "--runs", str(tmp_path / "runs"), "--episode", "0", "--step", "3"]
+        )
+        == 2
+    )
+    assert "its folder holds" in capsys.readouterr().err
+    assert cli.main(["show", "--run", str(tmp_path)]) == 2  # not a run folder: one line
+    assert "holds no config.json" in capsys.readouterr().err

@@ -102,9 +102,17 @@ def build_parser() -> argparse.ArgumentParser:
         "removals. Prints the table and writes a figure.",
     )
     add_cell_options(xs)
+    xs.add_argument(
+        "--run",
+        default=None,
+        help="a cell's run folder (runs/<env>/<ω>/seed<n>): its recorded settings instead of the cell options",
+    )
     xs.add_argument("--episode", type=int, required=True, help="episode of D_k (0..m-1)")
     xs.add_argument("--step", type=int, required=True, help="step of that episode (0..its length-1)")
     xs.add_argument("--out", default=None, help="figure path (default: the cell's attribution/state_e<E>_t<t>.png)")
+
+    show = sub.add_parser("show", help="what a run folder holds: its settings and its stages, finished or not")
+    show.add_argument("--run", required=True, help="a cell's run folder (runs/<env>/<ω>/seed<n>)")
 
     ex = sub.add_parser(
         "expert", help="train or evaluate an expert (CAPQL, ARS or PPO -> D4MORL-style data -> MODT(P))"
@@ -171,6 +179,8 @@ def main(argv=None) -> int:
             return _pla(args, given_options(argv) if args.dry_run else set())
         if args.command == "explain-state":
             return _explain_state(args)
+        if args.command == "show":
+            return _show(args)
         if args.command == "expert" and args.expert_command == "train":
             return _expert_train(args)
         return _expert_eval(args)
@@ -227,13 +237,18 @@ def _explain_state(args) -> int:
     import pandas as pd
 
     from . import cache, explain
-    from .pipeline import load_cell
+    from .pipeline import config_of, holdings, load_cell
 
-    cfg = _cell(args)
+    cfg = config_of(Path(args.run)) if args.run else _cell(args)
     try:
         cell = load_cell(cfg)
     except cache.NotComputed as e:
-        raise ValueError(f"{e}; run `trex pla` with the same options first") from None
+        held = holdings(cfg.directory) if cfg.directory.is_dir() else {}
+        what = ", ".join(f"{k} ({n} finished)" for k, n in held.items()) or "nothing"
+        raise ValueError(
+            f"{e}; its folder holds {what}: run `trex pla` with the same options first, or point at a finished run "
+            "with --run"
+        ) from None
     table = explain.explain_state(cell, args.episode, args.step)
     with pd.option_context("display.width", 200, "display.max_columns", 40):
         print(table.round(4).to_string(index=False))
@@ -241,6 +256,29 @@ def _explain_state(args) -> int:
     out.parent.mkdir(parents=True, exist_ok=True)
     explain.figure(table, f"episode {args.episode}, step {args.step}").savefig(out, dpi=120)
     print(f"wrote {out}")
+    return 0
+
+
+def _show(args) -> int:
+    """``trex show --run DIR``: the settings a run folder was run with and each stage's finished items."""
+    import pandas as pd
+
+    from . import cache
+    from .pipeline import NESTED, config_of, holdings, load_cell
+    from .resolved import resolved
+
+    cfg = config_of(Path(args.run))
+    given = {f.name: "recorded (config.json)" for f in dataclasses.fields(cfg) if f.name not in NESTED}
+    for name in NESTED:
+        given |= {f"{name}.{f.name}": "recorded (config.json)" for f in dataclasses.fields(getattr(cfg, name))}
+    with pd.option_context("display.max_rows", 200, "display.width", 200, "display.max_colwidth", 80):
+        print(resolved(cfg, given).to_string(index=False))
+    print("\nstages: " + (", ".join(f"{k} {n}" for k, n in holdings(Path(args.run)).items()) or "none"))
+    try:
+        load_cell(cfg)
+        print("the cell is finished: `trex explain-state --run ...` reads it")
+    except cache.NotComputed as e:
+        print(f"not finished: {e}")
     return 0
 
 

@@ -13,7 +13,7 @@ from __future__ import annotations
 import re
 import time
 import warnings
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, fields
 from functools import cached_property
 from pathlib import Path
 
@@ -423,6 +423,28 @@ def load_cell(cfg: CellConfig) -> CellResult:
         return run_cell(cfg, progress=False, readonly=True)
     except cache.NotComputed as e:
         raise cache.NotComputed(f"cell {cfg.env} at ω = {cfg.preference} (seed {cfg.seed}) was not run: {e}") from e
+
+
+def config_of(run: Path) -> CellConfig:
+    """The settings a run folder (``runs/<env>/<ω>/seed<n>``) was run with, from its ``config.json``, its runs root
+    taken from where the folder is now (so a moved folder still loads)."""
+    run = Path(run)
+    try:
+        recorded = artifacts.load_json(run / "config.json")
+    except artifacts.ArtifactError:
+        raise ValueError(f"{run} holds no config.json: expected a cell's run folder (runs/<env>/<ω>/seed<n>)") from None
+    names = {f.name for f in fields(CellConfig)}
+    cfg = CellConfig(**{k: v for k, v in recorded.items() if k in names} | {"runs": str(run.parents[2])})
+    cfg.preference = tuple(cfg.preference)
+    return cfg
+
+
+def holdings(run: Path) -> dict[str, int]:
+    """{stage folder: how many finished items it holds} of a run folder (an item is finished when sealed)."""
+    run = Path(run)
+    return {
+        d.name: len(list(d.glob("*.sha256"))) for d in sorted(run.iterdir()) if d.is_dir() and (d / "key.json").exists()
+    }
 
 
 def _slug(actor_id: str) -> str:
