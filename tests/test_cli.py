@@ -527,3 +527,12 @@ def test_show_and_explain_state_read_a_run_folder(tmp_path, tiny_expert, capsys)
     assert "its folder holds" in capsys.readouterr().err
     assert cli.main(["show", "--run", str(tmp_path)]) == 2  # not a run folder: one line
     assert "holds no config.json" in capsys.readouterr().err
+
+
+def test_a_warning_on_the_command_line_is_one_plain_line():
+    import warnings
+
+    cli.main(["pla", "--env", "halfcheetah", "--dry-run"])
+    assert warnings.formatwarning is cli.one_line_warning
+    line = cli.one_line_warning(UserWarning("modt holds results\n not computed"), UserWarning, "/x/cache.py", 173)
+    assert line == "trex: warning: modt holds results not computed\n"

@@ -171,7 +171,15 @@ def given_options(argv: list[str], command: str = "pla") -> set[str]:
     return {d for d, v in vars(parser.parse_args(argv)).items() if v is not unset} - {"command"}
 
 
+def one_line_warning(message, category, filename, lineno, line=None) -> str:
+    """A warning as the command line prints it: one plain line, without the source line Python adds."""
+    return "trex: warning: " + " ".join(str(message).split()) + "\n"
+
+
 def main(argv=None) -> int:
+    import warnings
+
+    warnings.formatwarning = one_line_warning
     argv = sys.argv[1:] if argv is None else list(argv)
     args = build_parser().parse_args(argv)
     try:
