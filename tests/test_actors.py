@@ -126,3 +126,9 @@ def test_your_policy_is_checked_at_every_step_before_anything_is_cached(tmp_path
     assert not list(tmp_path.rglob("episodes.npz"))  # the NaN D_k was not cached
     with pytest.warns(UserWarning, match=r"actor 'wide': \d+ of \d+ actions had an entry outside the action space"):
         pipeline.run_cell(cfg, actor=_Drifting(act_dim, wide=True), actor_id="wide", progress=False, until="clustering")
+
+
+def test_a_policy_and_an_expert_together_are_refused_before_any_work(tmp_path):
+    with pytest.raises(ValueError, match="a policy cell explains that policy, not an expert"):
+        pipeline.run_cell(_smoke(tmp_path, policy="mine:make", expert="x.pt"), progress=False)
+    assert not list(tmp_path.iterdir())

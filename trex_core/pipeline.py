@@ -147,6 +147,11 @@ class CellConfig:
             proxy_method=checks.one_of(*proxies.METHODS),
             coupling=checks.one_of(*COUPLINGS),
         )
+        if self.policy and self.expert:
+            raise ValueError(
+                f"policy={self.policy!r} with expert={self.expert!r}: a policy cell explains that policy, not an "
+                "expert; expected one of them"
+            )
         if self.coupling != "independent" and self.proxy_method != "retrain":
             raise ValueError(
                 f"coupling={self.coupling!r} with proxy_method={self.proxy_method!r}: expected proxy_method='retrain' "
