@@ -15,7 +15,7 @@ from pathlib import Path
 os.environ.setdefault("MUJOCO_GL", "egl")
 
 from .artifacts import ArtifactError  # noqa: E402
-from .options import add_fields, collect, given  # noqa: E402
+from .options import add_fields, collect, given, sources  # noqa: E402
 
 #: where ``trex expert train`` takes the defaults it does not show
 RECIPE = "the environment's recipe (experts.recipe.RECIPES)"
@@ -197,25 +197,6 @@ def main(argv=None) -> int:
         return 2
 
 
-def _sources(options: set[str]) -> dict[str, str]:
-    """``trex pla``'s given options as :func:`trex_core.pipeline.resolved`'s sources: the setting each one sets."""
-    prefixes = {"cluster_": "cluster.", "proxy_": "proxy."}
-    from .sampling import SampleConfig
-    from .segments import SegmentConfig
-
-    nested = {f.name: f"sample.{f.name}" for f in dataclasses.fields(SampleConfig)}
-    nested |= {f.name: f"segment.{f.name}" for f in dataclasses.fields(SegmentConfig)}
-    from .pipeline import CellConfig
-
-    top = {f.name for f in dataclasses.fields(CellConfig)}
-    out = {}
-    for dest in options:
-        prefix = None if dest in top else next((p for p in prefixes if dest.startswith(p)), None)
-        name = prefixes[prefix] + dest.removeprefix(prefix) if prefix else nested.get(dest, dest)
-        out[name] = f"option --{dest.replace('_', '-')}"
-    return out
-
-
 def _cell(args):
     """The CellConfig the command line's cell options give, checked."""
     from . import proxies
@@ -245,7 +226,8 @@ def _explain_state(args) -> int:
     import pandas as pd
 
     from . import cache, explain
-    from .pipeline import config_of, holdings, load_cell
+    from .pipeline import load_cell
+    from .runs import config_of, holdings
 
     cfg = config_of(Path(args.run)) if args.run else _cell(args)
     try:
@@ -268,25 +250,10 @@ def _explain_state(args) -> int:
 
 
 def _show(args) -> int:
-    """``trex show --run DIR``: the settings a run folder was run with and each stage's finished items."""
-    import pandas as pd
+    """``trex show --run DIR`` (:func:`trex_core.runs.describe`)."""
+    from .runs import describe
 
-    from . import cache
-    from .pipeline import NESTED, config_of, holdings, load_cell
-    from .resolved import resolved
-
-    cfg = config_of(Path(args.run))
-    given = {f.name: "recorded (config.json)" for f in dataclasses.fields(cfg) if f.name not in NESTED}
-    for name in NESTED:
-        given |= {f"{name}.{f.name}": "recorded (config.json)" for f in dataclasses.fields(getattr(cfg, name))}
-    with pd.option_context("display.max_rows", 200, "display.width", 200, "display.max_colwidth", 80):
-        print(resolved(cfg, given).to_string(index=False))
-    print("\nstages: " + (", ".join(f"{k} {n}" for k, n in holdings(Path(args.run)).items()) or "none"))
-    try:
-        load_cell(cfg)
-        print("the cell is finished: `trex explain-state --run ...` reads it")
-    except cache.NotComputed as e:
-        print(f"not finished: {e}")
+    print(describe(Path(args.run)))
     return 0
 
 
@@ -304,7 +271,7 @@ def _pla(args, options: set[str] = frozenset()) -> int:
         from .resolved import planned, resolved
 
         with pd.option_context("display.max_rows", 200, "display.width", 200, "display.max_colwidth", 80):
-            print(resolved(cfg, _sources(options)).to_string(index=False))
+            print(resolved(cfg, sources(options)).to_string(index=False))
         print(f"\nwould train: {planned(cfg)}\nunder {cfg.directory}; nothing was computed (--dry-run)")
         return 0
     res = run_cell(

@@ -76,3 +76,22 @@ def collect(args, cls, prefix: str = "", **overrides):
     kw = {n: getattr(args, f"{prefix}{n}") for n in names if hasattr(args, f"{prefix}{n}")}
     kw = {n: tuple(v) if isinstance(v, list) else v for n, v in kw.items()}
     return cls(**{**kw, **overrides})
+
+
+def sources(options: set[str]) -> dict[str, str]:
+    """``trex pla``'s given options as :func:`trex_core.pipeline.resolved`'s sources: the setting each one sets."""
+    prefixes = {"cluster_": "cluster.", "proxy_": "proxy."}
+    from .sampling import SampleConfig
+    from .segments import SegmentConfig
+
+    nested = {f.name: f"sample.{f.name}" for f in dataclasses.fields(SampleConfig)}
+    nested |= {f.name: f"segment.{f.name}" for f in dataclasses.fields(SegmentConfig)}
+    from .pipeline import CellConfig
+
+    top = {f.name for f in dataclasses.fields(CellConfig)}
+    out = {}
+    for dest in options:
+        prefix = None if dest in top else next((p for p in prefixes if dest.startswith(p)), None)
+        name = prefixes[prefix] + dest.removeprefix(prefix) if prefix else nested.get(dest, dest)
+        out[name] = f"option --{dest.replace('_', '-')}"
+    return out

@@ -10,10 +10,9 @@ where it stopped and a damaged file is computed again.
 
 from __future__ import annotations
 
-import re
 import time
 import warnings
-from dataclasses import asdict, dataclass, field, fields
+from dataclasses import asdict, dataclass, field
 from functools import cached_property
 from pathlib import Path
 
@@ -33,6 +32,7 @@ from . import (
     evaluation,
     experts,
     proxies,
+    runs,
     sampling,
     seeding,
     segments,
@@ -241,9 +241,11 @@ def run_cell(
         expert = experts.load(expert_path, spec)
         expert_id, encoder, actor = artifacts.file_digest(expert_path), cfg.encoder, MODTActor(expert)
     w = np.asarray(cfg.preference, np.float32)
-    root = cfg.directory if expert is not None else cfg.directory.with_name(f"{cfg.directory.name}-{_slug(expert_id)}")
+    root = (
+        cfg.directory if expert is not None else cfg.directory.with_name(f"{cfg.directory.name}-{runs.slug(expert_id)}")
+    )
     if not readonly:
-        artifacts.check_room(root, room(cfg, spec, workers))
+        artifacts.check_room(root, runs.room(cfg, spec, workers))
         root.mkdir(parents=True, exist_ok=True)
         artifacts.hold(root / "run.lock")  # a second run of this cell at once is refused, naming this process
         artifacts.save_json(root / "config.json", {**asdict(cfg), "expert_path": str(expert_path), "actor": expert_id})
@@ -359,55 +361,16 @@ def run_cell(
     ]
     df = pd.concat([df, pd.DataFrame(skipped_rows)], ignore_index=True) if skipped_rows else df
     if readonly:
-        timings = _own(artifacts.load_json(root / "timings.json"), cfg)
+        timings = runs.own_timings(artifacts.load_json(root / "timings.json"), cfg)
         return CellResult(cfg, episodes, seg, emb, cl, returns, df, timings, skipped, root)
-    _csv(df, root / "attribution" / table_name(cfg))
+    runs.write_csv(df, root / "attribution" / runs.table_name(cfg))
     timings["attribution"] = time.time() - t0
     try:  # every stage keeps the wall time of its last computation
         timings = {**artifacts.load_json(root / "timings.json"), **timings}
     except artifacts.ArtifactError:
         pass
     artifacts.save_json(root / "timings.json", timings)
-    return CellResult(cfg, episodes, seg, emb, cl, returns, df, _own(timings, cfg), skipped, root)
-
-
-def room(cfg: CellConfig, spec: envs.EnvSpec, workers: int = 1) -> int:
-    """About how many bytes a cell writes, at most: D_k and its sub-trajectories (float32 observations, actions,
-    rewards and returns-to-go; each step in about l / (l - α) sub-trajectories), and every proxy it may train (at
-    most k_max clusters, N seeds of π_k and of each π_c, R controls each) at 4 bytes a parameter, plus the resume
-    files of the ``workers`` proxies in training (weights, best weights and Adam's two moments)."""
-    from .modt import MODT, ModelConfig
-
-    size = ModelConfig(
-        state_dim=spec.obs_dim,
-        act_dim=spec.act_dim,
-        n_obj=spec.n_obj,
-        max_ep_len=max(spec.max_steps, 1),
-        **cfg.proxy.size(),
-    )
-    params = MODT(size).n_params()
-    per_step = 4 * (spec.obs_dim + spec.act_dim + 2 * spec.n_obj + 2)
-    copies = 1 + cfg.segment.l / max(cfg.segment.l - cfg.segment.alpha, 1)
-    data = cfg.sample.m * cfg.sample.T * per_step * copies
-    proxies_ = cfg.proxy_seeds * (1 + cfg.cluster.k_max) + cfg.controls * cfg.cluster.k_max
-    return int(data + 4 * params * (proxies_ + 4 * workers))
-
-
-def table_name(cfg: CellConfig) -> str:
-    """The attribution table's file of a cell: ``table.csv`` for retrained independent proxies, else named after
-    the proxy method (``table-warm-start.csv``) or the coupling (``table-common.csv``)."""
-    if cfg.proxy_method != "retrain":
-        return f"table-{cfg.proxy_method}.csv"
-    return "table.csv" if cfg.coupling == "independent" else f"table-{cfg.coupling}.csv"
-
-
-def _own(timings: dict[str, float], cfg: CellConfig) -> dict[str, float]:
-    """A cell's stage times without the other designs': every proxy method and coupling shares the cell's folder
-    and its ``timings.json``, so a retrained cell leaves out the ``warm-start`` stage that a validation run added,
-    and each coupling the other's proxies."""
-    other = {"policies" if cfg.coupling == "common" else "policies-common"}
-    other |= set() if cfg.proxy_method == "warm-start" else {"warm-start"}
-    return {k: v for k, v in timings.items() if k not in other}
+    return CellResult(cfg, episodes, seg, emb, cl, returns, df, runs.own_timings(timings, cfg), skipped, root)
 
 
 def _proxies(jobs, stage, name, p_cfg, init, timings, readonly, run):
@@ -428,36 +391,3 @@ def load_cell(cfg: CellConfig) -> CellResult:
         return run_cell(cfg, progress=False, readonly=True)
     except cache.NotComputed as e:
         raise cache.NotComputed(f"cell {cfg.env} at ω = {cfg.preference} (seed {cfg.seed}) was not run: {e}") from e
-
-
-def config_of(run: Path) -> CellConfig:
-    """The settings a run folder (``runs/<env>/<ω>/seed<n>``) was run with, from its ``config.json``, its runs root
-    taken from where the folder is now (so a moved folder still loads)."""
-    run = Path(run)
-    try:
-        recorded = artifacts.load_json(run / "config.json")
-    except artifacts.ArtifactError:
-        raise ValueError(f"{run} holds no config.json: expected a cell's run folder (runs/<env>/<ω>/seed<n>)") from None
-    names = {f.name for f in fields(CellConfig)}
-    cfg = CellConfig(**{k: v for k, v in recorded.items() if k in names} | {"runs": str(run.parents[2])})
-    cfg.preference = tuple(cfg.preference)
-    return cfg
-
-
-def holdings(run: Path) -> dict[str, int]:
-    """{stage folder: how many finished items it holds} of a run folder (an item is finished when sealed)."""
-    run = Path(run)
-    return {
-        d.name: len(list(d.glob("*.sha256"))) for d in sorted(run.iterdir()) if d.is_dir() and (d / "key.json").exists()
-    }
-
-
-def _slug(actor_id: str) -> str:
-    """A folder name for a policy that is not the expert: its name's letters and a digest of the whole id, so two
-    policies (or two versions of one) never share a cell's folder."""
-    name = re.sub(r"[^A-Za-z0-9]+", "-", actor_id.split("@")[0]).strip("-")[:40]
-    return f"{name}-{artifacts.digest(actor_id)[:8]}"
-
-
-def _csv(df: pd.DataFrame, path: Path) -> None:
-    artifacts.atomic_write(path, lambda f: f.write(df.to_csv(index=False).encode()))
