@@ -25,6 +25,8 @@ import pandas as pd
 from trex_core import artifacts, envs, paper
 from trex_core.experts import quality
 
+from . import power
+
 ROOT = Path(__file__).resolve().parents[1]
 README = ROOT / "README.md"
 PROVENANCE = ROOT / "book" / "provenance.md"
@@ -270,75 +272,8 @@ def recorded_attributions() -> str:
     return _md(pd.DataFrame(rows)) if rows else "None yet."
 
 
-def power_block() -> str:
-    """The rule of :mod:`trex_core.findings` on the full profile's retrained records: its false alarms on the real
-    nulls (:func:`trex_core.nulls.real_nulls`) with cluster-bootstrap intervals over the attributions, its power
-    by simulation at each cell's fitted noise (:func:`trex_core.nulls.power_grid`: N = R = 3, the cell's median
-    removed fraction, 400 draws, seeded), and the share of pairs it decides beside the cells' own rule (the
-    recorded tables, :func:`trexbook.records.recorded_table`)."""
-    from trex_core import findings, nulls
-
-    from . import records
-
-    method = "retrain-N3-R3"
-    evs = records.evidences("full", method)
-    if not evs:
-        return "Not yet: no attribution is recorded in the full profile.\n"
-    pairs = findings.pairs(evs)
-    model = findings.fit(pairs)
-    played = nulls.real_nulls(pairs)
-    name = {e: envs.display_name(e) for e in pairs.env.unique()}
-    by = {"all": played.env.notna(), **{name[e]: played.env == e for e in name}}
-    rates = nulls.false_alarms(played, by | {"removals over half": played.fraction > 0.5})
-
-    def pct(r, col):
-        return f"{r[col]:.1%} [{r[col + ' lo']:.1%}, {r[col + ' hi']:.1%}]"
-
-    validation = pd.DataFrame(
-        {
-            "real nulls": r["nulls"],
-            "controls": r["controls"],
-            "called up or down": pct(r, "fires"),
-            "beyond the controls": pct(r, "beyond"),
-            "beyond at the nominal 5%": pct(r, "beyond nominal"),
-            "calibrated level": next((f"{model.alpha(e):.3f}" for e, n in name.items() if n == r["nulls"]), ""),
-        }
-        for r in rates.to_dict("records")
-    ).to_markdown(index=False)
-    grid = nulls.power_grid(pairs, model)
-    power = pd.DataFrame(
-        {
-            "cell, objective": f"{_cell_name(r['cell'])}, R^{r['objective']}",
-            "median |c| / |D_k|": f"{r['fraction']:.2f}",
-            **{("false alarms" if e == 0 else f"power at {e:.2f}"): f"{r[e]:.2f}" for e in (0.0, 0.05, 0.10, 0.20)},
-        }
-        for r in grid.to_dict("records")
-    ).to_markdown(index=False)
-    judged = findings.decide(pairs, model)
-    own = []
-    for rec, g in judged.groupby("record"):
-        t = records.recorded_table("full", rec).set_index("policy")
-        own += [t.loc[f"c{r.cluster}", f"dR{r.objective} verdict"] for r in g.itertuples()]
-    judged["own"] = own
-    two = judged[judged.objective.groupby(judged.record).transform("max") == 2]
-    share = (
-        f"Over the {two.record.nunique()} two-objective attributions ({len(two)} pairs) this rule decides "
-        f"{two.label.isin(findings.DECIDED).mean():.0%} of the pairs (up, down or no effect: "
-        + ", ".join(f"{(two.label == v).sum()} {v}" for v in findings.LABELS)
-        + f"); the cells' own rule, each pair against its own three controls, decided "
-        f"{two.own.isin(findings.DECIDED).mean():.0%} of them."
-    )
-    return f"{validation}\n\n{power}\n\n{share}\n"
-
-
-def _cell_name(cell: str) -> str:
-    env, pref = cell.split("/")
-    return f"{envs.display_name(env)} ({pref.replace('-', ', ')})"
-
-
 def bodies_block() -> str:
     """The paper's bodies as built (gears and reset noise read back from the environments) beside gymnasium's."""
-    from trex_core import envs
 
     rows = []
     for name, (env_id, _, display) in envs.PAPER_ENVS.items():
@@ -364,7 +299,7 @@ def render_readme(text: str) -> str:
         "book": book_block,
         "bodies": bodies_block,
         "claims": claims_block,
-        "power": power_block,
+        "power": power.block,
     }
 
     def sub(m: re.Match) -> str:
