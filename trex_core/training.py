@@ -235,7 +235,12 @@ def _windows(data: Trajectories, W: int, rng: np.random.Generator, batch: int):
     weights = np.maximum(data.lengths - W + 1, 0).astype(np.float64)
     p = weights / weights.sum()
     i = rng.choice(len(p), size=batch, p=p)
-    s = (rng.random(batch) * weights[i]).astype(np.int64)
+    return _gather(data, i, (rng.random(batch) * weights[i]).astype(np.int64), W)
+
+
+def _gather(data: Trajectories, i: np.ndarray, s: np.ndarray, W: int):
+    """The windows of W steps starting at step ``s`` of rows ``i``: states, actions, returns-to-go, timesteps,
+    preferences and target actions, as tensors."""
     idx = s[:, None] + np.arange(W)
     t = lambda a: torch.as_tensor(a[i[:, None], idx])  # noqa: E731
     w = torch.as_tensor(data.preference[i])
@@ -263,11 +268,7 @@ def _common_windows(data: Trajectories, W: int, seed: int, step: int, batch: int
         ok = keep[j]
         at = np.flatnonzero(missing)[: int(ok.sum())]
         i[at], u[at], missing[at] = j[ok], v[ok], False
-    s = (u * full[i]).astype(np.int64)
-    idx = s[:, None] + np.arange(W)
-    t = lambda a: torch.as_tensor(a[i[:, None], idx])  # noqa: E731
-    w = torch.as_tensor(data.preference[i])
-    return t(data.obs), t(data.actions), t(data.rtg), t(data.timesteps).long(), w, t(data.targets)
+    return _gather(data, i, (u * full[i]).astype(np.int64), W)
 
 
 def train(
