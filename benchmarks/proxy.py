@@ -2,10 +2,18 @@
 
     python benchmarks/proxy.py [--env halfcheetah] [--preference 0.5 0.5] [--steps 1000]
     python benchmarks/proxy.py --split [--env halfcheetah]
+    python benchmarks/proxy.py --compare [--env halfcheetah] [--seeds 3]
 
 ``--split``: where one proxy's time goes, at the environment's own proxy settings (``proxies.proxy_config``):
 its training steps, its checkpoint selection's evaluations (``eval_every``, ``select_episodes``), its report
 evaluation (``--report-episodes``) and the rest, each timed in this run on one torch thread.
+
+``--compare``: today's proxy against the cheaper ones, side by side in this run, on ``--seeds`` training seeds
+each at the environment's own proxy settings: the model as every record was trained (its final block computes
+every token's output, though the loss reads only the state tokens'), the final block computing the state tokens
+alone (``TrainConfig.final_rows``), and that in bfloat16 (``TrainConfig.precision``). Prints each proxy's wall
+time (training and selection), the ratio of the medians, and π_k's w·R on the report episodes, so that a lever that
+costs quality shows.
 
 Samples D_k from the shipped expert at the paper's parameters (m=25, T=500, l=20, α=5), then trains the
 default proxy (2 x 64, 1000 steps) and each variant side by side in this run, on one torch thread: the
@@ -35,6 +43,8 @@ def main() -> None:
     p.add_argument("--steps", type=int, default=TrainConfig.steps)
     p.add_argument("--report-episodes", type=int, default=10)
     p.add_argument("--split", action="store_true", help="time one proxy's parts instead of the variants")
+    p.add_argument("--compare", action="store_true", help="today's proxy against the cheaper ones, per seed")
+    p.add_argument("--seeds", type=int, default=3, help="training seeds per proxy in --compare")
     args = p.parse_args()
     torch.set_num_threads(1)
     w = np.asarray(args.preference, np.float32)
@@ -44,6 +54,8 @@ def main() -> None:
     data = training.Trajectories.from_segments(seg)
     if args.split:
         return split(data, args, w)
+    if args.compare:
+        return compare(data, args, w)
     base = TrainConfig(steps=args.steps, eval_every=args.steps // 4)
     own = {f"{args.env}'s proxy (proxies.PROXY)": replace(proxies.proxy_config(args.env), steps=args.steps)}
     variants = {
@@ -102,6 +114,35 @@ def split(data, args, w) -> None:
     for name, sec in rows.items():
         print(f"{name:24s} {sec:7.1f} s  ({sec / whole:.0%})")
     print(f"{'all':24s} {whole:7.1f} s")
+
+
+def compare(data, args, w) -> None:
+    """Today's proxy and the cheaper ones, each on the same training seeds, interleaved seed by seed so that the
+    machine's load falls on all of them alike."""
+    cfg = replace(proxies.proxy_config(args.env), steps=args.steps)
+    variants = {
+        "today (final block: every token)": cfg,
+        "final block: state tokens": replace(cfg, final_rows="states"),
+        "state tokens, bfloat16": replace(cfg, final_rows="states", precision="bfloat16"),
+    }
+    report = [200_000 + j for j in range(args.report_episodes)]
+    wall = {name: [] for name in variants}
+    score = {name: [] for name in variants}
+    for seed in range(args.seeds):
+        for name, c in variants.items():
+            t0 = time.time()
+            model, _ = training.train(data, args.env, replace(c, seed=seed), [w], progress=False)
+            wall[name].append(time.time() - t0)
+            score[name].append(float(evaluation.evaluate(model, args.env, w, report).scalarised.mean()))
+            print(f"seed {seed}  {name:34s} {wall[name][-1]:7.1f} s  π_k w·R {score[name][-1]:8.1f}", flush=True)
+    first = float(np.median(wall[next(iter(variants))]))
+    print(f"\n{args.env} proxy ({cfg.steps} steps, a candidate every {cfg.eval_every}), {args.seeds} seeds, one thread")
+    for name in variants:
+        m, s = float(np.median(wall[name])), np.array(score[name])
+        print(
+            f"{name:34s} median {m:7.1f} s  ({m / first:.2f} of today's)  "
+            f"π_k w·R {s.mean():8.1f} ± {s.std(ddof=1) / np.sqrt(len(s)):.1f} (mean ± SE over seeds)"
+        )
 
 
 if __name__ == "__main__":

@@ -31,6 +31,62 @@ def test_shapes_and_tanh_range():
     assert m.embed(s, a, g, t, w).shape == (4, 16)
 
 
+@pytest.mark.parametrize("n_head", [1, 2])
+def test_the_final_block_computes_only_the_rows_asked_for(n_head):
+    """The loss's forward computes the final block at the state tokens alone: the same outputs as every token's
+    read at the state tokens (float32 sums in another order: 1e-6), and the last state token alone is the last
+    row of the tokens before it. An unknown choice of rows is refused."""
+    m = _model(n_head=n_head, n_layer=3)
+    s, a, g, t, w = _batch()
+    every = m.hidden(s, a, g, t, w, rows="all")
+    torch.testing.assert_close(m.hidden(s, a, g, t, w, rows="states"), every[:, 1::3], rtol=0, atol=1e-6)
+    torch.testing.assert_close(m(s, a, g, t, w), m.head(every[:, 1::3]), rtol=0, atol=1e-6)
+    last = m.hidden(s, a, g, t, w, rows="last state")
+    assert last.shape == (4, 1, 16)
+    torch.testing.assert_close(last[:, 0], every[:, -2], rtol=0, atol=1e-6)
+    with pytest.raises(ValueError, match="rows='actions': expected"):
+        m.hidden(s, a, g, t, w, rows="actions")
+
+
+def test_bfloat16_steps_train_a_model_as_float32_ones_do():
+    """Mixed precision changes the numbers a step computes, not what training does: a small MODT(P) fitted to a
+    fixed target by 150 steps in either format reaches a loss within a few percent of the other's and far
+    below where it started (bfloat16 carries 8 bits of mantissa: its products differ by about 0.4%)."""
+    from trex_core.training import TrainConfig, Trajectories, train
+
+    rng = np.random.default_rng(0)
+    N, L = 64, 6
+    obs = rng.normal(size=(N, L, 17)).astype(np.float32)
+    acts = np.tanh(obs[..., :6] * 0.5).astype(np.float32)
+    data = Trajectories(
+        obs,
+        acts,
+        rng.normal(size=(N, L, 2)).astype(np.float32),
+        np.tile(np.arange(L), (N, 1)),
+        np.full((N, 2), 0.5, np.float32),
+        np.full(N, L),
+        rng.normal(size=(N, 2)).astype(np.float32),
+    )
+    losses = {}
+    for precision in ("float32", "bfloat16"):
+        cfg = TrainConfig(
+            steps=150,
+            eval_every=0,
+            context=6,
+            n_embd=32,
+            batch=32,
+            warmup=10,
+            lr=3e-3,
+            dropout=0.0,
+            precision=precision,
+        )
+        _, log = train(data, "halfcheetah", cfg, progress=False)
+        losses[precision] = (log["loss"][0][1], log["loss"][-1][1])
+    (f0, f1), (b0, b1) = losses["float32"], losses["bfloat16"]
+    assert f1 < 0.3 * f0 and b1 < 0.3 * b0
+    assert b1 != f1 and abs(b1 - f1) < 0.25 * f1  # it did compute in another format
+
+
 def test_action_prediction_is_causal():
     """a_t is predicted from the state token of step t: it may not see a_t or anything later."""
     m = _model()

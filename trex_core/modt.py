@@ -80,15 +80,18 @@ class CausalSelfAttention(nn.Module):
         self.proj = nn.Linear(cfg.n_embd, cfg.n_embd)
         self.resid_drop = nn.Dropout(cfg.dropout)
 
-    def forward(self, x, last_only: bool = False):
-        """Causal attention; with ``last_only`` only the last position's output (it sees every position)."""
+    def forward(self, x, rows: torch.Tensor | None = None):
+        """Causal attention; with ``rows`` (positions, ascending) only those positions' outputs, each seeing every
+        position up to its own (exact: the other rows' outputs are not computed)."""
         B, L, C = x.shape
         q, k, v = self.qkv(x).split(C, dim=2)
-        if last_only:
-            q = q[:, -1:]
+        mask = None
+        if rows is not None:
+            q, mask = q[:, rows], torch.arange(L) <= rows[:, None]
+            mask = None if mask.all() else mask  # rows that see every position (acting) need none
         q, k, v = (t.view(B, -1, self.n_head, C // self.n_head).transpose(1, 2) for t in (q, k, v))
         drop = self.dropout if self.training else 0.0
-        y = F.scaled_dot_product_attention(q, k, v, is_causal=not last_only, dropout_p=drop)
+        y = F.scaled_dot_product_attention(q, k, v, attn_mask=mask, is_causal=rows is None, dropout_p=drop)
         return self.resid_drop(self.proj(y.transpose(1, 2).reshape(B, q.shape[2], C)))
 
 
@@ -104,8 +107,8 @@ class Block(nn.Module):
             nn.Dropout(cfg.dropout),
         )
 
-    def forward(self, x, last_only: bool = False):
-        x = (x[:, -1:] if last_only else x) + self.attn(self.ln1(x), last_only)
+    def forward(self, x, rows: torch.Tensor | None = None):
+        x = (x if rows is None else x[:, rows]) + self.attn(self.ln1(x), rows)
         return x + self.mlp(self.ln2(x))
 
 
@@ -144,12 +147,11 @@ class MODT(nn.Module):
             if getattr(m, "bias", None) is not None:
                 nn.init.zeros_(m.bias)
 
-    def hidden(self, states, actions, rtg, timesteps, preference, last_state: bool = False):
-        """Final-block outputs (after the final LayerNorm), shape (B, 3L, d), tokens ordered g, s, a.
-
-        ``last_state``: only the output at the last state token s_L, (B, 1, d); the tokens after it are not
-        used and the final block computes that one position (what acting needs; exact, by causality).
-        """
+    def hidden(self, states, actions, rtg, timesteps, preference, rows: str = "all"):
+        """Final-block outputs (after the final LayerNorm), tokens ordered g, s, a: ``rows='all'``, every token,
+        (B, 3L, d); ``'states'``, the state tokens s_1..s_L, (B, L, d), what the loss reads; ``'last state'``, the
+        last state token s_L alone, (B, 1, d), what acting needs (the tokens after it are not fed). The final
+        block computes only the rows asked for (exact, by causality: earlier blocks see every token)."""
         B, L, _ = states.shape
         s = ((states - self.state_mean) / self.state_std).clamp(-10, 10)
         s = torch.cat([s, preference[:, None, :].expand(B, L, -1)], dim=-1)
@@ -158,15 +160,20 @@ class MODT(nn.Module):
             [self.embed_rtg(rtg / self.cfg.rtg_scale) + t, self.embed_state(s) + t, self.embed_action(actions) + t],
             dim=2,
         ).reshape(B, 3 * L, -1)
-        x = self.drop(self.ln_in(tokens[:, :-1] if last_state else tokens))
+        if rows not in ("all", "states", "last state"):
+            raise ValueError(f"rows={rows!r}: expected 'all', 'states' or 'last state'")
+        x = self.drop(self.ln_in(tokens[:, :-1] if rows == "last state" else tokens))
+        last = {"all": None, "states": torch.arange(1, 3 * L, 3), "last state": torch.tensor([3 * L - 2])}[rows]
         for i, block in enumerate(self.blocks):
-            x = block(x, last_only=last_state and i == len(self.blocks) - 1)
+            x = block(x, last if i == len(self.blocks) - 1 else None)
         return self.ln_f(x)
 
-    def forward(self, states, actions, rtg, timesteps, preference):
-        """Predicted actions (B, L, act_dim): a_t from the state token of step t."""
-        h = self.hidden(states, actions, rtg, timesteps, preference)
-        return self.head(h[:, 1::3])
+    def forward(self, states, actions, rtg, timesteps, preference, rows: str = "states"):
+        """Predicted actions (B, L, act_dim): a_t from the state token of step t. ``rows='all'`` computes the final
+        block at every token and reads the state tokens' (the same values; in training its dropout masks cover
+        every token, so the random stream is another: :attr:`trex_core.training.TrainConfig.final_rows`)."""
+        h = self.hidden(states, actions, rtg, timesteps, preference, rows=rows)
+        return self.head(h[:, 1::3] if rows == "all" else h)
 
     @torch.no_grad()
     def embed(self, states, actions, rtg, timesteps, preference):
@@ -222,7 +229,7 @@ class MODTActor:
         acts = torch.cat([self.actions, torch.zeros(n, 1, self.cfg.act_dim)], 1)[:, -self.K :]
         L = self.states.shape[1]
         ts = torch.arange(self.t - L + 1, self.t + 1).expand(n, L)
-        h = self.model.hidden(self.states, acts, self.rtg[:, -L:], ts, self.w.expand(n, -1), last_state=True)
+        h = self.model.hidden(self.states, acts, self.rtg[:, -L:], ts, self.w.expand(n, -1), rows="last state")
         return self.model.head(h[:, -1]).numpy()
 
     def update(self, actions: np.ndarray, rewards: np.ndarray) -> None:

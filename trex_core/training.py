@@ -34,6 +34,8 @@ from .segments import Segments
 
 #: what a checkpoint selection can maximise (:attr:`TrainConfig.select`)
 SELECT = ("utility", "controllability")
+#: the number formats a gradient step may compute in (:attr:`TrainConfig.precision`)
+PRECISIONS = ("float32", "bfloat16")
 
 
 @dataclass
@@ -68,6 +70,19 @@ class TrainConfig(Size):
     them (ties broken by the utility), for an expert whose returns must follow each weight (it needs at least
     three selection preferences that vary every weight)."""
 
+    precision: str = field(default="float32", metadata=artifacts.ADDED_LATER)
+    """The number format of a gradient step's forward and backward passes: ``'float32'``, or ``'bfloat16'``
+    (mixed precision, torch's CPU autocast: matrix products in bfloat16, weights, optimiser and loss in float32).
+    bfloat16 is faster only on CPUs with AVX512-BF16 and much slower without it (emulated): measure it with
+    ``benchmarks/proxy.py --compare``. Acting and evaluation are always float32."""
+
+    final_rows: str = field(default="all", metadata=artifacts.ADDED_LATER)
+    """Where a gradient step computes the final transformer block: ``'all'``, at every token, the state tokens'
+    outputs read by the loss (as every record so far was trained); ``'states'``, at the state tokens alone, which
+    is all the loss reads (the same function and the same distribution of dropout masks, a third of the final
+    block's work; the masks are drawn for fewer rows, so the same seed gives another random stream and other
+    weights than ``'all'``)."""
+
     def __post_init__(self):
         if not 0 < self.lr_final <= 1:
             raise ValueError(f"lr_final={self.lr_final}: expected a fraction of lr in (0, 1]")
@@ -89,6 +104,8 @@ class TrainConfig(Size):
             seed=checks.SEED,
             lr_final=checks.within(0, 1, open_lo=True),
             select=checks.one_of(*SELECT),
+            precision=checks.one_of(*PRECISIONS),
+            final_rows=checks.one_of("all", "states"),
         )
 
 
@@ -360,7 +377,9 @@ def train(
             s, a, g, ts, w, target = _windows(data, W, rng, cfg.batch)
         else:
             s, a, g, ts, w, target = _common_windows(data, W, cfg.seed, step, cfg.batch, keep)
-        loss = torch.mean((model(s, a, g, ts, w) - target) ** 2)
+        with torch.autocast("cpu", dtype=torch.bfloat16, enabled=cfg.precision == "bfloat16"):
+            predicted = model(s, a, g, ts, w, rows=cfg.final_rows)
+        loss = torch.mean((predicted.float() - target) ** 2)
         opt.zero_grad(set_to_none=True)
         loss.backward()
         torch.nn.utils.clip_grad_norm_(model.parameters(), 0.25)
