@@ -18,4 +18,4 @@ sphinx:
     nb_merge_streams: true
     nb_render_markdown_format: myst  # a notebook's Markdown output may link pages ({doc}) and data ({download})
 parse:
-  myst_enable_extensions: ["dollarmath", "amsmath"]
+  myst_enable_extensions: ["dollarmath", "amsmath", "deflist", "colon_fence"]

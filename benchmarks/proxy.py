@@ -27,6 +27,7 @@ from __future__ import annotations
 import argparse
 import time
 from dataclasses import replace
+from pathlib import Path
 
 import numpy as np
 import torch
@@ -45,6 +46,7 @@ def main() -> None:
     p.add_argument("--split", action="store_true", help="time one proxy's parts instead of the variants")
     p.add_argument("--compare", action="store_true", help="today's proxy against the cheaper ones, per seed")
     p.add_argument("--seeds", type=int, default=3, help="training seeds per proxy in --compare")
+    p.add_argument("--out", help="--compare: also write the measurements to this JSON file (a record the book reads)")
     args = p.parse_args()
     torch.set_num_threads(1)
     w = np.asarray(args.preference, np.float32)
@@ -135,6 +137,29 @@ def compare(data, args, w) -> None:
             wall[name].append(time.time() - t0)
             score[name].append(float(evaluation.evaluate(model, args.env, w, report).scalarised.mean()))
             print(f"seed {seed}  {name:34s} {wall[name][-1]:7.1f} s  π_k w·R {score[name][-1]:8.1f}", flush=True)
+    if args.out:
+        import json
+
+        from trexbook import provenance
+
+        out = {
+            "env": args.env,
+            "preference": list(map(float, w)),
+            "steps": cfg.steps,
+            "seeds": args.seeds,
+            "threads": torch.get_num_threads(),
+            "machine": provenance.machine(),
+            "variants": {
+                name: {
+                    "settings": {"final_rows": c.final_rows, "precision": c.precision},
+                    "wall_s": wall[name],
+                    "w·R": score[name],
+                }
+                for name, c in variants.items()
+            },
+        }
+        Path(args.out).parent.mkdir(parents=True, exist_ok=True)
+        Path(args.out).write_text(json.dumps(out, indent=1))
     first = float(np.median(wall[next(iter(variants))]))
     print(f"\n{args.env} proxy ({cfg.steps} steps, a candidate every {cfg.eval_every}), {args.seeds} seeds, one thread")
     for name in variants:

@@ -81,3 +81,41 @@ def test_the_hopper_experts_repeats_are_of_the_shipped_expert(monkeypatch):
     monkeypatch.setattr(experts, "card", lambda env: {**card, "evaluation": card["evaluation"][1:]})
     with pytest.raises(ValueError, match="not the shipped mo-hopper-v5 expert's card's"):
         records.expert_repeats("mo-hopper-v5")
+
+
+def test_the_key_names_the_expert_by_its_file_not_its_path(recorded, tmp_path):
+    """A candidate expert given by its path and the same bytes elsewhere (shipped) key alike; other bytes do not."""
+    import shutil
+
+    res, _ = recorded
+    copy = tmp_path / "elsewhere" / "expert.pt"
+    copy.parent.mkdir()
+    shutil.copy(res.config.expert, copy)
+    assert records.key(dataclasses.replace(res.config, expert=str(copy))) == records.key(res.config)
+    other = tmp_path / "other.pt"
+    other.write_bytes(copy.read_bytes() + b"\0")
+    assert records.key(dataclasses.replace(res.config, expert=str(other))) != records.key(res.config)
+
+
+def test_the_first_samples_record_holds_what_its_page_draws(recorded):
+    """A cell's first sample keeps D_k, its representatives, the browser's members and the per-state results, so
+    that its page re-executes without the cell's caches."""
+    from trex_core import artifacts, clustering, explain, sampling, segments
+    from trexbook import browser
+
+    res, folder = recorded
+    eps = artifacts.load_arrays(sampling.Episodes, folder / "episodes.npz")
+    for f in dataclasses.fields(res.episodes):
+        np.testing.assert_array_equal(getattr(eps, f.name), getattr(res.episodes, f.name))
+    seg = segments.split(eps, res.config.segment)
+    np.testing.assert_array_equal(seg.obs, res.segments.obs)
+    page = artifacts.load_json(folder / "page.json")
+    vectors = res.embeddings.vectors
+    assert page["nearest"] == [clustering.nearest(vectors, res.clusters, c).tolist() for c in range(res.clusters.k)]
+    assert page["shown"] == browser.spread(vectors, res.clusters, browser.PER_CLUSTER).tolist()
+    dep = explain.dependence(res)
+    if not dep.empty:
+        assert len(page["dependence summary"]) == res.clusters.k
+        assert [(t["episode"], t["step"]) for t in page["top states"]] == [
+            (int(t.episode), int(t.step)) for t in explain.top_states(dep).itertuples()
+        ]

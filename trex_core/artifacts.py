@@ -132,10 +132,12 @@ def _jsonable(x):
     raise TypeError(f"not JSON serialisable: {type(x)}")
 
 
-def save_arrays(path: Path, obj) -> Path:
-    """Save a dataclass whose fields are numpy arrays, numbers or strings."""
+def save_arrays(path: Path, obj, compressed: bool = False) -> Path:
+    """Save a dataclass whose fields are numpy arrays, numbers or strings (``compressed``: deflated, for what is
+    committed)."""
     fields = {f.name: np.asarray(getattr(obj, f.name)) for f in dataclasses.fields(obj)}
-    return atomic_write(path, lambda f: np.savez(f, **fields))
+    write = np.savez_compressed if compressed else np.savez
+    return atomic_write(path, lambda f: write(f, **fields))
 
 
 def load_arrays(cls: type[T], path: Path) -> T:

@@ -245,6 +245,25 @@ def short_name(env: str | EnvSpec) -> str:
     return env_id.replace("/", "_")
 
 
+#: what each objective of a paper's body measures, as a reader names it (the table above)
+OBJECTIVES = {
+    "halfcheetah": ("speed", "energy"),
+    "ant": ("x-velocity", "y-velocity"),
+    "swimmer": ("speed", "energy"),
+}
+
+
+def objective_names(env: str | EnvSpec) -> tuple[str, ...]:
+    """The objectives' names in order: :data:`OBJECTIVES` for the paper's bodies, MO-Gymnasium's for its
+    three-objective Hopper (forward speed, jump height, energy), else "objective 1", "objective 2", ..."""
+    name = short_name(env)
+    if name in OBJECTIVES:
+        return OBJECTIVES[name]
+    if name == "mo-hopper-v5":
+        return ("forward speed", "jump height", "energy")
+    return tuple(f"objective {i}" for i in range(1, spec(env).n_obj + 1))
+
+
 #: why an episode of a paper's body ends before its step limit (the bodies' ``step`` above)
 TERMINATION = {
     "halfcheetah": "the torso pitched 50° or more (PEDA's rule: the cheetah flipped)",

@@ -125,3 +125,38 @@ def power_grid(pairs_: pd.DataFrame, model: NullModel, effects=(0.0, 0.05, 0.10,
         row |= {e: power(model, cell, i, f, e, n, r, reps, seed=int(e * 100) + i) for e in effects}
         rows.append(row)
     return pd.DataFrame(rows)
+
+
+def projected_labels(pairs_: pd.DataFrame, model: NullModel, n: int, r: int, reps: int, seed: int = 0) -> pd.Series:
+    """The share of each label the rule would give ``pairs_`` at N = ``n`` seeds and R = ``r`` controls, by
+    simulation: each pair keeps its observed mean ΔR^i (π_c's seeds) and its controls' mean, with fresh noise at
+    the fitted variances of its cell, objective and removed fraction (a plug-in projection: observed effects carry
+    their own noise, so it is somewhat optimistic for up and down and pessimistic for no effect). One share per
+    label of :data:`trex_core.findings.LABELS`, averaged over pairs and ``reps`` draws."""
+    from .findings import LABELS
+
+    rng = np.random.default_rng(seed)
+    counts = dict.fromkeys(LABELS, 0)
+    for row in pairs_.itertuples():
+        f = float(row.fraction)
+        s2 = {s: float(model.prior(row.cell, row.objective, s).s0(0.0 if s == "q" else f)) for s in SPREADS}
+        mx, my = float(np.mean(row.x)), float(np.mean(row.y)) if len(row.y) else 0.0
+        for _ in range(reps):
+            sim = {
+                "env": row.env,
+                "cell": row.cell,
+                "objective": row.objective,
+                "fraction": f,
+                "x": mx + rng.normal(0, np.sqrt(s2["x"]), n),
+                "y": my + rng.normal(0, np.sqrt(s2["y"]), r),
+                "q": rng.normal(0, np.sqrt(s2["q"]), n),
+            }
+            counts[judge(sim, model)["label"]] += 1
+    total = len(pairs_) * reps
+    return pd.Series({k: v / total for k, v in counts.items()})
+
+
+def proxies_per_cell(k: float, n: int, r: int) -> float:
+    """Proxies one attribution trains with k clusters: N seeds of π_k and of every π_c, and R controls (one seed
+    each) per cluster."""
+    return n * (k + 1) + k * r

@@ -63,7 +63,11 @@ def describe(row) -> str:
     )
 
 
-def browser(res, per_cluster: int = 12, frames: int = 3, size=(120, 160), body: str | None = None) -> str:
+PER_CLUSTER = 12
+"""members shown per cluster (nearest to farthest)"""
+
+
+def browser(res, per_cluster: int = PER_CLUSTER, frames: int = 3, size=(120, 160), body: str | None = None) -> str:
     """The browser of one cell (a :class:`trex_core.pipeline.CellResult`) as HTML (:func:`html`), with frames for
     :func:`spread`'s members. ``body``: the short environment name for the descriptors' pose columns."""
     from trex_core import motion

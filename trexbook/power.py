@@ -3,9 +3,10 @@
 
 from __future__ import annotations
 
+import numpy as np
 import pandas as pd
 
-from trex_core import envs, findings, nulls
+from trex_core import artifacts, envs, findings, nulls
 
 from . import records
 
@@ -64,7 +65,66 @@ def block() -> str:
         + f"); the cells' own rule, each pair against its own three controls, decided "
         f"{two.own.isin(findings.DECIDED).mean():.0%} of them."
     )
-    return f"{validation}\n\n{power}\n\n{share}\n"
+    return f"{validation}\n\n{power}\n\n{share}\n\n{frontier(pairs, model)}\n"
+
+
+#: the designs the frontier sets side by side: (N proxy seeds, R controls per cluster); the first is the records'
+DESIGNS = ((3, 3), (5, 3), (3, 5), (5, 5), (8, 5), (10, 10))
+#: the design and the proxy of the round's re-execution (issue "Coupled proxies, cheaper proxies"): N, R and the
+#: proxy variant of ``benchmarks/proxy.py --compare`` it trains with
+CHOSEN = {"design": (5, 5), "proxy": "state tokens, bfloat16"}
+#: where ``benchmarks/proxy.py --compare --out`` recorded today's proxy against the cheaper ones
+PROXY_COMPARE = records.RECORDS / "benchmarks" / "proxy-compare.json"
+
+
+def frontier(pairs: pd.DataFrame, model, reps: int = 40) -> str:
+    """Power against core time per cell, for each of :data:`DESIGNS`: the proxies an attribution trains
+    (:func:`trex_core.nulls.proxies_per_cell` at the records' median k), its core hours at the records' median
+    seconds per proxy (today's proxy) and at the cheaper proxy of :data:`CHOSEN` (today's times the ratio of
+    medians that :data:`PROXY_COMPARE` measured side by side), and the labels the rule would give the
+    two-objective pairs at that design (:func:`trex_core.nulls.projected_labels`, ``reps`` draws per pair, seeded)."""
+    two = pairs[pairs.objective.groupby(pairs.record).transform("max") == 2]
+    k = float(two.groupby("record").cluster.nunique().median())
+    n0, r0 = DESIGNS[0]
+    per_proxy = [
+        artifacts.load_json(records.RECORDS / "full" / rec / "record.json")["training_seconds"]["retrain"]
+        / nulls.proxies_per_cell(g.cluster.nunique(), n0, r0)
+        for rec, g in two.groupby("record")
+    ]
+    sec = float(np.median(per_proxy))
+    ratio, cheap = None, CHOSEN["proxy"]
+    if PROXY_COMPARE.exists():
+        bench = artifacts.load_json(PROXY_COMPARE)
+        walls = {name: float(np.median(v["wall_s"])) for name, v in bench["variants"].items()}
+        ratio = walls[cheap] / next(iter(walls.values()))
+    rows = []
+    for n, r in DESIGNS:
+        shares = nulls.projected_labels(two, model, n, r, reps, seed=n * 100 + r)
+        proxies = nulls.proxies_per_cell(k, n, r)
+        mark = " (the records')" if (n, r) == DESIGNS[0] else " (chosen)" if (n, r) == CHOSEN["design"] else ""
+        rows.append(
+            {
+                "N, R": f"{n}, {r}{mark}",
+                "proxies per cell": f"{proxies:.0f}",
+                "core h per cell, today's proxy": f"{proxies * sec / 3600:.1f}",
+                "core h, cheaper proxy": f"{proxies * sec * ratio / 3600:.1f}" if ratio else "not measured",
+                "decided": f"{shares[list(findings.DECIDED)].sum():.0%}",
+                **{label: f"{shares[label]:.0%}" for label in findings.LABELS},
+            }
+        )
+    table = pd.DataFrame(rows).to_markdown(index=False)
+    cost = (
+        f"the cheaper proxy ({cheap}) took {ratio:.2f} of today's wall time per proxy, side by side in one run "
+        f"({bench['seeds']} seeds of a {bench['env']} proxy, {bench['machine']['cpu']})"
+        if ratio
+        else "the cheaper proxy is not measured yet"
+    )
+    return (
+        f"{table}\n\nThe frontier: at the records' median of k = {k:.0f} clusters and {sec:.0f} s of core time per "
+        f"proxy (today's proxy, the records' own training times), and by a plug-in projection of the {len(two)} "
+        f"two-objective pairs (each keeps its observed effect, with fresh noise at the fitted variances; "
+        f"{reps} draws each); {cost}."
+    )
 
 
 def _cell_name(cell: str) -> str:

@@ -90,6 +90,8 @@ def _path(key: str) -> str:
     part = next((part for part, names in FLAT.items() if key in names), None)
     if part:
         return f"{part}.{key}"
+    if key in {f.name for f in fields(CellConfig)}:  # proxy_seeds, proxy_method: the cell's own
+        return key
     return f"proxy.{key.removeprefix('proxy_')}" if key.startswith("proxy_") else key
 
 

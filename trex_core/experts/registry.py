@@ -78,12 +78,14 @@ def card(env: str) -> dict:
     return artifacts.load_json(HERE / f"{envs.short_name(env)}.json")
 
 
-def ship(workdir: Path, env: str) -> Path:
-    """Copy a trained expert and its card next to this file, making it the default for env."""
-    name = envs.short_name(env)
+def ship(workdir: Path, env: str, to: Path | None = None) -> Path:
+    """Copy a trained expert and its card next to this file, making it the default for env; with ``to``, into that
+    folder instead, in the same form (a candidate whose file, copied here later, keeps its digest)."""
+    name, into = envs.short_name(env), Path(to) if to is not None else HERE
     card = artifacts.load_json(Path(workdir) / "card.json")
     ckpt = artifacts.load_checkpoint(Path(workdir) / card.get("expert_checkpoint", "modt/expert.pt"))
     ckpt = {"model": ckpt["model"], "config": ckpt["config"], "body": ckpt["body"]}
-    artifacts.save_checkpoint(HERE / f"{name}.pt", ckpt)
-    artifacts.save_json(HERE / f"{name}.json", card)
-    return HERE / f"{name}.pt"
+    into.mkdir(parents=True, exist_ok=True)
+    artifacts.save_checkpoint(into / f"{name}.pt", ckpt)
+    artifacts.save_json(into / f"{name}.json", card)
+    return into / f"{name}.pt"

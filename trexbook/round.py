@@ -1,0 +1,82 @@
+"""The round's re-execution: every paper cell on each of its samples of D_k and the hopper cells, with the design
+the method page's frontier chose and the round's experts, cell by cell and resumable.
+
+    python -m trexbook.round [--dry-run] [--env halfcheetah ...] [--workers 2]
+
+Each cell is recorded as it finishes (:func:`trexbook.records.compute`: ``records/full/<env>/<ω>/seed<s>/<label>``,
+its label naming the design, so the records of the first round stay beside it and readable); a cell whose record is
+current is skipped, and a killed cell resumes from its caches (``runs/full/``). The order puts the pages first: the
+nine cells' first samples, then the hopper's, then the other samples.
+
+What changes against the first round, and why (the method page states the measurements):
+
+* :data:`SETTINGS`: N and R from the frontier (the share of pairs decided against core time per cell); the proxy's
+  final block computed at the state tokens alone and its steps in bfloat16 (``benchmarks/proxy.py --compare``);
+  report episodes enough that they stay under a third of a seed mean's variance in every environment.
+* :data:`EXPERTS`: the experts that trade off like the paper's where one was found (HalfCheetah), given by their
+  file until they ship (a record keys its expert by the file's digest, so shipping the same file keeps the
+  records current).
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+
+from . import records
+from .profiles import BEYOND, ROOT, SAMPLES, cell_config, sampled
+
+#: the round's settings over the full profile's (flat names, as :func:`trexbook.profiles.cell_config` takes them)
+SETTINGS = {
+    "proxy_seeds": 6,
+    "controls": 3,
+    "report_episodes": 30,
+    "proxy_final_rows": "states",
+    "proxy_precision": "bfloat16",
+}
+#: the round's experts that are not (yet) the shipped ones: {env: the expert's file}
+EXPERTS = {"halfcheetah": ROOT / "records" / "experts" / "halfcheetah-paper-eps10" / "halfcheetah.pt"}
+PROFILE = "full"
+
+
+def configs(envs_: list[str] | None = None) -> list:
+    """The round's cells in the order they run: the paper's cells on sample 0, the hopper cells, then the paper's
+    cells on the other samples of D_k; only those of ``envs_`` where given."""
+    cells = [(env, w, 0) for env, w in sampled(PROFILE, 0)]
+    cells += [(env, w, 0) for env, prefs in BEYOND.items() for w in prefs]
+    cells += [(env, w, s) for s in range(1, SAMPLES[PROFILE][0]) for env, w in sampled(PROFILE, s)]
+    out = []
+    for env, w, s in cells:
+        if envs_ and env not in envs_:
+            continue
+        expert = str(EXPERTS[env]) if env in EXPERTS else None
+        out.append(cell_config(env, w, PROFILE, s, expert=expert, **SETTINGS))
+    return out
+
+
+def main(argv=None) -> int:
+    p = argparse.ArgumentParser(prog="python -m trexbook.round", description=__doc__.splitlines()[0])
+    p.add_argument("--env", nargs="+", help="only these environments (default: all)")
+    p.add_argument("--workers", type=int, default=2, help="proxies trained at once")
+    p.add_argument("--dry-run", action="store_true", help="list the cells and whether each is recorded; run none")
+    a = p.parse_args(argv)
+    todo = configs(a.env)
+    for cfg in todo:
+        cfg.validate()  # every setting checked before any work
+    for i, cfg in enumerate(todo, 1):
+        where = records.folder(cfg, PROFILE).relative_to(ROOT)
+        if records.current(cfg, PROFILE):
+            print(f"[round] {i}/{len(todo)} {where}: recorded", flush=True)
+            continue
+        if a.dry_run:
+            print(f"[round] {i}/{len(todo)} {where}: to compute", flush=True)
+            continue
+        t0 = time.time()
+        print(f"[round] {i}/{len(todo)} {where}: computing", flush=True)
+        records.compute(cfg, PROFILE, a.workers)
+        print(f"[round] {i}/{len(todo)} {where}: recorded in {time.time() - t0:.0f} s", flush=True)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
