@@ -43,7 +43,7 @@ def test_a_move_reads_its_direction_and_its_interval_in_order():
     c0 = p[(p.env == "halfcheetah") & (p.cluster == "c0")].set_index("objective", drop=False)
     assert answer._move(c0.loc["speed"]) == "lowers speed by 20% (15% to 25%)"
     # a rise: ΔR^i < 0, its interval read as a rise, low to high
-    assert answer._move(c0.loc["energy"]) == "raises energy by 10% (5% to 15%)"
+    assert answer._move(c0.loc["energy"]) == "raises energy by 10% (5.0% to 15%)"
 
 
 def test_the_result_counts_what_the_tables_decide():

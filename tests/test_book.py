@@ -107,6 +107,16 @@ def test_pages_and_images_load(html):
     assert res["book/cells/halfcheetah_0.5-0.5.html"]["title"].startswith("HalfCheetah, ω = (0.5, 0.5)")
 
 
+def test_the_pages_rewritten_for_readers_hold_no_machinery_in_their_prose(html):
+    """Page 1 and the glossary (rewritten to answer first, issue "The answer first") name no module, file, profile
+    or record label in their reading text, write preferences as a reader does and typeset their symbols
+    (:mod:`trexbook.prose`); the other pages' count is in the issue's note until they are rewritten too."""
+    from trexbook import prose
+
+    found = prose.check(html, ["book/intro.html", "book/glossary.html"])
+    assert found == {"book/intro.html": [], "book/glossary.html": []}, found
+
+
 def test_the_table_of_contents_names_each_cell_as_its_page_does():
     import yaml
 

@@ -221,7 +221,7 @@ def test_the_banner_counts_the_attributions_not_recorded_yet():
     assert present.not_yet_complete(done) == ""
     partial = {0: ({"a": 1, "b": 2}, []), 1: ({"a": 1}, [("swimmer", "0.5;0.5")]), 2: ({}, [("x", "y"), ("z", "w")])}
     text = present.not_yet_complete(partial)
-    assert text.startswith("**Not yet complete**: 3 of the 6 attributions") and "on 3 samples of D_k" in text
+    assert text.startswith("**Not yet complete**: 3 of the 6 attributions") and "on 3 samples of $D_k$" in text
 
 
 def test_the_motion_sentence_reads_pace_air_and_falls():

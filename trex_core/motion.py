@@ -68,3 +68,31 @@ def descriptors(episodes, segments, labels: np.ndarray, body: str | None = None)
     table.insert(0, "size", np.bincount(labels))
     table.insert(0, "cluster", [f"c{c}" for c in table.index])
     return table.reset_index(drop=True)
+
+
+def names(described, objectives: tuple[str, ...], l: int) -> list[str]:
+    """A short behavioural name per cluster, derived from its row of :func:`descriptors` relative to the cell's
+    other clusters (no name is typed by hand): *the start-up* where its sub-trajectories begin, on average, within
+    the episode's first ``2 l`` steps; *the fall* where most of them hold their episode's early end; else, per
+    objective whose reward per step differs between the clusters by more than a tenth of its largest magnitude,
+    *high*, *middle* or *low* by the cluster's place in that range (thirds). Each name ends with where in their
+    episodes its sub-trajectories lie."""
+    out = []
+    for _, row in described.iterrows():
+        where = f"around step {row['mean first step']:.0f}"
+        if row["mean first step"] < 2 * l:
+            out.append(f"the start-up ({where})")
+            continue
+        if row["ends its episode"] >= 0.5:
+            out.append(f"the fall ({where})")
+            continue
+        traits = []
+        for i, name in enumerate(objectives, start=1):
+            col = described[f"R^{i} per step"].astype(float)
+            span = col.max() - col.min()
+            if span <= 0.1 * col.abs().max():
+                continue
+            place = (row[f"R^{i} per step"] - col.min()) / span
+            traits.append(f"{'high' if place > 2 / 3 else 'low' if place < 1 / 3 else 'middle'} {name}")
+        out.append(f"{', '.join(traits) or 'like the others'} ({where})")
+    return out

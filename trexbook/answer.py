@@ -54,10 +54,15 @@ def pairs(cells: dict) -> pd.DataFrame:
     return pd.DataFrame(rows)
 
 
+def _pct(x: float) -> str:
+    """A share of π_k's return as a reader writes it: whole percents, a tenth of one below 10%."""
+    return f"{x:.1%}" if abs(x) < 0.1 else f"{x:.0%}"
+
+
 def _move(row) -> str:
     """One pair that moves, in words: which objective, which way, by how much of π_k's return (with its interval)."""
     way, (lo, hi) = ("lowers", (row.lo, row.hi)) if row.dR > 0 else ("raises", (-row.hi, -row.lo))
-    return f"{way} {row.objective} by {abs(row.dR):.0%} ({lo:.0%} to {hi:.0%})"
+    return f"{way} {row.objective} by {_pct(abs(row.dR))} ({_pct(lo)} to {_pct(hi)})"
 
 
 def moves_list(first: pd.DataFrame) -> str:
@@ -174,3 +179,49 @@ def legend() -> str:
             "that cannot tell is not a sample that fails)."
         )
     )
+
+
+def _effect(row, i: int, objective: str) -> str:
+    """What removing a cluster does to one objective, in words, by its verdict (:data:`trex_core.findings.LABELS`)."""
+    v, d = row[f"dR{i} verdict"], row[f"dR{i}"]
+    if v in ("up", "down"):
+        return _move(pd.Series({"dR": d, "lo": row[f"dR{i} lo"], "hi": row[f"dR{i} hi"], "objective": objective}))
+    if v == "no effect":
+        return f"leaves {objective} unchanged (*no effect*)"
+    way = "lowers" if d > 0 else "raises"
+    if v == "like random removal":
+        return f"{way} {objective} by {_pct(abs(d))}, no more than a random removal of its size does"
+    return f"{way} {objective} by {_pct(abs(d))}, too uncertain to call (*undetermined*)"
+
+
+def cell_answer(table: pd.DataFrame, env: str, names: list[str]) -> str:
+    """A cell's answer first: per cluster, its behavioural name (:func:`trex_core.motion.names`), its share of
+    D_k and what removing it does to each objective."""
+    whole = float(table[table.policy == "original"]["size"].iloc[0])
+    objectives = envs.objective_names(env)
+    lines = []
+    for (_, row), name in zip(table[table.policy.str.match(r"c\d+$")].iterrows(), names, strict=True):
+        effects = "; ".join(_effect(row, i, o) for i, o in enumerate(objectives, start=1))
+        lines.append(f"* **{row.policy}**, {name}, {row['size'] / whole:.0%} of $D_k$: removing it {effects}.")
+    return "\n".join(lines)
+
+
+def cell_warnings(gap: float, limit: float, lengths: np.ndarray, horizon: int, env: str) -> str:
+    """A warning box where a cell explains less than it seems to: π_k further from the expert than the paper's
+    furthest π_k (``limit``, :func:`trex_core.paper.proxy_gap_limit`), or episodes of D_k that end early."""
+    notes = []
+    if abs(gap) > limit:
+        notes.append(
+            rf"The proxy $\pi_k$ is {abs(gap):.0%} from the expert's $w \cdot R$, more than the paper's furthest "
+            f"({limit:.1%}): its clusters' effects describe a policy that differs from the expert, so the claims "
+            "do not read this cell."
+        )
+    early = int((np.asarray(lengths) < horizon).sum())
+    if early:
+        notes.append(
+            f"{early} of {len(lengths)} episodes of $D_k$ end before {horizon} steps ({envs.termination(env)}): "
+            "part of what is explained is how the expert falls."
+        )
+    if not notes:
+        return ""
+    return "\n".join([":::{admonition} Read this cell with care", ":class: warning", *notes, ":::"])

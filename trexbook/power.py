@@ -45,8 +45,8 @@ def block() -> str:
     grid = nulls.power_grid(pairs, model)
     power = pd.DataFrame(
         {
-            "cell, objective": f"{_cell_name(r['cell'])}, R^{r['objective']}",
-            "median |c| / |D_k|": f"{r['fraction']:.2f}",
+            "cell, objective": f"{_cell_name(r['cell'])}, $R^{r['objective']}$",
+            "median share of $D_k$ removed": f"{r['fraction']:.2f}",
             **{("false alarms" if e == 0 else f"power at {e:.2f}"): f"{r[e]:.2f}" for e in (0.0, 0.05, 0.10, 0.20)},
         }
         for r in grid.to_dict("records")
@@ -69,10 +69,7 @@ def block() -> str:
 
 
 #: the designs the frontier sets side by side: (N proxy seeds, R controls per cluster); the first is the records'
-DESIGNS = ((3, 3), (5, 3), (3, 5), (5, 5), (8, 5), (10, 10))
-#: the design and the proxy of the round's re-execution (issue "Coupled proxies, cheaper proxies"): N, R and the
-#: proxy variant of ``benchmarks/proxy.py --compare`` it trains with
-CHOSEN = {"design": (5, 5), "proxy": "state tokens, bfloat16"}
+DESIGNS = ((3, 3), (5, 3), (6, 3), (8, 3), (5, 5), (10, 10))
 #: where ``benchmarks/proxy.py --compare --out`` recorded today's proxy against the cheaper ones
 PROXY_COMPARE = records.RECORDS / "benchmarks" / "proxy-compare.json"
 
@@ -80,8 +77,8 @@ PROXY_COMPARE = records.RECORDS / "benchmarks" / "proxy-compare.json"
 def frontier(pairs: pd.DataFrame, model, reps: int = 40) -> str:
     """Power against core time per cell, for each of :data:`DESIGNS`: the proxies an attribution trains
     (:func:`trex_core.nulls.proxies_per_cell` at the records' median k), its core hours at the records' median
-    seconds per proxy (today's proxy) and at the cheaper proxy of :data:`CHOSEN` (today's times the ratio of
-    medians that :data:`PROXY_COMPARE` measured side by side), and the labels the rule would give the
+    seconds per proxy (today's proxy) and at the round's cheaper proxy (:data:`trexbook.round.SETTINGS`; today's
+    times the ratio of medians that :data:`PROXY_COMPARE` measured side by side), and the labels the rule would give the
     two-objective pairs at that design (:func:`trex_core.nulls.projected_labels`, ``reps`` draws per pair, seeded)."""
     two = pairs[pairs.objective.groupby(pairs.record).transform("max") == 2]
     k = float(two.groupby("record").cluster.nunique().median())
@@ -92,16 +89,21 @@ def frontier(pairs: pd.DataFrame, model, reps: int = 40) -> str:
         for rec, g in two.groupby("record")
     ]
     sec = float(np.median(per_proxy))
-    ratio, cheap = None, CHOSEN["proxy"]
+    from .round import SETTINGS
+
+    chosen = (SETTINGS["proxy_seeds"], SETTINGS["controls"])
+    proxy = {"final_rows": SETTINGS["proxy_final_rows"], "precision": SETTINGS["proxy_precision"]}
+    ratio, cheap = None, None
     if PROXY_COMPARE.exists():
         bench = artifacts.load_json(PROXY_COMPARE)
-        walls = {name: float(np.median(v["wall_s"])) for name, v in bench["variants"].items()}
+        walls = {name: float(np.median(v["cpu_s"])) for name, v in bench["variants"].items()}
+        cheap = next(name for name, v in bench["variants"].items() if v["settings"] == proxy)
         ratio = walls[cheap] / next(iter(walls.values()))
     rows = []
     for n, r in DESIGNS:
         shares = nulls.projected_labels(two, model, n, r, reps, seed=n * 100 + r)
         proxies = nulls.proxies_per_cell(k, n, r)
-        mark = " (the records')" if (n, r) == DESIGNS[0] else " (chosen)" if (n, r) == CHOSEN["design"] else ""
+        mark = " (the records')" if (n, r) == DESIGNS[0] else " (the round's)" if (n, r) == chosen else ""
         rows.append(
             {
                 "N, R": f"{n}, {r}{mark}",
@@ -114,7 +116,7 @@ def frontier(pairs: pd.DataFrame, model, reps: int = 40) -> str:
         )
     table = pd.DataFrame(rows).to_markdown(index=False)
     cost = (
-        f"the cheaper proxy ({cheap}) took {ratio:.2f} of today's wall time per proxy, side by side in one run "
+        f"the cheaper proxy ({cheap}) took {ratio:.2f} of today's CPU time per proxy, side by side in one run "
         f"({bench['seeds']} seeds of a {bench['env']} proxy, {bench['machine']['cpu']})"
         if ratio
         else "the cheaper proxy is not measured yet"
@@ -128,5 +130,8 @@ def frontier(pairs: pd.DataFrame, model, reps: int = 40) -> str:
 
 
 def _cell_name(cell: str) -> str:
+    """A record's cell (``env/w1-w2``) as its page is titled."""
+    from .profiles import cell_title
+
     env, pref = cell.split("/")
-    return f"{envs.display_name(env)} ({pref.replace('-', ', ')})"
+    return cell_title(env, [float(x) for x in pref.split("-")])

@@ -178,7 +178,7 @@ def not_yet_complete(recorded: dict[int, tuple[dict, list]]) -> str:
     total = missing + sum(len(h) for h, _ in recorded.values())
     return (
         f"**Not yet complete**: {missing} of the {total} attributions (the nine cells on {len(recorded)} samples of "
-        "D_k) are not recorded with the committed code and settings under this profile; what is recorded is shown."
+        "$D_k$) are not recorded with the committed code and settings under this profile; what is recorded is shown."
     )
 
 
@@ -204,7 +204,8 @@ def data_link(env: str, preference) -> str:
 
     return (
         f"{{download}}`This cell's table (CSV) <../data/{env}_{pref_tag(preference)}.csv>`: every policy's mean "
-        "returns and, per training seed, `R<i> s<s>`; each cluster's ΔR^i with its interval (`dR<i> lo`, `dR<i> hi`), "
+        "returns and, per training seed, `R<i> s<s>`; each cluster's $\\Delta R^i$ with its interval (`dR<i> lo`, "
+        "`dR<i> hi`), "
         "every random removal's effect (`dR<i> control<r>`), the verdicts and the smallest detectable effects "
         "(`dR<i> verdict`, `dR<i> mde`), and the seeds marked as collapsed."
     )
@@ -221,8 +222,8 @@ def dataset_sentence(episodes, cfg, expert_returns=None) -> str:
     T, lengths = cfg.sample.T, np.asarray(episodes.lengths)
     early = int((lengths < T).sum())
     text = (
-        f"D_k holds {len(lengths)} episodes of at most T = {T} steps, sampled from the expert with a uniformly random "
-        f"action in place of its own with probability ε = {cfg.sample.epsilon} "
+        f"$D_k$ holds {len(lengths)} episodes of at most T = {T} steps, sampled from the expert with a uniformly "
+        f"random action in place of its own with probability ε = {cfg.sample.epsilon} "
         f"({episodes.random[np.arange(T)[None] < lengths[:, None]].mean():.1%} of the steps taken). "
     )
     if early:
@@ -236,9 +237,10 @@ def dataset_sentence(episodes, cfg, expert_returns=None) -> str:
         w = np.asarray(cfg.preference, float)
         share = (episodes.returns @ w).mean() / (np.asarray(expert_returns.mean, float) @ w)
         text += (
-            f" D_k's mean w·R is {share:.0%} of the expert's own (its report episodes, without random actions): "
+            rf" $D_k$'s mean $w \cdot R$ is {share:.0%} of the expert's own (its report episodes, without random "
+            "actions): "
             + ("the random actions and the early ends are" if early else "the random actions are")
-            + " in D_k, which π_k learns from."
+            + r" in $D_k$, which $\pi_k$ learns from."
         )
     return text
 
