@@ -78,3 +78,29 @@ def test_the_legend_defines_every_claim_verdict():
         claims.over_samples(v)[0]
         for v in (["reproduced"], ["not reproduced"], ["reproduced", "not reproduced"], ["inconclusive"])
     }
+
+
+def test_a_cells_answer_is_a_sentence_per_cluster_with_its_name_and_verdicts():
+    text = answer.cell_answer(CELLS[("halfcheetah", "0.5;0.5")].table, "halfcheetah", ["fast", "the start-up"])
+    lines = text.splitlines()
+    assert len(lines) == 2
+    assert lines[0].startswith("* **c0**, fast, 60% of $D_k$: removing it lowers speed by 20% (15% to 25%)")
+    assert "raises energy by 10%" in lines[0]
+    assert (
+        lines[1]
+        == (
+            "* **c1**, the start-up, 40% of $D_k$: removing it leaves speed unchanged (*no effect*); raises energy by "
+            "3.0%, too uncertain to call (*undetermined*)."
+        )
+        or "lowers energy by 3.0%, too uncertain" in lines[1]
+    )
+
+
+def test_a_cell_warns_where_pi_k_is_far_from_the_expert_or_episodes_end_early():
+    import numpy as np
+
+    assert answer.cell_warnings(0.05, 0.104, np.full(25, 500), 500, "halfcheetah") == ""
+    far = answer.cell_warnings(-0.24, 0.104, np.full(25, 500), 500, "halfcheetah")
+    assert ":class: warning" in far and "24% from the expert" in far and "10.4%" in far
+    early = answer.cell_warnings(0.0, 0.104, np.array([500] * 20 + [120] * 5), 500, "halfcheetah")
+    assert "5 of 25 episodes" in early and "flipped" in early

@@ -70,3 +70,29 @@ def test_an_experts_evaluation_reports_the_gait_of_its_body():
         lambda o, w: np.zeros((len(o), 2)), experts.ExpertConfig(env="swimmer", eval_points=2, eval_episodes=1, T=10)
     )
     assert "velocity" not in swim and "R2" in swim
+
+
+def test_cluster_names_follow_the_descriptors():
+    """The start-up, the fall, then each objective's place in the cell's range (thirds); an objective whose reward
+    barely differs between clusters is not named."""
+    import pandas as pd
+
+    from trex_core.motion import names
+
+    d = pd.DataFrame(
+        {
+            "R^1 per step": [4.5, 2.6, 4.4, 1.0],
+            "R^2 per step": [4.08, 4.07, 4.12, 4.1],
+            "mean first step": [197.0, 20.0, 264.0, 300.0],
+            "ends its episode": [0.0, 0.0, 0.1, 0.8],
+        }
+    )
+    assert names(d, ("speed", "energy"), l=20) == [
+        "high speed (around step 197)",
+        "the start-up (around step 20)",
+        "high speed (around step 264)",
+        "the fall (around step 300)",
+    ]
+    d["R^2 per step"] = [1.0, 4.0, 2.5, 3.0]
+    assert names(d, ("speed", "energy"), l=20)[0] == "high speed, low energy (around step 197)"
+    assert names(d, ("speed", "energy"), l=20)[2] == "high speed, middle energy (around step 264)"
