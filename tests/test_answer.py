@@ -86,13 +86,9 @@ def test_a_cells_answer_is_a_sentence_per_cluster_with_its_name_and_verdicts():
     assert len(lines) == 2
     assert lines[0].startswith("* **c0**, fast, 60% of $D_k$: removing it lowers speed by 20% (15% to 25%)")
     assert "raises energy by 10%" in lines[0]
-    assert (
-        lines[1]
-        == (
-            "* **c1**, the start-up, 40% of $D_k$: removing it leaves speed unchanged (*no effect*); raises energy by "
-            "3.0%, too uncertain to call (*undetermined*)."
-        )
-        or "lowers energy by 3.0%, too uncertain" in lines[1]
+    assert lines[1] == (
+        "* **c1**, the start-up, 40% of $D_k$: removing it leaves speed unchanged (*no effect*); lowers energy by "
+        "3.0%, too uncertain to call (*undetermined*)."
     )
 
 
