@@ -12,7 +12,8 @@ evaluation (``--report-episodes``) and the rest, each timed in this run on one t
 each at the environment's own proxy settings: the model as every record was trained (its final block computes
 every token's output, though the loss reads only the state tokens'), the final block computing the state tokens
 alone (``TrainConfig.final_rows``), and that in bfloat16 (``TrainConfig.precision``). Prints each proxy's wall
-time (training and selection), the ratio of the medians, and π_k's w·R on the report episodes, so that a lever that
+and CPU time (training and selection), the ratio of the medians of CPU time (which other jobs on the machine change
+less than wall time), and π_k's w·R on the report episodes, so that a lever that
 costs quality shows.
 
 Samples D_k from the shipped expert at the paper's parameters (m=25, T=500, l=20, α=5), then trains the
@@ -129,14 +130,20 @@ def compare(data, args, w) -> None:
     }
     report = [200_000 + j for j in range(args.report_episodes)]
     wall = {name: [] for name in variants}
+    cpu = {name: [] for name in variants}  # this process's CPU seconds: what other jobs on the machine do not change
     score = {name: [] for name in variants}
     for seed in range(args.seeds):
         for name, c in variants.items():
-            t0 = time.time()
+            t0, c0 = time.time(), time.process_time()
             model, _ = training.train(data, args.env, replace(c, seed=seed), [w], progress=False)
             wall[name].append(time.time() - t0)
+            cpu[name].append(time.process_time() - c0)
             score[name].append(float(evaluation.evaluate(model, args.env, w, report).scalarised.mean()))
-            print(f"seed {seed}  {name:34s} {wall[name][-1]:7.1f} s  π_k w·R {score[name][-1]:8.1f}", flush=True)
+            print(
+                f"seed {seed}  {name:34s} {wall[name][-1]:7.1f} s ({cpu[name][-1]:6.1f} s CPU)  "
+                f"π_k w·R {score[name][-1]:8.1f}",
+                flush=True,
+            )
     if args.out:
         import json
 
@@ -153,6 +160,7 @@ def compare(data, args, w) -> None:
                 name: {
                     "settings": {"final_rows": c.final_rows, "precision": c.precision},
                     "wall_s": wall[name],
+                    "cpu_s": cpu[name],
                     "w·R": score[name],
                 }
                 for name, c in variants.items()
@@ -160,12 +168,12 @@ def compare(data, args, w) -> None:
         }
         Path(args.out).parent.mkdir(parents=True, exist_ok=True)
         Path(args.out).write_text(json.dumps(out, indent=1))
-    first = float(np.median(wall[next(iter(variants))]))
+    first = float(np.median(cpu[next(iter(variants))]))
     print(f"\n{args.env} proxy ({cfg.steps} steps, a candidate every {cfg.eval_every}), {args.seeds} seeds, one thread")
     for name in variants:
-        m, s = float(np.median(wall[name])), np.array(score[name])
+        m, s = float(np.median(cpu[name])), np.array(score[name])
         print(
-            f"{name:34s} median {m:7.1f} s  ({m / first:.2f} of today's)  "
+            f"{name:34s} median {m:7.1f} s CPU  ({m / first:.2f} of today's)  "
             f"π_k w·R {s.mean():8.1f} ± {s.std(ddof=1) / np.sqrt(len(s)):.1f} (mean ± SE over seeds)"
         )
 
