@@ -12,6 +12,7 @@ sphinx:
   extra_extensions: ["sphinx-mathjax-offline"]  # MathJax served from the book itself, not a CDN
   local_extensions:
     bokeh_js: _ext  # BokehJS served from the book itself, for the cluster browsers
+    single_scripts: _ext  # each script once (sphinx-thebe registers its inline configuration twice)
   config:
     suppress_warnings: ["mystnb.unknown_mime_type"]
     html_show_copyright: false

@@ -95,6 +95,7 @@ def test_pages_and_images_load(html):
         assert r["broken"] == [], (page, r)
         assert r["external"] == [] and r["untypeset"] == 0, (page, r)  # offline: MathJax served from the book
         assert r["wide"] == [] and r["cropped"] == [], (page, r)  # everything fits the column at 1400 px, uncropped
+        assert r["console errors"] == [], (page, r)  # no script fails (sphinx-thebe's doubled one: _ext)
         if page.startswith("book/cells/"):
             assert r["images"] >= 4, (page, r)  # figures + a strip and a GIF per cluster
             assert r["csv"] >= 1, (page, r)  # the cell's table, to take away
@@ -132,6 +133,15 @@ def test_the_table_of_contents_names_each_cell_as_its_page_does():
             assert titled[f"book/{rel.with_suffix('').as_posix()}"] == profiles.cell_title(
                 params["env"], params["preference"]
             )
+
+
+def test_checker_sees_a_console_error(tmp_path):
+    (tmp_path / "p.html").write_text(
+        "<html><body><article><p>x</p></article>"
+        "<script>const A = 1;</script><script>const A = 2;</script></body></html>"
+    )
+    r = checkbook.check_pages(tmp_path, ["p.html"])["p.html"]
+    assert any("already been declared" in e for e in r["console errors"]), r
 
 
 def test_checker_sees_a_broken_image(tmp_path):

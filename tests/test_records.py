@@ -97,25 +97,45 @@ def test_the_key_names_the_expert_by_its_file_not_its_path(recorded, tmp_path):
     assert records.key(dataclasses.replace(res.config, expert=str(other))) != records.key(res.config)
 
 
-def test_the_first_samples_record_holds_what_its_page_draws(recorded):
+def test_the_first_samples_page_is_drawn_from_its_record(recorded):
     """A cell's first sample keeps D_k, its representatives, the browser's members and the per-state results, so
-    that its page re-executes without the cell's caches."""
-    from trex_core import artifacts, clustering, explain, sampling, segments
-    from trexbook import browser
+    that its page (trexbook.page) re-executes without the cell's caches: what the page reads back is the cell's."""
+    from trex_core import clustering, explain
+    from trexbook import browser, page
 
     res, folder = recorded
-    eps = artifacts.load_arrays(sampling.Episodes, folder / "episodes.npz")
+    assert (folder / "episodes.npz").exists() and (folder / "page.json").exists()
+    cell = page.load(res.config, "smoke")
     for f in dataclasses.fields(res.episodes):
-        np.testing.assert_array_equal(getattr(eps, f.name), getattr(res.episodes, f.name))
-    seg = segments.split(eps, res.config.segment)
-    np.testing.assert_array_equal(seg.obs, res.segments.obs)
-    page = artifacts.load_json(folder / "page.json")
+        np.testing.assert_array_equal(getattr(cell.episodes, f.name), getattr(res.episodes, f.name))
+    np.testing.assert_array_equal(cell.segments.obs, res.segments.obs)
+    np.testing.assert_array_equal(cell.segments.start, res.segments.start)
     vectors = res.embeddings.vectors
-    assert page["nearest"] == [clustering.nearest(vectors, res.clusters, c).tolist() for c in range(res.clusters.k)]
-    assert page["shown"] == browser.spread(vectors, res.clusters, browser.PER_CLUSTER).tolist()
+    assert cell.nearest == [clustering.nearest(vectors, res.clusters, c).tolist() for c in range(res.clusters.k)]
+    assert cell.shown == browser.spread(vectors, res.clusters, browser.PER_CLUSTER).tolist()
+    assert cell.proxy_gap == pytest.approx(attribution.proxy_gap(res)["gap"])
+    np.testing.assert_allclose(cell.expert_mean, res.returns["expert"].mean, rtol=1e-6)
+    pd.testing.assert_frame_equal(cell.table, records.load(res.config, "smoke").table)
     dep = explain.dependence(res)
-    if not dep.empty:
-        assert len(page["dependence summary"]) == res.clusters.k
-        assert [(t["episode"], t["step"]) for t in page["top states"]] == [
+    if dep.empty:
+        assert cell.dependence is None and cell.top_states == []
+    else:
+        assert len(cell.dependence) == res.clusters.k
+        assert [(e, t) for e, t, _ in cell.top_states] == [
             (int(t.episode), int(t.step)) for t in explain.top_states(dep).itertuples()
         ]
+        e, t, state = cell.top_states[0]
+        pd.testing.assert_frame_equal(state, explain.explain_state(res, e, t), check_dtype=False)
+    # the browser draws the same members' frames from the page as from the cell (its element ids are random)
+    frames = re.compile(r"data:image/jpeg;base64,[A-Za-z0-9+/=]+")
+    shown = [frames.findall(browser.browser(c, body="halfcheetah")) for c in (cell, res)]
+    assert shown[0] == shown[1] and len(shown[0]) == len(cell.shown)
+
+
+def test_a_page_needs_a_record_that_keeps_one(recorded):
+    from trexbook import page
+
+    res, folder = recorded
+    (folder / "page.json").unlink()
+    with pytest.raises(cache.NotComputed, match="keeps no page"):
+        page.load(res.config, "smoke")

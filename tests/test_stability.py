@@ -44,6 +44,27 @@ def test_resample_reports_every_seed(tmp_path, tiny_expert):
         stability.resample(cfg, seeds=(0, 1))
 
 
+def test_resample_against_the_books_clusters(tmp_path, tiny_expert):
+    """With the record's clustering as seed 0, seed 0's row is that clustering's (not seed 0 sampled again), and
+    the other seeds are assigned to its centroids."""
+    from dataclasses import replace
+
+    from test_pipeline import _cfg
+
+    from trex_core.pipeline import run_cell
+
+    cfg = _cfg(tmp_path, tiny_expert)
+    book = run_cell(replace(cfg, seed=0), progress=False, until="clustering")
+    shifted = replace(book.clusters, centroids=book.clusters.centroids + 100.0)  # another seed-0 clustering
+    t = stability.resample(cfg, seeds=(1,), reference=(shifted, 999))
+    assert t.loc[0, "sub-trajectories"] == 999 and t.loc[0, "ARI vs seed 0"] == 1.0
+    plain = stability.resample(cfg, seeds=(1,))
+    one = run_cell(replace(cfg, seed=1), progress=False, until="clustering")
+    expected = stability.adjusted_rand_score(stability.assign(one.embeddings.vectors, shifted), one.clusters.labels)
+    assert t.loc[1, "ARI vs seed 0"] == pytest.approx(expected)
+    assert t.loc[1, "sizes"] == plain.loc[1, "sizes"]
+
+
 def test_compare_matches_two_attributions(tmp_path, tiny_expert):
     from dataclasses import replace
 

@@ -32,28 +32,37 @@ def assign(vectors: np.ndarray, clusters: Clusters) -> np.ndarray:
     return d.argmin(1)
 
 
-def resample(cfg: CellConfig, seeds=(1, 2, 3, 4), progress: bool = False) -> pd.DataFrame:
-    """One row per cell seed (0 and ``seeds``): sub-trajectories, k, cluster sizes, silhouette, ARI against seed 0."""
+def resample(cfg: CellConfig, seeds=(1, 2, 3, 4), progress: bool = False, reference=None) -> pd.DataFrame:
+    """One row per cell seed (0 and ``seeds``): sub-trajectories, k, cluster sizes, silhouette, ARI against seed 0.
+
+    ``reference``: seed 0's clustering as the book shows it (its record's :class:`Clusters` and number of
+    sub-trajectories, ``(clusters, n)``); default, seed 0 computed again from ``cfg``. A D_k sampled again is another
+    D_k (the dynamics grow floating-point differences), so the book passes its record: seed 0's row is then the cell
+    page's, and the other seeds are compared with the clusters the book explains."""
     if 0 in seeds:
         raise ValueError(f"seeds {list(seeds)} must not contain 0, the reference seed")
-    base = run_cell(replace(cfg, seed=0), progress=progress, until="clustering")
-    rows = []
-    for s in (0, *seeds):
-        res = base if s == 0 else run_cell(replace(cfg, seed=s), progress=progress, until="clustering")
-        cl = res.clusters
-        ari = adjusted_rand_score(assign(res.embeddings.vectors, base.clusters), cl.labels)
-        rows.append(
-            {
-                "seed": s,
-                "sub-trajectories": len(res.segments),
-                "k": cl.k,
-                "sizes": " / ".join(str(int(n)) for n in sorted(cl.sizes, reverse=True)),
-                "largest share": float(cl.sizes.max() / cl.sizes.sum()),
-                "silhouette": float(cl.silhouette.max()),
-                "ARI vs seed 0": float(ari),
-            }
-        )
+    if reference is None:
+        res = run_cell(replace(cfg, seed=0), progress=progress, until="clustering")
+        reference = (res.clusters, len(res.segments))
+    base, n0 = reference
+    rows = [_row(0, n0, base, 1.0)]
+    for s in seeds:
+        res = run_cell(replace(cfg, seed=s), progress=progress, until="clustering")
+        ari = adjusted_rand_score(assign(res.embeddings.vectors, base), res.clusters.labels)
+        rows.append(_row(s, len(res.segments), res.clusters, float(ari)))
     return pd.DataFrame(rows)
+
+
+def _row(seed: int, n: int, cl: Clusters, ari: float) -> dict:
+    return {
+        "seed": seed,
+        "sub-trajectories": n,
+        "k": cl.k,
+        "sizes": " / ".join(str(int(x)) for x in sorted(cl.sizes, reverse=True)),
+        "largest share": float(cl.sizes.max() / cl.sizes.sum()),
+        "silhouette": float(cl.silhouette.max()),
+        "ARI vs seed 0": ari,
+    }
 
 
 def summary(resampled: pd.DataFrame) -> pd.DataFrame:

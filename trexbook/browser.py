@@ -67,18 +67,19 @@ PER_CLUSTER = 12
 """members shown per cluster (nearest to farthest)"""
 
 
-def browser(res, per_cluster: int = PER_CLUSTER, frames: int = 3, size=(120, 160), body: str | None = None) -> str:
-    """The browser of one cell (a :class:`trex_core.pipeline.CellResult`) as HTML (:func:`html`), with frames for
-    :func:`spread`'s members. ``body``: the short environment name for the descriptors' pose columns."""
+def browser(cell, per_cluster: int = PER_CLUSTER, frames: int = 3, size=(120, 160), body: str | None = None) -> str:
+    """The browser of one cell as HTML (:func:`html`), with frames for :func:`spread`'s members: ``cell`` a
+    :class:`trex_core.pipeline.CellResult` (its embeddings choose them) or a :class:`trexbook.page.CellPage` (its
+    record keeps them). ``body``: the short environment name for the descriptors' pose columns."""
     from trex_core import motion
 
-    seg, length = res.segments, res.segments.obs.shape[1]
-    described = motion.member_descriptors(res.episodes, seg, body)
-    shown = spread(res.embeddings.vectors, res.clusters, per_cluster)
+    seg, length = cell.segments, cell.segments.obs.shape[1]
+    described = motion.member_descriptors(cell.episodes, seg, body)
+    shown = cell.shown if hasattr(cell, "shown") else spread(cell.embeddings.vectors, cell.clusters, per_cluster)
     images = {
-        int(i): frames_uri(res.episodes, int(seg.episode[i]), int(seg.start[i]), length, frames, size) for i in shown
+        int(i): frames_uri(cell.episodes, int(seg.episode[i]), int(seg.start[i]), length, frames, size) for i in shown
     }
-    return html(res.clusters.pca, res.clusters.labels, described, length, images)
+    return html(cell.clusters.pca, cell.clusters.labels, described, length, images)
 
 
 def html(pca: np.ndarray, labels: np.ndarray, described, length: int, images: dict[int, str]) -> str:

@@ -1,5 +1,6 @@
 """Open a built book in headless Chromium and check that its pages load, every image loads, nothing is loaded
-from outside the book (scripts, stylesheets, fonts, images), every formula is typeset, no table or image is wider
+from outside the book (scripts, stylesheets, fonts, images), the browser's console shows no error, every formula is
+typeset, no table or image is wider
 than the page's content column at a 1400 px window, no image is cropped to fit its box, every cell page links its
 table as CSV, and a click on a cluster browser's point shows that sub-trajectory's frames.
 
@@ -147,6 +148,8 @@ def check_pages(html_dir: Path, pages: list[str]) -> dict[str, dict]:
                         chromium(),
                         *CHROMIUM_FLAGS,
                         f"--user-data-dir={profile}",
+                        "--enable-logging=stderr",
+                        "--v=0",
                         "--dump-dom",
                         f"http://127.0.0.1:{port}/{probe.name}",
                     ],
@@ -157,9 +160,20 @@ def check_pages(html_dir: Path, pages: list[str]) -> dict[str, dict]:
             probe.unlink()
             m = re.search(r"RESULT(.*?)END", out.stdout, re.S)
             results[page] = json.loads(m.group(1)) if m else {"error": "page did not load", "stderr": out.stderr[-500:]}
+            results[page]["console errors"] = console_errors(out.stderr)
     finally:
         server.shutdown()
     return results
+
+
+#: a console message of the browser that is an error (an uncaught exception, a failed script, an explicit error)
+_CONSOLE = re.compile(r'CONSOLE\(?:?\d*\)?\] "(.*?)", source: (\S+)')
+_ERROR = re.compile(r"Uncaught|Error|Failed to load", re.I)
+
+
+def console_errors(stderr: str) -> list[str]:
+    """The error messages among the browser's console lines (``--enable-logging=stderr``), with their source."""
+    return [f"{msg} ({src})" for msg, src in _CONSOLE.findall(stderr) if _ERROR.search(msg)]
 
 
 class _QuietHandler(http.server.SimpleHTTPRequestHandler):
@@ -186,6 +200,7 @@ def main(argv=None) -> int:
         print(f"FAIL pages with the same title: {sorted({t for t in titles if titles.count(t) > 1})}")
     for page, r in res.items():
         bad = "error" in r or r["broken"] or r["external"] or r["untypeset"] or r["wide"] or r["cropped"]
+        bad = bad or bool(r.get("console errors"))
         bad = bad or r.get("browsers_showing_frames", 0) < r.get("browsers", 0)
         bad = bad or ("cells/" in page and (r["images"] < a.min_images or r["csv"] < 1))
         failed |= bool(bad)

@@ -211,10 +211,10 @@ def data_link(env: str, preference) -> str:
     )
 
 
-def dataset_sentence(episodes, cfg, expert_returns=None) -> str:
+def dataset_sentence(episodes, cfg, expert_mean=None) -> str:
     """What a cell's D_k is, from the cell: how many episodes, how many ended before the step limit and why, their
-    mean length, the share of ε-random actions, and (given the expert's report-episode returns) D_k's mean w·R
-    against the expert's."""
+    mean length, the share of ε-random actions, and (given the expert's mean report returns) D_k's mean w·R against
+    the expert's."""
     import numpy as np
 
     from trex_core import envs
@@ -233,9 +233,9 @@ def dataset_sentence(episodes, cfg, expert_returns=None) -> str:
         )
     else:
         text += "Every episode runs to the step limit."
-    if expert_returns is not None:
+    if expert_mean is not None:
         w = np.asarray(cfg.preference, float)
-        share = (episodes.returns @ w).mean() / (np.asarray(expert_returns.mean, float) @ w)
+        share = (episodes.returns @ w).mean() / (np.asarray(expert_mean, float) @ w)
         text += (
             rf" $D_k$'s mean $w \cdot R$ is {share:.0%} of the expert's own (its report episodes, without random "
             "actions): "

@@ -124,42 +124,12 @@ def save(res, profile: str) -> Path:
         "n_segments": len(res.segments),
         "machine": provenance.machine(),
     }
-    if res.config.seed == 0:
-        save_page(out, res)
+    if res.config.seed == 0:  # the sample with a page: what the page draws (trexbook.page)
+        from . import page
+
+        page.save(out, res)
     artifacts.save_json(out / "record.json", meta)  # last: a folder without it is not a record
     return out
-
-
-def save_page(out: Path, res) -> None:
-    """What a cell's page draws beyond the table and the clusters, for the first sample of D_k (the sample with a
-    page), so that the page re-executes from the record: ``episodes.npz``, D_k itself (compressed; the
-    sub-trajectories are cut from it again by the record's settings, and the renderer replays its actions from its
-    reset seeds), and ``page.json``: each cluster's three members nearest its centroid, the members the cluster
-    browser shows (:func:`trexbook.browser.spread`), and the per-state section's results
-    (:func:`trex_core.explain.summary` and the explanations of :func:`trex_core.explain.top_states`), which need
-    every proxy's weights."""
-    from trex_core import clustering, explain
-
-    from .browser import PER_CLUSTER, spread
-
-    artifacts.save_arrays(out / "episodes.npz", res.episodes, compressed=True)
-    vectors = res.embeddings.vectors
-    page = {
-        "nearest": [clustering.nearest(vectors, res.clusters, c, n=3).tolist() for c in range(res.clusters.k)],
-        "shown": [int(i) for i in spread(vectors, res.clusters, PER_CLUSTER)],
-    }
-    dep = explain.dependence(res)
-    if not dep.empty:
-        page["dependence summary"] = explain.summary(dep).to_dict("records")
-        page["top states"] = [
-            {
-                "episode": int(t.episode),
-                "step": int(t.step),
-                "explanation": explain.explain_state(res, int(t.episode), int(t.step)).to_dict("records"),
-            }
-            for t in explain.top_states(dep).itertuples()
-        ]
-    artifacts.save_json(out / "page.json", page)
 
 
 def current(cfg: CellConfig, profile: str) -> bool:
