@@ -50,7 +50,7 @@ def test_the_final_block_computes_only_the_rows_asked_for(n_head):
 
 def test_bfloat16_steps_train_a_model_as_float32_ones_do():
     """Mixed precision changes the numbers a step computes, not what training does: a small MODT(P) fitted to a
-    fixed target by 150 steps in either format reaches a loss within a few percent of the other's and far
+    fixed target by 150 steps in either format reaches a loss as low as the other's (within 2% of the starting loss) and far
     below where it started (bfloat16 carries 8 bits of mantissa: its products differ by about 0.4%)."""
     from trex_core.training import TrainConfig, Trajectories, train
 
@@ -84,7 +84,8 @@ def test_bfloat16_steps_train_a_model_as_float32_ones_do():
         losses[precision] = (log["loss"][0][1], log["loss"][-1][1])
     (f0, f1), (b0, b1) = losses["float32"], losses["bfloat16"]
     assert f1 < 0.3 * f0 and b1 < 0.3 * b0
-    assert b1 != f1 and abs(b1 - f1) < 0.25 * f1  # it did compute in another format
+    # both near zero: their difference is small against where training started (it did compute in another format)
+    assert b1 != f1 and abs(b1 - f1) < 0.02 * max(f0, b0)
 
 
 def test_action_prediction_is_causal():

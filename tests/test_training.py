@@ -21,13 +21,16 @@ def test_settings_added_later_stay_out_of_keys_at_their_defaults():
     from trex_core import artifacts
 
     cfg = training.TrainConfig(steps=40)
-    before = {k: v for k, v in asdict(cfg).items() if k not in ("lr_final", "select")}
+    later = ("lr_final", "select", "precision", "final_rows")
+    before = {k: v for k, v in asdict(cfg).items() if k not in later}
     assert artifacts.key_dict(cfg) == before and artifacts.digest(cfg) == artifacts.digest(before)
     assert artifacts.digest({"proxy": cfg}) == artifacts.digest({"proxy": before})
-    old_repr = repr(cfg).replace(", lr_final=1.0, select='utility'", "")  # the book's notebook keys hold reprs
+    old_repr = repr(cfg).replace(", lr_final=1.0, select='utility', precision='float32', final_rows='all'", "")
     assert "lr_final" not in old_repr and artifacts.key_repr(cfg) == old_repr
     assert artifacts.key_repr({"p": [cfg, (1,)]}) == "{'p': [" + old_repr + ", (1,)]}"
     assert "lr_final=0.1" in artifacts.key_repr(training.TrainConfig(steps=40, lr_final=0.1))
+    for changed in ({"precision": "bfloat16"}, {"final_rows": "states"}):
+        assert artifacts.digest(training.TrainConfig(steps=40, **changed)) != artifacts.digest(before)
     for changed in ({"lr_final": 0.1}, {"select": "controllability"}):
         other = training.TrainConfig(steps=40, **changed)
         assert artifacts.key_dict(other) == {**before, **changed} and artifacts.digest(other) != artifacts.digest(cfg)
