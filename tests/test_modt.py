@@ -50,8 +50,8 @@ def test_the_final_block_computes_only_the_rows_asked_for(n_head):
 
 def test_bfloat16_steps_train_a_model_as_float32_ones_do():
     """Mixed precision changes the numbers a step computes, not what training does: a small MODT(P) fitted to a
-    fixed target by 150 steps in either format reaches a loss as low as the other's (within 2% of the starting loss) and far
-    below where it started (bfloat16 carries 8 bits of mantissa: its products differ by about 0.4%)."""
+    fixed target by 150 steps in either format reaches a loss as low as the other's (within 2% of the starting loss)
+    and far below where it started (bfloat16 carries 8 bits of mantissa: its products differ by about 0.4%)."""
     from trex_core.training import TrainConfig, Trajectories, train
 
     rng = np.random.default_rng(0)
