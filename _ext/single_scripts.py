@@ -10,7 +10,10 @@ from __future__ import annotations
 def _once(app, pagename, templatename, context, doctree) -> None:
     seen, kept = set(), []
     for js in context.get("script_files", []):
-        key = (str(js), tuple(sorted((k, str(v)) for k, v in getattr(js, "attributes", {}).items())))
+        # the file and the attributes (an inline script's body among them), not the priority it was added with; an
+        # inline script's filename is None or "", by who added it
+        name = getattr(js, "filename", str(js)) or ""
+        key = (name, tuple(sorted((k, str(v)) for k, v in getattr(js, "attributes", {}).items())))
         if key not in seen:
             seen.add(key)
             kept.append(js)
