@@ -1,11 +1,11 @@
-"""Common random numbers for the proxies of one seed (CellConfig.coupling = "common", training._common_windows)."""
+"""Common random numbers for the proxies of one seed (CellConfig.coupling = "common", trex_core.windows.common)."""
 
 import numpy as np
 import pandas as pd
 import pytest
 from test_pipeline import RIGOUR, _cfg
 
-from trex_core import pipeline, training
+from trex_core import pipeline, windows
 from trex_core.training import Trajectories
 
 
@@ -24,7 +24,7 @@ def _data(n=12, L=6, seed=0):
 
 
 def _rows(data, keep, step, W=3, batch=64, seed=7):
-    s, *_ = training._common_windows(data, W, seed, step, batch, keep)
+    s, *_ = windows.common(data, W, seed, step, batch, keep)
     return s[:, 0, 0].numpy().astype(int), s[:, :, 0]
 
 
@@ -57,7 +57,7 @@ def test_nothing_to_keep_is_named():
     data = _data()
     data.lengths[:] = 2
     with pytest.raises(ValueError, match="no kept row is at least 3 steps long"):
-        training._common_windows(data, 3, 0, 0, 8, np.ones(12, bool))
+        windows.common(data, 3, 0, 0, 8, np.ones(12, bool))
 
 
 def test_a_coupled_cell_keeps_its_own_proxies_beside_the_independent_ones(tmp_path, tiny_expert):

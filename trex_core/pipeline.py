@@ -90,7 +90,7 @@ class CellConfig:
     """How the proxies of one training seed draw their batches: 'independent' (each from its own data's stream,
     as the paper and every record before the option); 'common' (common random numbers: π_k, every π_c and every
     control of seed s share one window stream, a removal taking its windows out of it, meant to share their noise
-    so that it cancels in ΔR^i; :func:`trex_core.training._common_windows`; whether it does on real cells,
+    so that it cancels in ΔR^i; :func:`trex_core.windows.common`; whether it does on real cells,
     ``benchmarks/coupling.py``). 'common' retrains every proxy (its own stage, ``policies-common``)."""
 
     @property

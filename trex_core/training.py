@@ -25,7 +25,7 @@ import numpy as np
 import torch
 from tqdm import tqdm
 
-from . import artifacts, checks, envs, seeding
+from . import artifacts, checks, envs, seeding, windows
 from .evaluation import evaluate
 from .modt import MODT, ModelConfig, Size, safe_std
 from .sampling import Episodes
@@ -248,46 +248,6 @@ def fit_return_regression(prefs: np.ndarray, returns: np.ndarray) -> tuple[np.nd
     return reg.coef_.astype(np.float32), reg.intercept_.astype(np.float32)
 
 
-def _windows(data: Trajectories, W: int, rng: np.random.Generator, batch: int):
-    weights = np.maximum(data.lengths - W + 1, 0).astype(np.float64)
-    p = weights / weights.sum()
-    i = rng.choice(len(p), size=batch, p=p)
-    return _gather(data, i, (rng.random(batch) * weights[i]).astype(np.int64), W)
-
-
-def _gather(data: Trajectories, i: np.ndarray, s: np.ndarray, W: int):
-    """The windows of W steps starting at step ``s`` of rows ``i``: states, actions, returns-to-go, timesteps,
-    preferences and target actions, as tensors."""
-    idx = s[:, None] + np.arange(W)
-    t = lambda a: torch.as_tensor(a[i[:, None], idx])  # noqa: E731
-    w = torch.as_tensor(data.preference[i])
-    return t(data.obs), t(data.actions), t(data.rtg), t(data.timesteps).long(), w, t(data.targets)
-
-
-def _common_windows(data: Trajectories, W: int, seed: int, step: int, batch: int, keep: np.ndarray):
-    """The windows of gradient step ``step`` from the stream common to every proxy of training seed ``seed``
-    (common random numbers): ``batch`` candidates (a row and a start, drawn as :func:`_windows` draws them from all
-    of ``data``) from the step's own generator; a candidate in a removed row (``keep`` False) is replaced, in
-    order, by the next kept candidate of the same stream. So every kept candidate sits in the same batch
-    position for π_k and for each π_c or control of the seed (and meets the same dropout mask), while each
-    position is still an independent draw from the kept rows alone, weighted as :func:`_windows` weighs them:
-    each proxy's training data is distributed as training on its own data (rejection sampling)."""
-    weights = np.maximum(data.lengths - W + 1, 0).astype(np.float64) * keep
-    if weights.sum() == 0:
-        raise ValueError(f"no kept row is at least {W} steps long ({int(keep.sum())} kept of {len(keep)})")
-    full = np.maximum(data.lengths - W + 1, 0).astype(np.float64)
-    p = full / full.sum()
-    rng = seeding.generator("windows", seed, step)
-    i, u = rng.choice(len(p), size=batch, p=p), rng.random(batch)
-    missing = ~keep[i]
-    while missing.any():
-        j, v = rng.choice(len(p), size=int(missing.sum()), p=p), rng.random(int(missing.sum()))
-        ok = keep[j]
-        at = np.flatnonzero(missing)[: int(ok.sum())]
-        i[at], u[at], missing[at] = j[ok], v[ok], False
-    return _gather(data, i, (u * full[i]).astype(np.int64), W)
-
-
 def train(
     data: Trajectories,
     env: str,
@@ -311,7 +271,7 @@ def train(
     from it (another configuration is an error). ``conditioning``: the state normalisation and target-return
     regression to use (default: fitted on ``data``). ``init``: a state dict to start from instead of a fresh
     initialisation (a warm-started proxy: :mod:`trex_core.proxies`). ``keep`` (a bool per row of ``data``): train
-    on the kept rows with the window stream common to every proxy of ``cfg.seed`` (:func:`_common_windows`), so
+    on the kept rows with the window stream common to every proxy of ``cfg.seed`` (:func:`trex_core.windows.common`), so
     that proxies trained on parts of one ``data`` share their batches where their data agree; None: windows
     from ``data``'s own stream.
     """
@@ -374,9 +334,9 @@ def train(
     while step < cfg.steps:
         model.train()
         if keep is None:
-            s, a, g, ts, w, target = _windows(data, W, rng, cfg.batch)
+            s, a, g, ts, w, target = windows.draw(data, W, rng, cfg.batch)
         else:
-            s, a, g, ts, w, target = _common_windows(data, W, cfg.seed, step, cfg.batch, keep)
+            s, a, g, ts, w, target = windows.common(data, W, cfg.seed, step, cfg.batch, keep)
         with torch.autocast("cpu", dtype=torch.bfloat16, enabled=cfg.precision == "bfloat16"):
             predicted = model(s, a, g, ts, w, rows=cfg.final_rows)
         loss = torch.mean((predicted.float() - target) ** 2)

@@ -124,7 +124,8 @@ def save(res, profile: str) -> Path:
         "n_segments": len(res.segments),
         "machine": provenance.machine(),
     }
-    if res.config.seed == 0:  # the sample with a page: what the page draws (trexbook.page)
+    c = res.config
+    if c.seed == 0 and c.proxy_method == "retrain" and c.coupling == "independent":  # a page's: what it draws
         from . import page
 
         page.save(out, res)
