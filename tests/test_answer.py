@@ -100,3 +100,18 @@ def test_a_cell_warns_where_pi_k_is_far_from_the_expert_or_episodes_end_early():
     assert ":class: warning" in far and "24% from the expert" in far and "10.4%" in far
     early = answer.cell_warnings(0.0, 0.104, np.array([500] * 20 + [120] * 5), 500, "halfcheetah")
     assert "5 of 25 episodes" in early and "flipped" in early
+
+
+def test_the_caveat_compares_each_expert_with_the_papers_at_the_same_preference():
+    from trex_core import paper
+
+    t = paper.table("halfcheetah").set_index(["preference", "policy"])
+    cells = {}
+    for pref, factor in (("0.75;0.25", 2.0), ("0.25;0.75", 1.0)):  # not in the paper's order
+        e = t.loc[(pref, "expert")]
+        cells[("halfcheetah", pref)] = SimpleNamespace(
+            table=pd.DataFrame([{"policy": "expert", "R1": e.R1 * factor, "R2": e.R2}])
+        )
+    text = answer.caveat(cells)
+    assert ":class: warning" in text and "**HalfCheetah**" in text
+    assert "each return 100% to 200% of the paper's" in text

@@ -118,28 +118,29 @@ def result(samples: dict[int, dict], claims_table: pd.DataFrame, audit_table: pd
 
 
 def expert_spread(cells: dict) -> pd.DataFrame:
-    """Per paper environment and objective: the expert's return across the paper's preferences, ours (from the
-    records' expert rows) and the paper's (Tables 1-3), as min and max."""
+    """Per paper environment and objective: the expert's return across the paper's preferences, ours (the records'
+    expert rows) and the paper's (Tables 1-3), as (min, max), and ours as a share of the paper's at each preference
+    the records hold."""
     rows = []
     published = paper.table()
     for env in paper.ENVS:
-        ours = [c.table[c.table.policy == "expert"] for (e, _), c in cells.items() if e == env]
-        if not ours:
+        have = {pref: c.table[c.table.policy == "expert"].iloc[0] for (e, pref), c in cells.items() if e == env}
+        if not have:
             continue
-        ours = pd.concat(ours)
-        theirs = published[(published.env == paper.NAMES[env]) & (published.policy == "expert")]
+        theirs = published[(published.env == paper.NAMES[env]) & (published.policy == "expert")].set_index("preference")
         for i, name in enumerate(envs.objective_names(env), start=1):
-            o, p = ours[f"R{i}"].astype(float), theirs[f"R{i}"].astype(float)
+            o = pd.Series({pref: float(r[f"R{i}"]) for pref, r in have.items()})
+            p = theirs[f"R{i}"].astype(float)
             rows.append(
                 {"env": env, "objective": name, "ours": (o.min(), o.max()), "paper": (p.min(), p.max())}
-                | {"ratio": (o.values / p.values) if len(o) == len(p) else np.array([np.nan])}
+                | {"ratio": (o / p.reindex(o.index)).to_numpy()}
             )
     return pd.DataFrame(rows)
 
 
 def caveat(cells: dict) -> str:
-    """The caveat box: our experts are rebuilt, and how far each one's returns are from the paper's expert's at
-    the paper's preferences (the objective whose range across ω differs most from the paper's named)."""
+    """The caveat box: our experts are rebuilt; per body, each objective's range across the paper's preferences,
+    ours against the paper's, and the smallest and largest of our returns as a share of the paper's at the same ω."""
     spread = expert_spread(cells)
     if spread.empty:
         return ""
