@@ -12,7 +12,7 @@ from __future__ import annotations
 import numpy as np
 import pandas as pd
 
-from trex_core import envs, paper
+from trex_core import envs, findings, paper
 
 from .present import cell_link
 from .profiles import cell_title
@@ -84,7 +84,7 @@ def result(samples: dict[int, dict], claims_table: pd.DataFrame, audit_table: pd
     every = pd.concat([pairs(c).assign(sample=s) for s, c in samples.items()], ignore_index=True)
     moved = first.verdict.isin(["up", "down"])
     moved_all = every[every.verdict.isin(["up", "down"])]
-    decided = every.verdict.isin(["up", "down", "no effect"])
+    decided = every.verdict.isin(findings.DECIDED)
     head = (
         f"**Result.** In the first sample of $D_k$, {moved.sum()} of the {len(first)} (cluster, objective) pairs "
         f"of the paper's {len(samples[first_seed])} cells move beyond random removals of the same size"
