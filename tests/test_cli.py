@@ -63,6 +63,19 @@ def test_help_documents_every_option(capsys):
     assert "Probability of a uniformly random action" in out and "(default: 0.05)" in out
 
 
+def test_the_command_list_imports_none_of_the_heavy_libraries():
+    """``trex --help`` builds no command's options, so it imports neither torch nor scikit-learn nor MuJoCo."""
+    import subprocess
+    import sys
+
+    code = (
+        "import sys\nfrom trex_core import cli\ntry:\n    cli.main(['--help'])\nexcept SystemExit:\n    pass\n"
+        "print(sorted({'torch', 'sklearn', 'mujoco', 'gymnasium', 'pandas'} & set(sys.modules)))"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
+    assert "expert" in out and out.strip().endswith("[]"), out
+
+
 def test_pla_writes_table_and_figures(tmp_path, tiny_expert, capsys):
     rc = cli.main(
         [
@@ -83,15 +96,27 @@ def test_pla_writes_table_and_figures(tmp_path, tiny_expert, capsys):
     out = tmp_path / "halfcheetah" / "0.25-0.75" / "seed0" / "attribution"
     for f in ("table.csv", "pca.png", "silhouette.png", "tradeoff.png"):
         assert (out / f).stat().st_size > 0
-    assert "RAS" in capsys.readouterr().out
+    first = capsys.readouterr().out
+    assert "RAS" in first and "resumed" not in first
     assert set(pd.read_csv(out / "table.csv").policy) >= {"expert", "original", "c0", "c1"}
+    (out.parent / "policies" / "c0.s0.pt.sha256").unlink()  # one proxy to train again
+    assert (
+        cli.main(
+            ["pla", "--env", "halfcheetah", "--preference", "0.25", "0.75", "--expert", str(tiny_expert)]
+            + ["--runs", str(tmp_path), *SMALL]
+        )
+        == 0
+    )
+    said = capsys.readouterr().out.split("resumed: ")[1]
+    n = len(list((out.parent / "policies").glob("*.pt")))
+    assert said.startswith(f"sampling, segments, encoding, clustering, expert evaluation, policies ({n - 1} of {n})")
 
 
 @pytest.mark.parametrize(
     "args,msg",
     [
         (["--preference", "0.7", "0.7"], "sums to 1.4"),
-        (["--preference", "1"], "has 1 entries; expected 2"),
+        (["--preference", "1"], "has 1 entry; expected 2"),
         (["--env", "hopper"], "unknown environment 'hopper'"),
         (["--l", "5", "--alpha", "6"], "l=5 <= overlap alpha=6"),
         (["--sample-workers", "0"], "sample_workers=0; expected at least 1 each"),

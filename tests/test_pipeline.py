@@ -57,10 +57,14 @@ def test_cell_end_to_end_and_resume(tmp_path, tiny_expert):
         assert again.timings[stage] == res.timings[stage] > 0
 
 
-def test_parallel_proxies_match_serial(tmp_path, tiny_expert):
-    """Training the proxies in two worker processes gives the serial run's table (seeds are per proxy)."""
+def test_parallel_proxies_match_serial(tmp_path, tiny_expert, capsys):
+    """Training the proxies in two worker processes gives the serial run's table (seeds are per proxy); the
+    progress bar counts the gradient steps of every worker."""
     serial = pipeline.run_cell(_cfg(tmp_path / "a", tiny_expert), progress=False)
-    parallel = pipeline.run_cell(_cfg(tmp_path / "b", tiny_expert), progress=False, workers=2)
+    capsys.readouterr()
+    parallel = pipeline.run_cell(_cfg(tmp_path / "b", tiny_expert), progress=True, workers=2)
+    total = (len(parallel.table) - 1) * PROXY.steps  # π_k and every π_c of one seed, no controls
+    assert f"{total}/{total}" in capsys.readouterr().err.split("training ")[-1]
     cols = ["R1", "R2", "dR1", "dR2", "dR", "RAS"]
     np.testing.assert_allclose(parallel.table[cols].values, serial.table[cols].values, rtol=1e-3, atol=1e-3)
     with pytest.raises(ValueError, match="workers=0"):

@@ -14,7 +14,7 @@ import multiprocessing
 import os
 import threading
 import time
-from concurrent.futures import ProcessPoolExecutor, as_completed
+from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from pathlib import Path
 
 import torch
@@ -28,13 +28,19 @@ from .segments import Segments
 from .training import Conditioning, TrainConfig
 
 BACKENDS = ("process", "ray")
+#: in a worker process: the pool's shared count of gradient steps done (:func:`worker_init`), else None
+_STEPS = None
 
 
-def worker_init(parent: int, threads: int = 1) -> None:
+def worker_init(parent: int, threads: int = 1, steps=None) -> None:
     """A worker process's set-up: ``threads`` torch threads, and an exit as soon as ``parent`` (the process that
     started it) is gone, so that a killed run (SIGKILL, an out-of-memory kill, a scheduler) leaves no orphan
-    training on in the folders its resumed run will train in (two writers of one proxy's resume files)."""
+    training on in the folders its resumed run will train in (two writers of one proxy's resume files).
+    ``steps``: a shared counter (``multiprocessing.Value``) the worker adds its gradient steps to, which the
+    parent's progress bar reads."""
+    global _STEPS
     torch.set_num_threads(threads)
+    _STEPS = steps
 
     def watch():
         while os.getppid() == parent:
@@ -74,23 +80,32 @@ def train_all(
         + (conditioning, init[j.name] if init is not None else None, j.keep if common else None)
         for j in jobs
     ]
-    bar = tqdm(total=len(jobs), desc="proxies (pi_k, pi_c, controls)", disable=not progress)
     stage = cache.Stage.at(stage_dir)
+    bar = tqdm(
+        total=len(jobs) * p_cfg.steps,
+        desc=f"training {len(jobs)} proxies (pi_k, pi_c, controls; gradient steps)",
+        disable=not progress,
+        unit="step",
+    )
     if backend == "ray":
-        _train_ray([a for j, a in zip(jobs, args) if not done(stage, j.name)], stage, workers, ray_address, bar)
+        todo = [a for j, a in zip(jobs, args) if not done(stage, j.name)]
+        _train_ray(todo, stage, workers, ray_address, bar, p_cfg.steps)
     elif workers == 1 or len(jobs) == 1:
         for a in args:
-            _train_one(*a, progress=progress)
-            bar.update(1)
+            _train_one(*a, on_steps=bar.update)
     else:
         threads = max(1, (os.cpu_count() or 1) // workers)
         ctx = multiprocessing.get_context("spawn")
+        steps = ctx.Value("q", 0)
         with ProcessPoolExecutor(
-            workers, mp_context=ctx, initializer=worker_init, initargs=(os.getpid(), threads)
+            workers, mp_context=ctx, initializer=worker_init, initargs=(os.getpid(), threads, steps)
         ) as pool:
-            for fut in as_completed([pool.submit(_train_one, *a) for a in args]):
-                fut.result()
-                bar.update(1)
+            pending = {pool.submit(_train_one, *a) for a in args}
+            while pending:
+                finished, pending = wait(pending, timeout=1.0, return_when=FIRST_COMPLETED)
+                for fut in finished:
+                    fut.result()
+                bar.update(steps.value - bar.n)
     bar.close()
     models = {j.name: MODT.from_checkpoint(artifacts.load_checkpoint(stage.path(f"{j.name}.pt"))) for j in jobs}
     returns = {j.name: artifacts.load_arrays(Returns, stage.path(f"{j.name}_returns.npz")) for j in jobs}
@@ -111,7 +126,7 @@ def _ray_job(*args) -> dict[str, bytes]:
         return {f.format(args[1]): (Path(tmp) / f.format(args[1])).read_bytes() for f in _JOB_FILES}
 
 
-def _train_ray(args: list, stage: cache.Stage, workers: int, address: str | None, bar) -> None:
+def _train_ray(args: list, stage: cache.Stage, workers: int, address: str | None, bar, steps: int) -> None:
     if not args:  # every proxy is cached: nothing to connect for
         return
     try:
@@ -124,14 +139,14 @@ def _train_ray(args: list, stage: cache.Stage, workers: int, address: str | None
         ray.init(**kw, include_dashboard=False, log_to_driver=False, configure_logging=False)
     task = ray.remote(num_cpus=1)(_ray_job)
     pending = [task.remote(*a) for a in args]
-    bar.update(bar.total - len(pending))
+    bar.update(bar.total - len(pending) * steps)
     while pending:
         done, pending = ray.wait(pending, num_returns=1)
         for name, data in ray.get(done[0]).items():
             artifacts.atomic_write(stage.path(name), lambda f, data=data: f.write(data))
             if not name.endswith(".json"):
                 stage.seal(name)
-        bar.update(1)
+        bar.update(steps)
 
 
 def _train_one(
@@ -146,12 +161,19 @@ def _train_one(
     conditioning,
     init=None,
     keep=None,
-    progress=False,
+    on_steps=None,
 ) -> None:
     """Train one proxy unless its checkpoint is cached, then evaluate it on the report seeds (a worker's job);
     ``init``: the bytes of a checkpoint to start from (a warm start); ``keep``: train on those rows of ``seg``
-    with the common window stream."""
+    with the common window stream. Its gradient steps are told to ``on_steps`` (default: the pool's shared
+    counter, :func:`worker_init`); a cached proxy tells all of them at once."""
     stage, best = cache.Stage.at(stage_dir), {}
+    if on_steps is None and _STEPS is not None:
+
+        def on_steps(n, counter=_STEPS):
+            with counter.get_lock():
+                counter.value += n
+
     start = torch.load(io.BytesIO(init), map_location="cpu", weights_only=True)["model"] if init else None
 
     def fit() -> MODT:
@@ -164,10 +186,11 @@ def _train_one(
             T,
             resume_path=resume,
             desc=f"training {name}",
-            progress=progress,
+            progress=False,
             conditioning=conditioning,
             init=start,
             keep=keep,
+            on_steps=on_steps,
         )
         artifacts.save_json(stage.path(f"{name}.json"), log)
         best["step"] = log["best_step"]
@@ -182,4 +205,6 @@ def _train_one(
         return MODT.from_checkpoint(artifacts.load_checkpoint(path))
 
     model = stage.item(f"{name}.pt", load, fit, save)
+    if not best and on_steps is not None:  # loaded, not trained
+        on_steps(p_cfg.steps)
     stage.arrays(f"{name}_returns.npz", Returns, lambda: evaluation.evaluate(model, env, w, report, T))

@@ -14,22 +14,23 @@ from pathlib import Path
 
 os.environ.setdefault("MUJOCO_GL", "egl")
 
-from .artifacts import ArtifactError  # noqa: E402
 from .options import add_fields, collect, given, sources  # noqa: E402
 
 #: where ``trex expert train`` takes the defaults it does not show
 RECIPE = "the environment's recipe (experts.recipe.RECIPES)"
 
 
-def build_parser() -> argparse.ArgumentParser:
-    from .behaviour import ARSConfig, BehaviourConfig, CAPQLConfig, PPOConfig
-    from .clustering import ClusterConfig
-    from .experts import ExpertConfig, default_config
-    from .pipeline import CellConfig
-    from .sampling import SampleConfig
-    from .segments import SegmentConfig
-    from .training import TrainConfig
+#: the commands, and which of them share the settings of a cell
+COMMANDS = ("pla", "explain-state", "show", "expert")
 
+
+def build_parser(only: str | None = None) -> argparse.ArgumentParser:
+    """The whole parser, or with ``only`` a command's name, one whose other commands have no options.
+
+    The settings dataclasses live beside the work they configure (torch, scikit-learn, MuJoCo), so a
+    command's options cost their imports: ``trex --help`` (``only=""``) imports none of them and
+    ``trex show`` none but its own.
+    """
     p = argparse.ArgumentParser(
         prog="trex",
         description="TREX: trajectory-based explanations of multi-objective RL policies (preference-level analysis).",
@@ -42,24 +43,29 @@ def build_parser() -> argparse.ArgumentParser:
         description="Sample D_k from the expert, cluster its sub-trajectories, train pi_k and every pi_c, "
         "print the attribution table and write CSV + figures. Stages are cached under --runs.",
     )
-    cell_options = [
-        (CellConfig, "", ("preference", "sample", "segment", "cluster", "proxy")),
-        (SampleConfig, "", ("seed",)),
-        (SegmentConfig, "", ()),
-        (ClusterConfig, "cluster-", ()),
-    ]
 
     def add_cell_options(parser):
         """The settings that key a cell (``trex pla`` computes it, ``trex explain-state`` reads it)."""
-        add_fields(parser, CellConfig, skip=cell_options[0][2])
+        from .clustering import ClusterConfig
+        from .pipeline import CellConfig
+        from .sampling import SampleConfig
+        from .segments import SegmentConfig
+        from .training import TrainConfig
+
+        add_fields(parser, CellConfig, skip=("preference", "sample", "segment", "cluster", "proxy"))
         parser.add_argument(
             "--preference", type=float, nargs="+", default=[0.5, 0.5], help="ω_k, e.g. 0.5 0.5 (default: 0.5 0.5)"
         )
-        for cls, prefix, skip in cell_options[1:]:
+        for cls, prefix, skip in (
+            (SampleConfig, "", ("seed",)),
+            (SegmentConfig, "", ()),
+            (ClusterConfig, "cluster-", ()),
+        ):
             add_fields(parser, cls, prefix=prefix, skip=skip)
         add_fields(parser, TrainConfig, prefix="proxy-", decided_by="the environment's proxy (proxies.PROXY)")
 
-    add_cell_options(pla)
+    if only in (None, "pla"):
+        add_cell_options(pla)
     pla.add_argument("--quiet", action="store_true", help="no progress bars")
     pla.add_argument(
         "--dry-run",
@@ -101,7 +107,8 @@ def build_parser() -> argparse.ArgumentParser:
         "control per seed: per cluster the action change with its 95% interval, against the cluster's random "
         "removals. Prints the table and writes a figure.",
     )
-    add_cell_options(xs)
+    if only in (None, "explain-state"):
+        add_cell_options(xs)
     xs.add_argument(
         "--run",
         default=None,
@@ -132,11 +139,16 @@ def build_parser() -> argparse.ArgumentParser:
         help="members of a PPO population (--behaviour-ppo-grid) trained at a time, one process and one torch thread "
         "each; the result does not depend on it (default: 1)",
     )
-    add_fields(tr, ExpertConfig, skip=("env",), decided_by=RECIPE)
-    add_fields(tr, BehaviourConfig, prefix="behaviour-", skip=("env",), decided_by=RECIPE)
-    for name, cls in (("capql", CAPQLConfig), ("ars", ARSConfig), ("ppo", PPOConfig)):
-        add_fields(tr, cls, prefix=f"behaviour-{name}-", decided_by=RECIPE)
-    add_fields(tr, TrainConfig, prefix="modt-", defaults=default_config("halfcheetah").modt, decided_by=RECIPE)
+    if only in (None, "expert"):
+        from .behaviour import ARSConfig, BehaviourConfig, CAPQLConfig, PPOConfig
+        from .experts import ExpertConfig, default_config
+        from .training import TrainConfig
+
+        add_fields(tr, ExpertConfig, skip=("env",), decided_by=RECIPE)
+        add_fields(tr, BehaviourConfig, prefix="behaviour-", skip=("env",), decided_by=RECIPE)
+        for name, cls in (("capql", CAPQLConfig), ("ars", ARSConfig), ("ppo", PPOConfig)):
+            add_fields(tr, cls, prefix=f"behaviour-{name}-", decided_by=RECIPE)
+        add_fields(tr, TrainConfig, prefix="modt-", defaults=default_config("halfcheetah").modt, decided_by=RECIPE)
     ev = exs.add_parser("eval", help="evaluate an expert across preferences: returns, Pareto-front plot, hypervolume")
     ev.add_argument("--env", default="halfcheetah", help="short name or gymnasium id (default: halfcheetah)")
     ev.add_argument("--expert", default=None, help="checkpoint (default: the shipped expert of --env)")
@@ -157,7 +169,8 @@ def build_parser() -> argparse.ArgumentParser:
         help="reference point of the hypervolume, one value per objective (default: the origin for the paper's "
         "environments, as PEDA; else each objective's minimum over the evaluated returns minus 10%% of its range)",
     )
-    add_fields(ev, ExpertConfig, skip=("env", "n_trajectories", "dataset_seed"))
+    if only in (None, "expert"):
+        add_fields(ev, ExpertConfig, skip=("env", "n_trajectories", "dataset_seed"))
     p.pla = pla  # --dry-run asks which of its options were given
     p.explain_state = xs
     return p
@@ -165,7 +178,10 @@ def build_parser() -> argparse.ArgumentParser:
 
 def given_options(argv: list[str], command: str = "pla") -> set[str]:
     """The destinations of the options that ``argv`` gives explicitly (not left at their defaults)."""
-    parser, unset = build_parser(), object()  # not a string: argparse would convert a string default
+    parser, unset = (
+        build_parser(command.replace("_", "-")),
+        object(),
+    )  # not a string: argparse would convert a string default
     dests = vars(parser.parse_args(argv))
     getattr(parser, command).set_defaults(**{d: unset for d in dests})
     return {d for d, v in vars(parser.parse_args(argv)).items() if v is not unset} - {"command"}
@@ -181,7 +197,10 @@ def main(argv=None) -> int:
 
     warnings.formatwarning = one_line_warning
     argv = sys.argv[1:] if argv is None else list(argv)
-    args = build_parser().parse_args(argv)
+    command = next((a for a in argv if not a.startswith("-")), "")
+    args = build_parser(command if command in COMMANDS else "").parse_args(argv)
+    from .artifacts import ArtifactError
+
     try:
         if args.command == "pla":
             return _pla(args, given_options(argv) if args.dry_run else set())
@@ -296,6 +315,9 @@ def _pla(args, options: set[str] = frozenset()) -> int:
     table = "table.csv" if cfg.proxy_method == "retrain" else f"table-{cfg.proxy_method}.csv"
     print(f"wrote {out}/{table}, pca.png, silhouette.png, tradeoff.png")
     print("stage wall times (s): " + ", ".join(f"{k} {v:.1f}" for k, v in res.timings.items()))
+    if res.reused:
+        said = ", ".join(n if r == "all" else f"{n} ({r})" for n, r in res.reused.items())
+        print(f"resumed: {said} read from {res.directory} (their wall times are those of the run that computed them)")
     return 0
 
 

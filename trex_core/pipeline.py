@@ -187,6 +187,9 @@ class CellResult:
     timings: dict[str, float]
     skipped: dict[int, str]
     directory: Path
+    #: what this call loaded from the run folder instead of computing: a stage's name, or for the proxies
+    #: ``"proxies"`` with how many of how many (a fresh run: empty)
+    reused: dict[str, str] = field(default_factory=dict)
 
 
 @artifacts.releases_holds
@@ -250,6 +253,7 @@ def run_cell(
         artifacts.hold(root / "run.lock")  # a second run of this cell at once is refused, naming this process
         artifacts.save_json(root / "config.json", {**asdict(cfg), "expert_path": str(expert_path), "actor": expert_id})
     timings: dict[str, float] = {}
+    done: dict[str, tuple[int, int]] = {}  # per proxy stage: proxies found finished, proxies planned
     seed_everything(cfg.seed)
 
     def timed(name, compute):
@@ -302,7 +306,14 @@ def run_cell(
     )
     evaluate_expert = timed(
         "expert evaluation",
-        lambda: evaluation.evaluate(actor if expert is None else expert, spec, w, report, cfg.sample.T),
+        lambda: evaluation.evaluate(
+            actor if expert is None else expert,
+            spec,
+            w,
+            report,
+            cfg.sample.T,
+            progress=progress and "evaluating the expert",
+        ),
     )
     returns = {"expert": ev.arrays("expert.npz", Returns, evaluate_expert)}
     p_cfg = TrainConfig(**{**asdict(cfg.proxy), "seed": seeding.derive("cell", cfg.proxy.seed, cfg.seed)})
@@ -333,13 +344,13 @@ def run_cell(
 
     warm = cfg.proxy_method == "warm-start"
     first = [j for j in jobs if j.policy == "original"] if warm else jobs  # retraining: every proxy from scratch
-    models, proxy_returns = _proxies(first, po, stage_name, p_cfg, None, timings, readonly, run)
+    models, proxy_returns = _proxies(first, po, stage_name, p_cfg, None, timings, done, readonly, run)
     if warm:  # π_c and the controls from π_k of the same seed
         ws = cache.Stage(root, "warm-start", po.key, cfg.warm_steps, readonly=readonly)
         rest = [j for j in jobs if j.policy != "original"]
         init = {j.name: po.path(proxies.warm_start_of(j, cfg.proxy_seeds) + ".pt").read_bytes() for j in rest}
         more = _proxies(
-            rest, ws, "warm-start", proxies.warm_start_config(p_cfg, cfg.warm_steps), init, timings, readonly, run
+            rest, ws, "warm-start", proxies.warm_start_config(p_cfg, cfg.warm_steps), init, timings, done, readonly, run
         )
         models, proxy_returns = models | more[0], proxy_returns | more[1]
     returns |= proxy_returns
@@ -365,18 +376,23 @@ def run_cell(
         return CellResult(cfg, episodes, seg, emb, cl, returns, df, timings, skipped, root)
     runs.write_csv(df, root / "attribution" / runs.table_name(cfg))
     timings["attribution"] = time.time() - t0
+    new = set(timings)
     try:  # every stage keeps the wall time of its last computation
         timings = {**artifacts.load_json(root / "timings.json"), **timings}
     except artifacts.ArtifactError:
         pass
     artifacts.save_json(root / "timings.json", timings)
-    return CellResult(cfg, episodes, seg, emb, cl, returns, df, runs.own_timings(timings, cfg), skipped, root)
+    reused = {n: "all" for n in ("sampling", "segments", "encoding", "clustering", "expert evaluation") if n not in new}
+    reused |= {n: f"{d} of {t}" for n, (d, t) in done.items() if d}
+    own = runs.own_timings(timings, cfg)
+    return CellResult(cfg, episodes, seg, emb, cl, returns, df, own, skipped, root, reused)
 
 
-def _proxies(jobs, stage, name, p_cfg, init, timings, readonly, run):
+def _proxies(jobs, stage, name, p_cfg, init, timings, done, readonly, run):
     """Train (or load) ``jobs`` in ``stage`` (``run``: the cell's backend call), recording the stage's wall time
-    under ``name`` when anything was trained."""
-    t0, trained = time.time(), not all(proxies.done(stage, j.name) for j in jobs)
+    under ``name`` when anything was trained, and in ``done[name]`` how many of the jobs were already finished."""
+    t0, finished = time.time(), sum(proxies.done(stage, j.name) for j in jobs)
+    done[name], trained = (finished, len(jobs)), finished < len(jobs)
     if readonly:
         proxies.require(jobs, stage)
     out = run(jobs, stage, p_cfg, init)

@@ -97,7 +97,10 @@ def check_preference(w, n_obj: int) -> np.ndarray:
     """A preference must have n_obj non-negative entries summing to 1; returns it as float32."""
     w = np.asarray(w, dtype=np.float64).ravel()
     if w.shape != (n_obj,):
-        raise ValueError(f"preference {w.tolist()} has {w.size} entries; expected {n_obj} (one per objective)")
+        raise ValueError(
+            f"preference {w.tolist()} has {w.size} {'entry' if w.size == 1 else 'entries'}; "
+            f"expected {n_obj} (one per objective)"
+        )
     if not np.isfinite(w).all():
         raise ValueError(f"preference {w.tolist()} has a non-finite entry; expected finite entries >= 0 summing to 1")
     if (w < 0).any():

@@ -261,6 +261,7 @@ def train(
     conditioning: Conditioning | None = None,
     init: dict | None = None,
     keep: np.ndarray | None = None,
+    on_steps=None,
 ) -> tuple[MODT, dict]:
     """Behaviour-clone MODT(P) on ``data``; returns the selected model and a training log.
 
@@ -273,7 +274,8 @@ def train(
     initialisation (a warm-started proxy: :mod:`trex_core.proxies`). ``keep`` (a bool per row of ``data``): train
     on the kept rows with the window stream common to every proxy of ``cfg.seed`` (:func:`trex_core.windows.common`), so
     that proxies trained on parts of one ``data`` share their batches where their data agree; None: windows
-    from ``data``'s own stream.
+    from ``data``'s own stream. ``on_steps(n)``: told of every ``n`` gradient steps done (the steps a resumed run
+    starts from among them), for a progress bar that spans several processes.
     """
     spec = envs.spec(env)
     W = min(cfg.context, int(data.lengths.max()))
@@ -331,6 +333,15 @@ def train(
 
     t0, last_save = time.time() - log["wall_s"], time.time()
     bar = tqdm(total=cfg.steps, initial=step, desc=desc, leave=False, disable=not progress)
+    told = 0
+
+    def tell():
+        nonlocal told
+        if on_steps is not None and step > told:
+            on_steps(step - told)
+            told = step
+
+    tell()
     while step < cfg.steps:
         model.train()
         if keep is None:
@@ -347,6 +358,8 @@ def train(
         sched.step()
         step += 1
         bar.update(1)
+        if step % 10 == 0:
+            tell()
         if step % 50 == 0 or step == cfg.steps:
             log["loss"].append([step, loss.item()])
             bar.set_postfix(loss=f"{loss.item():.4f}")
@@ -369,6 +382,7 @@ def train(
             save()
             last_save = time.time()
     bar.close()
+    tell()
     if best_state is not None:
         model.load_state_dict(best_state)
     else:
