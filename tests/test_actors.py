@@ -132,3 +132,24 @@ def test_a_policy_and_an_expert_together_are_refused_before_any_work(tmp_path):
     with pytest.raises(ValueError, match="a policy cell explains that policy, not an expert"):
         pipeline.run_cell(_smoke(tmp_path, policy="mine:make", expert="x.pt"), progress=False)
     assert not list(tmp_path.iterdir())
+
+
+def test_a_policy_cell_records_the_encoder_it_uses_and_its_folder(tmp_path, monkeypatch, capsys):
+    """A policy cell encodes with the model-free features: ``--encoder transformer`` is refused, the dry run and
+    ``config.json`` say "features", and the dry run names the folder the run writes (``seed0-<policy>-...``)."""
+    import json
+
+    (tmp_path / "mine.py").write_text("import numpy as np\n\ndef make(env_id):\n    return lambda o, w: 0 * o[:, :8]\n")
+    monkeypatch.chdir(tmp_path)
+    runs = ["--runs", str(tmp_path / "runs")]
+    base = ["pla", "--env", "ant", "--policy", "mine:make", *runs]
+    assert cli.main([*base, "--encoder", "transformer", "--dry-run"]) == 2
+    assert "no transformer" in capsys.readouterr().err
+    assert cli.main([*base, "--dry-run"]) == 0
+    out = capsys.readouterr().out
+    assert "encoder" in out and "features" in out and "--policy (a policy" in out
+    planned = out.split("under ")[-1].split(";")[0]
+    assert planned.startswith(str(tmp_path / "runs" / "ant" / "0.5-0.5" / "seed0-mine-make-"))
+    res = pipeline.run_cell(_smoke(tmp_path / "runs", policy="mine:make"), progress=False, until="clustering")
+    assert json.loads((res.directory / "config.json").read_text())["encoder"] == "features"
+    assert str(res.directory) == planned and res.config.encoder == "features"

@@ -105,7 +105,7 @@ def test_feature_encoder_and_seed_directory(tmp_path, tiny_expert):
 def test_small_cluster_is_reported(tmp_path, tiny_expert):
     res = pipeline.run_cell(_cfg(tmp_path, tiny_expert, min_train_segments=12), progress=False)
     notes = res.table[res.table.note.fillna("") != ""]
-    assert len(notes) == res.clusters.k and notes.note.str.contains("sub-trajectories left").all()
+    assert len(notes) == res.clusters.k and notes.note.str.contains("sub-trajector(?:y|ies) left").all()
 
 
 @pytest.mark.parametrize(

@@ -203,7 +203,7 @@ def main(argv=None) -> int:
 
     try:
         if args.command == "pla":
-            return _pla(args, given_options(argv) if args.dry_run else set())
+            return _pla(args, given_options(argv))
         if args.command == "explain-state":
             return _explain_state(args)
         if args.command == "show":
@@ -216,8 +216,9 @@ def main(argv=None) -> int:
         return 2
 
 
-def _cell(args):
-    """The CellConfig the command line's cell options give, checked."""
+def _cell(args, options: set[str] = frozenset()):
+    """The CellConfig the command line's cell options give, checked; ``options``: those given explicitly (a
+    policy cell encodes with the model-free features unless ``--encoder transformer`` asks for what it lacks)."""
     from . import proxies
     from .clustering import ClusterConfig
     from .pipeline import CellConfig
@@ -234,6 +235,13 @@ def _cell(args):
         cluster=collect(args, ClusterConfig, "cluster_"),
         proxy=dataclasses.replace(proxies.proxy_config(args.env), **given(args, "proxy_", TrainConfig)),
     )
+    if cfg.policy and "encoder" in options and cfg.encoder == "transformer":
+        raise ValueError(
+            f"--encoder transformer with --policy {cfg.policy}: a policy that is not a MODT(P) has no transformer to "
+            "encode its sub-trajectories with; expected --encoder features (a policy cell's default)"
+        )
+    if cfg.policy:
+        cfg = dataclasses.replace(cfg, encoder="features")
     cfg.validate()
     return cfg
 
@@ -285,13 +293,19 @@ def _pla(args, options: set[str] = frozenset()) -> int:
     from . import attribution, plots
     from .pipeline import run_cell
 
-    cfg = _cell(args)
+    cfg = _cell(args, options)
     if args.dry_run:
+        from .actors import load
+        from .pipeline import folder
         from .resolved import planned, resolved
 
+        where = folder(cfg, load(cfg.policy, cfg.spec)[1] if cfg.policy else None)
+        said = sources(options)
+        if cfg.policy and "encoder" not in said:
+            said["encoder"] = "--policy (a policy that is not a MODT(P) has no transformer)"
         with pd.option_context("display.max_rows", 200, "display.width", 200, "display.max_colwidth", 80):
-            print(resolved(cfg, sources(options)).to_string(index=False))
-        print(f"\nwould train: {planned(cfg)}\nunder {cfg.directory}; nothing was computed (--dry-run)")
+            print(resolved(cfg, said).to_string(index=False))
+        print(f"\nwould train: {planned(cfg)}\nunder {where}; nothing was computed (--dry-run)")
         return 0
     res = run_cell(
         cfg,

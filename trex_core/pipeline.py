@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import time
 import warnings
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 from functools import cached_property
 from pathlib import Path
 
@@ -192,6 +192,12 @@ class CellResult:
     reused: dict[str, str] = field(default_factory=dict)
 
 
+def folder(cfg: CellConfig, actor_id: str | None = None) -> Path:
+    """The run folder of a cell: ``runs/<env>/<ω>/seed<n>``, or for a policy that is not a MODT(P) (``actor_id``,
+    :func:`trex_core.actors.load`) ``seed<n>-<policy>-<digest>`` beside it, so two policies never share one."""
+    return cfg.directory if actor_id is None else cfg.directory.with_name(f"{cfg.directory.name}-{runs.slug(actor_id)}")
+
+
 @artifacts.releases_holds
 def run_cell(
     cfg: CellConfig,
@@ -238,15 +244,14 @@ def run_cell(
         actor = actors.as_actor(actor, f"actor {actor_id!r}")
         actors.check(actor, spec, f"actor {actor_id!r}")
         actor = actors.Checked(actor, spec, f"actor {actor_id!r}")
-        expert, expert_path, expert_id, encoder = None, None, actor_id, "features"
+        cfg = replace(cfg, encoder="features")  # no transformer to encode with: what config.json records
+        expert, expert_path, expert_id = None, None, actor_id
     else:
         expert_path = Path(cfg.expert) if cfg.expert else experts.default_path(cfg.env)
         expert = experts.load(expert_path, spec)
-        expert_id, encoder, actor = artifacts.file_digest(expert_path), cfg.encoder, MODTActor(expert)
-    w = np.asarray(cfg.preference, np.float32)
-    root = (
-        cfg.directory if expert is not None else cfg.directory.with_name(f"{cfg.directory.name}-{runs.slug(expert_id)}")
-    )
+        expert_id, actor = artifacts.file_digest(expert_path), MODTActor(expert)
+    encoder, w = cfg.encoder, np.asarray(cfg.preference, np.float32)
+    root = folder(cfg, None if expert is not None else expert_id)
     if not readonly:
         artifacts.check_room(root, runs.room(cfg, spec, workers))
         root.mkdir(parents=True, exist_ok=True)

@@ -90,7 +90,8 @@ def plan(labels: np.ndarray, seeds: int, controls: int, cell_seed: int, min_trai
     for c in range(k):
         keep = labels != c
         if keep.sum() < min_train:
-            skipped[c] = f"only {int(keep.sum())} sub-trajectories left without it (< {min_train})"
+            left = int(keep.sum())
+            skipped[c] = f"only {left} sub-trajector{'y' if left == 1 else 'ies'} left without it (< {min_train})"
             warnings.warn(f"cluster c{c}: {skipped[c]}; not trained", stacklevel=2)
             continue
         jobs += [ProxyJob(f"c{c}.s{s}", f"c{c}", s, keep) for s in range(seeds)]
