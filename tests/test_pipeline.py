@@ -430,3 +430,17 @@ def test_a_cell_whose_proxies_are_cached_needs_no_ray(tmp_path, tiny_expert, mon
     pd.testing.assert_frame_equal(again.table, first.table)
     with pytest.raises(ValueError, match="needs Ray, which is not installed"):
         pipeline.run_cell(_cfg(tmp_path / "other", tiny_expert), progress=False, backend="ray")
+
+
+def test_an_unreachable_ray_address_is_one_line_before_any_work(tmp_path, tiny_expert):
+    import socket
+
+    with socket.socket() as s:  # a port nothing listens on once closed
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    cfg = _cfg(tmp_path, tiny_expert)
+    with pytest.raises(ValueError, match=rf"Ray address '127.0.0.1:{port}': nothing answers there"):
+        pipeline.run_cell(cfg, progress=False, backend="ray", ray_address=f"127.0.0.1:{port}")
+    with pytest.raises(ValueError, match="expected host:port"):
+        pipeline.run_cell(cfg, progress=False, backend="ray", ray_address="nowhere")
+    assert not cfg.directory.exists()

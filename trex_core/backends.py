@@ -12,6 +12,7 @@ from __future__ import annotations
 import io
 import multiprocessing
 import os
+import socket
 import threading
 import time
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
@@ -48,6 +49,24 @@ def worker_init(parent: int, threads: int = 1, steps=None) -> None:
         os._exit(1)
 
     threading.Thread(target=watch, daemon=True).start()
+
+
+def check_address(address: str | None, timeout_s: float = 10.0) -> None:
+    """Before any work: a Ray cluster address (``host:port`` or ``ray://host:port``; ``auto`` and None are left to
+    Ray) must answer a TCP connection within ``timeout_s``, else one line naming it (Ray itself retries an
+    unreachable address for minutes)."""
+    if not address or address == "auto":
+        return
+    host, _, port = address.removeprefix("ray://").rpartition(":")
+    if not host or not port.isdigit():
+        raise ValueError(f"Ray address {address!r}: expected host:port (or ray://host:port, or auto)")
+    try:
+        socket.create_connection((host, int(port)), timeout=timeout_s).close()
+    except OSError as e:
+        raise ValueError(
+            f"Ray address {address!r}: nothing answers there ({e.strerror or e}); expected a running cluster "
+            "(ray start --head prints its address)"
+        ) from None
 
 
 def train_all(
@@ -134,6 +153,7 @@ def _train_ray(args: list, stage: cache.Stage, workers: int, address: str | None
     except ImportError:
         raise ValueError("--backend ray needs Ray, which is not installed: pip install 'trex-core[ray]'") from None
     address = address or os.environ.get("RAY_ADDRESS")
+    check_address(address)
     if not ray.is_initialized():
         kw = {"address": address} if address else {"num_cpus": workers}
         ray.init(**kw, include_dashboard=False, log_to_driver=False, configure_logging=False)

@@ -10,6 +10,7 @@ where it stopped and a damaged file is computed again.
 
 from __future__ import annotations
 
+import os
 import time
 import warnings
 from dataclasses import asdict, dataclass, field, replace
@@ -234,6 +235,8 @@ def run_cell(
     if workers < 1 or sample_workers < 1:
         raise ValueError(f"workers={workers}, sample_workers={sample_workers}; expected at least 1 each")
     spec = cfg.validate()
+    if backend == "ray" and not readonly:
+        backends.check_address(ray_address or os.environ.get("RAY_ADDRESS"))
     if actor is None and cfg.policy:
         actor, actor_id = actors.load(cfg.policy, spec)
     if actor is not None:
