@@ -12,6 +12,7 @@ from trex_core.behaviour import (
     PopulationPolicy,
     PPOConfig,
     PreferenceConditioned,
+    population,
 )
 from trex_core.behaviour import ars as ars_learner
 from trex_core.behaviour import ppo as ppo_learner
@@ -212,7 +213,7 @@ def test_a_curriculum_from_a_corner_starts_there_and_ends_uniform(tmp_path):
 
 
 def test_ppo_population_acts_with_the_member_best_for_the_preference():
-    from trex_core.behaviour.ppo import PPOPopulation
+    from trex_core.behaviour.population import PPOPopulation
 
     grid = [[0.0, 1.0], [0.5, 0.5], [1.0, 0.0]]
     p = PPOPopulation(obs_dim=2, n_obj=2, act_dim=1, net_arch=(4,), preferences=grid, low=[-1.0], high=[1.0])
@@ -234,7 +235,7 @@ def test_ppo_population_acts_with_the_member_best_for_the_preference():
 
 
 def test_on_a_common_scale_the_reward_and_the_choice_weigh_returns_divided_by_the_scale():
-    from trex_core.behaviour.ppo import PPOPopulation
+    from trex_core.behaviour.population import PPOPopulation
 
     s = np.array([2.0, 0.5])
     env = PreferenceConditioned(envs.make("swimmer"), preference=[0.25, 0.75], scale=s)
@@ -289,7 +290,7 @@ def test_a_population_on_a_common_scale_starts_from_its_corners_whatever_the_job
     assert member["step"] == 128 and member["config"]["start"] == best
     assert metas[1]["scale"] == meta["scale"] and metas[1]["policies"] == meta["policies"]
     np.testing.assert_allclose(policy.scale.numpy(), s, rtol=1e-6)
-    assert behaviour.collector(meta) == ppo_learner.SCALED_POPULATION_COLLECTOR
+    assert behaviour.collector(meta) == population.SCALED_POPULATION_COLLECTOR
 
 
 def test_members_measured_on_several_episodes_choose_scale_and_start_by_those_returns(tmp_path):
@@ -425,7 +426,7 @@ def test_a_ppo_populations_card_names_it():
     assert behaviour.learner_label(card) == "PPO population"
     assert behaviour.learner_label({"recipe": {"behaviour": {"learner": "ppo", "ppo": {"grid": 0}}}}) == "PPO"
     meta = {"config": {"learner": "ppo", "ppo": {"grid": 3}}}
-    assert behaviour.collector(meta) == ppo_learner.POPULATION_COLLECTOR != ppo_learner.COLLECTOR
+    assert behaviour.collector(meta) == population.POPULATION_COLLECTOR != ppo_learner.COLLECTOR
 
 
 def test_a_worker_stops_when_the_run_that_started_it_is_stopped(tmp_path):
@@ -556,7 +557,7 @@ def test_the_nearest_choice_acts_with_the_member_trained_nearest_to_the_preferen
     """With choice "nearest" the member of nearest ω_j acts, whatever the returns say (here the last member's
     are best everywhere); halfway between two grid points the lower j acts; the checkpoint keeps the rule, and a
     population of the best-return rule keeps the checkpoint it always had (no "choice" entry)."""
-    from trex_core.behaviour.ppo import PPOPopulation
+    from trex_core.behaviour.population import PPOPopulation
 
     grid = [[0.0, 1.0], [0.5, 0.5], [1.0, 0.0]]
     p = PPOPopulation(2, 2, 1, (4,), grid, [-1.0], [1.0], choice="nearest")
@@ -597,7 +598,7 @@ def test_members_beaten_at_their_own_preference_train_again_from_the_member_that
     from trex_core import sampling
 
     set_R = {(1, False): [-1e4, -1e4], (2, False): [-5e3, -5e3], (2, True): [-9e3, -9e3]}
-    real = ppo_learner._member
+    real = population._member
     calls = []
 
     def member(args):
@@ -605,7 +606,7 @@ def test_members_beaten_at_their_own_preference_train_again_from_the_member_that
         calls.append((j, args[5][4]))
         return j, {**kept, "best_R": set_R.get((j, args[5][4]), kept["best_R"])}
 
-    monkeypatch.setattr(ppo_learner, "_member", member)
+    monkeypatch.setattr(population, "_member", member)
     settings = dict(steps=4 * 256, chunk=256, grid=4, warm_start=True, warm_steps=128, improve=0.1, choice="nearest")
     cfg = BehaviourConfig(env="swimmer", learner="ppo", ppo=PPOConfig(**{**TINY_PPO.ppo.__dict__, **settings}))
     policy = behaviour.train(cfg, tmp_path)

@@ -13,7 +13,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from .. import artifacts, cache, envs
-from . import ars, capql, ppo
+from . import ars, capql, population, ppo
 
 #: each learner's module: its settings, its exported policy and its ``train``
 LEARNERS = {"capql": capql, "ars": ars, "ppo": ppo}
@@ -86,19 +86,19 @@ def train(cfg: BehaviourConfig, workdir: Path, jobs: int = 1):
     learners train in one process)."""
     key = cfg.key()
     stage = cache.Stage(Path(workdir), "behaviour", cfg.stage_key())
-    if cfg.learner == "ppo":
-        return ppo.train(cfg.env, cfg.settings, cfg.seed, key, stage.dir, jobs=jobs)
+    if cfg.learner == "ppo" and cfg.settings.grid:
+        return population.train(cfg.env, cfg.settings, cfg.seed, key, stage.dir, jobs=jobs)
     return LEARNERS[cfg.learner].train(cfg.env, cfg.settings, cfg.seed, key, stage.dir)
 
 
-def load_policy(ckpt: dict) -> capql.CAPQLPolicy | ars.PopulationPolicy | ppo.GaussianPolicy | ppo.PPOPopulation:
+def load_policy(ckpt: dict) -> capql.CAPQLPolicy | ars.PopulationPolicy | ppo.GaussianPolicy | population.PPOPopulation:
     """Rebuild an exported behaviour policy of any learner from its checkpoint (``config["kind"]``; none: CAPQL)."""
     kind = ckpt["config"].get("kind", "capql")
     cls = {
         "capql": capql.CAPQLPolicy,
         "ars": ars.PopulationPolicy,
         "ppo": ppo.GaussianPolicy,
-        "ppo-population": ppo.PPOPopulation,
+        "ppo-population": population.PPOPopulation,
     }[kind]
     return cls.from_checkpoint(ckpt)
 
@@ -115,7 +115,7 @@ def collector(meta: dict) -> str:
     trex's own collection loop have no probes)."""
     learner = meta.get("config", {}).get("learner", "capql")
     if learner == "ppo" and meta["config"].get("ppo", {}).get("grid"):
-        return ppo.population_collector(meta["config"]["ppo"])
+        return population.population_collector(meta["config"]["ppo"])
     if learner in ("ars", "ppo"):
         return LEARNERS[learner].COLLECTOR
     return capql.COLLECTOR if any("probe_R" in c for c in meta.get("chunks", [])) else capql.LEGACY_COLLECTOR

@@ -252,7 +252,7 @@ def train_expert(
     ``dagger/round_<r>.pt`` (the card's ``expert_checkpoint`` names the last), each keyed by its settings
     and the key of the step before; the card (``card.json``) and the evaluations (CSV) beside them. With
     ``dataset`` (a D4MORL-layout file, e.g. PEDA's own) steps 1-2 are skipped. ``jobs``: members of a PPO
-    population trained at a time (:func:`trex_core.behaviour.ppo.train`).
+    population trained at a time (:func:`trex_core.behaviour.population.train`).
     """
     workdir = Path(workdir)
     if cfg.dagger_rounds and dataset is not None:
