@@ -26,8 +26,8 @@ TINY_PPO = BehaviourConfig(
 
 
 def test_unknown_learner_is_named():
-    with pytest.raises(ValueError, match="unknown behaviour learner 'dqn'"):
-        BehaviourConfig(learner="dqn")
+    with pytest.raises(ValueError, match=r"behaviour.learner='dqn': expected one of \['capql', 'ars', 'ppo'\]"):
+        BehaviourConfig(learner="dqn").check()
 
 
 def test_a_runs_key_holds_its_learners_settings_only_and_names_the_body():
@@ -261,7 +261,7 @@ def test_on_a_common_scale_the_reward_and_the_choice_weigh_returns_divided_by_th
 def test_corner_settings_without_a_warm_started_population_are_an_error():
     for bad in ({"warm_steps": 128}, {"payoff_scale": True}, {"payoff_scale": True, "grid": 3}):
         with pytest.raises(ValueError, match="expected them with a population that starts from its corners"):
-            PPOConfig(**bad)
+            PPOConfig(**bad).check()
 
 
 def test_a_population_on_a_common_scale_starts_from_its_corners_whatever_the_jobs(tmp_path):
@@ -330,7 +330,7 @@ def test_members_measured_on_several_episodes_choose_scale_and_start_by_those_re
 )
 def test_member_episodes_need_a_population_and_member_T_needs_them(bad):
     with pytest.raises(ValueError, match="member_episodes"):
-        PPOConfig(**bad)
+        PPOConfig(**bad).check()
 
 
 def test_a_fixed_preference_is_every_episodes_preference():
@@ -577,15 +577,15 @@ def test_the_nearest_choice_acts_with_the_member_trained_nearest_to_the_preferen
     "bad, match",
     [
         ({"improve": 0.1, "grid": 3}, "expected them with a population that starts from its corners"),
-        ({"improve": 1.0, "grid": 3, "warm_start": True}, r"improve=1.0: expected a fraction in \[0, 1\)"),
-        ({"improve": -0.1, "grid": 3, "warm_start": True}, r"improve=-0.1: expected a fraction"),
+        ({"improve": 1.0, "grid": 3, "warm_start": True}, r"behaviour.ppo.improve=1.0: expected a number in \[0, 1\)"),
+        ({"improve": -0.1, "grid": 3, "warm_start": True}, r"improve=-0.1: expected a number in"),
         ({"choice": "closest", "grid": 3}, "choice='closest': expected one of"),
         ({"choice": "nearest"}, r"choice='nearest': expected it with a population \(grid >= 2"),
     ],
 )
 def test_bad_improve_and_choice_settings_are_named(bad, match):
     with pytest.raises(ValueError, match=match):
-        PPOConfig(**bad)
+        PPOConfig(**bad).check()
 
 
 def test_members_beaten_at_their_own_preference_train_again_from_the_member_that_beats_them(tmp_path, monkeypatch):

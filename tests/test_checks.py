@@ -96,3 +96,73 @@ def test_dry_run_names_a_bad_option_in_one_line_and_makes_no_folder(tmp_path, ca
 def test_the_option_walk_covers_the_proxy_and_the_sampling():
     named = {o for o, _, _ in _options()}
     assert {"--epsilon", "--m", "--T", "--proxy-steps", "--proxy-lr", "--proxy-dropout", "--cluster-n-init"} <= named
+
+
+def _expert_cases():
+    """(setting, path of nested fields, field, bad value) for every field of the expert recipe's settings: the
+    recipe's own, the behaviour policy's (each learner's) and MODT(P)'s."""
+    from trex_core.behaviour import ARSConfig, BehaviourConfig, CAPQLConfig, PPOConfig
+    from trex_core.experts import ExpertConfig
+
+    parts = {
+        (): ExpertConfig,
+        ("behaviour",): BehaviourConfig,
+        ("behaviour", "capql"): CAPQLConfig,
+        ("behaviour", "ars"): ARSConfig,
+        ("behaviour", "ppo"): PPOConfig,
+        ("modt",): TrainConfig,
+    }
+    skip = {"env", "behaviour", "modt", "capql", "ars", "ppo"}  # ids, and the nested settings walked on their own
+    return [
+        (".".join([*path, f.name]), path, f, v)
+        for path, cls in parts.items()
+        for f in dataclasses.fields(cls)
+        if f.name not in skip
+        for v in _bad_values(f)
+    ]
+
+
+def _with(obj, path: tuple, name: str, value):
+    """``obj`` with the field ``path + (name,)`` set to ``value``, the nested settings copied on the way."""
+    if not path:
+        return dataclasses.replace(obj, **{name: value})
+    return dataclasses.replace(obj, **{path[0]: _with(getattr(obj, path[0]), path[1:], name, value)})
+
+
+@pytest.mark.parametrize(
+    "setting, path, f, bad", _expert_cases(), ids=lambda x: repr(x) if not isinstance(x, dataclasses.Field) else ""
+)
+def test_every_field_of_the_expert_recipe_with_a_bad_value_is_named(setting, path, f, bad):
+    from trex_core.experts import ExpertConfig
+
+    with pytest.raises(ValueError) as err:
+        _with(ExpertConfig(), path, f.name, bad).check()
+    msg = str(err.value)
+    assert "\n" not in msg and f"{setting}={bad!r}" in msg and "expected" in msg, msg
+
+
+def test_the_expert_walk_covers_every_learner_and_modt():
+    named = {s for s, *_ in _expert_cases()}
+    assert {"n_trajectories", "behaviour.seed", "behaviour.ppo.gamma", "behaviour.ars.grid", "modt.lr"} <= named
+    assert {"behaviour.capql.batch_size", "dagger_vertices", "eval_seed"} <= named
+
+
+@pytest.mark.parametrize(
+    "option, bad",
+    [
+        ("--behaviour-ppo-steps", "0"),
+        ("--behaviour-ppo-gamma", "nan"),
+        ("--behaviour-ars-grid", "1"),
+        ("--modt-steps", "-5"),
+        ("--dagger-boundary", "1.5"),
+        ("--n-trajectories", "5000"),
+    ],
+)
+def test_expert_train_names_a_bad_option_in_one_line_before_any_work(tmp_path, capsys, option, bad):
+    work = tmp_path / "work"
+    assert cli.main(["expert", "train", "--env", "halfcheetah", "--workdir", str(work), option, bad]) == 2
+    err = capsys.readouterr().err.strip()
+    setting = option[2:].replace("-", "_").replace("behaviour_ppo_", "behaviour.ppo.")
+    setting = setting.replace("behaviour_ars_", "behaviour.ars.").replace("modt_", "modt.")
+    assert err.count("\n") == 0 and f"{setting}=" in err and "expected" in err, err
+    assert not work.exists()

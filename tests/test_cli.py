@@ -278,7 +278,7 @@ def test_expert_train_tiny_budget_ppo(tmp_path, capsys):
 
 def test_expert_train_rejects_an_unknown_learner(tmp_path, capsys):
     rc = cli.main(["expert", "train", "--env", "swimmer", "--workdir", str(tmp_path), "--behaviour-learner", "sarsa"])
-    assert rc == 2 and "unknown behaviour learner 'sarsa'" in capsys.readouterr().err
+    assert rc == 2 and "behaviour.learner='sarsa': expected one of" in capsys.readouterr().err
 
 
 def test_expert_train_learner_defaults_per_environment():

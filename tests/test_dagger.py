@@ -161,9 +161,9 @@ def test_a_fraction_of_the_rollouts_lies_on_the_simplex_vertices():
     assert (alone == 1).any(1).sum() == 20 and ((alone == 0).sum(1) != 1).all()
     corners = dagger.preferences(10, 2, 1, 1, boundary=0.5, vertices=0.5)
     assert {tuple(c) for c in corners} <= {(1.0, 0.0), (0.0, 1.0)}
-    ExpertConfig(dagger_boundary=0.25, dagger_vertices=0.75)
+    ExpertConfig(dagger_boundary=0.25, dagger_vertices=0.75).check()
     with pytest.raises(ValueError, match=r"dagger_vertices=0.8: expected a fraction in \[0, 1 - dagger_boundary"):
-        ExpertConfig(dagger_boundary=0.25, dagger_vertices=0.8)
+        ExpertConfig(dagger_boundary=0.25, dagger_vertices=0.8).check()
 
 
 def test_the_selection_rank_of_a_round_is_its_kept_checkpoints():
@@ -195,7 +195,7 @@ def test_the_selection_rank_of_a_round_is_its_kept_checkpoints():
 )
 def test_bad_dagger_settings_are_refused_before_any_work(bad, match):
     with pytest.raises(ValueError, match=match):
-        ExpertConfig(**bad)
+        ExpertConfig(**bad).check()
 
 
 def test_dagger_needs_the_recipes_behaviour_policy(tmp_path):

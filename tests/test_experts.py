@@ -128,9 +128,9 @@ def test_an_expert_selected_by_controllability_on_a_grid(tmp_path):
     assert (tmp_path / "dataset" / "dataset.pkl").stat().st_mtime_ns == dataset
     assert [len(e["returns"]) for e in card["training"]["modt_evals"]] == [4, 4]
     with pytest.raises(ValueError, match="select_points=1: expected 0"):
-        replace(cfg, select_points=1)
+        replace(cfg, select_points=1).check()
     with pytest.raises(ValueError, match="select_points=2 with modt.select='controllability'"):
-        replace(cfg, select_points=2)
+        replace(cfg, select_points=2).check()
 
 
 @pytest.mark.parametrize("env", ["halfcheetah", "ant", "swimmer", "mo-hopper-v5"])
@@ -183,5 +183,5 @@ def test_dataset_reset_seeds_are_apart_from_every_other_kind():
 def test_a_dataset_larger_than_its_seed_range_is_refused_before_any_work(n):
     """Dataset seed d's episodes reset on 400 000 + 1000 d onwards: more than 1000 trajectories would share
     reset seeds with dataset seed d + 1."""
-    with pytest.raises(ValueError, match=f"n_trajectories={n}: expected 1 to 1000"):
-        ExpertConfig(n_trajectories=n)
+    with pytest.raises(ValueError, match=rf"n_trajectories={n}: expected a number in \[1, 1000\]"):
+        ExpertConfig(n_trajectories=n).check()

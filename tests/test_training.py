@@ -48,9 +48,12 @@ def test_the_learning_rate_warms_up_then_stays_or_decays_to_lr_final():
 
 
 @pytest.mark.parametrize("bad", [{"lr_final": 0.0}, {"lr_final": 1.5}, {"select": "returns"}])
-def test_bad_schedule_or_selection_is_refused(bad):
-    with pytest.raises(ValueError, match=next(iter(bad))):
-        training.TrainConfig(**bad)
+def test_bad_schedule_or_selection_is_refused(bad, random_episodes):
+    cfg = training.TrainConfig(**bad)  # built as read, refused before any work
+    with pytest.raises(ValueError, match=f"modt.{next(iter(bad))}="):
+        cfg.check("modt.")
+    with pytest.raises(ValueError, match=f"^{next(iter(bad))}="):
+        training.train(training.Trajectories.from_episodes(random_episodes), "halfcheetah", cfg, progress=False)
 
 
 def test_controllability_is_each_weights_rank_correlation_with_its_return():

@@ -82,3 +82,10 @@ def fields(obj, prefix: str = "", **rules: Rule) -> None:
             raise ValueError(f"{name}={v!r}: expected a finite number, {rule.expected()}")
         if not rule.ok(v):
             raise ValueError(f"{name}={v!r}: expected {rule.expected()}")
+
+
+def layers(value, name: str) -> None:
+    """Hidden layers of a network: a non-empty sequence of positive integers."""
+    ok = len(value) > 0 and all(isinstance(n, int) and not isinstance(n, bool) and n >= 1 for n in value)
+    if not ok:
+        raise ValueError(f"{name}={list(value)!r}: expected hidden layer widths, positive integers (e.g. 256 256)")

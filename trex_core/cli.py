@@ -362,6 +362,7 @@ def _expert_train(args) -> int:
     if args.jobs < 1:
         raise ValueError(f"--jobs {args.jobs}: expected a positive number of processes")
     cfg = _expert_config(args)
+    cfg.check()
     workdir = Path(args.workdir or f"runs/experts/{envs.short_name(args.env)}")
     if args.dataset:
         experts.load_d4morl(args.dataset)  # fail early on a bad file
@@ -388,6 +389,7 @@ def _expert_eval(args) -> int:
             f"--hv-ref {args.hv_ref} has {len(args.hv_ref)} entries; {envs.resolve(args.env)} has {n_obj} objectives"
         )
     cfg = collect(args, experts.ExpertConfig, env=args.env)
+    cfg.check()
     path = Path(args.expert) if args.expert else experts.default_path(args.env)
     model = experts.load(path, args.env, check_body=False)
     try:  # evaluating an expert on another body is allowed (it is how the body's effect is measured), but loudly

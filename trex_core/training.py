@@ -83,12 +83,6 @@ class TrainConfig(Size):
     block's work; the masks are drawn for fewer rows, so the same seed gives another random stream and other
     weights than ``'all'``)."""
 
-    def __post_init__(self):
-        if not 0 < self.lr_final <= 1:
-            raise ValueError(f"lr_final={self.lr_final}: expected a fraction of lr in (0, 1]")
-        if self.select not in SELECT:
-            raise ValueError(f"select={self.select!r}: expected one of {SELECT}")
-
     def check(self, prefix: str = "proxy.") -> None:
         """Every setting in its range (:mod:`trex_core.checks`), named ``prefix + field``."""
         self.check_size(
@@ -277,6 +271,7 @@ def train(
     from ``data``'s own stream. ``on_steps(n)``: told of every ``n`` gradient steps done (the steps a resumed run
     starts from among them), for a progress bar that spans several processes.
     """
+    cfg.check("")
     spec = envs.spec(env)
     W = min(cfg.context, int(data.lengths.max()))
     if (data.lengths >= W).sum() == 0 or len(data.lengths) == 0:

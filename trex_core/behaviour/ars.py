@@ -18,7 +18,7 @@ import numpy as np
 import torch
 from tqdm import tqdm
 
-from .. import artifacts, envs, sampling
+from .. import artifacts, checks, envs, sampling
 from ..seeding import derive, seed_everything, seeds
 from .common import ExportedPolicy, probe, run_log, score
 
@@ -46,6 +46,20 @@ class ARSConfig:
     """Step size α."""
     action_noise: float = 0.1
     """Standard deviation of the Gaussian action noise of the stochastic (dataset-collecting) policy."""
+
+    def check(self, prefix: str = "behaviour.ars.") -> None:
+        """Every setting in its range (:mod:`trex_core.checks`), named ``prefix + field``."""
+        checks.fields(
+            self,
+            prefix,
+            steps=checks.at_least(1),
+            chunk=checks.at_least(1),
+            grid=checks.at_least(2),
+            n_delta=checks.at_least(1),
+            delta_std=checks.positive(),
+            learning_rate=checks.positive(),
+            action_noise=checks.at_least(0),
+        )
 
 
 class PopulationPolicy(ExportedPolicy):

@@ -22,7 +22,7 @@ import torch
 import torch.nn as nn
 from tqdm import tqdm
 
-from .. import artifacts, envs
+from .. import artifacts, checks, envs
 from ..seeding import derive, generator, seed_everything
 from .common import ExportedPolicy, export_best, log_chunk, mlp, run_log
 
@@ -50,6 +50,20 @@ class CAPQLConfig:
     """Random-action steps before the first update."""
     batch_size: int = 128
     """Replay minibatch."""
+
+    def check(self, prefix: str = "behaviour.capql.") -> None:
+        """Every setting in its range (:mod:`trex_core.checks`), named ``prefix + field``."""
+        checks.fields(
+            self,
+            prefix,
+            steps=checks.at_least(1),
+            chunk=checks.at_least(1),
+            gamma=checks.within(0, 1),
+            alpha=checks.at_least(0),
+            learning_starts=checks.at_least(0),
+            batch_size=checks.at_least(1),
+        )
+        checks.layers(self.net_arch, prefix + "net_arch")
 
 
 class CAPQLPolicy(ExportedPolicy):

@@ -12,7 +12,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from .. import artifacts, cache, envs
+from .. import artifacts, cache, checks, envs
 from . import ars, capql, population, ppo
 
 #: each learner's module: its settings, its exported policy and its ``train``
@@ -43,8 +43,6 @@ class BehaviourConfig:
     """PPO's settings."""
 
     def __post_init__(self):
-        if self.learner not in LEARNERS:
-            raise ValueError(f"unknown behaviour learner {self.learner!r}; expected one of {tuple(LEARNERS)}")
         for name, cls in (("capql", capql.CAPQLConfig), ("ars", ars.ARSConfig), ("ppo", ppo.PPOConfig)):
             v = getattr(self, name)
             if isinstance(v, dict):
@@ -52,6 +50,12 @@ class BehaviourConfig:
             if hasattr(v, "net_arch"):
                 v.net_arch = tuple(v.net_arch)
             setattr(self, name, v)
+
+    def check(self, prefix: str = "behaviour.") -> None:
+        """Every setting in its range (:mod:`trex_core.checks`), each learner's named ``prefix + learner + "."``."""
+        checks.fields(self, prefix, learner=checks.one_of(*LEARNERS), seed=checks.SEED)
+        for name in LEARNERS:
+            getattr(self, name).check(f"{prefix}{name}.")
 
     @property
     def settings(self):
@@ -84,6 +88,7 @@ def train(cfg: BehaviourConfig, workdir: Path, jobs: int = 1):
     policy. The folder is a :class:`~trex_core.cache.Stage` keyed by the settings (without the budget where the
     learner can train on). ``jobs``: members of a PPO population trained at a time (not part of the key; other
     learners train in one process)."""
+    cfg.check()
     key = cfg.key()
     stage = cache.Stage(Path(workdir), "behaviour", cfg.stage_key())
     if cfg.learner == "ppo" and cfg.settings.grid:

@@ -24,7 +24,7 @@ import torch
 import torch.nn as nn
 from tqdm import tqdm
 
-from .. import artifacts, envs
+from .. import artifacts, checks, envs
 from ..seeding import derive, seed_everything
 from .common import ExportedPolicy, export_best, log_chunk, mlp, run_log
 
@@ -140,28 +140,51 @@ class PPOConfig:
     population stands (ρ_3 = 0.65 over the card's 66 preferences), while the members' own R^3 rises with their
     w3."""
 
-    def __post_init__(self):
-        if not 0 <= self.epsilon <= 1:
-            raise ValueError(f"epsilon={self.epsilon}: expected a probability in [0, 1]")
+    def check(self, prefix: str = "behaviour.ppo.") -> None:
+        """Every setting in its range (:mod:`trex_core.checks`), named ``prefix + field``, and the population's
+        settings only with a population."""
+        checks.fields(
+            self,
+            prefix,
+            steps=checks.at_least(1),
+            chunk=checks.at_least(1),
+            gamma=checks.within(0, 1),
+            n_envs=checks.at_least(1),
+            n_steps=checks.at_least(1),
+            batch_size=checks.at_least(2),
+            epochs=checks.at_least(1),
+            learning_rate=checks.positive(),
+            gae_lambda=checks.within(0, 1),
+            log_std_init=checks.Rule(),
+            curriculum=checks.within(0, 1),
+            curriculum_concentration=checks.positive(),
+            grid=checks.at_least(0),
+            warm_steps=checks.at_least(0),
+            member_episodes=checks.at_least(0),
+            member_T=checks.at_least(0),
+            improve=checks.within(0, 1, open_hi=True),
+            epsilon=checks.within(0, 1),
+            choice=checks.one_of(*CHOICES),
+        )
+        checks.layers(self.net_arch, prefix + "net_arch")
+        if self.n_envs * self.n_steps < 2:
+            raise ValueError(f"{prefix}n_envs x {prefix}n_steps = 1: expected a rollout of at least 2 transitions")
+        if self.grid == 1:
+            raise ValueError(f"{prefix}grid=1: expected 0 (one policy) or at least 2 points per edge (a population)")
         if (self.warm_steps or self.payoff_scale or self.improve) and not (self.grid and self.warm_start):
             raise ValueError(
-                f"warm_steps={self.warm_steps}, payoff_scale={self.payoff_scale}, improve={self.improve}: expected "
-                f"them with a population that starts from its corners (grid >= 2 and warm_start=True; here "
-                f"grid={self.grid}, warm_start={self.warm_start})"
+                f"{prefix}warm_steps={self.warm_steps}, {prefix}payoff_scale={self.payoff_scale}, {prefix}improve="
+                f"{self.improve}: expected them with a population that starts from its corners (grid >= 2 and "
+                f"warm_start=True; here grid={self.grid}, warm_start={self.warm_start})"
             )
-        if not 0 <= self.improve < 1:
-            raise ValueError(f"improve={self.improve}: expected a fraction in [0, 1)")
-        if self.choice not in CHOICES:
-            raise ValueError(f"choice={self.choice!r}: expected one of {list(CHOICES)}")
         if self.choice != "best" and not self.grid:
-            raise ValueError(f"choice={self.choice!r}: expected it with a population (grid >= 2; here grid=0)")
-        if self.member_episodes < 0 or self.member_T < 0 or (self.member_T and not self.member_episodes):
-            raise ValueError(
-                f"member_episodes={self.member_episodes}, member_T={self.member_T}: expected member_episodes >= 0, "
-                "and member_T >= 0 only with member_episodes > 0"
-            )
+            raise ValueError(f"{prefix}choice={self.choice!r}: expected it with a population (grid >= 2; here 0)")
+        if self.member_T and not self.member_episodes:
+            raise ValueError(f"{prefix}member_T={self.member_T}: expected it only with member_episodes > 0")
         if self.member_episodes and not self.grid:
-            raise ValueError(f"member_episodes={self.member_episodes}: expected it with a population (grid >= 2)")
+            raise ValueError(
+                f"{prefix}member_episodes={self.member_episodes}: expected it with a population (grid >= 2)"
+            )
 
     def concentration(self, step: int, n_obj: int | None = None) -> float | np.ndarray:
         """The Dirichlet concentration of the preference curriculum at training step ``step`` (1: uniform): one

@@ -24,7 +24,7 @@ from pathlib import Path
 import numpy as np
 from tqdm import tqdm
 
-from .. import artifacts, cache, envs, paper
+from .. import artifacts, cache, checks, envs, paper
 from ..behaviour import BehaviourConfig, collector
 from ..behaviour import train as train_behaviour
 from ..modt import MODT
@@ -102,49 +102,55 @@ class ExpertConfig:
     """First seed of the evaluation episodes."""
 
     def __post_init__(self):
-        if not 0 <= self.dagger_boundary <= 1:
-            raise ValueError(f"dagger_boundary={self.dagger_boundary}: expected a fraction in [0, 1]")
-        # the sum, not 1 - dagger_boundary: in floats 1 - 0.9 < 0.1
-        if not 0 <= self.dagger_vertices or self.dagger_boundary + self.dagger_vertices > 1 + 1e-9:
-            raise ValueError(
-                f"dagger_vertices={self.dagger_vertices}: expected a fraction in [0, 1 - dagger_boundary = "
-                f"{1 - self.dagger_boundary:g}]"
-            )
-        if self.dagger_keep not in dagger.KEEP:
-            raise ValueError(f"dagger_keep={self.dagger_keep!r}: expected one of {dagger.KEEP}")
-        if self.dagger_rounds < 0 or self.dagger_steps < 1 or not 1 <= self.dagger_trajectories <= 1000:
-            raise ValueError(
-                f"dagger_rounds={self.dagger_rounds}, dagger_steps={self.dagger_steps}, dagger_trajectories="
-                f"{self.dagger_trajectories}: expected rounds >= 0, steps >= 1 and 1 to 1000 trajectories"
-            )
-        if not 1 <= self.n_trajectories <= STRIDE:
-            raise ValueError(
-                f"n_trajectories={self.n_trajectories}: expected 1 to {STRIDE} (the stride of the dataset reset seeds)"
-            )
-        if self.select_points == 1 or self.select_points < 0:
-            raise ValueError(f"select_points={self.select_points}: expected 0 (the probe preferences) or at least 2")
-        if self.behaviour_map not in targets.RULES:
-            raise ValueError(f"behaviour_map={self.behaviour_map!r}: expected one of {targets.RULES}")
-        if self.behaviour_map and (envs.short_name(self.env) not in paper.ENVS or envs.spec(self.env).n_obj != 2):
-            raise ValueError(
-                f"behaviour_map={self.behaviour_map!r} with env={self.env!r}: expected one of the paper's "
-                f"two-objective environments {paper.ENVS} (the rule reads the paper's expert returns)"
-            )
-        if self.behaviour_map and (self.map_points < 3 or self.map_episodes < 1):
-            raise ValueError(
-                f"map_points={self.map_points}, map_episodes={self.map_episodes}: expected at least 3 points "
-                "and 1 episode"
-            )
         if isinstance(self.behaviour, dict):
             self.behaviour = BehaviourConfig(**self.behaviour)
         if isinstance(self.modt, dict):
             self.modt = TrainConfig(**self.modt)
+        self.behaviour.env = self.env
+
+    def check(self, prefix: str = "") -> None:
+        """Every setting in its range (:mod:`trex_core.checks`), named ``prefix + field`` (the behaviour policy's
+        ``behaviour.*``, MODT(P)'s ``modt.*``), then the combinations; called before any work."""
+        checks.fields(
+            self,
+            prefix,
+            n_trajectories=checks.within(1, STRIDE),
+            T=checks.at_least(1),
+            dataset_seed=checks.SEED,
+            select_points=checks.at_least(0),
+            dagger_rounds=checks.at_least(0),
+            dagger_trajectories=checks.within(1, 1000),
+            dagger_steps=checks.at_least(1),
+            dagger_boundary=checks.within(0, 1),
+            dagger_vertices=checks.within(0, 1),
+            dagger_keep=checks.one_of(*dagger.KEEP),
+            behaviour_map=checks.one_of(*targets.RULES),
+            map_points=checks.at_least(3),
+            map_episodes=checks.at_least(1),
+            eval_points=checks.at_least(2),
+            eval_episodes=checks.at_least(1),
+            eval_seed=checks.SEED,
+        )
+        self.behaviour.check(prefix + "behaviour.")
+        self.modt.check(prefix + "modt.")
+        # the sum, not 1 - dagger_boundary: in floats 1 - 0.9 < 0.1
+        if self.dagger_boundary + self.dagger_vertices > 1 + 1e-9:
+            raise ValueError(
+                f"{prefix}dagger_vertices={self.dagger_vertices}: expected a fraction in [0, 1 - dagger_boundary = "
+                f"{1 - self.dagger_boundary:g}]"
+            )
+        if self.select_points == 1:
+            raise ValueError(f"{prefix}select_points=1: expected 0 (the probe preferences) or at least 2")
         if self.modt.select == "controllability" and self.select_points == 2:
             raise ValueError(
-                "select_points=2 with modt.select='controllability': expected a grid of at least 3 points per edge "
-                "(two preferences per weight give no rank correlation), or 0"
+                f"{prefix}select_points=2 with modt.select='controllability': expected a grid of at least 3 points "
+                "per edge (two preferences per weight give no rank correlation), or 0"
             )
-        self.behaviour.env = self.env
+        if self.behaviour_map and (envs.short_name(self.env) not in paper.ENVS or envs.spec(self.env).n_obj != 2):
+            raise ValueError(
+                f"{prefix}behaviour_map={self.behaviour_map!r} with env={self.env!r}: expected one of the paper's "
+                f"two-objective environments {paper.ENVS} (the rule reads the paper's expert returns)"
+            )
 
 
 #: each shipped expert's recipe: what differs from the settings' defaults, for its behaviour policy (the learner
@@ -254,6 +260,7 @@ def train_expert(
     ``dataset`` (a D4MORL-layout file, e.g. PEDA's own) steps 1-2 are skipped. ``jobs``: members of a PPO
     population trained at a time (:func:`trex_core.behaviour.population.train`).
     """
+    cfg.check()
     workdir = Path(workdir)
     if cfg.dagger_rounds and dataset is not None:
         raise ValueError("dagger_rounds needs the recipe's behaviour policy to label states; not with --dataset")
