@@ -63,7 +63,7 @@ def test_a_bad_map_is_refused(at, to):
 def test_bad_map_settings_are_refused_before_any_work(change, match):
     base = {k: v for k, v in vars(TINY_RECIPE).items()}
     with pytest.raises(ValueError, match=match):
-        experts.ExpertConfig(**{**base, "behaviour": replace(TINY_RECIPE.behaviour), **change})
+        experts.ExpertConfig(**{**base, "behaviour": replace(TINY_RECIPE.behaviour), **change}).check()
 
 
 def test_a_mapped_recipe_collects_its_dataset_at_the_mapped_behaviour(tmp_path):

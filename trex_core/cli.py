@@ -16,10 +16,6 @@ os.environ.setdefault("MUJOCO_GL", "egl")
 
 from .options import add_fields, collect, given, sources  # noqa: E402
 
-#: where ``trex expert train`` takes the defaults it does not show
-RECIPE = "the environment's recipe (experts.recipe.RECIPES)"
-
-
 #: the commands, and which of them share the settings of a cell
 COMMANDS = ("pla", "explain-state", "show", "expert")
 
@@ -48,10 +44,19 @@ def build_parser(only: str | None = None) -> argparse.ArgumentParser:
         """The settings that key a cell (``trex pla`` computes it, ``trex explain-state`` reads it)."""
         from .clustering import ClusterConfig
         from .pipeline import CellConfig
+        from .presets import CELL
         from .sampling import SampleConfig
         from .segments import SegmentConfig
         from .training import TrainConfig
 
+        parser.add_argument(
+            "--preset",
+            choices=sorted(CELL),
+            default="paper",
+            help="a named set of settings, applied before the options given (paper: every default, the paper's "
+            "parameters; tiny: a cell in about a minute, whose proxies train 10 steps: it shows the method work, its "
+            "numbers are not findings; default: paper)",
+        )
         add_fields(parser, CellConfig, skip=("preference", "sample", "segment", "cluster", "proxy"))
         parser.add_argument(
             "--preference", type=float, nargs="+", default=[0.5, 0.5], help="ω_k, e.g. 0.5 0.5 (default: 0.5 0.5)"
@@ -62,7 +67,10 @@ def build_parser(only: str | None = None) -> argparse.ArgumentParser:
             (ClusterConfig, "cluster-", ()),
         ):
             add_fields(parser, cls, prefix=prefix, skip=skip)
-        add_fields(parser, TrainConfig, prefix="proxy-", decided_by="the environment's proxy (proxies.PROXY)")
+        from .proxies import proxy_config
+
+        envs = ("halfcheetah", "ant", "swimmer", "mo-hopper-v5")
+        add_fields(parser, TrainConfig, prefix="proxy-", per_env={e: proxy_config(e) for e in envs})
 
     if only in (None, "pla"):
         add_cell_options(pla)
@@ -141,14 +149,23 @@ def build_parser(only: str | None = None) -> argparse.ArgumentParser:
     )
     if only in (None, "expert"):
         from .behaviour import ARSConfig, BehaviourConfig, CAPQLConfig, PPOConfig
-        from .experts import ExpertConfig, default_config
+        from .experts import RECIPES, ExpertConfig, default_config
         from .training import TrainConfig
 
-        add_fields(tr, ExpertConfig, skip=("env",), decided_by=RECIPE)
-        add_fields(tr, BehaviourConfig, prefix="behaviour-", skip=("env",), decided_by=RECIPE)
+        recipes = {e: default_config(e) for e in RECIPES}
+        add_fields(tr, ExpertConfig, skip=("env",), per_env=recipes)
+        add_fields(
+            tr,
+            BehaviourConfig,
+            prefix="behaviour-",
+            skip=("env",),
+            per_env={e: r.behaviour for e, r in recipes.items()},
+        )
         for name, cls in (("capql", CAPQLConfig), ("ars", ARSConfig), ("ppo", PPOConfig)):
-            add_fields(tr, cls, prefix=f"behaviour-{name}-", decided_by=RECIPE)
-        add_fields(tr, TrainConfig, prefix="modt-", defaults=default_config("halfcheetah").modt, decided_by=RECIPE)
+            per_env = {e: getattr(r.behaviour, name) for e, r in recipes.items()}
+            add_fields(tr, cls, prefix=f"behaviour-{name}-", per_env=per_env)
+        modt = {e: r.modt for e, r in recipes.items()}
+        add_fields(tr, TrainConfig, prefix="modt-", defaults=default_config("halfcheetah").modt, per_env=modt)
     ev = exs.add_parser("eval", help="evaluate an expert across preferences: returns, Pareto-front plot, hypervolume")
     ev.add_argument("--env", default="halfcheetah", help="short name or gymnasium id (default: halfcheetah)")
     ev.add_argument("--expert", default=None, help="checkpoint (default: the shipped expert of --env)")
@@ -205,7 +222,7 @@ def main(argv=None) -> int:
         if args.command == "pla":
             return _pla(args, given_options(argv))
         if args.command == "explain-state":
-            return _explain_state(args)
+            return _explain_state(args, given_options(argv, "explain_state"))
         if args.command == "show":
             return _show(args)
         if args.command == "expert" and args.expert_command == "train":
@@ -217,9 +234,10 @@ def main(argv=None) -> int:
 
 
 def _cell(args, options: set[str] = frozenset()):
-    """The CellConfig the command line's cell options give, checked; ``options``: those given explicitly (a
-    policy cell encodes with the model-free features unless ``--encoder transformer`` asks for what it lacks)."""
-    from . import proxies
+    """The CellConfig the command line's cell options give, checked; ``options``: those given explicitly, which
+    ``--preset``'s settings do not replace (and a policy cell encodes with the model-free features unless
+    ``--encoder transformer`` asks for what it lacks)."""
+    from . import presets, proxies
     from .clustering import ClusterConfig
     from .pipeline import CellConfig
     from .sampling import SampleConfig
@@ -235,6 +253,8 @@ def _cell(args, options: set[str] = frozenset()):
         cluster=collect(args, ClusterConfig, "cluster_"),
         proxy=dataclasses.replace(proxies.proxy_config(args.env), **given(args, "proxy_", TrainConfig)),
     )
+    said = sources(options)
+    cfg = presets.apply(cfg, {k: v for k, v in presets.preset(args.preset).items() if k not in said})
     if cfg.policy and "encoder" in options and cfg.encoder == "transformer":
         raise ValueError(
             f"--encoder transformer with --policy {cfg.policy}: a policy that is not a MODT(P) has no transformer to "
@@ -246,7 +266,7 @@ def _cell(args, options: set[str] = frozenset()):
     return cfg
 
 
-def _explain_state(args) -> int:
+def _explain_state(args, options: set[str] = frozenset()) -> int:
     import matplotlib
 
     matplotlib.use("Agg")
@@ -256,7 +276,7 @@ def _explain_state(args) -> int:
     from .pipeline import load_cell
     from .runs import config_of, holdings
 
-    cfg = config_of(Path(args.run)) if args.run else _cell(args)
+    cfg = config_of(Path(args.run)) if args.run else _cell(args, options)
     try:
         cell = load_cell(cfg)
     except cache.NotComputed as e:
@@ -300,7 +320,10 @@ def _pla(args, options: set[str] = frozenset()) -> int:
         from .resolved import planned, resolved
 
         where = folder(cfg, load(cfg.policy, cfg.spec)[1] if cfg.policy else None)
+        from .presets import preset
+
         said = sources(options)
+        said |= {k: f"preset {args.preset}" for k in preset(args.preset) if k not in said}
         if cfg.policy and "encoder" not in said:
             said["encoder"] = "--policy (a policy that is not a MODT(P) has no transformer)"
         with pd.option_context("display.max_rows", 200, "display.width", 200, "display.max_colwidth", 80):

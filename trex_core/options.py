@@ -24,9 +24,10 @@ def field_docs(cls) -> dict[str, str]:
     return docs
 
 
-def add_fields(parser, cls, prefix: str = "", skip=(), defaults=None, decided_by: str | None = None):
-    """One ``--prefix-field`` option per scalar field of a settings dataclass (defaults from ``defaults`` if given;
-    ``decided_by``: no default on the command line, what it names decides per environment)."""
+def add_fields(parser, cls, prefix: str = "", skip=(), defaults=None, per_env: dict | None = None):
+    """One ``--prefix-field`` option per scalar field of a settings dataclass (defaults from ``defaults`` if given).
+    ``per_env`` ({environment: an instance of ``cls``}): the settings each environment uses where the option is not
+    given; the options then have no default on the command line and their help lists the values that differ."""
     docs = field_docs(cls)
     group = parser.add_argument_group(f"{cls.__name__} ({cls.__doc__.strip().splitlines()[0]})")
     for f in dataclasses.fields(cls):
@@ -46,15 +47,31 @@ def add_fields(parser, cls, prefix: str = "", skip=(), defaults=None, decided_by
         }.get(str(f.type).split(" |")[0])
         if kind is None:
             continue
-        shown = f"{decided_by}, else {default}" if decided_by else default
+        shown = _shown(default, {env: getattr(v, f.name) for env, v in (per_env or {}).items()})
         group.add_argument(
             f"--{prefix}{f.name.replace('_', '-')}",
             dest=f"{prefix.replace('-', '_')}{f.name}",
             type=kind,
             nargs="+" if str(f.type).startswith("tuple") else None,
-            default=None if decided_by else default,
+            default=None if per_env else default,
             help=f"{docs.get(f.name, '')} (default: {shown})".replace("%", "%%"),  # argparse formats help with %
         )
+
+
+def _shown(default, by_env: dict) -> str:
+    """A default as the help states it: the value, or each value an environment uses instead and then the value."""
+    other: dict = {}
+    for env, v in by_env.items():
+        if v != default:
+            other.setdefault(_plain(v), []).append(env)
+    if not other:
+        return _plain(default)
+    return "; ".join(f"{v} for {', '.join(envs)}" for v, envs in other.items()) + f"; else {_plain(default)}"
+
+
+def _plain(v) -> str:
+    """A value as it is typed on the command line (a tuple as its items)."""
+    return " ".join(map(str, v)) if isinstance(v, (tuple, list)) else str(v)
 
 
 def _bool(s: str) -> bool:

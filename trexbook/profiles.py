@@ -15,42 +15,37 @@ A notebook reads its cell through :func:`cell_config` and the summary chapters r
 from __future__ import annotations
 
 import os
-from dataclasses import fields, is_dataclass, replace
+from dataclasses import fields, replace
 from pathlib import Path
 
 import pandas as pd
 
-from trex_core import paper
-from trex_core.clustering import ClusterConfig
+from trex_core import paper, presets
 from trex_core.pipeline import CellConfig
 from trex_core.resolved import resolved
-from trex_core.sampling import SampleConfig
-from trex_core.segments import SegmentConfig
-from trex_core.training import TrainConfig
 
 #: the checkout: the book's runs go to ``ROOT/runs/<profile>``
 ROOT = Path(__file__).resolve().parents[1]
 
+#: each profile's settings by their dotted names (:mod:`trex_core.presets`: the names ``--dry-run`` prints and
+#: ``trex pla --preset`` sets); what a profile does not name is the cell's default or its environment's proxy
 PROFILES: dict[str, dict] = {
     "full": {},
     "quick": {
-        "sample": SampleConfig(m=8, T=250),
-        "cluster": ClusterConfig(k_min=3, k_max=3, n_init=4),
-        "proxy": TrainConfig(steps=50, eval_every=25, select_episodes=1, warmup=10),
+        "sample.m": 8,
+        "sample.T": 250,
+        "cluster.k_min": 3,
+        "cluster.k_max": 3,
+        "cluster.n_init": 4,
+        "proxy.steps": 50,
+        "proxy.eval_every": 25,
+        "proxy.select_episodes": 1,
+        "proxy.warmup": 10,
         "report_episodes": 2,
         "proxy_seeds": 2,
         "controls": 1,
     },
-    "smoke": {
-        "sample": SampleConfig(m=3, T=60),
-        "segment": SegmentConfig(l=10, alpha=2),
-        "cluster": ClusterConfig(k_min=2, k_max=3, n_init=2),
-        "proxy": TrainConfig(n_layer=1, n_embd=16, context=10, steps=10, eval_every=5, select_episodes=1, warmup=2),
-        "report_episodes": 2,
-        "min_train_segments": 2,
-        "proxy_seeds": 2,
-        "controls": 1,
-    },
+    "smoke": presets.CELL["tiny"],
 }
 
 
@@ -101,29 +96,19 @@ def cell_config(env: str, preference, profile: str | None = None, seed: int = 0,
     Keys of the nested settings are given flat: m, epsilon, T, l, alpha, k_min, k_max, proxy_steps, ...
     """
     base = CellConfig(env=env, preference=tuple(preference), seed=seed, runs=str(ROOT / "runs" / profile_name(profile)))
-    cfg = replace(base, **PROFILES[profile_name(profile)])
-    for key, value in overrides.items():
-        if value is None:
-            continue
-        part, _, name = _path(key).rpartition(".")
-        if part:
-            setattr(cfg, part, replace(getattr(cfg, part), **{name: value}))
-        elif hasattr(cfg, key):
-            setattr(cfg, key, value)
-        else:
-            raise ValueError(f"unknown cell setting {key!r}")
-    return cfg
+    cfg = presets.apply(base, PROFILES[profile_name(profile)])
+    given = {_path(key): value for key, value in overrides.items() if value is not None}
+    unknown = sorted(set(given) - presets.names(cfg))
+    if unknown:
+        raise ValueError(f"unknown cell setting {unknown[0]!r}")
+    return presets.apply(cfg, given)
 
 
 def settings(env: str, preference, profile: str | None = None, seed: int = 0, **overrides) -> pd.DataFrame:
-    """Every setting of a book cell with where it came from: the notebook's overrides, the profile (which sets
-    whole nested settings: a quick cell's proxy is the profile's, not its environment's), the environment's proxy,
-    or the default (:func:`trex_core.pipeline.resolved`)."""
+    """Every setting of a book cell with where it came from: the notebook's overrides, the profile, the
+    environment's proxy, or the default (:func:`trex_core.pipeline.resolved`)."""
     name = profile_name(profile)
-    given = {"runs": f"profile {name}"}
-    for key, value in PROFILES[name].items():
-        paths = [f"{key}.{f.name}" for f in fields(value)] if is_dataclass(value) else [key]
-        given |= dict.fromkeys(paths, f"profile {name}")
+    given = {"runs": f"profile {name}"} | dict.fromkeys(PROFILES[name], f"profile {name}")
     given |= {_path(key): "notebook override" for key, value in overrides.items() if value is not None}
     return resolved(cell_config(env, preference, profile, seed, **overrides), given)
 

@@ -1,0 +1,48 @@
+"""Named sets of a cell's settings by their dotted names (trex_core.presets): `trex pla --preset` and the book's
+profiles share the names `--dry-run` prints."""
+
+import pytest
+
+from trex_core import cli, presets
+from trex_core.pipeline import CellConfig
+from trexbook import profiles
+
+
+def test_a_preset_sets_nested_and_top_level_settings_by_their_dotted_names():
+    cfg = presets.apply(CellConfig(), {"sample.m": 4, "proxy.steps": 7, "controls": 0})
+    assert (cfg.sample.m, cfg.proxy.steps, cfg.controls) == (4, 7, 0)
+    assert cfg.sample.T == CellConfig().sample.T and cfg.proxy.lr == CellConfig().proxy.lr  # nothing else moves
+    with pytest.raises(ValueError, match="unknown setting 'sample.steps'"):
+        presets.apply(CellConfig(), {"sample.steps": 3})
+    assert "proxy.final_rows" in presets.names(CellConfig()) and "sample" not in presets.names(CellConfig())
+
+
+def test_every_preset_names_real_settings_and_gives_a_valid_cell():
+    for settings in presets.CELL.values():
+        presets.apply(CellConfig(), settings).validate()
+    assert presets.preset("paper") == {}
+    with pytest.raises(ValueError, match="unknown preset 'huge'"):
+        presets.preset("huge")
+
+
+def test_the_books_smoke_profile_is_the_tiny_preset():
+    smoke = profiles.cell_config("ant", (0.5, 0.5), "smoke")
+    tiny = presets.apply(CellConfig(env="ant"), presets.CELL["tiny"])
+    assert (smoke.sample, smoke.segment, smoke.cluster, smoke.proxy) == (
+        tiny.sample,
+        tiny.segment,
+        tiny.cluster,
+        tiny.proxy,
+    )
+    with pytest.raises(ValueError, match="unknown cell setting 'proxy.stepz'"):
+        profiles.cell_config("ant", (0.5, 0.5), "smoke", proxy_stepz=3)
+
+
+def test_the_command_line_applies_a_preset_under_the_options_given(tmp_path, capsys):
+    runs = ["--runs", str(tmp_path / "runs")]
+    assert cli.main(["pla", "--preset", "tiny", "--proxy-steps", "30", *runs, "--dry-run"]) == 0
+    rows = {line.split()[0]: line.split()[1:] for line in capsys.readouterr().out.splitlines() if line.strip()}
+    assert rows["sample.m"] == ["3", "preset", "tiny"] and rows["proxy.steps"] == ["30", "option", "--proxy-steps"]
+    assert rows["proxy.eval_every"] == ["5", "preset", "tiny"]  # over the environment's proxy (100)
+    assert rows["sample.epsilon"] == ["0.05", "default"]
+    assert not (tmp_path / "runs").exists()
