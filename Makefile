@@ -1,6 +1,7 @@
 # trex: two commands on a fresh machine
 #   make book   set up, run every notebook with papermill (PROFILE=full|quick), build the Jupyter Book
 #   make test   set up, then ruff + pytest (unit, pipeline, smoke book: papermill + jupyter-book + chromium) + nbval
+#   make test-fast   the tests not marked slow, for the edit-test loop
 PY      ?= python3
 VENV    ?= .venv
 BIN     := $(VENV)/bin
@@ -9,7 +10,7 @@ export MUJOCO_GL ?= egl
 # the book's machinery (trexbook/) is imported from the checkout, not installed
 export PYTHONPATH := $(CURDIR)$(if $(PYTHONPATH),:$(PYTHONPATH))
 
-.PHONY: setup pla book test lint clean-book
+.PHONY: setup pla book test test-fast lint clean-book
 
 $(VENV)/.installed: pyproject.toml
 	$(PY) -m venv $(VENV)
@@ -32,10 +33,15 @@ lint: setup
 	$(BIN)/ruff check .
 	$(BIN)/ruff format --check .
 
-test: lint                      ## what CI runs (.ci/run)
+test: lint                      ## what CI runs (.ci/run); the tests' runs and records go to a scratch folder
 	$(BIN)/python -m trexbook.generated --check  # in seconds: a page or README block out of date (tests/test_generated.py)
-	$(BIN)/pytest -q tests
-	TREX_PROFILE=smoke $(BIN)/pytest -q --nbval-lax notebooks
+	scratch=$$(mktemp -d -t trex-tests-XXXXXX); \
+	TREX_SCRATCH=$$scratch $(BIN)/pytest -q --durations=15 tests \
+	  && TREX_SCRATCH=$$scratch TREX_PROFILE=smoke $(BIN)/pytest -q --nbval-lax notebooks; \
+	rc=$$?; rm -rf $$scratch; exit $$rc
+
+test-fast: setup                ## the edit-test loop: the tests not marked slow (pytest -m "not slow")
+	$(BIN)/pytest -q -m "not slow" tests
 
 clean-book:
 	rm -rf _build

@@ -1,8 +1,12 @@
 """Shared fixtures: a tiny MODT(P) expert trained in the test session (seconds, not minutes)."""
 
 import os
+import tempfile
 
 os.environ.setdefault("MUJOCO_GL", "egl")
+# the smoke and quick profiles' runs and records go to a scratch folder, not into the checkout (make test gives one
+# folder to pytest and nbval alike, so that the notebooks read the smoke records the tests wrote)
+os.environ.setdefault("TREX_SCRATCH", tempfile.mkdtemp(prefix="trex-tests-"))
 
 import numpy as np
 import pytest

@@ -83,7 +83,7 @@ def test_an_environments_proxy_change_makes_its_cells_stale_under_the_full_profi
 
 def test_other_profiles_get_their_own_tree():
     assert batch.default_tree("full") is None
-    assert batch.default_tree("quick") == batch.ROOT / "runs" / "book-quick"
+    assert batch.default_tree("quick") == profiles.scratch("quick") / "runs" / "book-quick"
 
 
 def test_pages_and_images_load(html):

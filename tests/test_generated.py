@@ -52,6 +52,7 @@ def test_the_claims_block_is_generated_from_the_records(tmp_path, monkeypatch):
     from trexbook import profiles, records
 
     monkeypatch.setattr(records, "RECORDS", tmp_path)
+    monkeypatch.delenv("TREX_SCRATCH", raising=False)
     n = profiles.SAMPLES["full"][0]
     assert generated.claims_block().startswith(f"Not yet: 0 of the {9 * n} attributions")
     assert generated.recorded_attributions() == "None yet."

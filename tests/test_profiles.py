@@ -66,6 +66,7 @@ def test_recorded_cells_says_what_is_missing(tmp_path, monkeypatch):
     from trexbook import records
 
     monkeypatch.setattr(records, "RECORDS", tmp_path)
+    monkeypatch.delenv("TREX_SCRATCH", raising=False)
     have, missing = profiles.recorded_cells("full", 0)
     assert have == {} and len(missing) == 9 and ("halfcheetah", "0.5;0.5") in missing
     recorded = profiles.recorded_samples("full")
@@ -89,6 +90,7 @@ def test_the_batch_computes_a_shared_record_once(monkeypatch, tmp_path):
     from trexbook import batch, records
 
     monkeypatch.setattr(records, "RECORDS", tmp_path)
+    monkeypatch.delenv("TREX_SCRATCH", raising=False)
     jobs = batch.record_jobs("full", ["claims.ipynb", "validation.ipynb"])
     folders = {records.folder(c, "full") for c in jobs}
     assert len(jobs) == 27 + 18 and len(folders) < len(jobs)  # today's headline is the validation's reference
@@ -105,6 +107,7 @@ def test_the_batch_computes_records_asked_for_without_a_notebook(monkeypatch, tm
     from trexbook import batch, records
 
     monkeypatch.setattr(records, "RECORDS", tmp_path)
+    monkeypatch.delenv("TREX_SCRATCH", raising=False)
     ran, executed = [], []
     monkeypatch.setattr(batch, "_record", lambda cfg, profile, env: ran.append(cfg))
     monkeypatch.setattr(batch, "_execute", lambda *a: executed.append(a))

@@ -15,6 +15,7 @@ from trexbook import claims, records
 @pytest.fixture()
 def recorded(tmp_path, tiny_expert, monkeypatch):
     monkeypatch.setattr(records, "RECORDS", tmp_path / "records")
+    monkeypatch.delenv("TREX_SCRATCH", raising=False)
     cfg = _cfg(tmp_path, tiny_expert, **RIGOUR)
     res = pipeline.run_cell(cfg, progress=False)
     return res, records.save(res, "smoke")

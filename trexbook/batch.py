@@ -31,6 +31,7 @@ from .profiles import (
     pref_tag,
     profile_name,
     samples,
+    scratch,
 )
 from .results import cell_results, notebook_results
 
@@ -93,7 +94,7 @@ def recorded(profile: str | None = None) -> list[str]:
     chapter of :data:`PARTIAL_READERS` is re-run when one is added)."""
     profile = profile_name(profile)
     return [
-        str(records.folder(c, profile).relative_to(records.RECORDS))
+        str(records.folder(c, profile).relative_to(records.root(profile).parent))
         for c in record_jobs(profile, ["claims.ipynb", "validation.ipynb"])
         if records.current(c, profile)
     ]
@@ -102,7 +103,7 @@ def recorded(profile: str | None = None) -> list[str]:
 def default_tree(profile: str | None) -> Path | None:
     """Where a profile's book goes: None (the committed ``book/``) for full, else ``runs/book-<profile>``."""
     name = profile_name(profile)
-    return None if name == "full" else ROOT / "runs" / f"book-{name}"
+    return None if name == "full" else scratch(name) / "runs" / f"book-{name}"
 
 
 def stage_tree(dest: Path) -> Path:

@@ -90,13 +90,21 @@ def _path(key: str) -> str:
     return f"proxy.{key.removeprefix('proxy_')}" if key.startswith("proxy_") else key
 
 
+def scratch(profile: str) -> Path:
+    """The folder a profile's runs go under (``<it>/runs/<profile>``): the checkout, or for a profile other than the
+    full one ``$TREX_SCRATCH`` when that is set (the test suite's scratch folder, :func:`trexbook.records.root`)."""
+    where = os.environ.get("TREX_SCRATCH")
+    return Path(where) if where and profile != "full" else ROOT
+
+
 def cell_config(env: str, preference, profile: str | None = None, seed: int = 0, **overrides) -> CellConfig:
     """The CellConfig of one book cell under a profile; ``overrides`` (not None) replace single fields.
 
     Keys of the nested settings are given flat: m, epsilon, T, l, alpha, k_min, k_max, proxy_steps, ...
     """
-    base = CellConfig(env=env, preference=tuple(preference), seed=seed, runs=str(ROOT / "runs" / profile_name(profile)))
-    cfg = presets.apply(base, PROFILES[profile_name(profile)])
+    name = profile_name(profile)
+    base = CellConfig(env=env, preference=tuple(preference), seed=seed, runs=str(scratch(name) / "runs" / name))
+    cfg = presets.apply(base, PROFILES[name])
     given = {_path(key): value for key, value in overrides.items() if value is not None}
     unknown = sorted(set(given) - presets.names(cfg))
     if unknown:

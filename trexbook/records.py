@@ -22,6 +22,7 @@ machine, and the cells behind them are computed once, cell by cell, wherever the
 
 from __future__ import annotations
 
+import os
 from dataclasses import dataclass, replace
 from functools import lru_cache
 from pathlib import Path
@@ -40,6 +41,14 @@ from . import provenance
 
 #: where the records live: ``ROOT/records/<profile>/...``
 RECORDS = Path(__file__).resolve().parents[1] / "records"
+
+
+def root(profile: str) -> Path:
+    """Where the records of ``profile`` live: ``records/<profile>`` in the checkout, or for a profile other than
+    the full one ``$TREX_SCRATCH/records/<profile>`` when that is set (the test suite's scratch folder: a test
+    run writes nothing into the checkout)."""
+    scratch = os.environ.get("TREX_SCRATCH")
+    return (Path(scratch) / "records" if scratch and profile != "full" else RECORDS) / profile
 
 
 @dataclass
@@ -90,7 +99,7 @@ def key(cfg: CellConfig) -> str:
 def folder(cfg: CellConfig, profile: str) -> Path:
     """``records/<profile>/<env>/<preference>/seed<n>/<label>``: the cell's run path under the records."""
     rel = cfg.directory.relative_to(Path(cfg.runs))
-    return RECORDS / profile / rel / label(cfg)
+    return root(profile) / rel / label(cfg)
 
 
 def save(res, profile: str) -> Path:
@@ -159,7 +168,7 @@ def load(cfg: CellConfig, profile: str) -> CellRecord:
     ev = evidence_.load(out / "evidence.json")
     return CellRecord(
         config=cfg,
-        table=findings.table(ev, judged(profile, out.name)[str(out.relative_to(RECORDS / profile))]),
+        table=findings.table(ev, judged(profile, out.name)[str(out.relative_to(root(profile)))]),
         single_run_table=_table(out / "single_run.json"),
         clusters=artifacts.load_arrays(Clusters, out / "clusters.npz"),
         timings=meta["timings"],
@@ -175,10 +184,10 @@ def load(cfg: CellConfig, profile: str) -> CellRecord:
 def evidences(profile: str, method: str) -> dict[str, evidence_.Evidence]:
     """{record path under ``records/<profile>``: its evidence} of every record of ``profile`` whose folder is
     ``method`` (a :func:`label`, e.g. ``retrain-N3-R3``)."""
-    root = RECORDS / profile
+    base = root(profile)
     return {
-        str(p.parent.relative_to(root)): evidence_.load(p)
-        for p in sorted(root.glob(f"*/*/seed*/{method}/evidence.json"))
+        str(p.parent.relative_to(base)): evidence_.load(p)
+        for p in sorted(base.glob(f"*/*/seed*/{method}/evidence.json"))
         if (p.parent / "record.json").exists()
     }
 
@@ -199,7 +208,7 @@ def recorded_table(profile: str, record: str) -> pd.DataFrame:
     """The table the cell ``record`` (a path under ``records/<profile>``) wrote when it was computed: its
     verdicts are the cells' own rule's of that time (:mod:`trex_core.statistics`, each pair against its own
     controls), which the pages set beside the rule computed on read (:func:`load`)."""
-    return _table(RECORDS / profile / record / "table.json")
+    return _table(root(profile) / record / "table.json")
 
 
 def _table(path: Path) -> pd.DataFrame:
