@@ -541,7 +541,7 @@ def test_show_and_explain_state_read_a_run_folder(tmp_path, tiny_expert, capsys)
     assert "recorded (config.json)" in out and "policies" in out and "the cell is finished" in out
     figure = tmp_path / "state.png"
     args = ["explain-state", "--run", str(res.directory), "--episode", "0", "--step", "12", "--out", str(figure)]
-    assert cli.main(args) == 0 and figure.exists()
+    assert cli.main([*args, "--workers", "2", "--quiet", "--backend", "process"]) == 0 and figure.exists()
     # the retyped form that finds nothing says what the folder holds
     assert (
         cli.main(

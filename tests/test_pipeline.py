@@ -267,7 +267,8 @@ def test_a_damaged_key_file_reopens_the_stage(tmp_path, tiny_expert, monkeypatch
     calls = []
     real = pipeline.clustering.cluster
     monkeypatch.setattr(pipeline.clustering, "cluster", lambda *a, **kw: calls.append(1) or real(*a, **kw))
-    again = pipeline.run_cell(cfg, progress=False)
+    with pytest.warns(UserWarning, match=r"clustering holds results whose key \(key.json\) cannot be read"):
+        again = pipeline.run_cell(cfg, progress=False)
     assert calls == [1] and json.loads(key.read_text()) == recorded
     pd.testing.assert_frame_equal(again.table, res.table)
     pipeline.run_cell(cfg, progress=False)

@@ -105,20 +105,18 @@ class Stage:
         self.name, self.dir = name, Path(root) / name
         self.key = artifacts.digest(name, versions[name], *key_parts)
         key_file = self.dir / "key.json"
+        why = "not computed with these settings"
         try:
             old = artifacts.load_json(key_file).get("key") if key_file.exists() else None
-        except artifacts.ArtifactError:
-            old = None
+        except (artifacts.ArtifactError, AttributeError):  # not JSON, or JSON that is not a key's
+            old, why = None, f"whose key ({key_file.name}) cannot be read (damaged?)"
         self.reused, self.readonly = old == self.key, readonly
         if not self.reused and readonly:
             raise NotComputed(f"{self.dir} holds no results for these settings (stage {name!r} was not run with them)")
         if not self.reused:
             if self.dir.exists():
                 if any(p.name != "key.json" for p in self.dir.iterdir()):
-                    warnings.warn(
-                        f"{self.dir} holds results not computed with these settings (stage {name!r}); removing them",
-                        stacklevel=2,
-                    )
+                    warnings.warn(f"{self.dir} holds results {why} (stage {name!r}); removing them", stacklevel=2)
                 shutil.rmtree(self.dir)
             self.dir.mkdir(parents=True)
             artifacts.save_json(key_file, {"key": self.key, "stage": name, "version": versions[name]})

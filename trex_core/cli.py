@@ -125,6 +125,13 @@ def build_parser(only: str | None = None) -> argparse.ArgumentParser:
     xs.add_argument("--episode", type=int, required=True, help="episode of D_k (0..m-1)")
     xs.add_argument("--step", type=int, required=True, help="step of that episode (0..its length-1)")
     xs.add_argument("--out", default=None, help="figure path (default: the cell's attribution/state_e<E>_t<t>.png)")
+    run_only = xs.add_argument_group(
+        "trex pla's options for how it runs: accepted, so that its command line can be "
+        "reused as it is, and ignored (they do not key the cell)"
+    )
+    run_only.add_argument("--quiet", action="store_true", help="as trex pla's (ignored)")
+    for option in ("--workers", "--sample-workers", "--backend", "--ray-address"):
+        run_only.add_argument(option, default=None, help="as trex pla's (ignored)")
 
     show = sub.add_parser("show", help="what a run folder holds: its settings and its stages, finished or not")
     show.add_argument("--run", required=True, help="a cell's run folder (runs/<env>/<ω>/seed<n>)")

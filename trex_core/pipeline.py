@@ -58,7 +58,8 @@ class CellConfig:
     preference: tuple[float, ...] = (0.5, 0.5)
     """ω_k: non-negative, one entry per objective, summing to 1."""
     seed: int = 0
-    """Replication seed: seeds sampling, clustering and every proxy training."""
+    """Replication seed, the sample of D_k (the run folder's ``seed<n>``): seeds sampling, clustering and every
+    proxy training. Not ``proxy.seed`` (the proxies' base training seed) nor ``proxy_seeds`` (N, how many)."""
     expert: str | None = None
     """Path of an expert checkpoint; None: the expert shipped for env."""
     policy: str | None = None
@@ -78,7 +79,8 @@ class CellConfig:
     report_episodes: int = 10
     """Evaluation episodes per policy for the reported returns."""
     proxy_seeds: int = 3
-    """N: training seeds of pi_k and of every pi_c (the table's intervals are over them and the report episodes)."""
+    """N: how many training seeds pi_k and every pi_c get, each derived from ``proxy.seed``, the replicate and
+    ``seed`` (the table's intervals are over them and the report episodes)."""
     controls: int = 3
     """R: size-matched random removals per cluster, each a proxy trained on the rest (0: no control)."""
     proxy_method: str = "retrain"

@@ -59,7 +59,8 @@ class TrainConfig(Size):
     select_seed: int = 100_000
     """First seed of the selection episodes; keep it apart from the report seeds."""
     seed: int = 0
-    """Seed of initialisation, window sampling and dropout."""
+    """Seed of initialisation, window sampling and dropout (a cell's proxies derive theirs from it, their replicate
+    among the N and the cell's seed: :func:`trex_core.seeding.derive`)."""
     lr_final: float = field(default=1.0, metadata=artifacts.ADDED_LATER)
     """The learning rate at the last step, as a fraction of ``lr``, reached by a cosine decay after the warm-up
     (1: constant after the warm-up, as PEDA trains MODT(P)). A decay ends on weights that change little from one
