@@ -46,3 +46,11 @@ def test_the_command_line_applies_a_preset_under_the_options_given(tmp_path, cap
     assert rows["proxy.eval_every"] == ["5", "preset", "tiny"]  # over the environment's proxy (100)
     assert rows["sample.epsilon"] == ["0.05", "default"]
     assert not (tmp_path / "runs").exists()
+
+
+def test_a_profile_is_a_typed_object_the_functions_take_as_they_take_its_name():
+    quick = profiles.get("quick")
+    assert isinstance(quick, profiles.Profile) and profiles.get(quick) is quick
+    assert profiles.cell_config("ant", (0.5, 0.5), quick) == profiles.cell_config("ant", (0.5, 0.5), "quick")
+    assert profiles.samples(quick) == profiles.samples("quick") and quick.samples == profiles.SAMPLES["quick"]
+    assert profiles.get("smoke").settings is presets.CELL["tiny"]

@@ -15,7 +15,7 @@ A notebook reads its cell through :func:`cell_config` and the summary chapters r
 from __future__ import annotations
 
 import os
-from dataclasses import fields, replace
+from dataclasses import dataclass, fields, replace
 from pathlib import Path
 
 import pandas as pd
@@ -27,26 +27,64 @@ from trex_core.resolved import resolved
 #: the checkout: the book's runs go to ``ROOT/runs/<profile>``
 ROOT = Path(__file__).resolve().parents[1]
 
-#: each profile's settings by their dotted names (:mod:`trex_core.presets`: the names ``--dry-run`` prints and
-#: ``trex pla --preset`` sets); what a profile does not name is the cell's default or its environment's proxy
-PROFILES: dict[str, dict] = {
-    "full": {},
-    "quick": {
-        "sample.m": 8,
-        "sample.T": 250,
-        "cluster.k_min": 3,
-        "cluster.k_max": 3,
-        "cluster.n_init": 4,
-        "proxy.steps": 50,
-        "proxy.eval_every": 25,
-        "proxy.select_episodes": 1,
-        "proxy.warmup": 10,
-        "report_episodes": 2,
-        "proxy_seeds": 2,
-        "controls": 1,
-    },
-    "smoke": presets.CELL["tiny"],
+
+@dataclass(frozen=True)
+class Profile:
+    """One of the book's profiles: what its cells are and how much its chapters sample."""
+
+    name: str
+    """full, quick or smoke."""
+    settings: dict
+    """Its cells' settings by their dotted names (:mod:`trex_core.presets`: the names ``--dry-run`` prints and
+    ``trex pla --preset`` sets); what it does not name is the cell's default or its environment's proxy."""
+    stability: int
+    """Extra sampling seeds of the stability chapter's re-sampling of the clusters (D_k, sub-trajectories,
+    embeddings and clusters only: seconds a seed)."""
+    samples: tuple
+    """(n, preferences): the samples of D_k (sampling seeds 0..n-1) the paper's cells are attributed on, and at
+    which of the paper's preferences the samples after seed 0 are drawn (None: all three); a claim is judged over
+    them (:func:`trexbook.claims.over_samples`). Seed 0 is the cell's page; the others are records only."""
+    validation: dict
+    """The amount of evidence of the validation's two methods on the same cells (warm starts against retraining,
+    the reference), as top-level fields of the cell; under the full profile that of the book's retrained cells
+    before warm starts (N = 3 proxy seeds, R = 3 random removals per cluster), whatever its headline cells use."""
+
+
+#: the book's profiles; the smoke profile re-samples the (0.5, 0.5) cells only, to keep the tests short
+BOOK: dict[str, Profile] = {
+    "full": Profile("full", {}, 4, (3, None), {"proxy_seeds": 3, "controls": 3}),
+    "quick": Profile(
+        "quick",
+        {
+            "sample.m": 8,
+            "sample.T": 250,
+            "cluster.k_min": 3,
+            "cluster.k_max": 3,
+            "cluster.n_init": 4,
+            "proxy.steps": 50,
+            "proxy.eval_every": 25,
+            "proxy.select_episodes": 1,
+            "proxy.warmup": 10,
+            "report_episodes": 2,
+            "proxy_seeds": 2,
+            "controls": 1,
+        },
+        2,
+        (2, None),
+        {},
+    ),
+    "smoke": Profile("smoke", presets.CELL["tiny"], 1, (2, ((0.5, 0.5),)), {}),
 }
+#: each profile's part, by name (what the notebooks and the batch's keys read)
+PROFILES = {n: p.settings for n, p in BOOK.items()}
+STABILITY = {n: p.stability for n, p in BOOK.items()}
+SAMPLES = {n: p.samples for n, p in BOOK.items()}
+VALIDATION = {n: p.validation for n, p in BOOK.items()}
+
+
+def get(profile: str | Profile | None = None) -> Profile:
+    """The profile: a :class:`Profile` as it is, else :func:`profile_name`'s."""
+    return profile if isinstance(profile, Profile) else BOOK[profile_name(profile)]
 
 
 def proxy_workers(profile: str | None = None, workers: int | None = None) -> int:
@@ -68,8 +106,10 @@ def cell_workers(profile: str | None = None, workers: int | None = None) -> int:
     return 1 if profile_name(profile) == "full" else (os.cpu_count() or 1)
 
 
-def profile_name(name: str | None = None) -> str:
-    """The profile: the argument, else $TREX_PROFILE, else 'smoke' (what nbval runs)."""
+def profile_name(name: str | Profile | None = None) -> str:
+    """The profile's name: the argument's, else $TREX_PROFILE, else 'smoke' (what nbval runs)."""
+    if isinstance(name, Profile):
+        return name.name
     name = name or os.environ.get("TREX_PROFILE", "smoke")
     if name not in PROFILES:
         raise ValueError(f"unknown profile {name!r}; expected one of {sorted(PROFILES)}")
@@ -121,29 +161,12 @@ def settings(env: str, preference, profile: str | None = None, seed: int = 0, **
     return resolved(cell_config(env, preference, profile, seed, **overrides), given)
 
 
-#: per profile: extra sampling seeds of the stability chapter's re-sampling of the clusters (D_k, sub-trajectories,
-#: embeddings and clusters only: seconds a seed)
-STABILITY = {"full": 4, "quick": 2, "smoke": 1}
-
-#: per profile: the samples of D_k (sampling seeds 0, 1, ...) the paper's cells are attributed on, and at which of
-#: the paper's preferences the samples after seed 0 are drawn (None: all three); a claim is judged over them
-#: (:func:`trexbook.claims.over_samples`). Seed 0 is the cell's page; the others are records only. The smoke profile
-#: re-samples the (0.5, 0.5) cells only, to keep the tests short.
-SAMPLES = {"full": (3, None), "quick": (2, None), "smoke": (2, ((0.5, 0.5),))}
-
-
 def sampled(profile: str | None = None, seed: int = 0) -> list[tuple[str, tuple]]:
     """The paper's cells (env, preference) attributed on sample ``seed`` of D_k under ``profile`` (:data:`SAMPLES`)."""
     n, prefs = SAMPLES[profile_name(profile)]
     if not 0 <= seed < n:
         return []
     return [(env, w) for env in paper.ENVS for w in paper.PREFERENCES if seed == 0 or prefs is None or w in prefs]
-
-
-#: per profile: the amount of evidence of the validation's two methods on the same cells (warm starts against
-#: retraining, the reference); under the full profile that of the book's retrained cells before warm starts (N = 3
-#: proxy seeds, R = 3 random removals per cluster), whatever the profile's headline cells use
-VALIDATION = {"full": {"proxy_seeds": 3, "controls": 3}, "quick": {}, "smoke": {}}
 
 
 def validation_configs(env: str, preference, profile: str | None = None) -> dict[str, CellConfig]:
