@@ -90,11 +90,13 @@ def test_pages_and_images_load(html):
     pages = [str(p.relative_to(html)) for p in sorted((html / "book").rglob("*.html"))]
     assert len(pages) >= 9 + 5
     res = checkbook.check_pages(html, pages)
+    phone = checkbook.check_pages(html, pages, checkbook.PHONE)
     for page, r in res.items():
         assert "error" not in r, (page, r)
+        assert phone[page]["sideways"] == 0, (page, phone[page])  # a phone's window does not scroll sideways
         assert r["broken"] == [], (page, r)
         assert r["external"] == [] and r["untypeset"] == 0, (page, r)  # offline: MathJax served from the book
-        assert r["wide"] == [] and r["cropped"] == [], (page, r)  # everything fits the column at 1400 px, uncropped
+        assert r["wide"] == [] and r["cropped"] == [], (page, r)  # everything fits the column at 1280 px, uncropped
         assert r["console errors"] == [], (page, r)  # no script fails (sphinx-thebe's doubled one: _ext)
         if page.startswith("book/cells/"):
             assert r["images"] >= 4, (page, r)  # figures + a strip and a GIF per cluster
@@ -152,7 +154,7 @@ def test_checker_sees_a_broken_image(tmp_path):
 
 
 def test_checker_sees_a_wide_table_a_cropped_image_and_csv_links(tmp_path):
-    """A table wider than the article at 1400 px, a 4:1 image in a square box with object-fit: cover, a CSV link;
+    """A table wider than the article at 1280 px, a 4:1 image in a square box with object-fit: cover, a CSV link;
     then the same page with a narrow table and an uncropped image."""
     from PIL import Image
 
@@ -170,6 +172,17 @@ def test_checker_sees_a_wide_table_a_cropped_image_and_csv_links(tmp_path):
     (tmp_path / "book" / "p.html").write_text(page.format(cells="<td>1</td>", fit="contain"))
     r = checkbook.check_pages(tmp_path, ["book/p.html"])["book/p.html"]
     assert r["wide"] == [] and r["cropped"] == []
+
+
+def test_checker_sees_a_page_that_scrolls_sideways_on_a_phone(tmp_path):
+    """A 900 px block scrolls a 400 px window sideways; the same block in a scrolling box does not."""
+    (tmp_path / "book").mkdir()
+    block = '<div style="width: 900px">wide</div>'
+    (tmp_path / "book" / "p.html").write_text(f"<html><title>t</title><body><article>{block}</article></body></html>")
+    assert checkbook.check_pages(tmp_path, ["book/p.html"], checkbook.PHONE)["book/p.html"]["sideways"] > 400
+    boxed = f'<div style="overflow-x: auto">{block}</div>'
+    (tmp_path / "book" / "p.html").write_text(f"<html><title>t</title><body><article>{boxed}</article></body></html>")
+    assert checkbook.check_pages(tmp_path, ["book/p.html"], checkbook.PHONE)["book/p.html"]["sideways"] == 0
 
 
 def test_checker_sees_a_script_from_outside_and_raw_math(tmp_path):

@@ -1,7 +1,8 @@
 """Open a built book in headless Chromium and check that its pages load, every image loads, nothing is loaded
 from outside the book (scripts, stylesheets, fonts, images), the browser's console shows no error, every formula is
 typeset, no table or image is wider
-than the page's content column at a 1400 px window, no image is cropped to fit its box, every cell page links its
+than the page's content column at a 1280 px window and no page scrolls sideways at 400 px (a phone), no image is
+cropped to fit its box, every cell page links its
 table as CSV, and a click on a cluster browser's point shows that sub-trajectory's frames.
 
     python -m trexbook.checkbook _build/html [--pages book/tables.html ...]
@@ -31,7 +32,7 @@ import threading
 from pathlib import Path
 
 PROBE = """<!doctype html><html><body><pre id="out">pending</pre>
-<iframe id="f" src="{page}" width="1400" height="900"></iframe>
+<iframe id="f" src="{page}" width="{width}" height="900"></iframe>
 <script>
 var f = document.getElementById("f");
 function report() {{
@@ -65,8 +66,9 @@ function report() {{
   var csv = d.querySelectorAll("a[href$='.csv']").length;
   var math = d.querySelectorAll("span.math, div.math");
   var raw = Array.from(math).filter(function (e) {{ return !e.querySelector("mjx-container"); }}).length;
+  var root = d.documentElement, sideways = Math.max(0, root.scrollWidth - root.clientWidth);
   var res = {{title: d.title, images: imgs.length, broken: bad, external: Array.from(new Set(external)),
-             math: math.length, untypeset: raw, wide: wide, cropped: cropped, csv: csv}};
+             math: math.length, untypeset: raw, wide: wide, cropped: cropped, csv: csv, sideways: sideways}};
   browsers(w, d, res);
 }}
 function browsers(w, d, res) {{  // click the first bold point of every cluster browser; its frames must appear
@@ -128,7 +130,13 @@ def chromium() -> str:
     raise FileNotFoundError("no chromium binary found (Debian: apt-get install chromium)")
 
 
-def check_pages(html_dir: Path, pages: list[str]) -> dict[str, dict]:
+#: the window widths a page is checked at: a desktop (nothing wider than the content column) and a phone (the page
+#: does not scroll sideways)
+DESKTOP, PHONE = 1280, 400
+
+
+def check_pages(html_dir: Path, pages: list[str], width: int = DESKTOP) -> dict[str, dict]:
+    """Every check of the module on ``pages`` in a window ``width`` px wide."""
     html_dir = Path(html_dir)
     handler = functools.partial(_QuietHandler, directory=str(html_dir))
     server = http.server.ThreadingHTTPServer(("127.0.0.1", 0), handler)
@@ -141,7 +149,7 @@ def check_pages(html_dir: Path, pages: list[str]) -> dict[str, dict]:
                 results[page] = {"error": "page missing"}
                 continue
             probe = html_dir / f"_probe_{abs(hash(page))}.html"
-            probe.write_text(PROBE.format(page="/" + page))
+            probe.write_text(PROBE.format(page="/" + page, width=width))
             with tempfile.TemporaryDirectory() as profile:
                 out = subprocess.run(
                     [
@@ -194,13 +202,16 @@ def main(argv=None) -> int:
     root = Path(a.html_dir)
     pages = a.pages or sorted(str(q.relative_to(root)) for q in (root / "book").rglob("*.html"))
     res = check_pages(root, pages)
+    phone = check_pages(root, pages, PHONE)
+    for page, r in res.items():  # at a phone's width the page must not scroll sideways; the rest is the desktop's
+        r[f"sideways at {PHONE} px"] = phone[page].get("sideways", "page did not load")
     titles = [r.get("title") for r in res.values()]
     failed = len(set(titles)) < len(titles)
     if failed:
         print(f"FAIL pages with the same title: {sorted({t for t in titles if titles.count(t) > 1})}")
     for page, r in res.items():
         bad = "error" in r or r["broken"] or r["external"] or r["untypeset"] or r["wide"] or r["cropped"]
-        bad = bad or bool(r.get("console errors"))
+        bad = bad or bool(r.get("console errors")) or r[f"sideways at {PHONE} px"] != 0
         bad = bad or r.get("browsers_showing_frames", 0) < r.get("browsers", 0)
         bad = bad or ("cells/" in page and (r["images"] < a.min_images or r["csv"] < 1))
         failed |= bool(bad)
