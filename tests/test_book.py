@@ -86,6 +86,24 @@ def test_other_profiles_get_their_own_tree():
     assert batch.default_tree("quick") == profiles.scratch("quick") / "runs" / "book-quick"
 
 
+def test_the_numbers_pages_repeat_agree_with_each_other_and_the_records(html, tmp_path):
+    """D_k's size and the cluster sizes of each cell's first sample: the cell page, the stability chapter and the
+    record state the same numbers; a page changed to state another is caught."""
+    import shutil
+
+    assert checkbook.disagreements(html, "smoke") == []
+    copy = tmp_path / "html"
+    shutil.copytree(html / "book", copy / "book")
+    rec = profiles.load_record("halfcheetah", (0.5, 0.5), "smoke")
+    stability = copy / "book" / "stability.html"
+    row = f"{rec.n_segments} {rec.clusters.k} "
+    text = stability.read_text()
+    assert row in checkbook.page_text(stability)
+    stability.write_text(text.replace(f">{rec.n_segments}<", f">{rec.n_segments + 1}<", 1))
+    problems = checkbook.disagreements(copy, "smoke")
+    assert any("stability chapter" in p and "HalfCheetah (0.5, 0.5)" in p for p in problems), problems
+
+
 def test_pages_and_images_load(html):
     pages = [str(p.relative_to(html)) for p in sorted((html / "book").rglob("*.html"))]
     assert len(pages) >= 9 + 5

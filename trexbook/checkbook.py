@@ -3,9 +3,10 @@ from outside the book (scripts, stylesheets, fonts, images), the browser's conso
 typeset, no table or image is wider
 than the page's content column at a 1280 px window and no page scrolls sideways at 400 px (a phone), no image is
 cropped to fit its box, every cell page links its
-table as CSV, and a click on a cluster browser's point shows that sub-trajectory's frames.
+table as CSV, and a click on a cluster browser's point shows that sub-trajectory's frames. With ``--profile``, the
+numbers two pages repeat must agree with each other and with the records (:func:`disagreements`).
 
-    python -m trexbook.checkbook _build/html [--pages book/tables.html ...]
+    python -m trexbook.checkbook _build/html [--pages book/tables.html ...] [--profile full]
 
 A small local HTTP server serves the HTML; for every page, a probe page in
 the same origin loads it in an iframe, waits, and writes into its own DOM
@@ -22,6 +23,7 @@ from __future__ import annotations
 
 import argparse
 import functools
+import html.parser
 import http.server
 import json
 import re
@@ -184,6 +186,71 @@ def console_errors(stderr: str) -> list[str]:
     return [f"{msg} ({src})" for msg, src in _CONSOLE.findall(stderr) if _ERROR.search(msg)]
 
 
+class _Text(html.parser.HTMLParser):
+    """A page's text as a reader sees it: scripts, styles and code cells' source left out."""
+
+    SKIP = {"script", "style"}
+
+    def __init__(self):
+        super().__init__()
+        self.parts, self.skipping, self.depth = [], 0, 0
+
+    def handle_starttag(self, tag, attrs):
+        self.depth += 1
+        classes = dict(attrs).get("class") or ""
+        if self.skipping:
+            self.skipping += 1
+        elif tag in self.SKIP or "cell_input" in classes.split():
+            self.skipping = 1
+
+    def handle_endtag(self, tag):
+        self.depth -= 1
+        if self.skipping:
+            self.skipping -= 1
+
+    def handle_data(self, data):
+        if not self.skipping:
+            self.parts.append(data)
+
+
+def page_text(path: Path) -> str:
+    """The reading text of a built page, whitespace collapsed."""
+    parser = _Text()
+    parser.feed(Path(path).read_text())
+    return " ".join(" ".join(parser.parts).split())
+
+
+def disagreements(html_dir: Path, profile: str) -> list[str]:
+    """Where two pages, or a page and its record, state one number differently: for the first sample of D_k of
+    each of the paper's cells, the number of sub-trajectories and every cluster's size, on the cell page and in
+    the stability chapter's row of seed 0, against the cell's record (:mod:`trexbook.records`). A cell without a
+    current record is left out (its page says it is missing)."""
+    from trex_core import paper
+    from trex_core.cache import NotComputed
+
+    from . import profiles
+
+    html_dir, out = Path(html_dir), []
+    stability = page_text(html_dir / "book" / "stability.html")
+    for env in paper.ENVS:
+        for w in paper.PREFERENCES:
+            try:
+                rec = profiles.load_record(env, w, profile)
+            except NotComputed:
+                continue
+            n, sizes = rec.n_segments, sorted((int(x) for x in rec.clusters.sizes), reverse=True)
+            name = f"{paper.NAMES[env]} {profiles.omega(w)}"
+            cell = page_text(html_dir / "book" / "cells" / f"{env}_{profiles.pref_tag(w)}.html")
+            tokens = set(re.findall(r"\d+", cell))
+            missing = [x for x in [n, *sizes] if str(x) not in tokens]
+            if missing:
+                out.append(f"{name}: the cell page does not state {missing} (its record: {n} in {sizes})")
+            row = f"{name} 0 {n} {rec.clusters.k} {' / '.join(map(str, sizes))}"
+            if row not in stability:
+                out.append(f"{name}: the stability chapter's row of seed 0 is not {row!r} (the record's)")
+    return out
+
+
 class _QuietHandler(http.server.SimpleHTTPRequestHandler):
     def log_message(self, *args):
         pass
@@ -197,6 +264,12 @@ def main(argv=None) -> int:
     )
     p.add_argument(
         "--min-images", type=int, default=0, help="fail a page under book/cells/ with fewer images than this"
+    )
+    p.add_argument(
+        "--profile",
+        default=None,
+        help="the book's profile: check that the numbers the pages repeat agree with each other and with its "
+        "records (default: not checked)",
     )
     a = p.parse_args(argv)
     root = Path(a.html_dir)
@@ -216,6 +289,10 @@ def main(argv=None) -> int:
         bad = bad or ("cells/" in page and (r["images"] < a.min_images or r["csv"] < 1))
         failed |= bool(bad)
         print(f"{'FAIL' if bad else 'ok  '} {page}: {r}")
+    if a.profile:
+        for problem in disagreements(root, a.profile):
+            failed = True
+            print(f"FAIL disagree: {problem}")
     return 1 if failed else 0
 
 
