@@ -101,7 +101,7 @@ def test_the_numbers_pages_repeat_agree_with_each_other_and_the_records(html, tm
     assert row in checkbook.page_text(stability)
     stability.write_text(text.replace(f">{rec.n_segments}<", f">{rec.n_segments + 1}<", 1))
     problems = checkbook.disagreements(copy, "smoke")
-    assert any("stability chapter" in p and "HalfCheetah (0.5, 0.5)" in p for p in problems), problems
+    assert len(problems) == 1 and "the stability chapter's row of seed 0" in problems[0], problems
 
 
 def test_pages_and_images_load(html):
