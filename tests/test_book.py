@@ -99,9 +99,10 @@ def test_the_numbers_pages_repeat_agree_with_each_other_and_the_records(html, tm
     row = f"{rec.n_segments} {rec.clusters.k} "
     text = stability.read_text()
     assert row in checkbook.page_text(stability)
-    stability.write_text(text.replace(f">{rec.n_segments}<", f">{rec.n_segments + 1}<", 1))
+    stability.write_text(text.replace(f">{rec.n_segments}<", ">9999<"))  # every row of that size states another
     problems = checkbook.disagreements(copy, "smoke")
-    assert len(problems) == 1 and "the stability chapter's row of seed 0" in problems[0], problems
+    assert problems and all("the stability chapter's row of seed 0" in p for p in problems), problems
+    assert any(p.startswith("MO-HalfCheetah (0.5, 0.5)") for p in problems), problems
 
 
 def test_pages_and_images_load(html):
