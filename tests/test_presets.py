@@ -54,3 +54,25 @@ def test_a_profile_is_a_typed_object_the_functions_take_as_they_take_its_name():
     assert profiles.cell_config("ant", (0.5, 0.5), quick) == profiles.cell_config("ant", (0.5, 0.5), "quick")
     assert profiles.samples(quick) == profiles.samples("quick") and quick.samples == profiles.SAMPLES["quick"]
     assert profiles.get("smoke").settings is presets.CELL["tiny"]
+
+
+def test_every_option_of_a_cell_answers_to_the_dotted_name_dry_run_prints(tmp_path, capsys):
+    from trex_core.resolved import resolved
+
+    runs = ["--runs", str(tmp_path / "runs")]
+    args = ["--sample.m", "4", "--segment.alpha", "3", "--cluster.k_max", "4", "--proxy.steps", "30"]
+    assert cli.main(["pla", *args, "--report_episodes", "3", *runs, "--dry-run"]) == 0
+    dotted = capsys.readouterr().out
+    assert (
+        cli.main(
+            ["pla", "--m", "4", "--alpha", "3", "--cluster-k-max", "4", "--proxy-steps", "30"]
+            + ["--report-episodes", "3", *runs, "--dry-run"]
+        )
+        == 0
+    )
+    assert capsys.readouterr().out == dotted
+    parser = cli.build_parser("pla").pla
+    options = {o for a in parser._actions for o in a.option_strings}
+    names = set(resolved(CellConfig()).setting) - {"env", "preference", "runs", "expert", "policy", "sample.seed"}
+    names = {n for n in names if not n.startswith("seeds.")}
+    assert {n for n in names if f"--{n}" not in options} == set()

@@ -57,20 +57,20 @@ def build_parser(only: str | None = None) -> argparse.ArgumentParser:
             "parameters; tiny: a cell in about a minute, whose proxies train 10 steps: it shows the method work, its "
             "numbers are not findings; default: paper)",
         )
-        add_fields(parser, CellConfig, skip=("preference", "sample", "segment", "cluster", "proxy"))
+        add_fields(parser, CellConfig, skip=("preference", "sample", "segment", "cluster", "proxy"), dotted="")
         parser.add_argument(
             "--preference", type=float, nargs="+", default=[0.5, 0.5], help="ω_k, e.g. 0.5 0.5 (default: 0.5 0.5)"
         )
-        for cls, prefix, skip in (
-            (SampleConfig, "", ("seed",)),
-            (SegmentConfig, "", ()),
-            (ClusterConfig, "cluster-", ()),
+        for cls, prefix, skip, dotted in (
+            (SampleConfig, "", ("seed",), "sample."),
+            (SegmentConfig, "", (), "segment."),
+            (ClusterConfig, "cluster-", (), "cluster."),
         ):
-            add_fields(parser, cls, prefix=prefix, skip=skip)
+            add_fields(parser, cls, prefix=prefix, skip=skip, dotted=dotted)
         from .proxies import proxy_config
 
         envs = ("halfcheetah", "ant", "swimmer", "mo-hopper-v5")
-        add_fields(parser, TrainConfig, prefix="proxy-", per_env={e: proxy_config(e) for e in envs})
+        add_fields(parser, TrainConfig, prefix="proxy-", per_env={e: proxy_config(e) for e in envs}, dotted="proxy.")
 
     if only in (None, "pla"):
         add_cell_options(pla)
@@ -160,19 +160,21 @@ def build_parser(only: str | None = None) -> argparse.ArgumentParser:
         from .training import TrainConfig
 
         recipes = {e: default_config(e) for e in RECIPES}
-        add_fields(tr, ExpertConfig, skip=("env",), per_env=recipes)
+        add_fields(tr, ExpertConfig, skip=("env",), per_env=recipes, dotted="")
         add_fields(
             tr,
             BehaviourConfig,
             prefix="behaviour-",
             skip=("env",),
             per_env={e: r.behaviour for e, r in recipes.items()},
+            dotted="behaviour.",
         )
         for name, cls in (("capql", CAPQLConfig), ("ars", ARSConfig), ("ppo", PPOConfig)):
             per_env = {e: getattr(r.behaviour, name) for e, r in recipes.items()}
-            add_fields(tr, cls, prefix=f"behaviour-{name}-", per_env=per_env)
+            add_fields(tr, cls, prefix=f"behaviour-{name}-", per_env=per_env, dotted=f"behaviour.{name}.")
         modt = {e: r.modt for e, r in recipes.items()}
-        add_fields(tr, TrainConfig, prefix="modt-", defaults=default_config("halfcheetah").modt, per_env=modt)
+        halfcheetah = default_config("halfcheetah").modt
+        add_fields(tr, TrainConfig, prefix="modt-", defaults=halfcheetah, per_env=modt, dotted="modt.")
     ev = exs.add_parser("eval", help="evaluate an expert across preferences: returns, Pareto-front plot, hypervolume")
     ev.add_argument("--env", default="halfcheetah", help="short name or gymnasium id (default: halfcheetah)")
     ev.add_argument("--expert", default=None, help="checkpoint (default: the shipped expert of --env)")

@@ -24,8 +24,12 @@ def field_docs(cls) -> dict[str, str]:
     return docs
 
 
-def add_fields(parser, cls, prefix: str = "", skip=(), defaults=None, per_env: dict | None = None):
-    """One ``--prefix-field`` option per scalar field of a settings dataclass (defaults from ``defaults`` if given).
+def add_fields(
+    parser, cls, prefix: str = "", skip=(), defaults=None, per_env: dict | None = None, dotted: str | None = None
+):
+    """One ``--prefix-field`` option per scalar field of a settings dataclass (defaults from ``defaults`` if given);
+    with ``dotted`` (``"sample."``, ``"proxy."``), each also answers to the setting's dotted name, as ``--dry-run``
+    prints it and the presets and profiles name it (``--sample.m``, ``--proxy.steps``).
     ``per_env`` ({environment: an instance of ``cls``}): the settings each environment uses where the option is not
     given; the options then have no default on the command line and their help lists the values that differ."""
     docs = field_docs(cls)
@@ -48,8 +52,10 @@ def add_fields(parser, cls, prefix: str = "", skip=(), defaults=None, per_env: d
         if kind is None:
             continue
         shown = _shown(default, {env: getattr(v, f.name) for env, v in (per_env or {}).items()})
+        names = [f"--{prefix}{f.name.replace('_', '-')}"]
+        names += [f"--{dotted}{f.name}"] if dotted is not None and f"--{dotted}{f.name}" != names[0] else []
         group.add_argument(
-            f"--{prefix}{f.name.replace('_', '-')}",
+            *names,
             dest=f"{prefix.replace('-', '_')}{f.name}",
             type=kind,
             nargs="+" if str(f.type).startswith("tuple") else None,
