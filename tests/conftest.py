@@ -6,7 +6,12 @@ import tempfile
 os.environ.setdefault("MUJOCO_GL", "egl")
 # the smoke and quick profiles' runs and records go to a scratch folder, not into the checkout (make test gives one
 # folder to pytest and nbval alike, so that the notebooks read the smoke records the tests wrote)
-os.environ.setdefault("TREX_SCRATCH", tempfile.mkdtemp(prefix="trex-tests-"))
+if "TREX_SCRATCH" not in os.environ:
+    import atexit
+    import shutil
+
+    os.environ["TREX_SCRATCH"] = tempfile.mkdtemp(prefix="trex-tests-")
+    atexit.register(shutil.rmtree, os.environ["TREX_SCRATCH"], ignore_errors=True)
 
 import numpy as np
 import pytest
