@@ -79,6 +79,16 @@ COMPACT = [{"selector": "td, th", "props": "white-space: nowrap; font-size: 0.8e
 NARROW = [{"selector": "td, th", "props": "white-space: nowrap; padding: 2px 5px"}]
 
 
+def side_by_side(parts: dict) -> str:
+    """Tables (Stylers) side by side under their titles, each in its own column: one row on a wide page, stacked on
+    a narrow one (Tables 1-3: ours beside the paper's)."""
+    boxes = "".join(
+        f'<div style="flex: 0 1 auto; min-width: 0"><p><b>{title}</b></p>{styler.to_html()}</div>'
+        for title, styler in parts.items()
+    )
+    return f'<div style="display: flex; flex-wrap: wrap; gap: 0.5rem 2rem; align-items: flex-start">{boxes}</div>'
+
+
 def compact(df: pd.DataFrame, precision: int = 3):
     """A Styler of a wide table for the book: no index, cells that do not wrap, a smaller font."""
     return df.style.format(precision=precision, na_rep="").hide(axis="index").set_table_styles(COMPACT)
