@@ -49,11 +49,13 @@ from gymnasium.envs.mujoco.half_cheetah_v5 import HalfCheetahEnv
 from gymnasium.envs.mujoco.swimmer_v5 import SwimmerEnv
 from gymnasium.spaces import Box
 
+from .environments import DECLARED, paper_envs
+
 MAX_EPISODE_STEPS = 500
 #: PEDA's reset noise scale c (gymnasium's v5 default: 0.1)
 PEDA_RESET_NOISE = 1e-3
-#: PEDA's actuator gear of every motor, where it differs from gymnasium's model file
-PEDA_GEAR = {"halfcheetah": None, "ant": 100.0, "swimmer": 300.0}
+#: PEDA's actuator gear of every motor, where it differs from gymnasium's model file (the declarations')
+PEDA_GEAR = {name: d.gear for name, d in paper_envs().items()}
 
 
 def _quiet_mujoco() -> None:
@@ -176,12 +178,8 @@ class MOSwimmer(PedaBody, SwimmerEnv):
         return self._done(self._get_obs(), reward, False, {"x_velocity": velocity})
 
 
-#: short name -> (gymnasium id, entry point, the paper's display name)
-PAPER_ENVS = {
-    "halfcheetah": ("trex/MO-HalfCheetah-v0", MOHalfCheetah, "MO-HalfCheetah"),
-    "ant": ("trex/MO-Ant-v0", MOAnt, "MO-Ant"),
-    "swimmer": ("trex/MO-Swimmer-v0", MOSwimmer, "MO-Swimmer"),
-}
+#: short name -> (gymnasium id, entry point, the paper's display name), from the paper's declarations
+PAPER_ENVS = {name: (d.env_id, globals()[d.body], d.display) for name, d in paper_envs().items()}
 
 for _id, _cls, _ in PAPER_ENVS.values():
     if _id not in gym.registry:
@@ -245,35 +243,25 @@ def short_name(env: str | EnvSpec) -> str:
     return env_id.replace("/", "_")
 
 
-#: what each objective of a paper's body measures, as a reader names it (the table above)
-OBJECTIVES = {
-    "halfcheetah": ("speed", "energy"),
-    "ant": ("x-velocity", "y-velocity"),
-    "swimmer": ("speed", "energy"),
-}
+#: what each objective of a declared environment measures, as a reader names it (the table above)
+OBJECTIVES = {name: d.objectives for name, d in DECLARED.items()}
 
 
 def objective_names(env: str | EnvSpec) -> tuple[str, ...]:
-    """The objectives' names in order: :data:`OBJECTIVES` for the paper's bodies, MO-Gymnasium's for its
-    three-objective Hopper (forward speed, jump height, energy), else "objective 1", "objective 2", ..."""
+    """The objectives' names in order: :data:`OBJECTIVES` for a declared environment (the paper's bodies,
+    MO-Gymnasium's three-objective Hopper), else "objective 1", "objective 2", ..."""
     name = short_name(env)
     if name in OBJECTIVES:
         return OBJECTIVES[name]
-    if name == "mo-hopper-v5":
-        return ("forward speed", "jump height", "energy")
     return tuple(f"objective {i}" for i in range(1, spec(env).n_obj + 1))
 
 
-#: why an episode of a paper's body ends before its step limit (the bodies' ``step`` above)
-TERMINATION = {
-    "halfcheetah": "the torso pitched 50° or more (PEDA's rule: the cheetah flipped)",
-    "ant": "the simulation's state left the finite numbers",
-    "swimmer": "never: it always runs to the step limit",
-}
+#: why an episode of a declared environment ends before its step limit (the paper's bodies' ``step`` above)
+TERMINATION = {name: d.termination for name, d in DECLARED.items()}
 
 
 def termination(env: str | EnvSpec) -> str:
-    """Why an episode ends before the step limit (:data:`TERMINATION` for the paper's bodies)."""
+    """Why an episode ends before the step limit (:data:`TERMINATION` for a declared environment)."""
     name = short_name(env)
     if name in TERMINATION:
         return TERMINATION[name]

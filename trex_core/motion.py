@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from .environments import DECLARED
+
 
 def motion(episodes, height: int, velocity: int) -> dict[str, float]:
     """What a body does in D_k, from two observation columns (e.g. gymnasium's Hopper: 0 the torso's height, 5 its
@@ -23,14 +25,11 @@ def motion(episodes, height: int, velocity: int) -> dict[str, float]:
 
 #: the observation columns of the torso's height and of its forward velocity, per body whose expert's evaluation
 #: reports its gait (gymnasium's observations leave the root's x out: qpos[1:], then qvel)
-GAIT = {"mo-hopper-v5": (0, 5), "halfcheetah": (0, 8)}
+GAIT = {name: d.gait for name, d in DECLARED.items() if d.gait}
 
 #: observation columns with a physical meaning, per body (gymnasium's and PEDA's observations: the root's x is
 #: left out, so column 0 is the torso's height and column 1 its pitch, in radians)
-COLUMNS = {
-    "halfcheetah": {"torso height": 0, "pitch (°)": 1},
-    "mo-hopper-v5": {"torso height": 0, "pitch (°)": 1},
-}
+COLUMNS = {name: dict(d.columns) for name, d in DECLARED.items() if d.columns}
 
 
 def member_descriptors(episodes, segments, body: str | None = None):

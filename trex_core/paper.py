@@ -13,6 +13,7 @@ import numpy as np
 import pandas as pd
 
 from . import envs
+from .environments import paper_envs
 
 #: the paper's environments, in its order (short names of :data:`trex_core.envs.PAPER_ENVS`)
 ENVS: tuple[str, ...] = tuple(envs.PAPER_ENVS)
@@ -21,7 +22,7 @@ NAMES: dict[str, str] = {name: display for name, (_, _, display) in envs.PAPER_E
 #: the paper's three preferences ω_k = (w_1, w_2), in its order
 PREFERENCES: list[tuple[float, float]] = [(0.25, 0.75), (0.5, 0.5), (0.75, 0.25)]
 #: PEDA's MODT(P) on D4MORL expert data: hypervolume with reference point (0, 0) (Zhu et al., ICLR 2023)
-PEDA_HYPERVOLUME: dict[str, float] = {"halfcheetah": 5.73e6, "ant": 6.21e6, "swimmer": 3.15e4}
+PEDA_HYPERVOLUME: dict[str, float] = {name: d.hypervolume for name, d in paper_envs().items()}
 
 
 def tables_path():

@@ -28,6 +28,7 @@ from dataclasses import asdict, dataclass
 import numpy as np
 
 from . import cache, envs, seeding
+from .environments import DECLARED
 from .training import TrainConfig
 
 #: the bar on π_k's proxy gap |w·R_k - w·R_E| / |w·R_E| that :data:`PROXY` is chosen to meet (ours; the paper's own
@@ -39,10 +40,7 @@ GAP_TARGET = 0.05
 #: GAP_TARGET short of the expert in a cell (the tables chapter's proxy gap), a checkpoint candidate every 100 steps
 #: scored on 5 selection episodes (instead of every 250 on 3): the gap was candidate-to-candidate and
 #: seed-to-seed spread, which more steps or a larger model did not remove (``benchmarks/proxy_gap.py``).
-PROXY: dict[str, dict] = {
-    "halfcheetah": {"eval_every": 100, "select_episodes": 5},
-    "swimmer": {"eval_every": 100, "select_episodes": 5},
-}
+PROXY: dict[str, dict] = {name: dict(d.proxy) for name, d in DECLARED.items() if d.proxy}
 
 
 def proxy_config(env: str) -> TrainConfig:

@@ -27,6 +27,7 @@ from tqdm import tqdm
 from .. import artifacts, cache, checks, envs, paper
 from ..behaviour import BehaviourConfig, collector
 from ..behaviour import train as train_behaviour
+from ..environments import DECLARED
 from ..modt import MODT
 from ..sampling import FunctionActor, SampleConfig, probe_preferences, rollout, simplex_grid
 from ..seeding import STRIDE, seeds
@@ -154,49 +155,8 @@ class ExpertConfig:
 
 
 #: each shipped expert's recipe: what differs from the settings' defaults, for its behaviour policy (the learner
-#: and its settings), its dataset and its MODT(P)
-RECIPES: dict[str, dict] = {
-    "halfcheetah": {"behaviour": {"learner": "ppo", "ppo": {"curriculum": 0.5}}},
-    "ant": {"behaviour": {"learner": "ppo"}},
-    # one conditioned policy learnt one gait for every ω (balancing, or after a forward-first curriculum hopping):
-    # a population of fifteen PPO policies instead, one per point of the grid-5 simplex, 819,200 steps each, the
-    # inner ones warm started from a corner on the objectives' common scale and retrained where another member
-    # beats its own at its ω by more than 10 %; the dataset's ω is played by the nearest member. The MODT(P) cloned
-    # from it answered ω too little (min ρ 0.32): six DAgger rounds relabel its own rollouts by that teacher, a
-    # quarter drawn near the simplex's edges and a tenth at its vertices, and the round the checkpoint selection
-    # ranks highest is kept
-    "mo-hopper-v5": {
-        "behaviour": {
-            "learner": "ppo",
-            "ppo": {
-                "steps": 15 * 819_200,
-                "grid": 5,
-                "warm_start": True,
-                "warm_steps": 409_600,
-                "payoff_scale": True,
-                "member_episodes": 5,
-                "member_T": 500,
-                "improve": 0.1,
-                "choice": "nearest",
-            },
-        },
-        "n_trajectories": 600,
-        "modt": {"steps": 9000, "eval_every": 500, "select_episodes": 3, "select": "controllability"},
-        "select_points": 6,
-        "dagger_rounds": 6,
-        "dagger_trajectories": 200,
-        "dagger_steps": 3000,
-        "dagger_boundary": 0.25,
-        "dagger_vertices": 0.1,
-        "dagger_keep": "best",
-    },
-    "swimmer": {
-        "behaviour": {"learner": "ars", "capql": {"gamma": 0.9999}, "ppo": {"gamma": 0.9999}},
-        # a candidate every 250 steps scored on 5 episodes per probe preference: with one episode every 500 steps
-        # the selection could not tell the two swimming modes apart at ω = (0.25, 0.75)
-        "modt": {"steps": 4000, "eval_every": 250, "select_episodes": 5},
-    },
-}
+#: and its settings), its dataset and its MODT(P) (each environment's declaration, :mod:`trex_core.environments`)
+RECIPES: dict[str, dict] = {name: d.recipe for name, d in DECLARED.items() if d.recipe is not None}
 #: the recipe of an environment without a shipped expert
 DEFAULT_RECIPE: dict = {"behaviour": {"learner": "ppo"}}
 
