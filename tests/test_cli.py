@@ -283,7 +283,8 @@ def test_expert_train_rejects_an_unknown_learner(tmp_path, capsys):
 
 def test_expert_train_learner_defaults_per_environment():
     from trex_core import experts
-    from trex_core.cli import _expert_config, build_parser
+    from trex_core.cli import build_parser
+    from trex_core.experts.commands import config as _expert_config
 
     for env, learner in (("swimmer", "ars"), ("ant", "ppo"), ("halfcheetah", "ppo"), ("mo-hopper-v5", "ppo")):
         cfg = _expert_config(build_parser().parse_args(["expert", "train", "--env", env]))

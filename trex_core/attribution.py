@@ -278,3 +278,24 @@ def findings(r) -> str:
 def objectives(columns) -> list[int]:
     """1..n for the objectives R1..Rn of a table (or a row's index)."""
     return sorted(int(c[1:]) for c in columns if re.fullmatch(r"R\d+", str(c)))
+
+
+def cell_table(w, expert, proxy_returns, models, seg, clusters, skipped: dict[int, str], seed: int) -> pd.DataFrame:
+    """A cell's attribution table (:func:`attribute`) with each row's size, the action deviations (replicate 0 of
+    π_k against replicate 0 of each π_c, on D_k's sub-trajectories ``seg``) and a row per cluster that could not be
+    trained (``skipped``: {cluster: why}, in its ``note``)."""
+    a_k = predict_actions(models["original.s0"], seg)
+    actions = {
+        c: action_deviation(a_k, predict_actions(models[f"c{c}.s0"], seg), clusters.labels, c)
+        for c in range(clusters.k)
+        if f"c{c}.s0" in models
+    }
+    df = attribute(w, expert, proxy_returns, clusters.k, seed=seed, actions=actions)
+    trained = [int(p[1:]) for p in df.policy[2:]]
+    df.insert(2, "size", [np.nan, len(seg)] + [int(clusters.sizes[c]) for c in trained])
+    df["note"] = ""
+    rows = [
+        {"preference": df.preference[0], "policy": f"c{c}", "size": int(clusters.sizes[c]), "note": why}
+        for c, why in skipped.items()
+    ]
+    return pd.concat([df, pd.DataFrame(rows)], ignore_index=True) if rows else df

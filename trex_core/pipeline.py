@@ -195,12 +195,6 @@ class CellResult:
     reused: dict[str, str] = field(default_factory=dict)
 
 
-def folder(cfg: CellConfig, actor_id: str | None = None) -> Path:
-    """The run folder of a cell: ``runs/<env>/<ω>/seed<n>``, or for a policy that is not a MODT(P) (``actor_id``,
-    :func:`trex_core.actors.load`) ``seed<n>-<policy>-<digest>`` beside it, so two policies never share one."""
-    return cfg.directory if actor_id is None else cfg.directory.with_name(f"{cfg.directory.name}-{runs.slug(actor_id)}")
-
-
 @artifacts.releases_holds
 def run_cell(
     cfg: CellConfig,
@@ -256,7 +250,7 @@ def run_cell(
         expert = experts.load(expert_path, spec)
         expert_id, actor = artifacts.file_digest(expert_path), MODTActor(expert)
     encoder, w = cfg.encoder, np.asarray(cfg.preference, np.float32)
-    root = folder(cfg, None if expert is not None else expert_id)
+    root = runs.folder(cfg, None if expert is not None else expert_id)
     if not readonly:
         artifacts.check_room(root, runs.room(cfg, spec, workers))
         root.mkdir(parents=True, exist_ok=True)
@@ -364,34 +358,16 @@ def run_cell(
         )
         models, proxy_returns = models | more[0], proxy_returns | more[1]
     returns |= proxy_returns
-    # 6. attribution (action deviations: replicate 0 of pi_k against replicate 0 of each pi_c)
+    # 6. attribution
     t0 = time.time()
-    a_k = attribution.predict_actions(models["original.s0"], seg)
-    actions = {
-        c: attribution.action_deviation(a_k, attribution.predict_actions(models[f"c{c}.s0"], seg), cl.labels, c)
-        for c in range(cl.k)
-        if f"c{c}.s0" in models
-    }
-    df = attribution.attribute(w, returns["expert"], proxy_returns, cl.k, seed=cfg.seed, actions=actions)
-    trained_clusters = [int(p[1:]) for p in df.policy[2:]]
-    df.insert(2, "size", [np.nan, len(seg)] + [int(cl.sizes[c]) for c in trained_clusters])
-    df["note"] = ""
-    skipped_rows = [
-        {"preference": df.preference[0], "policy": f"c{c}", "size": int(cl.sizes[c]), "note": why}
-        for c, why in skipped.items()
-    ]
-    df = pd.concat([df, pd.DataFrame(skipped_rows)], ignore_index=True) if skipped_rows else df
+    df = attribution.cell_table(w, returns["expert"], proxy_returns, models, seg, cl, skipped, cfg.seed)
     if readonly:
         timings = runs.own_timings(artifacts.load_json(root / "timings.json"), cfg)
         return CellResult(cfg, episodes, seg, emb, cl, returns, df, timings, skipped, root)
     runs.write_csv(df, root / "attribution" / runs.table_name(cfg))
     timings["attribution"] = time.time() - t0
     new = set(timings)
-    try:  # every stage keeps the wall time of its last computation
-        timings = {**artifacts.load_json(root / "timings.json"), **timings}
-    except artifacts.ArtifactError:
-        pass
-    artifacts.save_json(root / "timings.json", timings)
+    timings = runs.save_timings(root, timings)
     reused = {n: "all" for n in ("sampling", "segments", "encoding", "clustering", "expert evaluation") if n not in new}
     reused |= {n: f"{d} of {t}" for n, (d, t) in done.items() if d}
     own = runs.own_timings(timings, cfg)

@@ -64,11 +64,28 @@ def holdings(run: Path) -> dict[str, int]:
     }
 
 
+def folder(cfg, actor_id: str | None = None) -> Path:
+    """The run folder of a cell: ``runs/<env>/<ω>/seed<n>``, or for a policy that is not a MODT(P) (``actor_id``,
+    :func:`trex_core.actors.load`) ``seed<n>-<policy>-<digest>`` beside it, so two policies never share one."""
+    return cfg.directory if actor_id is None else cfg.directory.with_name(f"{cfg.directory.name}-{slug(actor_id)}")
+
+
 def slug(actor_id: str) -> str:
     """A folder name for a policy that is not the expert: its name's letters and a digest of the whole id, so two
     policies (or two versions of one) never share a cell's folder."""
     name = re.sub(r"[^A-Za-z0-9]+", "-", actor_id.split("@")[0]).strip("-")[:40]
     return f"{name}-{artifacts.digest(actor_id)[:8]}"
+
+
+def save_timings(root: Path, timings: dict[str, float]) -> dict[str, float]:
+    """Merge this run's stage wall times into the folder's ``timings.json`` (every stage keeps the wall time of its
+    last computation) and return them all."""
+    try:
+        timings = {**artifacts.load_json(root / "timings.json"), **timings}
+    except artifacts.ArtifactError:
+        pass
+    artifacts.save_json(root / "timings.json", timings)
+    return timings
 
 
 def own_timings(timings: dict[str, float], cfg) -> dict[str, float]:
