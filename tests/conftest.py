@@ -41,3 +41,14 @@ def tiny_expert(tmp_path_factory, random_episodes):
     path = tmp_path_factory.mktemp("expert") / "tiny.pt"
     artifacts.save_checkpoint(path, model.checkpoint(body=envs.body("halfcheetah")))
     return path
+
+
+#: fixtures that build something large (the smoke book, a cell end to end): a test that uses one is slow
+SLOW_FIXTURES = {"tree", "html", "manoeuvre", "uninterrupted"}
+
+
+def pytest_collection_modifyitems(items):
+    """Mark slow every test that needs a :data:`SLOW_FIXTURES` fixture (``make test-fast`` leaves them out)."""
+    for item in items:
+        if SLOW_FIXTURES & set(getattr(item, "fixturenames", ())):
+            item.add_marker(pytest.mark.slow)

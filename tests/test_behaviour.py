@@ -72,6 +72,7 @@ def test_population_policy_acts_with_the_policy_best_for_the_preference():
     np.testing.assert_allclose(q(obs, w), p(obs, w))
 
 
+@pytest.mark.slow
 def test_ars_population_trains_resumes_and_starts_afresh_on_other_settings(tmp_path):
     pop, run = behaviour.train(TINY_ARS, tmp_path), tmp_path / "behaviour"
     meta = artifacts.load_json(run / "behaviour.json")
@@ -135,6 +136,7 @@ def test_preference_conditioned_env_appends_the_preference_and_scalarises():
     assert not PreferenceConditioned(envs.make("swimmer")).terminate_unhealthy  # no is_healthy: nothing to end
 
 
+@pytest.mark.slow
 def test_ppo_trains_exports_resumes_and_starts_afresh_on_other_settings(tmp_path):
     policy, run = behaviour.train(TINY_PPO, tmp_path), tmp_path / "behaviour"
     assert isinstance(policy, GaussianPolicy)
@@ -264,6 +266,7 @@ def test_corner_settings_without_a_warm_started_population_are_an_error():
             PPOConfig(**bad).check()
 
 
+@pytest.mark.slow
 def test_a_population_on_a_common_scale_starts_from_its_corners_whatever_the_jobs(tmp_path):
     """With ``payoff_scale`` the corners train first; s is each objective's range over their kept returns (over
     the ranges' mean); the
@@ -359,6 +362,7 @@ def test_ppo_population_trains_each_member_at_its_preference_and_resumes(tmp_pat
     assert (run / "member_00" / "behaviour.pt").stat().st_mtime_ns == stamp
 
 
+@pytest.mark.slow
 def test_a_population_trained_two_members_at_a_time_is_the_one_trained_in_order(tmp_path):
     """``jobs=2`` trains the members in two processes, each with the member's own seed and folder: the same
     logs (keys, steps, kept chunk) as in order, and the same weights up to float reassociation (the workers run
@@ -429,6 +433,7 @@ def test_a_ppo_populations_card_names_it():
     assert behaviour.collector(meta) == population.POPULATION_COLLECTOR != ppo_learner.COLLECTOR
 
 
+@pytest.mark.slow
 def test_a_worker_stops_when_the_run_that_started_it_is_stopped(tmp_path):
     """A run stopped by a signal to its own process (``kill``, not Ctrl-C, which reaches the workers too) must not
     leave its workers training on: the resumed run would train the same members (or proxies: the cells' workers

@@ -28,6 +28,7 @@ def html(tree):
     return tree / "_build" / "html"
 
 
+@pytest.mark.slow
 def test_every_notebook_ran_without_error(tree):
     for _, rel, _ in batch.jobs():
         nb = json.loads((tree / "book" / rel).read_text())
@@ -86,6 +87,7 @@ def test_other_profiles_get_their_own_tree():
     assert batch.default_tree("quick") == profiles.scratch("quick") / "runs" / "book-quick"
 
 
+@pytest.mark.slow
 def test_the_numbers_pages_repeat_agree_with_each_other_and_the_records(html, tmp_path):
     """D_k's size and the cluster sizes of each cell's first sample: the cell page, the stability chapter and the
     record state the same numbers; a page changed to state another is caught."""
@@ -105,6 +107,7 @@ def test_the_numbers_pages_repeat_agree_with_each_other_and_the_records(html, tm
     assert any(p.startswith("MO-HalfCheetah (0.5, 0.5)") for p in problems), problems
 
 
+@pytest.mark.slow
 def test_pages_and_images_load(html):
     pages = [str(p.relative_to(html)) for p in sorted((html / "book").rglob("*.html"))]
     assert len(pages) >= 9 + 5

@@ -33,6 +33,7 @@ def test_spread_takes_each_clusters_nearest_and_farthest_member(cell):
     assert len(browser.spread(v, cl, per_cluster=10_000)) == len(cl.labels)  # never more than a cluster holds
 
 
+@pytest.mark.slow
 def test_the_browser_page_holds_one_strip_per_bold_member(cell):
     out = browser.browser(cell, per_cluster=3, body="halfcheetah")
     assert out.startswith(f'<div class="{browser.CLASS}">') and "<script" in out
@@ -50,6 +51,7 @@ def _page(tmp_path, html: str) -> str:
     return checkbook.check_pages(tmp_path, ["book/p.html"])["book/p.html"]
 
 
+@pytest.mark.slow
 def test_a_click_on_a_point_shows_its_frames(tmp_path, cell):
     r = _page(tmp_path, browser.browser(cell, per_cluster=2, body="halfcheetah"))
     assert r["browsers"] == 1 and r["browsers_showing_frames"] == 1, r

@@ -76,6 +76,7 @@ def test_the_command_list_imports_none_of_the_heavy_libraries():
     assert "expert" in out and out.strip().endswith("[]"), out
 
 
+@pytest.mark.slow
 def test_pla_writes_table_and_figures(tmp_path, tiny_expert, capsys):
     rc = cli.main(
         [
@@ -202,6 +203,7 @@ def test_expert_train_rejects_a_bad_dataset(tmp_path, capsys):
     assert rc == 2 and "cannot read dataset" in capsys.readouterr().err
 
 
+@pytest.mark.slow
 def test_expert_train_tiny_budget(tmp_path, capsys):
     # Swimmer's default behaviour learner is the ARS population
     rc = cli.main(
@@ -235,6 +237,7 @@ def test_expert_train_tiny_budget(tmp_path, capsys):
     assert [p["w"][0] for p in card["training"]["behaviour_population"]] == [0.0, 0.5, 1.0]
 
 
+@pytest.mark.slow
 def test_expert_train_tiny_budget_ppo(tmp_path, capsys):
     # Ant's default behaviour learner is PPO
     rc = cli.main(
@@ -324,6 +327,7 @@ def test_expert_train_learner_defaults_per_environment():
     )
 
 
+@pytest.mark.slow
 def test_three_objectives_end_to_end_expert_eval_and_pla(tmp_path, capsys):
     """mo-hopper-v5 (forward, jump, energy): the recipe, its evaluation and a cell, at tiny budgets."""
     work = tmp_path / "hopper"
@@ -530,6 +534,7 @@ def test_no_help_text_shows_a_doubled_percent_sign():
     assert len(pages) >= 5 and not [p for p in pages if "%%" in p]
 
 
+@pytest.mark.slow
 def test_show_and_explain_state_read_a_run_folder(tmp_path, tiny_expert, capsys):
     from test_pipeline import _cfg
 

@@ -60,6 +60,7 @@ def test_nothing_to_keep_is_named():
         windows.common(data, 3, 0, 0, 8, np.ones(12, bool))
 
 
+@pytest.mark.slow
 def test_a_coupled_cell_keeps_its_own_proxies_beside_the_independent_ones(tmp_path, tiny_expert):
     independent = pipeline.run_cell(_cfg(tmp_path, tiny_expert, **RIGOUR), progress=False)
     common = pipeline.run_cell(_cfg(tmp_path, tiny_expert, coupling="common", **RIGOUR), progress=False)

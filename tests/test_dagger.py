@@ -53,6 +53,7 @@ def test_a_relabelled_rollout_holds_what_the_expert_saw_and_the_behaviour_policy
     assert not np.allclose(data.targets, data.actions)
 
 
+@pytest.mark.slow
 def test_training_fits_the_labels_not_the_executed_actions(random_episodes):
     """With labels, the loss's targets are the labels: a model trained on random executed actions labelled with a
     constant 0.5 predicts 0.5 (within 0.1; the executed actions average 0), and concatenating bare trajectories
@@ -73,6 +74,7 @@ def test_training_fits_the_labels_not_the_executed_actions(random_episodes):
     np.testing.assert_array_equal(both.targets[len(bare.lengths) :], 0.5)
 
 
+@pytest.mark.slow
 def test_the_recipe_runs_dagger_rounds_resumes_and_goes_on(tmp_path, monkeypatch):
     """dagger_rounds=1 after the tiny recipe: round 1's rollouts (on the dagger seeds) and model in ``dagger/``, the
     card names that model as the expert and logs the round; a rerun redoes nothing; two rounds keep round 1 and

@@ -77,6 +77,7 @@ def test_hypervolume_2d_3d_and_reference():
     np.testing.assert_array_equal(experts.reference_point("ant", np.ones((2, 2))), [0.0, 0.0])
 
 
+@pytest.mark.slow
 def test_tiny_recipe_end_to_end_and_resume(tmp_path):
     """CAPQL -> dataset in the D4MORL layout -> MODT(P) -> evaluation, then a rerun that redoes nothing."""
     model, info = experts.train_expert(TINY_RECIPE, tmp_path, progress=False)
@@ -112,6 +113,7 @@ def test_tiny_recipe_end_to_end_and_resume(tmp_path):
     assert (tmp_path / "dataset" / "dataset.pkl").stat().st_mtime_ns != dataset_stamp
 
 
+@pytest.mark.slow
 def test_an_expert_selected_by_controllability_on_a_grid(tmp_path):
     """``select_points`` gives MODT(P)'s selection the simplex grid and ``modt.select='controllability'`` keeps the
     checkpoint of best (min ρ, utility): every logged evaluation has one ρ per objective over the grid's three

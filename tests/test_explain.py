@@ -13,6 +13,7 @@ def cell(tmp_path_factory, tiny_expert):
     return pipeline.run_cell(cfg, progress=False)
 
 
+@pytest.mark.slow
 def test_one_row_per_trained_cluster_with_every_action_dimension(cell):
     t = explain.explain_state(cell, episode=0, step=15)
     trained = cell.table[cell.table.policy.str.match(r"c\d+$") & cell.table.dR.notna()].policy
@@ -104,6 +105,7 @@ def manoeuvre(tmp_path_factory):
     return _manoeuvre_cell(tmp_path_factory.mktemp("manoeuvre"))
 
 
+@pytest.mark.slow
 def test_the_cluster_that_alone_holds_a_manoeuvre_is_named_where_it_is_needed(manoeuvre):
     """At a state of the manoeuvre only removing c0 changes the action beyond its random removals; at an ordinary
     state it does not stand out."""

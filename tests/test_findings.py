@@ -139,6 +139,7 @@ def synthetic(rng, cells=3, records_=3, clusters=3, effect=0.0, noise=0.03) -> d
     return out
 
 
+@pytest.mark.slow
 def test_on_exchangeable_nulls_the_rule_rarely_calls_a_move():
     pairs = findings.pairs(synthetic(np.random.default_rng(2)))
     nulls = nulls_.real_nulls(pairs)

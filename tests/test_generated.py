@@ -1,8 +1,11 @@
 """The README's generated blocks and the page "How this book was made" are what the code generates."""
 
+import pytest
+
 from trexbook import generated
 
 
+@pytest.mark.slow
 def test_readme_and_provenance_are_up_to_date():
     assert generated.main(["--check"]) == 0, "run `python -m trexbook.generated`"
 

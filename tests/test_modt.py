@@ -48,6 +48,7 @@ def test_the_final_block_computes_only_the_rows_asked_for(n_head):
         m.hidden(s, a, g, t, w, rows="actions")
 
 
+@pytest.mark.slow
 def test_bfloat16_steps_train_a_model_as_float32_ones_do():
     """Mixed precision changes the numbers a step computes, not what training does: a small MODT(P) fitted to a
     fixed target by 150 steps in either format reaches a loss as low as the other's (within 2% of the starting loss)

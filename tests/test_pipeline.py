@@ -36,6 +36,7 @@ def _cfg(tmp_path, expert, **kw):
 RIGOUR = dict(proxy_seeds=2, controls=1)  # the tests that need seed replicates and controls
 
 
+@pytest.mark.slow
 def test_cell_end_to_end_and_resume(tmp_path, tiny_expert):
     cfg = _cfg(tmp_path, tiny_expert, **RIGOUR)
     res = pipeline.run_cell(cfg, progress=False)
@@ -57,6 +58,7 @@ def test_cell_end_to_end_and_resume(tmp_path, tiny_expert):
         assert again.timings[stage] == res.timings[stage] > 0
 
 
+@pytest.mark.slow
 def test_parallel_proxies_match_serial(tmp_path, tiny_expert, capsys):
     """Training the proxies in two worker processes gives the serial run's table (seeds are per proxy); the
     progress bar counts the gradient steps of every worker."""
@@ -71,6 +73,7 @@ def test_parallel_proxies_match_serial(tmp_path, tiny_expert, capsys):
         pipeline.run_cell(_cfg(tmp_path / "c", tiny_expert), progress=False, workers=0)
 
 
+@pytest.mark.slow
 def test_interrupted_cell_resumes(tmp_path, tiny_expert):
     cfg = _cfg(tmp_path, tiny_expert)
     res = pipeline.run_cell(cfg, progress=False)
@@ -89,6 +92,7 @@ def test_interrupted_cell_resumes(tmp_path, tiny_expert):
     pd.testing.assert_frame_equal(again.table, res.table)
 
 
+@pytest.mark.slow
 def test_changed_setting_recomputes_downstream_only(tmp_path, tiny_expert):
     res = pipeline.run_cell(_cfg(tmp_path, tiny_expert), progress=False)
     sampled = (res.directory / "sampling" / "episodes.npz").stat().st_mtime_ns
@@ -139,6 +143,7 @@ def test_corrupted_expert(tmp_path):
     assert str(p) in str(err.value) and "weights_only" not in str(err.value)
 
 
+@pytest.mark.slow
 def test_config_json_written(tmp_path, tiny_expert):
     res = pipeline.run_cell(_cfg(tmp_path, tiny_expert), progress=False)
     cfg = json.loads((res.directory / "config.json").read_text())
@@ -173,6 +178,7 @@ def uninterrupted(tmp_path_factory, tiny_expert):
     return pipeline.run_cell(_cfg(tmp_path_factory.mktemp("fresh"), tiny_expert), progress=False).table
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize(
     "module, function, after",
     [
@@ -229,6 +235,7 @@ def _same_table(got: pd.DataFrame, want: pd.DataFrame) -> None:
     np.testing.assert_allclose(got[delta].to_numpy(float), want[delta].to_numpy(float), rtol=0, atol=bound)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("damage", ["truncate", "flip"])
 def test_damaged_artifacts_are_detected_and_recomputed(tmp_path, tiny_expert, damage):
     cfg = _cfg(tmp_path, tiny_expert, **RIGOUR)
@@ -257,6 +264,7 @@ def test_damaged_artifacts_are_detected_and_recomputed(tmp_path, tiny_expert, da
     pd.testing.assert_frame_equal(again.table, res.table)
 
 
+@pytest.mark.slow
 def test_a_damaged_key_file_reopens_the_stage(tmp_path, tiny_expert, monkeypatch):
     """The stage is computed again (not reused on a key it cannot read), and its key is whole again."""
     cfg = _cfg(tmp_path, tiny_expert)
@@ -286,6 +294,7 @@ def test_a_cell_resolves_its_environment_once(tmp_path, tiny_expert, monkeypatch
     assert calls == ["halfcheetah"]
 
 
+@pytest.mark.slow
 def test_selection_report_and_sampling_seeds_never_overlap(tmp_path, tiny_expert, monkeypatch):
     """Every rollout of a cell is on its own seeds: D_k, each proxy's selection episodes and the report episodes."""
     from trex_core import evaluation, sampling
@@ -313,6 +322,7 @@ def test_selection_report_and_sampling_seeds_never_overlap(tmp_path, tiny_expert
             assert g == h or not set(g) & set(h), f"seed lists {g} and {h} overlap"
 
 
+@pytest.mark.slow
 def test_load_cell_reads_a_run_cell_and_names_a_missing_one(tmp_path, tiny_expert):
     cfg = _cfg(tmp_path, tiny_expert)
     with pytest.raises(
@@ -328,6 +338,7 @@ def test_load_cell_reads_a_run_cell_and_names_a_missing_one(tmp_path, tiny_exper
     assert not (res.directory / "policies" / "c0.s0.pt").exists()  # not retrained
 
 
+@pytest.mark.slow
 def test_ray_backend_gives_the_process_pool_table(tmp_path, tiny_expert):
     """A smoke cell with a local Ray (2 CPUs) equals the process pool's, up to floating-point noise."""
     ray = pytest.importorskip("ray")
@@ -347,6 +358,7 @@ def test_ray_backend_gives_the_process_pool_table(tmp_path, tiny_expert):
         pipeline.run_cell(_cfg(tmp_path / "x", tiny_expert), progress=False, backend="spark")
 
 
+@pytest.mark.slow
 def test_warm_started_proxies_start_from_pi_k_of_their_seed_and_keep_the_retrained_ones(tmp_path, tiny_expert):
     """π_c and each control start from π_k's weights of the same seed (at learning rate 0 they stay there), in
     their own stage: the retrained proxies of the same cell, the reference, are kept beside them."""
@@ -394,6 +406,7 @@ def test_a_runs_folder_that_cannot_hold_the_run_is_named_before_any_work(tmp_pat
     assert not (tmp_path / "ro").exists() and not (tmp_path / "full").exists()
 
 
+@pytest.mark.slow
 def test_a_second_run_of_a_cell_at_once_is_refused_and_the_lock_goes_with_the_run(tmp_path, tiny_expert):
     import subprocess
     import sys
@@ -421,6 +434,7 @@ def test_a_second_run_of_a_cell_at_once_is_refused_and_the_lock_goes_with_the_ru
     pipeline.run_cell(cfg, progress=False)  # and so did this process's own run
 
 
+@pytest.mark.slow
 def test_a_cell_whose_proxies_are_cached_needs_no_ray(tmp_path, tiny_expert, monkeypatch):
     import sys
 

@@ -21,6 +21,7 @@ def recorded(tmp_path, tiny_expert, monkeypatch):
     return res, records.save(res, "smoke")
 
 
+@pytest.mark.slow
 def test_a_record_reads_back_as_the_cell(recorded):
     res, folder = recorded
     assert folder.name == "retrain-N2-R1" and folder.parent.name == "seed0"
@@ -48,6 +49,7 @@ def test_a_record_reads_back_as_the_cell(recorded):
     ]
 
 
+@pytest.mark.slow
 def test_a_missing_or_stale_record_is_named(recorded):
     res, _ = recorded
     other = dataclasses.replace(res.config, controls=2)
@@ -60,6 +62,7 @@ def test_a_missing_or_stale_record_is_named(recorded):
         records.load(changed, "smoke")
 
 
+@pytest.mark.slow
 def test_the_key_ignores_where_the_caches_go(recorded):
     res, _ = recorded
     assert records.key(dataclasses.replace(res.config, runs="/elsewhere")) == records.key(res.config)
@@ -84,6 +87,7 @@ def test_the_hopper_experts_repeats_are_of_the_shipped_expert(monkeypatch):
         records.expert_repeats("mo-hopper-v5")
 
 
+@pytest.mark.slow
 def test_the_key_names_the_expert_by_its_file_not_its_path(recorded, tmp_path):
     """A candidate expert given by its path and the same bytes elsewhere (shipped) key alike; other bytes do not."""
     import shutil
@@ -98,6 +102,7 @@ def test_the_key_names_the_expert_by_its_file_not_its_path(recorded, tmp_path):
     assert records.key(dataclasses.replace(res.config, expert=str(other))) != records.key(res.config)
 
 
+@pytest.mark.slow
 def test_the_first_samples_page_is_drawn_from_its_record(recorded):
     """A cell's first sample keeps D_k, its representatives, the browser's members and the per-state results, so
     that its page (trexbook.page) re-executes without the cell's caches: what the page reads back is the cell's."""
@@ -133,6 +138,7 @@ def test_the_first_samples_page_is_drawn_from_its_record(recorded):
     assert shown[0] == shown[1] and len(shown[0]) == len(cell.shown)
 
 
+@pytest.mark.slow
 def test_a_page_needs_a_record_that_keeps_one(recorded):
     from trexbook import page
 

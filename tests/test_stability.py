@@ -65,6 +65,7 @@ def test_resample_against_the_books_clusters(tmp_path, tiny_expert):
     assert t.loc[1, "sizes"] == plain.loc[1, "sizes"]
 
 
+@pytest.mark.slow
 def test_compare_matches_two_attributions(tmp_path, tiny_expert):
     from dataclasses import replace
 

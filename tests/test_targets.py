@@ -66,6 +66,7 @@ def test_bad_map_settings_are_refused_before_any_work(change, match):
         experts.ExpertConfig(**{**base, "behaviour": replace(TINY_RECIPE.behaviour), **change}).check()
 
 
+@pytest.mark.slow
 def test_a_mapped_recipe_collects_its_dataset_at_the_mapped_behaviour(tmp_path):
     cfg = replace(TINY_RECIPE, behaviour_map="paper", map_points=3, behaviour=replace(TINY_RECIPE.behaviour))
     _, card = experts.train_expert(cfg, tmp_path, progress=False)
