@@ -70,9 +70,58 @@ def test_every_option_of_a_cell_answers_to_the_dotted_name_dry_run_prints(tmp_pa
         )
         == 0
     )
-    assert capsys.readouterr().out == dotted
+    short = capsys.readouterr().out
+    # the same settings and values; the source column names each option as it was typed
+    assert "option --sample.m" in dotted and "option --proxy.steps" in dotted and "option --m " not in dotted
+    assert "option --m" in short and "option --proxy-steps" in short and "option --sample.m" not in short
+
+    def unsourced(out):
+        return [line.split(" option ")[0].rstrip() for line in out.splitlines()]
+
+    assert unsourced(short) == unsourced(dotted) and dotted != short
     parser = cli.build_parser("pla").pla
     options = {o for a in parser._actions for o in a.option_strings}
     names = set(resolved(CellConfig()).setting) - {"env", "preference", "runs", "expert", "policy", "sample.seed"}
     names = {n for n in names if not n.startswith("seeds.")}
     assert {n for n in names if f"--{n}" not in options} == set()
+
+
+def test_expert_presets_fit_every_recipe_and_cut_its_budgets():
+    from trex_core import experts
+
+    for env in experts.RECIPES:
+        recipe = experts.default_config(env)
+        assert presets.expert_preset("recipe", recipe) == {}
+        tiny = presets.apply(recipe, presets.expert_preset("tiny", recipe))
+        tiny.check()  # a valid recipe for every environment, whatever parts it has
+        assert tiny.behaviour.learner == recipe.behaviour.learner and tiny.env == tiny.behaviour.env == recipe.env
+        assert tiny.behaviour.settings.steps <= 3_840 and tiny.modt.steps == 10 and tiny.n_trajectories == 3
+        # a part the recipe leaves off (0) stays off; one it has gets the tiny budget
+        for name, value in presets.WHERE_USED["tiny"].items():
+            assert presets.get(tiny, name) == (value if presets.get(recipe, name) else 0), (env, name)
+    hopper = presets.apply(experts.default_config("mo-hopper-v5"), {"behaviour.ppo.grid": 4})
+    assert hopper.behaviour.ppo.grid == 4 and hopper.behaviour.ppo.warm_start  # three levels deep, the rest kept
+    with pytest.raises(ValueError, match="unknown preset 'huge'"):
+        presets.expert_preset("huge", hopper)
+
+
+def test_an_option_given_beats_the_expert_preset_in_both_spellings():
+    from trex_core.experts.commands import config
+
+    for option in ("--modt-steps", "--modt.steps"):
+        argv = ["expert", "train", "--env", "mo-hopper-v5", "--preset", "tiny", option, "12", "--T", "40"]
+        cfg = config(cli.build_parser("expert").parse_args(argv), cli.given_options(argv, "expert_train"))
+        assert (cfg.modt.steps, cfg.T, cfg.n_trajectories, cfg.behaviour.ppo.warm_steps) == (12, 40, 3, 128)
+    with pytest.raises(SystemExit) as e:  # argparse's choices: one line naming them, rc 2
+        cli.main(["expert", "train", "--preset", "huge"])
+    assert e.value.code == 2
+
+
+@pytest.mark.slow
+def test_the_tiny_expert_preset_runs_the_hopper_recipe_end_to_end(tmp_path, capsys):
+    """The recipe with every part (a warm-started PPO population on a common scale, member episodes, DAgger)."""
+    work = tmp_path / "hopper"
+    assert cli.main(["expert", "train", "--env", "mo-hopper-v5", "--preset", "tiny", "--workdir", str(work)]) == 0
+    card = (work / "card.json").read_text()
+    assert '"dagger_rounds": 1' in card and (work / "dagger" / "round_1.pt").exists()
+    assert "hypervolume" in capsys.readouterr().out

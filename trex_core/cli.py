@@ -157,7 +157,17 @@ def build_parser(only: str | None = None) -> argparse.ArgumentParser:
     if only in (None, "expert"):
         from .behaviour import ARSConfig, BehaviourConfig, CAPQLConfig, PPOConfig
         from .experts import RECIPES, ExpertConfig, default_config
+        from .presets import EXPERT
         from .training import TrainConfig
+
+        tr.add_argument(
+            "--preset",
+            choices=sorted(EXPERT),
+            default="recipe",
+            help="a named set of settings over the environment's recipe, applied before the options given (recipe: "
+            "the recipe as it is; tiny: every budget cut, the recipe end to end in about a minute: it shows the "
+            "recipe work, its expert is not one; default: recipe)",
+        )
 
         recipes = {e: default_config(e) for e in RECIPES}
         add_fields(tr, ExpertConfig, skip=("env",), per_env=recipes, dotted="")
@@ -197,20 +207,26 @@ def build_parser(only: str | None = None) -> argparse.ArgumentParser:
     )
     if only in (None, "expert"):
         add_fields(ev, ExpertConfig, skip=("env", "n_trajectories", "dataset_seed"))
-    p.pla = pla  # --dry-run asks which of its options were given
+    p.pla = pla  # --dry-run and --preset ask which of its options were given
     p.explain_state = xs
+    p.expert_train = tr
     return p
 
 
-def given_options(argv: list[str], command: str = "pla") -> set[str]:
-    """The destinations of the options that ``argv`` gives explicitly (not left at their defaults)."""
+def given_options(argv: list[str], command: str = "pla") -> dict[str, str]:
+    """The destinations of the options that ``argv`` gives explicitly (not left at their defaults), each with the
+    spelling it was given by (``--sample.m`` or ``--m``); ``command``: the subparser's attribute of
+    :func:`build_parser` (``pla``, ``explain_state``, ``expert_train``)."""
     parser, unset = (
-        build_parser(command.replace("_", "-")),
+        build_parser(command.replace("_", "-").removesuffix("-train")),
         object(),
     )  # not a string: argparse would convert a string default
     dests = vars(parser.parse_args(argv))
     getattr(parser, command).set_defaults(**{d: unset for d in dests})
-    return {d for d, v in vars(parser.parse_args(argv)).items() if v is not unset} - {"command"}
+    given = {d for d, v in vars(parser.parse_args(argv)).items() if v is not unset} - {"command"}
+    typed = {a.split("=")[0] for a in argv if a.startswith("--")}
+    spelling = {a.dest: s for a in getattr(parser, command)._actions for s in a.option_strings if s in typed}
+    return {d: spelling.get(d, "--" + d.replace("_", "-")) for d in sorted(given)}
 
 
 def one_line_warning(message, category, filename, lineno, line=None) -> str:
@@ -236,7 +252,7 @@ def main(argv=None) -> int:
         if args.command == "show":
             return _show(args)
         if args.command == "expert" and args.expert_command == "train":
-            return expert_commands.train(args)
+            return expert_commands.train(args, given_options(argv, "expert_train"))
         return expert_commands.evaluate(args)
     except (ValueError, FileNotFoundError, ArtifactError) as e:
         print(f"trex: error: {e}", file=sys.stderr)

@@ -101,8 +101,9 @@ def collect(args, cls, prefix: str = "", **overrides):
     return cls(**{**kw, **overrides})
 
 
-def sources(options: set[str]) -> dict[str, str]:
-    """``trex pla``'s given options as :func:`trex_core.pipeline.resolved`'s sources: the setting each one sets."""
+def sources(options) -> dict[str, str]:
+    """``trex pla``'s given options as :func:`trex_core.pipeline.resolved`'s sources: the setting each one sets, and
+    the option as it was typed (``options``: destinations, or a dict of destination -> the spelling given)."""
     prefixes = {"cluster_": "cluster.", "proxy_": "proxy."}
     from .sampling import SampleConfig
     from .segments import SegmentConfig
@@ -116,5 +117,6 @@ def sources(options: set[str]) -> dict[str, str]:
     for dest in options:
         prefix = None if dest in top else next((p for p in prefixes if dest.startswith(p)), None)
         name = prefixes[prefix] + dest.removeprefix(prefix) if prefix else nested.get(dest, dest)
-        out[name] = f"option --{dest.replace('_', '-')}"
+        typed = options[dest] if isinstance(options, dict) else "--" + dest.replace("_", "-")
+        out[name] = f"option {typed}"
     return out

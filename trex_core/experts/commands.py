@@ -10,8 +10,10 @@ from pathlib import Path
 from ..options import collect, given
 
 
-def config(args):
-    """The environment's recipe (:data:`trex_core.experts.recipe.RECIPES`) with what the command line gives."""
+def config(args, options: set[str] = frozenset()):
+    """The environment's recipe (:data:`trex_core.experts.recipe.RECIPES`) with what the command line gives: its
+    ``--preset`` first, then ``options`` (the destinations given explicitly, which the preset does not replace)."""
+    from .. import presets
     from ..behaviour import BehaviourConfig
     from ..training import TrainConfig
     from .recipe import ExpertConfig, default_config
@@ -27,16 +29,18 @@ def config(args):
     behaviour = BehaviourConfig(**{**top, "env": args.env, **parts})
     modt = dataclasses.replace(recipe.modt, **given(args, "modt_", TrainConfig))
     chosen = {k: v for k, v in given(args, "", ExpertConfig).items() if k != "env"}
-    return dataclasses.replace(recipe, **chosen, behaviour=behaviour, modt=modt)
+    cfg = dataclasses.replace(recipe, **chosen, behaviour=behaviour, modt=modt)
+    settings = presets.expert_preset(getattr(args, "preset", "recipe"), recipe)
+    return presets.apply(cfg, {k: v for k, v in settings.items() if k.replace(".", "_") not in options})
 
 
-def train(args) -> int:
+def train(args, options: set[str] = frozenset()) -> int:
     from .. import envs, experts
 
     envs.resolve(args.env)
     if args.jobs < 1:
         raise ValueError(f"--jobs {args.jobs}: expected a positive number of processes")
-    cfg = config(args)
+    cfg = config(args, options)
     cfg.check()
     workdir = Path(args.workdir or f"runs/experts/{envs.short_name(args.env)}")
     if args.dataset:
