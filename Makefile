@@ -6,6 +6,9 @@ PY      ?= python3
 VENV    ?= .venv
 BIN     := $(VENV)/bin
 PROFILE ?= full
+# test processes (pytest-xdist, one test file each at a time, so that a file's shared fixtures are built once):
+# the CPU count, at most 4
+TEST_WORKERS ?= $(shell n=$$(nproc 2>/dev/null || echo 2); echo $$(( n < 4 ? n : 4 )))
 export MUJOCO_GL ?= egl
 # the book's machinery (trexbook/) is imported from the checkout, not installed
 export PYTHONPATH := $(CURDIR)$(if $(PYTHONPATH),:$(PYTHONPATH))
@@ -36,12 +39,12 @@ lint: setup
 test: lint                      ## what CI runs (.ci/run); the tests' runs and records go to a scratch folder
 	$(BIN)/python -m trexbook.generated --check  # in seconds: a page or README block out of date (tests/test_generated.py)
 	scratch=$$(mktemp -d -t trex-tests-XXXXXX); \
-	TREX_SCRATCH=$$scratch $(BIN)/pytest -q --durations=15 tests \
-	  && TREX_SCRATCH=$$scratch TREX_PROFILE=smoke $(BIN)/pytest -q --nbval-lax notebooks; \
+	TREX_SCRATCH=$$scratch $(BIN)/pytest -q -n $(TEST_WORKERS) --dist loadfile --durations=15 tests \
+	  && TREX_SCRATCH=$$scratch TREX_PROFILE=smoke $(BIN)/pytest -q -n $(TEST_WORKERS) --dist loadfile --nbval-lax notebooks; \
 	rc=$$?; rm -rf $$scratch; exit $$rc
 
 test-fast: setup                ## the edit-test loop: the tests not marked slow (pytest -m "not slow")
-	$(BIN)/pytest -q -m "not slow" tests
+	$(BIN)/pytest -q -n $(TEST_WORKERS) --dist loadfile -m "not slow" tests
 
 clean-book:
 	rm -rf _build

@@ -4,6 +4,7 @@ import re
 
 import numpy as np
 import pandas as pd
+import pytest
 
 from trex_core import attribution
 from trexbook import present
@@ -55,6 +56,14 @@ def test_interval_table_and_control_sentences():
     shown = attribution.interval_table(t)
     assert shown.loc[2, "R1"].startswith("60 [") and shown.loc[2, "findings"].startswith("R^1 down, R^2 up")
     assert shown.loc[2, "RAS"].count(".") == 3  # three decimals, with its interval
+    named = attribution.interval_table(t, names=("speed", "energy"))
+    assert named.loc[2, "findings"].startswith("speed down, energy up") and named.drop(columns="findings").equals(
+        shown.drop(columns="findings")
+    )
+    with pytest.raises(ValueError, match="expected one per objective"):
+        attribution.interval_table(t, names=("speed",))
+    assert "c0 (5 sub-trajectories, speed down, energy up): ΔR" in present.describe_control(t, ("speed", "energy"))
+    assert present.describe(t, ("speed", "energy")).startswith("Removing c0 moves speed down (ΔR^1")
     said = present.describe_control(t)
     assert said.startswith("Against random removals of the same size, 1 of the 1 clusters moves an objective: ")
     assert "c0 (5 sub-trajectories, R^1 down, R^2 up): ΔR" in said

@@ -215,14 +215,16 @@ def proxy_gap(res, seed: int = 0) -> dict:
     }
 
 
-def interval_table(table: pd.DataFrame, digits: int = 3) -> pd.DataFrame:
+def interval_table(table: pd.DataFrame, digits: int = 3, names: tuple[str, ...] | None = None) -> pd.DataFrame:
     """A cell's table for reading: each quantity as "mean [lo, hi]" (95% interval), the controls, the findings
-    (:func:`findings`) and the smallest ΔR^i beyond the control each cluster could detect at 80% power."""
+    (:func:`findings`, the objectives called by ``names`` where given, as
+    :func:`trex_core.envs.objective_names` gives them) and the smallest ΔR^i beyond the control each cluster
+    could detect at 80% power."""
     n = len(objectives(table.columns))
     out = table[["policy"]].copy()
     out["size"] = table["size"].map(lambda v: "" if pd.isna(v) else f"{int(v)}")
-    names = [f"R{i}" for i in range(1, n + 1)] + [f"dR{i}" for i in range(1, n + 1)] + ["dR", "RAS"]
-    for name in names:
+    quantities = [f"R{i}" for i in range(1, n + 1)] + [f"dR{i}" for i in range(1, n + 1)] + ["dR", "RAS"]
+    for name in quantities:
         if name not in table:
             continue
         fmt = "{:.0f}" if re.fullmatch(r"R\d+", name) else f"{{:.{digits}f}}"
@@ -242,7 +244,7 @@ def interval_table(table: pd.DataFrame, digits: int = 3) -> pd.DataFrame:
         if name in table:
             out[name] = table[name].map(lambda v: "" if pd.isna(v) else f"{v:.{digits}f}")
     if "beyond control" in table:
-        out["findings"] = table.apply(findings, axis=1)
+        out["findings"] = table.apply(findings, axis=1, names=names)
     for i in objectives(table.columns):
         if f"dR{i} mde" in table:
             out[f"detectable ΔR^{i}"] = table[f"dR{i} mde"].map(lambda v: "" if pd.isna(v) else f"{v:.{digits}f}")
@@ -255,24 +257,32 @@ def interval_table(table: pd.DataFrame, digits: int = 3) -> pd.DataFrame:
     return out
 
 
-def verdict_table(table: pd.DataFrame, digits: int = 3) -> pd.DataFrame:
+def verdict_table(table: pd.DataFrame, digits: int = 3, names: tuple[str, ...] | None = None) -> pd.DataFrame:
     """The short form of :func:`interval_table`: per cluster its size, its findings and each ΔR^i with its 95%
     interval (the rest of the table, the returns, norms, controls and detectable effects, is in the full one)."""
-    full = interval_table(table, digits)
+    full = interval_table(table, digits, names)
     keep = ["policy", "size", "findings", *[f"dR{i}" for i in objectives(table.columns)], "note"]
     return full[[c for c in keep if c in full]]
 
 
-def findings(r) -> str:
-    """One cluster's per-objective verdicts in a few words (``R^1 down, R^2 no effect``); a table of an earlier
-    version (no verdicts) shows which quantities were beyond control."""
+def findings(r, names: tuple[str, ...] | None = None) -> str:
+    """One cluster's per-objective verdicts in a few words (``R^1 down, R^2 no effect``, or with the objectives'
+    ``names`` ``speed down, energy no effect``); a table of an earlier version (no verdicts) shows which quantities
+    were beyond control."""
     verdicts = [(i, r.get(f"dR{i} verdict")) for i in objectives(r.index)]
+    if names is not None and len(names) != len(verdicts):
+        raise ValueError(f"objective names {list(names)}: expected one per objective of the table ({len(verdicts)})")
     if any(isinstance(v, str) for _, v in verdicts):
-        return ", ".join(f"R^{i} {v}" for i, v in verdicts if isinstance(v, str))
+        return ", ".join(f"{objective_label(i, names)} {v}" for i, v in verdicts if isinstance(v, str))
     if r.get("beyond control") is None or pd.isna(r.get("beyond control")):
         return ""
     parts = [f"ΔR^{i}" for i in objectives(r.index) if r.get(f"dR{i} beyond control") is True]
     return ", ".join(parts) if parts else "no"
+
+
+def objective_label(i: int, names: tuple[str, ...] | None = None) -> str:
+    """Objective i (1-based) in words: its name where ``names`` are given (``speed``), else ``R^i``."""
+    return names[i - 1] if names else f"R^{i}"
 
 
 def objectives(columns) -> list[int]:

@@ -336,7 +336,7 @@ def _pla(args, options: set[str] = frozenset()) -> int:
     matplotlib.use("Agg")
     import pandas as pd
 
-    from . import attribution, plots
+    from . import attribution, envs, plots
     from .pipeline import run_cell
 
     cfg = _cell(args, options)
@@ -369,7 +369,7 @@ def _pla(args, options: set[str] = frozenset()) -> int:
     plots.silhouette(res.clusters).savefig(out / "silhouette.png", dpi=120)
     plots.tradeoff_planes(res.table).savefig(out / "tradeoff.png", dpi=120)
     with pd.option_context("display.width", 250, "display.max_columns", 30, "display.max_colwidth", 40):
-        print(attribution.interval_table(res.table).to_string(index=False))
+        print(attribution.interval_table(res.table, names=envs.objective_names(cfg.env)).to_string(index=False))
     print(
         "\nmean [95% interval] over the proxy seeds; 'beyond control': what moves more than removing as much "
         "random data does (trex_core.statistics)"

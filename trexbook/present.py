@@ -7,7 +7,7 @@ from __future__ import annotations
 
 import pandas as pd
 
-from trex_core.attribution import objectives
+from trex_core.attribution import objective_label, objectives
 from trex_core.statistics import significance
 
 
@@ -22,9 +22,10 @@ def beyond_noise(table: pd.DataFrame, n_episodes: int, z: float = 2.0) -> str:
     return f"Beyond noise (|R_k − R_c| > {z:g} standard errors): {', '.join(moved) or 'none'}."
 
 
-def describe(table: pd.DataFrame) -> str:
+def describe(table: pd.DataFrame, names: tuple[str, ...] | None = None) -> str:
     """Plain sentences on one cell's table, findings first: which removals move which objective beyond their
-    controls (per-objective verdicts), then the paper's descriptive numbers (the largest RAS and ΔR(c))."""
+    controls (per-objective verdicts), then the paper's descriptive numbers (the largest RAS and ΔR(c)); the
+    objectives called by ``names`` where given (``speed``), else R^i."""
     comp = table[table.policy.str.match(r"c\d") & table.R1.notna()]
     if comp.empty:
         return "No complementary policy could be trained."
@@ -32,13 +33,15 @@ def describe(table: pd.DataFrame) -> str:
     top = comp.loc[comp.RAS.idxmax()]
 
     def move(r):
-        return ", ".join(f"R^{i} {'down' if r[f'dR{i}'] > 0 else 'up'} {abs(r[f'dR{i}']):.1%}" for i in objs)
+        return ", ".join(
+            f"{objective_label(i, names)} {'down' if r[f'dR{i}'] > 0 else 'up'} {abs(r[f'dR{i}']):.1%}" for i in objs
+        )
 
     paper = f"largest RAS: {top.policy} ({move(top)}; RAS {top.RAS:.3f})"
     if not all(f"dR{i} verdict" in comp for i in objs):
         return f"The paper's reading (one number per cluster, no control): {paper}."
     moved = [
-        f"removing {r.policy} moves R^{i} {r[f'dR{i} verdict']} (ΔR^{i} {r[f'dR{i}']:+.3f} "
+        f"removing {r.policy} moves {objective_label(i, names)} {r[f'dR{i} verdict']} (ΔR^{i} {r[f'dR{i}']:+.3f} "
         f"[{r[f'dR{i} lo']:+.3f}, {r[f'dR{i} hi']:+.3f}])"
         for _, r in comp.iterrows()
         for i in objs
@@ -109,10 +112,11 @@ def bold_beyond_control(display: pd.DataFrame, table: pd.DataFrame, wide: bool =
     return styler.set_table_styles(COMPACT if wide else NARROW)
 
 
-def describe_control(table: pd.DataFrame) -> str:
+def describe_control(table: pd.DataFrame, names: tuple[str, ...] | None = None) -> str:
     """The size-matched random removals in one sentence: how many clusters move an objective beyond theirs (a
-    verdict up or down), each named with its ΔR(c), interval, the controls' mean and the objectives that move. A
-    ΔR(c) beyond the controls without an objective that moves is not named: a norm is no finding on its own."""
+    verdict up or down), each named with its ΔR(c), interval, the controls' mean and the objectives that move
+    (called by ``names`` where given). A ΔR(c) beyond the controls without an objective that moves is not named: a
+    norm is no finding on its own."""
     if "beyond control" not in table:
         return ""
     comp = table[table.policy.str.match(r"c\d+$") & table.R1.notna()]
@@ -120,7 +124,9 @@ def describe_control(table: pd.DataFrame) -> str:
         return "No random-removal control was trained for this cell."
     moving = {
         r.policy: [
-            f"R^{i} {r[f'dR{i} verdict']}" for i in objectives(r.index) if r.get(f"dR{i} verdict") in ("up", "down")
+            f"{objective_label(i, names)} {r[f'dR{i} verdict']}"
+            for i in objectives(r.index)
+            if r.get(f"dR{i} verdict") in ("up", "down")
         ]
         for _, r in comp.iterrows()
     }
