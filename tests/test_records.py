@@ -146,3 +146,38 @@ def test_a_page_needs_a_record_that_keeps_one(recorded):
     (folder / "page.json").unlink()
     with pytest.raises(cache.NotComputed, match="keeps no page"):
         page.load(res.config, "smoke")
+
+
+def test_a_policys_cell_is_judged_beside_the_experts_and_moves_none_of_their_verdicts(tmp_path, monkeypatch):
+    """On the committed Ant records: a policy's record (here a copy of one of them, so its pairs are known) is judged
+    under the null fitted on the expert's cells, with the verdicts its twin gets, and leaves theirs unchanged."""
+    import shutil
+
+    from trexbook.profiles import cell_config
+
+    method = "retrain-N6-R3"
+    src = records.RECORDS / "full" / "ant"
+    cells = sorted(p for p in src.glob(f"*/seed0/{method}") if (p / "record.json").exists())
+    if len(cells) < 2:
+        pytest.skip("needs two committed Ant records of the round")
+    monkeypatch.setattr(records, "RECORDS", tmp_path)
+    for p in cells:
+        shutil.copytree(p, tmp_path / "full" / p.relative_to(src.parent))
+    records.judged.cache_clear()
+    before = records.judged("full", method)
+    cfg = cell_config("ant", (0.5, 0.5), "full", policy="mine:make", encoder="features", proxy_seeds=6, controls=3)
+    twin = tmp_path / "full" / "ant" / "0.5-0.5" / "seed0" / method
+    own = records.folder(cfg, "full")
+    assert own.parent.name.startswith("seed0-mine-make-") and own.parent.parent == twin.parent.parent
+    shutil.copytree(twin, own)
+    records.judged.cache_clear()
+    after = records.judged("full", method)
+    assert set(after) == set(before) | {str(own.relative_to(tmp_path / "full"))}
+    for rec, g in before.items():
+        pd.testing.assert_frame_equal(after[rec], g)
+    mine = after[str(own.relative_to(tmp_path / "full"))].drop(columns="record").reset_index(drop=True)
+    pd.testing.assert_frame_equal(
+        mine, before["ant/0.5-0.5/seed0/" + method].drop(columns="record").reset_index(drop=True)
+    )
+    assert set(records.evidences("full", method, policies=True)) == {str(own.relative_to(tmp_path / "full"))}
+    records.judged.cache_clear()

@@ -18,7 +18,7 @@ from dataclasses import dataclass
 import numpy as np
 import pandas as pd
 
-from trex_core import paper
+from trex_core import envs, paper
 from trex_core.statistics import deviations
 
 
@@ -90,7 +90,8 @@ def check(results: dict[tuple[str, str], pd.DataFrame], n_episodes: int, gap_lim
                 for i in objectives:
                     unknown = df[~df[f"sig{i}"] & ~df[f"none{i}"]]
                     open_ += [
-                        f"{e} {p} {r.policy} R^{i} (detectable {r[f'dR{i} mde']:.3f})" for _, r in unknown.iterrows()
+                        f"{e} {p} {r.policy} {envs.objective_names(e)[i - 1]} (detectable {r[f'dR{i} mde']:.3f})"
+                        for _, r in unknown.iterrows()
                     ]
         if moved:
             return "not reproduced", "; ".join(parts)
@@ -112,7 +113,7 @@ def check(results: dict[tuple[str, str], pd.DataFrame], n_episodes: int, gap_lim
         hits = sum(int(df.sig2.sum()) for df in sig.values())
         verdict, why = absent(sig, (2,))
         moves = "cluster moves" if hits == 1 else "clusters move"
-        return verdict, f"{hits} Swimmer {moves} R^2 beyond the bar; largest |ΔR^2| {m:.3f}" + (
+        return verdict, f"{hits} Swimmer {moves} energy beyond the bar; largest |ΔR^2| {m:.3f}" + (
             f"; {why}" if verdict == "inconclusive" else ""
         )
 

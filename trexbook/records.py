@@ -23,6 +23,7 @@ machine, and the cells behind them are computed once, cell by cell, wherever the
 from __future__ import annotations
 
 import os
+import re
 from dataclasses import dataclass, replace
 from functools import lru_cache
 from pathlib import Path
@@ -30,7 +31,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from trex_core import artifacts, attribution, cache, envs, experts, findings
+from trex_core import artifacts, attribution, cache, envs, experts, findings, runs
 from trex_core import evidence as evidence_
 from trex_core.agreement import training_seconds
 from trex_core.clustering import Clusters
@@ -97,8 +98,12 @@ def key(cfg: CellConfig) -> str:
 
 
 def folder(cfg: CellConfig, profile: str) -> Path:
-    """``records/<profile>/<env>/<preference>/seed<n>/<label>``: the cell's run path under the records."""
+    """``records/<profile>/<env>/<preference>/seed<n>/<label>``: the cell's run path under the records; a cell of
+    a policy that is not a MODT(P) (``cfg.policy``) in ``seed<n>-<policy>-<digest>`` beside it
+    (:func:`trex_core.runs.slug`), so that it never takes the expert cell's place."""
     rel = cfg.directory.relative_to(Path(cfg.runs))
+    if cfg.policy:
+        rel = rel.with_name(f"{rel.name}-{runs.slug(cfg.policy)}")
     return root(profile) / rel / label(cfg)
 
 
@@ -181,27 +186,40 @@ def load(cfg: CellConfig, profile: str) -> CellRecord:
     )
 
 
-def evidences(profile: str, method: str) -> dict[str, evidence_.Evidence]:
+def evidences(profile: str, method: str, policies: bool = False) -> dict[str, evidence_.Evidence]:
     """{record path under ``records/<profile>``: its evidence} of every record of ``profile`` whose folder is
-    ``method`` (a :func:`label`, e.g. ``retrain-N3-R3``)."""
+    ``method`` (a :func:`label`, e.g. ``retrain-N3-R3``): the expert's cells, or with ``policies`` the cells of
+    policies that are not a MODT(P) (:func:`folder`)."""
     base = root(profile)
     return {
         str(p.parent.relative_to(base)): evidence_.load(p)
         for p in sorted(base.glob(f"*/*/seed*/{method}/evidence.json"))
-        if (p.parent / "record.json").exists()
+        if (p.parent / "record.json").exists() and bool(re.fullmatch(r"seed\d+", p.parent.parent.name)) != policies
     }
 
 
 @lru_cache(maxsize=8)
 def judged(profile: str, method: str) -> dict[str, pd.DataFrame]:
     """{record path: its pairs judged}: every record of ``profile`` and ``method`` judged by
-    :func:`trex_core.findings.decide` under the null model fitted on all of them (each environment's records
-    borrow strength from each other)."""
-    pairs = findings.pairs(evidences(profile, method))
-    if pairs.empty:
-        return {}
-    out = findings.decide(pairs, findings.fit(pairs))
-    return {rec: g for rec, g in out.groupby("record")}
+    :func:`trex_core.findings.decide` under the null model fitted on the expert's cells (each environment's
+    records borrow strength from each other). A policy's cell is judged under that model, at its environment's
+    and preference's level, and lends it nothing, so that explaining another policy never moves the book's
+    verdicts; where no expert cell shares its environment and preference, the model is fitted with it."""
+    pool = findings.pairs(evidences(profile, method))
+    own = findings.pairs(evidences(profile, method, policies=True))
+    out, fitted = [], set()
+    if not pool.empty:
+        model = findings.fit(pool)
+        fitted = {cell for cell, _, _ in model.priors}
+        out.append(findings.decide(pool, model))
+    if not own.empty:
+        known = own.cell.isin(fitted)
+        if known.any():
+            out.append(findings.decide(own[known], model))
+        if not known.all():
+            alone = pd.concat([pool, own[~known]], ignore_index=True)
+            out.append(findings.decide(own[~known], findings.fit(alone)))
+    return {rec: g for rec, g in pd.concat(out).groupby("record")} if out else {}
 
 
 def recorded_table(profile: str, record: str) -> pd.DataFrame:

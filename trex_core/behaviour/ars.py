@@ -11,7 +11,7 @@ Each finished grid policy is saved, so a killed run resumes from the next one.
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -46,6 +46,9 @@ class ARSConfig:
     """Step size α."""
     action_noise: float = 0.1
     """Standard deviation of the Gaussian action noise of the stochastic (dataset-collecting) policy."""
+    n_top: int = field(default=0, metadata=artifacts.ADDED_LATER)
+    """Directions of best return that each update uses (ARS V1-t, Mania et al. 2018); 0: all ``n_delta``, as
+    before the option existed."""
 
     def check(self, prefix: str = "behaviour.ars.") -> None:
         """Every setting in its range (:mod:`trex_core.checks`), named ``prefix + field``."""
@@ -59,6 +62,7 @@ class ARSConfig:
             delta_std=checks.positive(),
             learning_rate=checks.positive(),
             action_noise=checks.at_least(0),
+            n_top=checks.within(0, self.n_delta),
         )
 
 
@@ -144,6 +148,7 @@ def train(env: str, s: ARSConfig, seed: int, key: dict, out_dir: Path) -> Popula
             "LinearPolicy",
             LinearReward(envs.make(env), weight=w.astype(np.float64)),
             n_delta=s.n_delta,
+            n_top=s.n_top or None,
             learning_rate=s.learning_rate,
             delta_std=s.delta_std,
             seed=derive("member", seed, j),
