@@ -104,3 +104,42 @@ def test_summary_per_cell():
     s = stability.summary(rows).iloc[0]
     assert s.k == "3, 3, 4" and s.k_same_as_seed0 == "1 of 2" and s.largest_share == "50%-70%"
     assert s.ARI_min == 0.4 and s.ARI_median == pytest.approx(0.6)
+
+
+def test_the_stability_figure_has_a_row_per_cell_and_marks_whether_the_top_cluster_persists():
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import pandas as pd
+
+    from trex_core import plots
+
+    resampled = pd.DataFrame(
+        {
+            "env": ["MO-Ant"] * 3 + ["MO-Swimmer"] * 3,
+            "preference": ["(0.5, 0.5)"] * 3 + ["(0.25, 0.75)"] * 3,
+            "seed": [0, 3, 4] * 2,
+            "k": [3, 3, 4, 2, 2, 2],
+            "ARI vs seed 0": [1.0, 0.8, 0.4, 1.0, 0.9, 0.95],
+        }
+    )
+    verdicts = pd.DataFrame(
+        {
+            "env": ["MO-Ant", "MO-Ant", "MO-Swimmer"],
+            "preference": ["0.5, 0.5", "0.5, 0.5", "0.25, 0.75"],
+            "seed": [1, 2, 1],
+            "top cluster persists": [True, False, True],
+            "verdicts persist": [4, 2, 3],
+            "verdicts compared": [6, 6, 4],
+        }
+    )
+    fig = plots.stability(resampled, verdicts)
+    left, right = fig.axes
+    assert [t.get_text() for t in left.get_yticklabels()] == ["MO-Ant (0.5, 0.5)", "MO-Swimmer (0.25, 0.75)"]
+    assert sorted(round(line.get_xdata()[0], 2) for line in left.lines) == [0.4, 0.8, 0.9, 0.95]  # seed 0 left out
+    marks = [
+        (round(line.get_xdata()[0], 3), line.get_markerfacecolor()) for line in right.lines if len(line.get_xdata())
+    ]
+    assert sorted(x for x, _ in marks) == [0.333, 0.667, 0.75]
+    assert [face for x, face in marks if x == 0.333] == ["none"]  # the top cluster did not persist: hollow
+    assert len(plots.stability(resampled).axes) == 1  # the clusters alone

@@ -232,3 +232,53 @@ def agreement(both: pd.DataFrame, ax=None):
     ax.set_title("Each (cluster, objective): cluster-mean ΔR^i ± 2 standard errors over seeds", fontsize=9)
     ax.legend()
     return fig
+
+
+def stability(resampled: pd.DataFrame, verdicts: pd.DataFrame | None = None):
+    """What survives a new D_k, one row per cell: left, the adjusted Rand index of each re-sampled D_k's clustering
+    against the seed-0 centroids' (:func:`trex_core.stability.resample`, seed 0 left out: 1 by construction),
+    labelled with its k; right, for each further attributed sample (:func:`trex_core.stability.verdict`), the share
+    of matched (cluster, objective) verdicts that equal seed 0's, filled where the most influential cluster (largest
+    ΔR(c)) persists. Both tables have ``env`` and ``preference`` (``"(0.25, 0.75)"`` or ``"0.25, 0.75"``)."""
+
+    def label(df):
+        return df.env.astype(str) + " (" + df.preference.astype(str).str.strip("()") + ")"
+
+    res = resampled[resampled.seed != 0].assign(cell=lambda d: label(d))
+    cells = list(dict.fromkeys(res.cell))
+    y = {c: i for i, c in enumerate(cells)}
+    panels = 2 if verdicts is not None and len(verdicts) else 1
+    fig, axes = plt.subplots(1, panels, figsize=(4.2 * panels + 1.8, 0.42 * len(cells) + 1.2), layout="constrained")
+    axes = np.atleast_1d(axes)
+    offsets = np.linspace(-0.18, 0.18, max(res.groupby("cell").size().max(), 1))
+    for cell, g in res.groupby("cell", sort=False):
+        for off, (_, r) in zip(offsets, g.iterrows()):
+            axes[0].plot(r["ARI vs seed 0"], y[cell] + off, "o", color="C0", ms=5)
+            axes[0].annotate(
+                f"k={int(r.k)}",
+                (r["ARI vs seed 0"], y[cell] + off),
+                xytext=(4, -3),
+                fontsize=7,
+                textcoords="offset points",
+            )
+    axes[0].set(xlim=(-0.05, 1.12), xlabel="ARI of a new $D_k$ against seed 0 (1: the same partition)")
+    axes[0].set_title("The clusters under other sampling seeds", fontsize=9)
+    if panels == 2:
+        v = verdicts.assign(cell=lambda d: label(d), share=lambda d: d["verdicts persist"] / d["verdicts compared"])
+        for cell, g in v.groupby("cell", sort=False):
+            if cell not in y:
+                y[cell] = len(y)
+                cells.append(cell)
+            for off, (_, r) in zip(np.linspace(-0.12, 0.12, len(g)), g.iterrows()):
+                filled = bool(r["top cluster persists"])
+                axes[1].plot(r.share, y[cell] + off, "s", ms=6, color="C1", mfc="C1" if filled else "none")
+        axes[1].plot([], [], "s", color="C1", label="most influential cluster persists")
+        axes[1].plot([], [], "s", color="C1", mfc="none", label="it does not")
+        axes[1].set(xlim=(-0.05, 1.05), xlabel="share of seed 0's verdicts that persist")
+        axes[1].set_title("Whole attributions on other samples of $D_k$", fontsize=9)
+        axes[1].legend(fontsize=7, loc="lower left")
+    for ax in axes:
+        ax.set_yticks(range(len(cells)), cells if ax is axes[0] else [""] * len(cells), fontsize=8)
+        ax.set_ylim(len(cells) - 0.5, -0.5)
+        ax.grid(axis="x", alpha=0.3)
+    return fig
