@@ -643,3 +643,27 @@ def test_members_beaten_at_their_own_preference_train_again_from_the_member_that
     calls.clear()
     behaviour.train(cfg, tmp_path)
     assert json.loads((run / "behaviour.json").read_text())["policies"] == meta["policies"]
+
+
+def test_an_ars_probe_of_several_episodes_keeps_the_policy_by_their_mean(tmp_path, monkeypatch):
+    """probe_episodes: each probe is that many episodes of distinct reset seeds (the first the one-episode probe's),
+    and what a policy is kept and chosen by is their mean; at its default the key is the one-episode run's."""
+    seen = []
+    real = ars_learner.sampling.rollout
+
+    def spy(actor, env_id, w, seeds, **kw):
+        seen.append(list(seeds))
+        return real(actor, env_id, w, seeds, **kw)
+
+    monkeypatch.setattr(ars_learner.sampling, "rollout", spy)
+    cfg = BehaviourConfig(env="swimmer", learner="ars", ars=ARSConfig(steps=300, chunk=150, grid=2, probe_episodes=3))
+    behaviour.train(cfg, tmp_path)
+    meta = artifacts.load_json(tmp_path / "behaviour" / "behaviour.json")
+    probes = [s for s in seen if len(s) == 3]
+    assert len(probes) == 2 * 2 and all(len(set(s)) == 3 for s in probes)  # 2 policies x (initial + 1 chunk)
+    one = [s for s in seen if len(s) == 1]
+    assert not one or all(s[0] not in {x for p in probes for x in p[1:]} for s in one)
+    assert probes[0] == probes[1] != probes[2] == probes[3]  # the same seeds for every probe of a policy
+    assert all(len(p["best_R"]) == 2 for p in meta["policies"])
+    assert "probe_episodes" not in BehaviourConfig(env="swimmer", learner="ars").key()["ars"]
+    assert cfg.key()["ars"]["probe_episodes"] == 3

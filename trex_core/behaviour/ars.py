@@ -49,6 +49,11 @@ class ARSConfig:
     n_top: int = field(default=0, metadata=artifacts.ADDED_LATER)
     """Directions of best return that each update uses (ARS V1-t, Mania et al. 2018); 0: all ``n_delta``, as
     before the option existed."""
+    probe_episodes: int = field(default=1, metadata=artifacts.ADDED_LATER)
+    """Deterministic episodes of every probe, each from its own reset seed; a policy is kept, and its return R_j
+    measured, by their mean. 1: one episode, as before the option existed. Why: the best of some fifty one-episode
+    probes is an optimistic pick. A Swimmer member at ω = (0.1, 0.9) kept for its probe's (51.5, 149.5) swam
+    23.4 on the front's episodes of other seeds."""
 
     def check(self, prefix: str = "behaviour.ars.") -> None:
         """Every setting in its range (:mod:`trex_core.checks`), named ``prefix + field``."""
@@ -63,6 +68,7 @@ class ARSConfig:
             learning_rate=checks.positive(),
             action_noise=checks.at_least(0),
             n_top=checks.within(0, self.n_delta),
+            probe_episodes=checks.at_least(1),
         )
 
 
@@ -116,10 +122,10 @@ def train(env: str, s: ARSConfig, seed: int, key: dict, out_dir: Path) -> Popula
     """Train (or resume) one linear ARS policy per grid preference ω_j on ω_j·r; writes ``behaviour.pt``.
 
     Each policy gets ``steps // grid`` environment steps, in chunks of ``chunk``; after every chunk (and before
-    the first, at ARS's zero initial policy) it is rolled out once, deterministically, at ω_j, and the parameters
-    with the best ω_j·R are kept (ARS with one direction is noisy; the same guard as the best chunk of the other
-    learners). A finished policy is saved in ``policy_<j>.pt``, so a killed run resumes at the next one. The
-    card's probes are the population's returns at the paper's preferences."""
+    the first, at ARS's zero initial policy) it is rolled out deterministically at ω_j (``probe_episodes``
+    episodes), and the parameters with the best mean ω_j·R are kept (ARS with one direction is noisy; the same
+    guard as the best chunk of the other learners). A finished policy is saved in ``policy_<j>.pt``, so a killed
+    run resumes at the next one. The card's probes are the population's returns at the paper's preferences."""
     try:
         from mo_gymnasium.wrappers import LinearReward
         from sb3_contrib import ARS
@@ -159,10 +165,10 @@ def train(env: str, s: ARSConfig, seed: int, key: dict, out_dir: Path) -> Popula
             with torch.no_grad():
                 return np.clip(net(torch.as_tensor(obs, dtype=torch.float32)).numpy(), space.low, space.high)
 
+        probe_seeds = [derive("replicate", derive("member", probe_seed, j), e) for e in range(s.probe_episodes)]
+
         def probe_j():
-            R = sampling.rollout(
-                sampling.FunctionActor(act), env_id, w, [derive("member", probe_seed, j)], T=spec.max_steps
-            ).returns[0]
+            R = sampling.rollout(sampling.FunctionActor(act), env_id, w, probe_seeds, T=spec.max_steps).returns.mean(0)
             return float(w @ R), R.tolist()
 
         best_score, best_R = initial = probe_j()
