@@ -81,3 +81,22 @@ def test_the_compute_sentence_adds_the_other_samples(monkeypatch):
     assert "10-10 min each), their 2 attributions on other samples of D_k 1.5 h more (a cell" in (
         generated._compute_sentence()
     )
+
+
+def test_a_memoised_block_is_computed_again_when_what_it_reads_changes(tmp_path, monkeypatch):
+    monkeypatch.setattr(generated, "MEMO", tmp_path / "memo")
+    data = tmp_path / "evidence.json"
+    data.write_text("1")
+    calls = []
+
+    def compute():
+        calls.append(data.read_text())
+        return f"block of {data.read_text()}"
+
+    assert generated.memo("b", compute, [data]) == "block of 1" and not (tmp_path / "memo").exists()  # a check
+    assert generated.memo("b", compute, [data], write=True) == "block of 1" and len(calls) == 2
+    assert generated.memo("b", compute, [data]) == "block of 1" and len(calls) == 2  # kept: not computed again
+    data.write_text("2")
+    assert generated.memo("b", compute, [data]) == "block of 2" and len(calls) == 3  # what it reads changed
+    kept = (tmp_path / "memo" / "b.json").read_text()
+    assert "block of 1" in kept  # a check writes nothing

@@ -32,6 +32,9 @@ README = ROOT / "README.md"
 PROVENANCE = ROOT / "book" / "provenance.md"
 METHOD = ROOT / "book" / "method.md"
 EXPERTS = ROOT / "trex_core" / "experts"
+#: the blocks that take minutes to compute, kept with a digest of what they read and of the code
+#: (:func:`memo`): ``records/generated/<name>.json``
+MEMO = ROOT / "records" / "generated"
 BLOCK = re.compile(
     r"(<!-- BEGIN generated:(?P<name>[\w-]+) -->\n)(?P<body>.*?)(<!-- END generated:(?P=name) -->)", re.S
 )
@@ -293,13 +296,44 @@ def bodies_block() -> str:
     return _md(pd.DataFrame(rows), disable_numparse=True) + "\n"
 
 
-def render_readme(text: str) -> str:
+def memo(name: str, compute, inputs: list[Path], write: bool = False) -> str:
+    """``compute()``, or the text it gave when neither ``inputs`` nor any module of ``trex_core`` or ``trexbook``
+    has changed since (their digests are kept with the text in ``records/generated/<name>.json``; with ``write``
+    a new text is kept). A block that takes minutes (the method page's validation and power, a few hundred
+    fits of the null model) is computed again only when what it reads or the code does change, so the check
+    takes seconds."""
+    code = sorted((ROOT / "trex_core").rglob("*.py")) + sorted((ROOT / "trexbook").glob("*.py"))
+    where = [p.relative_to(ROOT).as_posix() if p.is_relative_to(ROOT) else str(p) for p in inputs + code]
+    digest = artifacts.digest(list(zip(where, map(artifacts.file_digest, inputs + code))))
+    path = MEMO / f"{name}.json"
+    try:
+        kept = artifacts.load_json(path)
+        if kept["digest"] == digest:
+            return kept["text"]
+    except (artifacts.ArtifactError, KeyError):
+        pass
+    text = compute()
+    if write:
+        artifacts.save_json(path, {"digest": digest, "text": text})
+    return text
+
+
+def power_block(write: bool = False) -> str:
+    """:func:`trexbook.power.block`, through :func:`memo` on the records it reads."""
+    from . import records
+
+    folders = sorted((records.RECORDS / "full").glob(f"*/*/seed*/{power.METHOD}"))
+    inputs = [f for d in folders for f in sorted(d.iterdir()) if f.is_file()]
+    return memo("power", power.block, inputs + [power.PROXY_COMPARE], write)
+
+
+def render_readme(text: str, write: bool = False) -> str:
     blocks = {
         "experts": experts_block,
         "book": book_block,
         "bodies": bodies_block,
         "claims": claims_block,
-        "power": power.block,
+        "power": lambda: power_block(write),
     }
 
     def sub(m: re.Match) -> str:
@@ -320,8 +354,8 @@ def main(argv=None) -> int:
     )
     a = p.parse_args(argv)
     targets = {
-        README: render_readme(README.read_text()),
-        METHOD: render_readme(METHOD.read_text()),
+        README: render_readme(README.read_text(), write=not a.check),
+        METHOD: render_readme(METHOD.read_text(), write=not a.check),
         PROVENANCE: provenance_page(),
     }
     stale = [

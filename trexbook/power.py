@@ -10,6 +10,9 @@ from trex_core import artifacts, envs, findings, nulls
 
 from . import records
 
+#: the records the block reads (the full profile's first-round design)
+METHOD = "retrain-N3-R3"
+
 
 def block() -> str:
     """The rule of :mod:`trex_core.findings` on the full profile's retrained records: its false alarms on the real
@@ -17,8 +20,7 @@ def block() -> str:
     by simulation at each cell's fitted noise (:func:`trex_core.nulls.power_grid`: N = R = 3, the cell's median
     removed fraction, 400 draws, seeded), and the share of pairs it decides beside the cells' own rule (the
     recorded tables, :func:`trexbook.records.recorded_table`)."""
-    method = "retrain-N3-R3"
-    evs = records.evidences("full", method)
+    evs = records.evidences("full", METHOD)
     if not evs:
         return "Not yet: no attribution is recorded in the full profile.\n"
     pairs = findings.pairs(evs)
