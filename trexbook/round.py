@@ -13,8 +13,8 @@ What changes against the first round, and why (the method page states the measur
 * :data:`SETTINGS`: N and R from the frontier (the share of pairs decided against core time per cell); the proxy's
   final block computed at the state tokens alone and its steps in bfloat16 (``benchmarks/proxy.py --compare``);
   report episodes enough that they stay under a third of a seed mean's variance in every environment.
-* :data:`EXPERTS`: the experts that trade off like the paper's where one was found (HalfCheetah), given by their
-  file until they ship (a record keys its expert by the file's digest, so shipping the same file keeps the
+* :data:`EXPERTS`: the experts that trade off like the paper's where one was found (HalfCheetah, Swimmer), given by
+  their file until they ship (a record keys its expert by the file's digest, so shipping the same file keeps the
   records current).
 """
 
@@ -35,7 +35,10 @@ SETTINGS = {
     "proxy_precision": "bfloat16",
 }
 #: the round's experts that are not (yet) the shipped ones: {env: the expert's file}
-EXPERTS = {"halfcheetah": ROOT / "records" / "experts" / "halfcheetah-paper-eps10" / "halfcheetah.pt"}
+EXPERTS = {
+    "halfcheetah": ROOT / "records" / "experts" / "halfcheetah-paper-eps10" / "halfcheetah.pt",
+    "swimmer": ROOT / "records" / "experts" / "swimmer-paper" / "swimmer.pt",
+}
 PROFILE = "full"
 
 
