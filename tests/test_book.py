@@ -111,8 +111,7 @@ def test_the_numbers_pages_repeat_agree_with_each_other_and_the_records(html, tm
 def test_pages_and_images_load(html):
     pages = [str(p.relative_to(html)) for p in sorted((html / "book").rglob("*.html"))]
     assert len(pages) >= 9 + 5
-    res = checkbook.check_pages(html, pages)
-    phone = checkbook.check_pages(html, pages, checkbook.PHONE)
+    res, phone = checkbook.check_widths(html, pages)
     for page, r in res.items():
         assert "error" not in r, (page, r)
         assert phone[page]["sideways"] == 0, (page, phone[page])  # a phone's window does not scroll sideways

@@ -150,7 +150,7 @@ def check_pages(html_dir: Path, pages: list[str], width: int = DESKTOP) -> dict[
             if not (html_dir / page).exists():
                 results[page] = {"error": "page missing"}
                 continue
-            probe = html_dir / f"_probe_{abs(hash(page))}.html"
+            probe = html_dir / f"_probe_{width}_{abs(hash(page))}.html"
             probe.write_text(PROBE.format(page="/" + page, width=width))
             with tempfile.TemporaryDirectory() as profile:
                 out = subprocess.run(
@@ -174,6 +174,16 @@ def check_pages(html_dir: Path, pages: list[str], width: int = DESKTOP) -> dict[
     finally:
         server.shutdown()
     return results
+
+
+def check_widths(html_dir: Path, pages: list[str]) -> tuple[dict[str, dict], dict[str, dict]]:
+    """:func:`check_pages` at the desktop's and at the phone's width, the two at once (each browser is a process of
+    its own): (desktop, phone)."""
+    from concurrent.futures import ThreadPoolExecutor
+
+    with ThreadPoolExecutor(2) as pool:
+        desktop, phone = (pool.submit(check_pages, html_dir, pages, w) for w in (DESKTOP, PHONE))
+        return desktop.result(), phone.result()
 
 
 #: a console message of the browser that is an error (an uncaught exception, a failed script, an explicit error)
@@ -274,8 +284,7 @@ def main(argv=None) -> int:
     a = p.parse_args(argv)
     root = Path(a.html_dir)
     pages = a.pages or sorted(str(q.relative_to(root)) for q in (root / "book").rglob("*.html"))
-    res = check_pages(root, pages)
-    phone = check_pages(root, pages, PHONE)
+    res, phone = check_widths(root, pages)
     for page, r in res.items():  # at a phone's width the page must not scroll sideways; the rest is the desktop's
         r[f"sideways at {PHONE} px"] = phone[page].get("sideways", "page did not load")
     titles = [r.get("title") for r in res.values()]
