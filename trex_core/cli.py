@@ -10,6 +10,7 @@ import argparse
 import dataclasses
 import os
 import sys
+from collections.abc import Collection
 from pathlib import Path
 
 os.environ.setdefault("MUJOCO_GL", "egl")
@@ -259,7 +260,7 @@ def main(argv=None) -> int:
         return 2
 
 
-def _cell(args, options: set[str] = frozenset()):
+def _cell(args, options: Collection[str] = frozenset()):
     """The CellConfig the command line's cell options give, checked; ``options``: those given explicitly, which
     ``--preset``'s settings do not replace (and a policy cell encodes with the model-free features unless
     ``--encoder transformer`` asks for what it lacks)."""
@@ -292,7 +293,7 @@ def _cell(args, options: set[str] = frozenset()):
     return cfg
 
 
-def _explain_state(args, options: set[str] = frozenset()) -> int:
+def _explain_state(args, options: Collection[str] = frozenset()) -> int:
     import matplotlib
 
     matplotlib.use("Agg")
@@ -330,7 +331,7 @@ def _show(args) -> int:
     return 0
 
 
-def _pla(args, options: set[str] = frozenset()) -> int:
+def _pla(args, options: Collection[str] = frozenset()) -> int:
     import matplotlib
 
     matplotlib.use("Agg")

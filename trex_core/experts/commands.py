@@ -5,12 +5,13 @@ from __future__ import annotations
 
 import dataclasses
 import sys
+from collections.abc import Collection
 from pathlib import Path
 
 from ..options import collect, given
 
 
-def config(args, options: set[str] = frozenset()):
+def config(args, options: Collection[str] = frozenset()):
     """The environment's recipe (:data:`trex_core.experts.recipe.RECIPES`) with what the command line gives: its
     ``--preset`` first, then ``options`` (the destinations given explicitly, which the preset does not replace)."""
     from .. import presets
@@ -34,7 +35,7 @@ def config(args, options: set[str] = frozenset()):
     return presets.apply(cfg, {k: v for k, v in settings.items() if k.replace(".", "_") not in options})
 
 
-def train(args, options: set[str] = frozenset()) -> int:
+def train(args, options: Collection[str] = frozenset()) -> int:
     from .. import envs, experts
 
     envs.resolve(args.env)
