@@ -142,3 +142,13 @@ def test_a_far_proxy_makes_any_verdict_inconclusive():
 )
 def test_a_claim_over_samples_of_d_k(verdicts, expected):
     assert claims.over_samples(verdicts) == expected
+
+
+def test_each_reason_is_a_sentence_that_names_cells_as_a_reader_does():
+    """The reasons read as prose: cells named by body and ω, no preference written as a table key, no raw
+    notation other than the tables' (typeset where shown), each a sentence."""
+    for c in claims.check(_interval_results(effect=0, control_effect=0), n_episodes=10):
+        assert (c.why[0].isupper() or c.why[0].isdigit()) and c.why.endswith("."), c.why
+        assert ";" not in c.why.replace("; ", ""), c.why  # 0.75;0.25 is a key, not prose
+    missing = claims.check({}, n_episodes=10)[0]
+    assert missing.why == "Not run: MO-HalfCheetah (0.5, 0.5)."

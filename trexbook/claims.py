@@ -18,8 +18,18 @@ from dataclasses import dataclass
 import numpy as np
 import pandas as pd
 
-from trex_core import envs, paper
+from trex_core import paper
 from trex_core.statistics import deviations
+
+
+def _cell(env: str, pref: str) -> str:
+    """A cell as a reader names it: MO-HalfCheetah (0.5, 0.5)."""
+    return f"{paper.NAMES.get(env, env)} ({', '.join(f'{x:g}' for x in paper.weights(pref))})"
+
+
+def _count(n: int, one: str, many: str) -> str:
+    """The start of a sentence that counts: "No cluster moves", "1 cluster moves", "3 clusters move"."""
+    return f"No {one}" if n == 0 else f"{n} {one if n == 1 else many}"
 
 
 @dataclass
@@ -49,27 +59,29 @@ def check(results: dict[tuple[str, str], pd.DataFrame], n_episodes: int, gap_lim
     def check(text, cells, test):
         have = [(k, results[k]) for k in cells if k in results]
         if len(have) < len(cells):
-            missing = [f"{e} {p}" for e, p in cells if (e, p) not in results]
-            out.append(Claim(text, "inconclusive", f"cells not run: {', '.join(missing)}", tuple(cells)))
+            missing = [_cell(e, p) for e, p in cells if (e, p) not in results]
+            out.append(Claim(text, "inconclusive", f"Not run: {', '.join(missing)}.", tuple(cells)))
             return
-        bad = [f"{e} {p} ({gap(df):.0%})" for (e, p), df in have if gap(df) > gap_limit]
+        bad = [f"{_cell(e, p)} ({gap(df):.0%})" for (e, p), df in have if gap(df) > gap_limit]
         verdict, why = test({k: deviations(df, n_episodes) for k, df in have})
         if bad:
-            verdict, why = "inconclusive", why + f"; the proxy pi_k is far from the expert in {', '.join(bad)}"
+            verdict = "inconclusive"
+            why += f" The proxy π_k is further from the expert than the paper's ever was in {', '.join(bad)}."
         out.append(Claim(text, verdict, why, tuple(cells)))
 
     def contrary(sig):
         df = sig[("halfcheetah", "0.5;0.5")]
         hit = df[df.sig1 & df.sig2 & (np.sign(df.dR1) != np.sign(df.dR2))]
         if len(hit):
-            names = ", ".join(f"{r.policy} (ΔR1={r.dR1:+.3f}, ΔR2={r.dR2:+.3f})" for _, r in hit.iterrows())
+            names = ", ".join(f"{r.policy} (ΔR^1 {r.dR1:+.3f}, ΔR^2 {r.dR2:+.3f})" for _, r in hit.iterrows())
             return (
                 "reproduced",
-                f"clusters whose removal moves the objectives in opposite directions, both deviations real: {names}",
+                f"Removing {names} moves the two objectives in opposite directions, both beyond the bar.",
             )
         return (
             "not reproduced",
-            f"no cluster moves R1 and R2 in opposite directions beyond the bar (max ΔR(c) {df.dR.max():.3f})",
+            f"No cluster moves speed and energy in opposite directions beyond the bar (the largest ΔR(c) is "
+            f"{df.dR.max():.3f}).",
         )
 
     check(
@@ -81,23 +93,26 @@ def check(results: dict[tuple[str, str], pd.DataFrame], n_episodes: int, gap_lim
     def absent(sig, objectives):
         """A claim of absence on ``objectives``: not reproduced when a cluster moves one, reproduced only when every
         cluster is shown to have no effect on each (tables with verdicts), else inconclusive."""
-        parts, moved, open_ = [], False, []
+        parts, moved, open_, pairs = [], False, [], 0
         for (e, p), df in sig.items():
             s = df[np.logical_or.reduce([df[f"sig{i}"] for i in objectives])]
             moved |= bool(len(s))
-            parts.append(f"{e} {p}: {len(s)} of {len(df)} clusters deviate")
+            parts.append(f"{len(s)} of {len(df)} in {_cell(e, p)}")
+            pairs += len(df) * len(objectives)
             if all(f"none{i}" in df for i in objectives):
                 for i in objectives:
-                    unknown = df[~df[f"sig{i}"] & ~df[f"none{i}"]]
-                    open_ += [
-                        f"{e} {p} {r.policy} {envs.objective_names(e)[i - 1]} (detectable {r[f'dR{i} mde']:.3f})"
-                        for _, r in unknown.iterrows()
-                    ]
+                    open_ += list(df.loc[~df[f"sig{i}"] & ~df[f"none{i}"], f"dR{i} mde"])
+        said = f"Clusters that move an objective beyond the bar: {', '.join(parts)}."
         if moved:
-            return "not reproduced", "; ".join(parts)
+            return "not reproduced", said
         if open_:
-            return "inconclusive", "no deviation, but no effect is not shown for " + ", ".join(open_)
-        return "reproduced", "; ".join(parts)
+            mde = pd.Series(open_, dtype=float).dropna()
+            sizes = f", {mde.min():.2f} to {mde.max():.2f}," if len(mde) else ""
+            return "inconclusive", (
+                f"No cluster moves, but {len(open_)} of the {pairs} (cluster, objective) pairs are not shown to have "
+                f"no effect: their smallest detectable effects{sizes} are above the equivalence margin."
+            )
+        return "reproduced", said
 
     def flat(sig):
         return absent(sig, (1, 2))
@@ -112,10 +127,8 @@ def check(results: dict[tuple[str, str], pd.DataFrame], n_episodes: int, gap_lim
         m = max(float(df.dR2.abs().max()) for df in sig.values())
         hits = sum(int(df.sig2.sum()) for df in sig.values())
         verdict, why = absent(sig, (2,))
-        moves = "cluster moves" if hits == 1 else "clusters move"
-        return verdict, f"{hits} Swimmer {moves} energy beyond the bar; largest |ΔR^2| {m:.3f}" + (
-            f"; {why}" if verdict == "inconclusive" else ""
-        )
+        said = f"{_count(hits, 'Swimmer cluster moves', 'Swimmer clusters move')} energy beyond the bar; the largest"
+        return verdict, f"{said} |ΔR^2| is {m:.3f}." + (f" {why}" if verdict == "inconclusive" else "")
 
     check(
         "Swimmer's second objective (energy) is insensitive to removing any cluster.",
@@ -125,14 +138,14 @@ def check(results: dict[tuple[str, str], pd.DataFrame], n_episodes: int, gap_lim
 
     def both_down(sig):
         hits = [
-            f"{p} {r.policy} (ΔR1={r.dR1:+.3f}, ΔR2={r.dR2:+.3f})"
-            for (_, p), df in sig.items()
+            f"{r.policy} of {_cell(e, p)} (ΔR^1 {r.dR1:+.3f}, ΔR^2 {r.dR2:+.3f})"
+            for (e, p), df in sig.items()
             for _, r in df.iterrows()
             if r.sig1 and r.sig2 and r.dR1 > 0 and r.dR2 > 0
         ]
         if hits:
-            return "reproduced", "clusters whose removal lowers both objectives beyond the bar: " + "; ".join(hits)
-        return "not reproduced", "no Ant cluster lowers both objectives beyond the bar"
+            return "reproduced", f"Removing {', '.join(hits)} lowers both objectives beyond the bar."
+        return "not reproduced", "No Ant cluster lowers both objectives beyond the bar."
 
     check(
         "Ant: there are clusters whose removal lowers both objectives (a sign of data quality, not trade-off).",

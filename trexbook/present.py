@@ -5,6 +5,8 @@ and :mod:`trex_core.statistics`; this module only presents them.
 
 from __future__ import annotations
 
+import re
+
 import pandas as pd
 
 from trex_core.attribution import objective_label, objectives
@@ -73,7 +75,7 @@ def bold_max(df: pd.DataFrame, cols=("dR", "RAS")):
                 styles[vals.idxmax()] = "font-weight: bold"
         return styles
 
-    return df.style.apply(per_pref, subset=list(cols)).format(precision=3, na_rep="").hide(axis="index")
+    return readable(df.style.apply(per_pref, subset=list(cols)).format(precision=3, na_rep="").hide(axis="index"))
 
 
 #: a wide table's cells: they do not wrap, in a smaller type (at the book's, 0.7rem, its columns pass 1400 px)
@@ -92,9 +94,43 @@ def side_by_side(parts: dict) -> str:
     return f'<div style="display: flex; flex-wrap: wrap; gap: 0.5rem 2rem; align-items: flex-start">{boxes}</div>'
 
 
-def compact(df: pd.DataFrame, precision: int = 3):
-    """A Styler of a wide table for the book: no index, cells that do not wrap, a smaller font."""
-    return df.style.format(precision=precision, na_rep="").hide(axis="index").set_table_styles(COMPACT)
+#: plain notation in a table: a one-letter symbol with a superscript (R^1, R^i) or a subscript (D_k, π_c, w_i)
+_SUP = re.compile(r"(?<![A-Za-z])([A-Za-zΔπ]|ΔR)\^(\d|[ijk])\b")
+_SUB = re.compile(r"(?<![A-Za-z])([A-Za-zπ])_(\d|[a-z])(?![A-Za-z0-9_])")
+#: a preference as the records key it ("0.25;0.75", the hopper's "0.333333;0.333333;0.333333")
+_PREFERENCE = re.compile(r"^[01](?:\.\d+)?(?:;[01](?:\.\d+)?)+$")
+
+
+def typeset(text):
+    """A table's label or cell as a reader reads it: R^1 and ΔR^i with their superscripts, D_k, π_c and w_i with
+    their subscripts (as HTML: Unicode has no subscript c, and the book's MathJax does not read tables), and a
+    preference keyed "0.25;0.75" written (0.25, 0.75). Anything else, numbers included, is returned as it is."""
+    if not isinstance(text, str):
+        return text
+    if _PREFERENCE.match(text):
+        from .profiles import omega
+
+        return omega(float(x) for x in text.split(";"))
+    return _SUB.sub(r"\1<sub>\2</sub>", _SUP.sub(r"\1<sup>\2</sup>", text))
+
+
+def readable(styler, precision: int = 3):
+    """A Styler with its column labels and its text cells typeset (:func:`typeset`); numbers keep their format (a
+    number in a column of text at ``precision``), missing values are blank."""
+
+    def cell(v):
+        return f"{v:.{precision}f}" if isinstance(v, float) else typeset(v)
+
+    text = [c for c in styler.data.columns if styler.data[c].map(lambda v: isinstance(v, str)).any()]
+    styler = styler.format_index(typeset, axis=1)
+    return styler.format(cell, subset=text, na_rep="") if text else styler
+
+
+def compact(df: pd.DataFrame, precision: int = 3, wide: bool = True):
+    """A Styler of a table for the book: no index, labels and text typeset (:func:`typeset`), cells that do not
+    wrap, in a smaller font where the table is ``wide``."""
+    styler = df.style.format(precision=precision, na_rep="").hide(axis="index")
+    return readable(styler, precision).set_table_styles(COMPACT if wide else NARROW)
 
 
 def bold_beyond_control(display: pd.DataFrame, table: pd.DataFrame, wide: bool = True):
@@ -109,7 +145,7 @@ def bold_beyond_control(display: pd.DataFrame, table: pd.DataFrame, wide: bool =
         return ["font-weight: bold" if table.loc[i, flag] is True else "" for i in col.index]
 
     styler = display.style.apply(col_style, subset=[c for c in ("dR", "RAS") if c in display]).hide(axis="index")
-    return styler.set_table_styles(COMPACT if wide else NARROW)
+    return readable(styler).set_table_styles(COMPACT if wide else NARROW)
 
 
 def describe_control(table: pd.DataFrame, names: tuple[str, ...] | None = None) -> str:
@@ -206,6 +242,17 @@ def cell_link(env: str, pref: str) -> str:
 
     w = paper.weights(pref)
     return f"{{doc}}`{cell_title(env, w)} <cells/{env}_{pref_tag(w)}>`"
+
+
+def cell_anchor(env: str, pref: str) -> str:
+    """An HTML link to a paper cell's page from a page in ``book/``, for a table's cell (where MyST roles are not
+    read): :func:`cell_link`'s page and title."""
+    from trex_core import paper
+
+    from .profiles import cell_title, pref_tag
+
+    w = paper.weights(pref)
+    return f'<a href="cells/{env}_{pref_tag(w)}.html">{cell_title(env, w)}</a>'
 
 
 def markdown_table(df: pd.DataFrame) -> str:
@@ -369,7 +416,7 @@ def validation_sentences(result: dict, ratio: float, cells: int) -> str:
         f"{moving['retrain']} moving and the warm start {moving['new']}, {moving['both']} of them the same way: "
         f"recall {share(result['recall'])}, precision {share(result['precision'])} (targets "
         f"{agreement.TARGETS['recall']:g} each), {result['opposite']} found the opposite way (target 0). The rank "
-        f"correlation of the cluster-mean ΔR^i is {result['spearman']:.2f} against a ceiling of "
+        f"correlation of the cluster-mean $\\Delta R^i$ is {result['spearman']:.2f} against a ceiling of "
         f"{result['spearman_ceiling']:.2f} between two halves of retraining's seeds (target "
         f"{agreement.CEILING_SHARE:.0%} of it); {share(result['within_noise'])} of the pairs agree within their "
         "seeds' noise (about 0.95 if both methods estimate the same effect)."

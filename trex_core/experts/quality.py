@@ -130,27 +130,27 @@ def preference_response(cards: dict[str, dict], z: float = 2.0, min_change: floa
 
 
 def describe_response(resp: pd.DataFrame) -> str:
-    """One sentence per expert from :func:`preference_response`."""
+    """One sentence per expert from :func:`preference_response` (Markdown: the symbols in ``$...$``)."""
     out = []
     for _, r in resp.iterrows():
         r1 = [v for k, v in r.items() if str(k).startswith("R1 at")]
         if r["responds to ω"]:
             out.append(
-                f"the {r.env} expert trades objective 2 for objective 1 as w_1 grows (R^1 {r1[0]:.0f} → {r1[-1]:.0f})"
+                f"the {r.env} expert trades objective 2 for objective 1 as $w_1$ grows "
+                f"($R^1$ {r1[0]:.0f} → {r1[-1]:.0f})"
             )
         elif r.get("front monotone in ω"):
             out.append(
                 f"the {r.env} expert's front moves the right way beyond noise (the bar's condition), but by less than "
-                f"{RESPONSE:.0%} of its returns (R^1 {r1[0]:.0f} → {r1[-1]:.0f}): it barely responds to ω"
+                f"{RESPONSE:.0%} of its returns ($R^1$ {r1[0]:.0f} → {r1[-1]:.0f}): it barely responds to ω"
             )
         else:
-            what = [
-                w for w, ok in (("R^1 does not rise", r["R1 rises"]), ("R^2 does not fall", r["R2 falls"])) if not ok
-            ]
+            checks = (("$R^1$ does not rise", r["R1 rises"]), ("$R^2$ does not fall", r["R2 falls"]))
+            what = [w for w, ok in checks if not ok]
             what[-1] += f" by {RESPONSE:.0%} beyond noise"
             why = " and ".join(what)
             how = "does not respond to ω" if len(what) == 2 else "responds to ω on one objective only"
-            out.append(f"the {r.env} expert {how} ({why}; R^1 {r1[0]:.0f} → {r1[-1]:.0f})")
+            out.append(f"the {r.env} expert {how} ({why}; $R^1$ {r1[0]:.0f} → {r1[-1]:.0f})")
     return "Across ω = (0.25, 0.75), (0.5, 0.5), (0.75, 0.25): " + "; ".join(out) + "."
 
 
