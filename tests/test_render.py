@@ -12,6 +12,17 @@ def test_segment_frames_replays_the_episode(random_episodes):
     assert gif[:6] == b"GIF89a"
 
 
+def test_replaying_many_at_once_gives_the_frames_of_each_replay(random_episodes):
+    """One renderer for every strip, each episode replayed once: the same pixels as one replay per strip, in the
+    requests' order (two strips of one episode, one of another, given out of order)."""
+    requests = [(3, 4, [0, 2]), (1, 0, [1]), (3, 1, [0, 5, 5])]
+    many = render.replay_many(random_episodes, requests, size=(32, 48))
+    one = [render.replay(random_episodes, e, s, max(o) + 1, size=(32, 48), offsets=o) for e, s, o in requests]
+    assert [f.shape for f in many] == [(2, 32, 48, 3), (1, 32, 48, 3), (2, 32, 48, 3)]
+    for a, b in zip(many, one, strict=True):
+        np.testing.assert_array_equal(a, b)
+
+
 def test_replay_detects_a_foreign_episode(random_episodes):
     import dataclasses
 

@@ -116,20 +116,35 @@ def replay(
     """Frames of steps [start, start + length) of one episode of D_k, every ``every``-th (or only those at
     ``offsets`` from ``start``): RGB (n, H, W, 3), or with ``segmentation`` the body id of every pixel (n, H, W).
     Raises a RuntimeError if the replay leaves the recorded episode."""
-    wanted = set(range(0, length, every) if offsets is None else (int(o) for o in offsets))
+    steps = range(0, length, every) if offsets is None else offsets
+    return replay_many(episodes, [(episode, start, steps)], size, segmentation)[0]
+
+
+def replay_many(episodes: Episodes, requests, size=(240, 320), segmentation: bool = False) -> list[np.ndarray]:
+    """:func:`replay` of several sub-trajectories at once, ``requests`` a list of (episode, start, offsets from
+    start): one renderer for all of them, and each episode replayed once, to the last step any of its requests
+    needs (a renderer takes about a second to open, and a page draws dozens of strips from a few episodes). The
+    frames, in the requests' order, are those :func:`replay` gives one by one."""
+    wanted: dict[int, dict[int, list[tuple[int, int]]]] = {}  # episode -> step -> [(request, position)]
+    for r, (episode, start, offsets) in enumerate(requests):
+        for j, o in enumerate(sorted({int(o) for o in offsets})):
+            wanted.setdefault(int(episode), {}).setdefault(int(start) + o, []).append((r, j))
+    out = [[] for _ in requests]
     cam = Camera(episodes.env_id, size)
-    obs, _ = cam.env.reset(seed=int(episodes.seeds[episode]))
-    frames = []
     try:
-        for t in range(start + length):
-            if t - start in wanted:
-                frames.append(cam.render(segmentation))
-            if not np.allclose(obs, episodes.obs[episode, t], atol=1e-4):
-                raise RuntimeError(f"replay of episode {episode} diverged from the recorded observations at step {t}")
-            obs, *_ = cam.env.step(episodes.actions[episode, t])
+        for episode, at in sorted(wanted.items()):
+            obs, _ = cam.env.reset(seed=int(episodes.seeds[episode]))
+            for t in range(max(at) + 1):
+                for r, _ in at.get(t, ()):
+                    out[r].append(cam.render(segmentation))
+                if not np.allclose(obs, episodes.obs[episode, t], atol=1e-4):
+                    raise RuntimeError(
+                        f"replay of episode {episode} diverged from the recorded observations at step {t}"
+                    )
+                obs, *_ = cam.env.step(episodes.actions[episode, t])
     finally:
         cam.close()
-    return np.stack(frames)
+    return [np.stack(frames) for frames in out]
 
 
 def segment_frames(

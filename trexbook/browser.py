@@ -45,12 +45,15 @@ def jpeg_uri(image: np.ndarray, quality: int = 80) -> str:
     return "data:image/jpeg;base64," + base64.b64encode(buf.getvalue()).decode()
 
 
-def frames_uri(episodes, episode: int, start: int, length: int, frames: int = 3, size=(120, 160)) -> str:
-    """``frames`` labelled frames of steps [start, start + length) of one episode, first to last, as one strip."""
+def offsets(length: int, frames: int = 3) -> np.ndarray:
+    """The steps, from a sub-trajectory's start, of its ``frames`` frames: first to last, evenly spaced."""
+    return np.unique(np.linspace(0, length - 1, frames).round().astype(int))
+
+
+def strip_uri(shot: np.ndarray, start: int, pick: np.ndarray) -> str:
+    """A sub-trajectory's frames (:func:`offsets` ``pick`` from ``start``), labelled, as one JPEG strip."""
     from trex_core import render
 
-    pick = np.unique(np.linspace(0, length - 1, frames).round().astype(int))
-    shot = render.segment_frames(episodes, episode, start, length, size=size, offsets=pick)
     return jpeg_uri(render.strip(render.label(shot, start + pick)))
 
 
@@ -76,9 +79,11 @@ def browser(cell, per_cluster: int = PER_CLUSTER, frames: int = 3, size=(120, 16
     seg, length = cell.segments, cell.segments.obs.shape[1]
     described = motion.member_descriptors(cell.episodes, seg, body)
     shown = cell.shown if hasattr(cell, "shown") else spread(cell.embeddings.vectors, cell.clusters, per_cluster)
-    images = {
-        int(i): frames_uri(cell.episodes, int(seg.episode[i]), int(seg.start[i]), length, frames, size) for i in shown
-    }
+    from trex_core import render
+
+    pick, shown = offsets(length, frames), [int(i) for i in shown]
+    shots = render.replay_many(cell.episodes, [(seg.episode[i], seg.start[i], pick) for i in shown], size)
+    images = {i: strip_uri(shot, int(seg.start[i]), pick) for i, shot in zip(shown, shots, strict=True)}
     return html(cell.clusters.pca, cell.clusters.labels, described, length, images)
 
 
