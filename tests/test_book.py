@@ -131,14 +131,15 @@ def test_pages_and_images_load(html):
     assert res["book/cells/halfcheetah_0.5-0.5.html"]["title"].startswith("HalfCheetah, ω = (0.5, 0.5)")
 
 
-def test_the_pages_rewritten_for_readers_hold_no_machinery_in_their_prose(html):
-    """Page 1 and the glossary (rewritten to answer first, issue "The answer first") name no module, file, profile
-    or record label in their reading text, write preferences as a reader does and typeset their symbols
-    (:mod:`trexbook.prose`); the other pages' count is in the issue's note until they are rewritten too."""
+def test_no_page_holds_machinery_in_its_prose(html):
+    """Every page (the reproduce and provenance pages, about the machinery, aside) names no module, file, profile or
+    record label in its reading text, writes preferences as a reader does and typesets its symbols, tables
+    included (:mod:`trexbook.prose`)."""
     from trexbook import prose
 
-    found = prose.check(html, ["book/intro.html", "book/glossary.html"])
-    assert found == {"book/intro.html": [], "book/glossary.html": []}, found
+    found = prose.check(html)
+    assert len(found) >= 20 and "book/cells/halfcheetah_0.5-0.5.html" in found, sorted(found)
+    assert not any(found.values()), {page: probs[:3] for page, probs in found.items() if probs}
 
 
 def test_the_table_of_contents_names_each_cell_as_its_page_does():
