@@ -100,3 +100,21 @@ def test_a_memoised_block_is_computed_again_when_what_it_reads_changes(tmp_path,
     assert generated.memo("b", compute, [data]) == "block of 2" and len(calls) == 3  # what it reads changed
     kept = (tmp_path / "memo" / "b.json").read_text()
     assert "block of 1" in kept  # a check writes nothing
+
+
+def test_the_cost_of_a_rebuild_adds_the_records_it_reads(monkeypatch):
+    """The reproduce page's cost: each record the book reads counted once (a cell's first sample is also the
+    validation's retrained cell), its stages' wall time summed, the ones not recorded yet counted apart."""
+    from trexbook import batch, profiles, records
+
+    a, b = (profiles.cell_config("ant", (0.5, 0.5), "full", s) for s in (0, 1))
+    monkeypatch.setattr(
+        batch, "jobs", lambda: [("pla.ipynb", "cells/ant.ipynb", {"env": "ant", "preference": [0.5, 0.5]})]
+    )
+    monkeypatch.setattr(batch, "record_jobs", lambda profile, templates, only=None: [a, b])
+    monkeypatch.setattr(records, "current", lambda cfg, profile: cfg.seed == 0)
+    meta = {"timings": {"sampling": 600.0, "policies": 6600.0}, "training_seconds": {"retrain": 10800.0}}
+    monkeypatch.setattr(generated.artifacts, "load_json", lambda path: meta | {"machine": {"cpu": "X", "cores": 2}})
+    text = generated.cost_block()
+    assert text.startswith("The 1 attribution the book reads took **2.0 hours** of wall time to compute (3.0 core")
+    assert "on X, 2 cores); 1 more is not recorded" in text

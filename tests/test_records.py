@@ -2,6 +2,7 @@
 
 import dataclasses
 import re
+import shutil
 
 import numpy as np
 import pandas as pd
@@ -12,13 +13,27 @@ from trex_core import attribution, cache, findings, pipeline
 from trexbook import claims, records
 
 
+@pytest.fixture(scope="module")
+def computed(tmp_path_factory, tiny_expert):
+    """One cell computed and recorded for the whole module (the longest part of these tests): (the cell, its
+    records folder, the record's path in it)."""
+    root = tmp_path_factory.mktemp("recorded")
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setattr(records, "RECORDS", root / "records")
+        mp.delenv("TREX_SCRATCH", raising=False)
+        res = pipeline.run_cell(_cfg(root, tiny_expert, **RIGOUR), progress=False)
+        folder = records.save(res, "smoke")
+    return res, root / "records", folder.relative_to(root / "records")
+
+
 @pytest.fixture()
-def recorded(tmp_path, tiny_expert, monkeypatch):
+def recorded(computed, tmp_path, monkeypatch):
+    """The module's cell and a copy of its records, the test's own (a test may damage it)."""
+    res, base, rel = computed
+    shutil.copytree(base, tmp_path / "records")
     monkeypatch.setattr(records, "RECORDS", tmp_path / "records")
     monkeypatch.delenv("TREX_SCRATCH", raising=False)
-    cfg = _cfg(tmp_path, tiny_expert, **RIGOUR)
-    res = pipeline.run_cell(cfg, progress=False)
-    return res, records.save(res, "smoke")
+    return res, tmp_path / "records" / rel
 
 
 @pytest.mark.slow
@@ -90,8 +105,6 @@ def test_the_hopper_experts_repeats_are_of_the_shipped_expert(monkeypatch):
 @pytest.mark.slow
 def test_the_key_names_the_expert_by_its_file_not_its_path(recorded, tmp_path):
     """A candidate expert given by its path and the same bytes elsewhere (shipped) key alike; other bytes do not."""
-    import shutil
-
     res, _ = recorded
     copy = tmp_path / "elsewhere" / "expert.pt"
     copy.parent.mkdir()

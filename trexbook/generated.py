@@ -6,7 +6,7 @@ writes into every executed notebook (``metadata.trex``: key, profile, wall
 time, the machine and the package versions it ran with). The README holds
 blocks between ``<!-- BEGIN generated:NAME -->`` and ``<!-- END generated:NAME -->``;
 ``python -m trexbook.generated`` rewrites them (and those of ``book/method.md``: the bodies and the power of
-the control rule) and
+the control rule; of ``book/reproduce.md``: what a rebuild costs) and
 ``book/provenance.md``,
 ``--check`` fails when either differs from what it would write (the tests run
 the check).
@@ -31,6 +31,7 @@ ROOT = Path(__file__).resolve().parents[1]
 README = ROOT / "README.md"
 PROVENANCE = ROOT / "book" / "provenance.md"
 METHOD = ROOT / "book" / "method.md"
+REPRODUCE = ROOT / "book" / "reproduce.md"
 EXPERTS = ROOT / "trex_core" / "experts"
 #: the blocks that take minutes to compute, kept with a digest of what they read and of the code
 #: (:func:`memo`): ``records/generated/<name>.json``
@@ -275,6 +276,50 @@ def recorded_attributions() -> str:
     return _md(pd.DataFrame(rows)) if rows else "None yet."
 
 
+def _count(n: int, noun: str) -> str:
+    return f"{n} {noun}{'' if n == 1 else 's'}"
+
+
+def cost_block() -> str:
+    """What rebuilding the full book costs, from what it recorded: the wall time of every attribution it reads (its
+    cells, their other samples of D_k, the validation's warm starts; :func:`trexbook.batch.record_jobs`) on the
+    machines that computed them, and the papermill time of the pages that read them."""
+    from . import batch, records
+    from .profiles import cell_config
+
+    jobs = batch.jobs()
+    cfgs = [cell_config(p["env"], tuple(p["preference"]), "full") for t, _, p in jobs if t == "pla.ipynb"]
+    cfgs += batch.record_jobs("full", [t for t, _, _ in jobs])
+    seen, hours, core_hours, machines, missing = set(), 0.0, 0.0, set(), 0
+    for cfg in cfgs:
+        where = records.folder(cfg, "full")
+        if where in seen:
+            continue
+        seen.add(where)
+        if not records.current(cfg, "full"):
+            missing += 1
+            continue
+        meta = artifacts.load_json(where / "record.json")
+        hours += sum(meta["timings"].values()) / 3600
+        core_hours += meta["training_seconds"][cfg.proxy_method] / 3600
+        machines.add(f"{meta['machine']['cpu']}, {meta['machine']['cores']} cores")
+    nb = notebooks()
+    chapters = nb[~nb.notebook.str.startswith("cells/")]
+    text = (
+        f"The {_count(len(seen) - missing, 'attribution')} the book reads took **{hours:.1f} hours** of wall time "
+        "to compute "
+        f"({core_hours:.1f} core-hours of proxy training; on {', '.join(sorted(machines)) or 'no machine yet'})"
+    )
+    if missing:
+        text += (
+            f"; {missing} more {'is' if missing == 1 else 'are'} not recorded with the committed code and settings yet"
+        )
+    return text + (
+        f". From the committed records alone, without computing anything, the {len(chapters)} chapters re-execute "
+        f"in {chapters['wall (s)'].sum() / 60:.0f} minutes (their last executions' papermill time).\n"
+    )
+
+
 def bodies_block() -> str:
     """The paper's bodies as built (gears and reset noise read back from the environments) beside gymnasium's."""
 
@@ -332,6 +377,7 @@ def render_readme(text: str, write: bool = False) -> str:
         "experts": experts_block,
         "book": book_block,
         "bodies": bodies_block,
+        "cost": cost_block,
         "claims": claims_block,
         "power": lambda: power_block(write),
     }
@@ -350,12 +396,15 @@ def main(argv=None) -> int:
 
     p = argparse.ArgumentParser(prog="python -m trexbook.generated", description=__doc__.splitlines()[0])
     p.add_argument(
-        "--check", action="store_true", help="only check that README.md and book/provenance.md are up to date"
+        "--check",
+        action="store_true",
+        help="only check that README.md and the book's generated pages and blocks are up to date",
     )
     a = p.parse_args(argv)
     targets = {
         README: render_readme(README.read_text(), write=not a.check),
         METHOD: render_readme(METHOD.read_text(), write=not a.check),
+        REPRODUCE: render_readme(REPRODUCE.read_text()),
         PROVENANCE: provenance_page(),
     }
     stale = [
