@@ -1,6 +1,7 @@
 """The paper's claims, judged on synthetic tables: reproduced, not, inconclusive; the control decides."""
 
 import numpy as np
+import pandas as pd
 import pytest
 
 from trex_core import attribution
@@ -152,3 +153,17 @@ def test_each_reason_is_a_sentence_that_names_cells_as_a_reader_does():
         assert ";" not in c.why.replace("; ", ""), c.why  # 0.75;0.25 is a key, not prose
     missing = claims.check({}, n_episodes=10)[0]
     assert missing.why == "Not run: MO-HalfCheetah (0.5, 0.5)."
+
+
+def test_changes_sets_two_sets_of_verdicts_side_by_side_in_the_claims_order():
+    before = pd.DataFrame(
+        {"claim": ["b", "a"], "verdict": ["reproduced", "inconclusive"], "samples": ["3 of 3", "0 of 3"]}
+    )
+    after = pd.DataFrame(
+        {"claim": ["a", "b"], "verdict": ["inconclusive", "not reproduced"], "samples": ["0 of 3"] * 2}
+    )
+    t = claims.changes(before, after, ("first", "now"))
+    assert list(t.claim) == ["b", "a"] and list(t.changed) == [True, False]
+    assert (
+        list(t["verdict (first)"]) == ["reproduced", "inconclusive"] and t.loc[0, "verdict (now)"] == "not reproduced"
+    )

@@ -194,3 +194,14 @@ def test_a_policys_cell_is_judged_beside_the_experts_and_moves_none_of_their_ver
     )
     assert set(records.evidences("full", method, policies=True)) == {str(own.relative_to(tmp_path / "full"))}
     records.judged.cache_clear()
+
+
+def test_a_designs_records_read_without_its_settings_are_what_load_reads():
+    """records.tables reads every record of a label without the cell's settings (the first experts' records
+    after the profile has moved on): a committed record of the round reads as records.load reads it."""
+    from trex_core import paper
+    from trexbook import round as round_
+
+    cfg = next(c for c in round_.configs(["ant"]) if records.current(c, "full"))
+    read = records.tables("full", records.label(cfg))[cfg.seed][(cfg.env, paper.tag(cfg.preference))]
+    pd.testing.assert_frame_equal(read, records.load(cfg, "full").table)

@@ -194,3 +194,13 @@ def over_samples(verdicts: list[str]) -> tuple[str, str]:
     if x and "not reproduced" in verdicts:
         return "unstable", f"{x} of {n}"
     return "inconclusive", f"{x} of {n}"
+
+
+def changes(before: pd.DataFrame, after: pd.DataFrame, labels: tuple[str, str] = ("before", "after")) -> pd.DataFrame:
+    """Two :func:`per_sample` tables of the same claims (two sets of records: the first experts' and the round's)
+    side by side: per claim, each one's verdict and samples under ``labels``, and whether the verdict changed."""
+    a, b = (t.set_index("claim")[["verdict", "samples"]] for t in (before, after))
+    out = a.join(b, lsuffix=f" ({labels[0]})", rsuffix=f" ({labels[1]})", how="outer")
+    out = out.reindex([*a.index, *b.index.difference(a.index, sort=False)]).reset_index()  # the claims' order
+    out["changed"] = out[f"verdict ({labels[0]})"] != out[f"verdict ({labels[1]})"]
+    return out

@@ -75,6 +75,10 @@ BOOK: dict[str, Profile] = {
     ),
     "smoke": Profile("smoke", presets.CELL["tiny"], 1, (2, ((0.5, 0.5),)), {}),
 }
+#: the records' label of the book's first round (its first experts: HalfCheetah's and Swimmer's before they were
+#: rebuilt to trade off like the paper's), kept readable beside the book's own (the claims chapter compares them)
+FIRST_ROUND = "retrain-N3-R3"
+
 #: each profile's part, by name (what the notebooks and the batch's keys read)
 PROFILES = {n: p.settings for n, p in BOOK.items()}
 STABILITY = {n: p.stability for n, p in BOOK.items()}

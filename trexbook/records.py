@@ -222,6 +222,21 @@ def judged(profile: str, method: str) -> dict[str, pd.DataFrame]:
     return {rec: g for rec, g in pd.concat(out).groupby("record")} if out else {}
 
 
+def tables(profile: str, method: str) -> dict[int, dict[tuple[str, str], pd.DataFrame]]:
+    """{sampling seed: {(env, "w1;w2"): table}} of every expert cell of the paper recorded under ``method`` (a
+    :func:`label`), judged on read as :func:`load` judges: a design's records read without its settings, so that
+    the first round's stay readable (the first experts' verdicts) after the profile has moved on."""
+    from trex_core import paper
+
+    verdicts, out = judged(profile, method), {}
+    for rec, ev in evidences(profile, method).items():
+        env, pref, seed, _ = rec.split("/")
+        if env in paper.ENVS:
+            cell = (env, paper.tag([float(x) for x in pref.split("-")]))
+            out.setdefault(int(seed.removeprefix("seed")), {})[cell] = findings.table(ev, verdicts[rec])
+    return dict(sorted(out.items()))
+
+
 def recorded_table(profile: str, record: str) -> pd.DataFrame:
     """The table the cell ``record`` (a path under ``records/<profile>``) wrote when it was computed: its
     verdicts are the cells' own rule's of that time (:mod:`trex_core.statistics`, each pair against its own
