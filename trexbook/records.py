@@ -308,9 +308,13 @@ def main(argv=None) -> int:
     """``python -m trexbook.records --env E --preference w1 w2 --seed s --profile P``: one book cell's record (what
     the batch runs for the samples of D_k that have no page)."""
     import argparse
+    import warnings
+
+    from trex_core.cli import one_line_warning
 
     from .profiles import cell_config, proxy_workers
 
+    warnings.formatwarning = one_line_warning  # a long job's log: one plain line per warning
     p = argparse.ArgumentParser(prog="python -m trexbook.records", description=main.__doc__.splitlines()[0])
     p.add_argument("--env", required=True)
     p.add_argument("--preference", type=float, nargs="+", required=True)

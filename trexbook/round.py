@@ -58,6 +58,11 @@ def configs(envs_: list[str] | None = None) -> list:
 
 
 def main(argv=None) -> int:
+    import warnings
+
+    from trex_core.cli import one_line_warning
+
+    warnings.formatwarning = one_line_warning  # a long job's log: one plain line per warning
     p = argparse.ArgumentParser(prog="python -m trexbook.round", description=__doc__.splitlines()[0])
     p.add_argument("--env", nargs="+", help="only these environments (default: all)")
     p.add_argument("--workers", type=int, default=2, help="proxies trained at once")
