@@ -95,7 +95,7 @@ def test_claims_per_sample_of_d_k():
     }
     t = claims.per_sample({0: seed0, 1: seed0, 2: other}, n_episodes=10)
     first = t.iloc[0]
-    assert first["claim"].startswith("HalfCheetah at (0.5,0.5)")
+    assert first["claim"].startswith("HalfCheetah at (0.5, 0.5)")
     assert (first["seed 0"], first["seed 1"], first["seed 2"]) == ("reproduced", "reproduced", "not reproduced")
     assert (first["verdict"], first["samples"]) == ("unstable", "2 of 3")
     ant = t[t["claim"].str.startswith("Ant")].iloc[0]  # the Ant cell is the same in every sample

@@ -65,7 +65,7 @@ def test_the_claims_block_is_generated_from_the_records(tmp_path, monkeypatch):
     monkeypatch.setattr(records, "current", lambda cfg, profile: True)
     monkeypatch.setattr(profiles, "load_cells", lambda profile, seed=0: cells)
     text = generated.claims_block()
-    assert text.count("| ") > 4 and "HalfCheetah at (0.5,0.5)" in text and f"{n} of {n}" in text
+    assert text.count("| ") > 4 and "HalfCheetah at (0.5, 0.5)" in text and f"{n} of {n}" in text
     assert f"differs for 0 of {len(paper.PREFERENCES) + 1} claims" in text
 
 

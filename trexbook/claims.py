@@ -85,7 +85,7 @@ def check(results: dict[tuple[str, str], pd.DataFrame], n_episodes: int, gap_lim
         )
 
     check(
-        "HalfCheetah at (0.5,0.5): some clusters cause contrary deviations (one objective up, the other down).",
+        "HalfCheetah at (0.5, 0.5): some clusters cause contrary deviations (one objective up, the other down).",
         [("halfcheetah", "0.5;0.5")],
         contrary,
     )
@@ -118,7 +118,7 @@ def check(results: dict[tuple[str, str], pd.DataFrame], n_episodes: int, gap_lim
         return absent(sig, (1, 2))
 
     check(
-        "At (0.75,0.25) no cluster deviates significantly in HalfCheetah and Swimmer.",
+        "At (0.75, 0.25) no cluster deviates significantly in HalfCheetah and Swimmer.",
         [("halfcheetah", "0.75;0.25"), ("swimmer", "0.75;0.25")],
         flat,
     )
