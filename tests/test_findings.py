@@ -250,3 +250,29 @@ def test_a_cell_without_any_usable_variance_shares_the_others_level():
     priors = findings.fit_prior(s2, [2, 2, 2, 2, 0], [0.1] * 5, ["a", "a", "a", "a", "b"])
     assert set(priors) == {"a", "b"} and priors["a"] == priors["b"]
     assert findings.fit_prior([np.nan] * 3, [0] * 3, [0.1] * 3, ["a", "b", "b"])["b"].d0 == 0
+
+
+def test_the_report_episodes_share_of_a_seed_means_variance():
+    """episode_share on returns built to have a known answer: every seed plays the same episode pattern shifted
+    by its seed's offset, so the episodes' variance within a seed is the pattern's and the seed means' variance is
+    the offsets'; the controls (one seed each) and a record without episodes give nothing."""
+    from trex_core import evidence
+
+    pattern = np.array([-2.0, 0.0, 2.0, 4.0])  # E = 4 episodes, variance 20/3
+    offsets = {"original": [0.0, 1.0, 2.0], "c0": [0.0, 3.0, 6.0]}  # seed means' variance 1 and 9
+    names, per = [], []
+    for group, off in offsets.items():
+        for s, o in enumerate(off):
+            names.append(f"{group}.s{s}")
+            per.append(np.stack([pattern + o, 2 * pattern + o], axis=1))  # objective 2: four times the variance
+    names.append("c0.control0")
+    per.append(np.zeros((4, 2)))
+    per = np.array(per)
+    ev = evidence.Evidence([0.5, 0.5], 100, {"c0": 10}, names, per.mean(1), np.ones(2), np.ones(2), 4, per, per[0])
+    got = evidence.episode_share(ev).set_index(["group", "objective"]).share
+    within = pattern.var(ddof=1) / 4
+    assert got[("original", 1)] == pytest.approx(within / 1.0) and got[("c0", 1)] == pytest.approx(within / 9.0)
+    assert got[("original", 2)] == pytest.approx(4 * within / 1.0) and len(got) == 4  # no control group
+    assert evidence.episode_share(
+        evidence.Evidence([0.5, 0.5], 100, {"c0": 10}, names, per.mean(1), np.ones(2), np.ones(2), 4)
+    ).empty

@@ -99,6 +99,29 @@ class Evidence:
         return pd.DataFrame(rows)
 
 
+def episode_share(ev: Evidence) -> pd.DataFrame:
+    """How much of a seed mean's variance its report episodes are: for each group of proxies trained alike (π_k's
+    seeds, each π_c's seeds; the controls have one seed each) and each objective, s_e^2 / E over s_m^2, where
+    s_e^2 is the episodes' variance within a seed (pooled over the group's seeds), E the episodes per seed and
+    s_m^2 the variance of the group's seed means (which holds the episodes' part and the training seed's).
+    One row per group and objective: group, objective, episodes, share. Empty for a record without per-episode
+    returns (converted ones) or with fewer than 3 seeds a group."""
+    if ev.per_episode is None:
+        return pd.DataFrame(columns=["group", "objective", "episodes", "share"])
+    p, rows = ev.proxies, []
+    for group, g in p[p.kind != "control"].groupby("policy", sort=False):
+        if len(g) < 3:
+            continue
+        per = ev.per_episode[g.index.to_numpy()]  # (seeds, E, objectives)
+        within, between = per.var(1, ddof=1).mean(0) / per.shape[1], per.mean(1).var(0, ddof=1)
+        for i in range(ev.n_obj):
+            if between[i] > 0:
+                rows.append(
+                    {"group": group, "objective": i + 1, "episodes": per.shape[1], "share": within[i] / between[i]}
+                )
+    return pd.DataFrame(rows, columns=["group", "objective", "episodes", "share"])
+
+
 def from_returns(preference, n_segments: int, labels: np.ndarray, returns: dict, notes=None, actions=None) -> Evidence:
     """The evidence of a computed cell: ``returns`` {item name: :class:`trex_core.evaluation.Returns`} (``expert``
     and every proxy), ``labels`` the clusters of D_k's sub-trajectories, ``actions`` {c: ΔA dict}."""

@@ -320,6 +320,39 @@ def cost_block() -> str:
     )
 
 
+def episodes_block() -> str:
+    """The report episodes' share of a seed mean's variance (:func:`trex_core.evidence.episode_share`), per
+    environment and objective: the median over the groups of proxies of every full-profile record that kept its
+    report episodes, with how many groups and records."""
+    from trex_core import evidence
+
+    from . import records
+
+    rows = []
+    for path in sorted(records.root("full").glob("*/*/seed*/*/evidence.json")):
+        shares = evidence.episode_share(evidence.load(path))
+        if len(shares):
+            env = path.parts[-5]
+            rows.append(shares.assign(env=env, record=str(path.parent)))
+    if not rows:
+        return "No record keeps its report episodes yet.\n"
+    t = pd.concat(rows)
+    out = []
+    for (env, episodes), g in t.groupby(["env", "episodes"], sort=True):
+        names = envs.objective_names(env)
+        median = g.groupby("objective").share.median()
+        out.append(
+            {
+                "environment": envs.display_name(env),
+                "report episodes": episodes,
+                "records": g.record.nunique(),
+                "groups": len(g.groupby(["record", "group"])),
+                **{f"share, {names[i - 1]}": f"{median[i]:.2f}" for i in median.index},
+            }
+        )
+    return _md(pd.DataFrame(out).fillna(""), disable_numparse=True) + "\n"
+
+
 def bodies_block() -> str:
     """The paper's bodies as built (gears and reset noise read back from the environments) beside gymnasium's."""
 
@@ -378,6 +411,7 @@ def render_readme(text: str, write: bool = False) -> str:
         "book": book_block,
         "bodies": bodies_block,
         "cost": cost_block,
+        "episodes": episodes_block,
         "claims": claims_block,
         "power": lambda: power_block(write),
     }

@@ -82,7 +82,11 @@ def main(argv=None) -> int:
         t0 = time.time()
         print(f"[round] {i}/{len(todo)} {where}: computing", flush=True)
         records.compute(cfg, PROFILE, a.workers)
-        print(f"[round] {i}/{len(todo)} {where}: recorded in {time.time() - t0:.0f} s", flush=True)
+        print(
+            f"[round] {i}/{len(todo)} {where}: recorded in {time.time() - t0:.0f} s (commit it, then run "
+            "`python -m trexbook.generated`: the method page's report-episode block reads every record)",
+            flush=True,
+        )
     return 0
 
 
