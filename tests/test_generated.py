@@ -2,7 +2,7 @@
 
 import pytest
 
-from trexbook import generated
+from trexbook import blocks, generated
 
 
 @pytest.mark.slow
@@ -114,7 +114,7 @@ def test_the_cost_of_a_rebuild_adds_the_records_it_reads(monkeypatch):
     monkeypatch.setattr(batch, "record_jobs", lambda profile, templates, only=None: [a, b])
     monkeypatch.setattr(records, "current", lambda cfg, profile: cfg.seed == 0)
     meta = {"timings": {"sampling": 600.0, "policies": 6600.0}, "training_seconds": {"retrain": 10800.0}}
-    monkeypatch.setattr(generated.artifacts, "load_json", lambda path: meta | {"machine": {"cpu": "X", "cores": 2}})
-    text = generated.cost_block()
+    monkeypatch.setattr(blocks.artifacts, "load_json", lambda path: meta | {"machine": {"cpu": "X", "cores": 2}})
+    text = blocks.cost_block()
     assert text.startswith("The 1 attribution the book reads took **2.0 hours** of wall time to compute (3.0 core")
     assert "on X, 2 cores); 1 more is not recorded" in text

@@ -1,13 +1,11 @@
 """How the book shows a table: bold where it should be, sentences computed from the table."""
 
-import re
-
 import numpy as np
 import pandas as pd
 import pytest
 
 from trex_core import attribution
-from trexbook import present
+from trexbook import present, styles
 
 
 def _table(pref, rows, std=1.0):
@@ -16,14 +14,6 @@ def _table(pref, rows, std=1.0):
     comp = {int(k[1:]): np.array(v, float) for k, v in rows.items() if k.startswith("c")}
     stds = {k: np.array([std, std]) for k in rows}
     return attribution.table(w, np.array(rows["expert"], float), np.array(rows["original"], float), comp, None, stds)
-
-
-def test_bold_max_marks_the_largest_per_preference():
-    t = pd.concat([_table("0.5;0.5", {"expert": (1, 1), "original": (10, 10), "c0": (5, 10), "c1": (9, 10)})])
-    html = present.bold_max(t).to_html()
-    # c0 (row 2) has the largest dR and RAS: both of its cells, and nothing else, are bold
-    assert re.search(r"#T_\w+_row2_col\d+, #T_\w+_row2_col\d+ \{\s*font-weight: bold", html)
-    assert html.count("font-weight: bold") == 1
 
 
 def test_beyond_noise_names_the_moved_objectives():
@@ -73,14 +63,13 @@ def test_interval_table_and_control_sentences():
         present.describe_control(t)
         == "Against random removals of the same size, 0 of the 1 clusters move an objective."
     )
-    styled = present.bold_beyond_control(shown, t).to_html()
+    styled = styles.bold_beyond_control(shown, t).to_html()
     assert "font-weight: bold" in styled and "font-size: 0.8em" in styled  # the full table: smaller type
-    verdicts = present.bold_beyond_control(attribution.verdict_table(t), t, wide=False).to_html()
+    verdicts = styles.bold_beyond_control(attribution.verdict_table(t), t, wide=False).to_html()
     assert "font-size" not in verdicts and "nowrap" in verdicts  # the verdict table keeps the book's type
 
 
 def test_resample_sentence_counts_k_and_ari():
-    import pandas as pd
 
     rows = pd.DataFrame(
         {
@@ -97,7 +86,6 @@ def test_resample_sentence_counts_k_and_ari():
 
 
 def test_attribution_sentence_names_what_changes():
-    import pandas as pd
 
     verdicts = pd.DataFrame(
         {
@@ -168,7 +156,6 @@ def test_the_dataset_sentence_says_why_episodes_end(random_episodes):
 
 
 def test_the_state_sentence_names_the_clusters_beyond_control():
-    import pandas as pd
 
     t = pd.DataFrame(
         {
@@ -189,7 +176,6 @@ def test_the_state_sentence_names_the_clusters_beyond_control():
 
 
 def test_the_cluster_sentence_reads_the_descriptors():
-    import pandas as pd
 
     row = pd.Series(
         {
@@ -247,32 +233,3 @@ def test_describe_names_the_pairs_that_move_like_random_removals():
     table.loc[table.policy == "c0", "dR1 verdict"] = "like random removal"
     text = present.describe(table)
     assert "0 move, " in text and ", 1 moves as random removals of its size do, and " in text
-
-
-@pytest.mark.parametrize(
-    ("plain", "shown"),
-    [
-        ("R^1", "R<sup>1</sup>"),
-        ("ΔR^i (speed)", "ΔR<sup>i</sup> (speed)"),
-        ("D_k mean gap %", "D<sub>k</sub> mean gap %"),
-        ("π_k w·R", "π<sub>k</sub> w·R"),
-        ("rank correlation of w_i and R^i", "rank correlation of w<sub>i</sub> and R<sup>i</sup>"),
-        ("0.25;0.75", "(0.25, 0.75)"),
-        ("0.333333;0.333333;0.333333", "(1/3, 1/3, 1/3)"),
-        # what is not notation stays as it is: a file's name, a column of our tables, a number
-        ("halfcheetah_0.5-0.5", "halfcheetah_0.5-0.5"),
-        ("dR1 printed", "dR1 printed"),
-        ("behaviour_steps", "behaviour_steps"),
-        (0.25, 0.25),
-    ],
-)
-def test_typeset_writes_notation_as_a_reader_reads_it(plain, shown):
-    assert present.typeset(plain) == shown
-
-
-def test_a_compact_table_typesets_its_labels_and_text_but_not_its_numbers():
-    df = pd.DataFrame({"preference": ["0.5;0.5", None], "π_k w·R": [1.23456, 2.0], "note": ["R^2 falls", 0.5]})
-    html = present.compact(df, 1).to_html()
-    assert "π<sub>k</sub> w·R" in html and "(0.5, 0.5)" in html and "R<sup>2</sup> falls" in html
-    assert ">1.2<" in html and ">0.5<" in html and "1.23456" not in html and "nan" not in html.lower()
-    assert "0.5;0.5" not in html and "π_k" not in html

@@ -22,10 +22,11 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from trex_core import artifacts, envs, paper
+from trex_core import artifacts, paper
 from trex_core.experts import quality
 
 from . import power
+from .blocks import bodies_block, cost_block, episodes_block, markdown
 
 ROOT = Path(__file__).resolve().parents[1]
 README = ROOT / "README.md"
@@ -47,10 +48,6 @@ def _cards(paper_only: bool = True) -> dict[str, dict]:
     return {p.stem: artifacts.load_json(p) for p in paths if not paper_only or p.stem in paper.ENVS}
 
 
-def _md(df: pd.DataFrame, floatfmt: str = ".1f", **kw) -> str:
-    return df.to_markdown(index=False, floatfmt=floatfmt, **kw)
-
-
 def experts_block(cards: dict[str, dict] | None = None) -> str:
     """The shipped experts against the paper's expert and the bar, their hypervolumes, bodies and wall times."""
     cards = _cards() if cards is None else cards
@@ -64,10 +61,10 @@ def experts_block(cards: dict[str, dict] | None = None) -> str:
         + ", ".join(f"{paper.NAMES.get(e, e)} {c['recipe']['eval_episodes']}" for e, c in cards.items())
         + ".",
         "",
-        _md(table.assign(**{"meets bar": table["meets bar"].map({True: "yes", False: "**no**"})})),
+        markdown(table.assign(**{"meets bar": table["meets bar"].map({True: "yes", False: "**no**"})})),
         "",
     ]
-    lines += [_md(quality.overview(cards), floatfmt=".4g"), ""]
+    lines += [markdown(quality.overview(cards), floatfmt=".4g"), ""]
     lines.append(
         "Hypervolumes with reference point (0, 0) over the 11-point evaluation grid; "
         "PEDA's are its MODT(P) on D4MORL expert data."
@@ -193,7 +190,7 @@ def claims_block(book_dir: Path | None = None) -> str:
     )
     changed = int((rows["ours (intervals, control)"] != rows["one run, 2 SE (the paper's bar)"]).sum())
     return (
-        _md(rows)
+        markdown(rows)
         + f"\n\nProfile `full`: {len(samples)} samples of D_k per cell (*samples*: how many reproduce the claim), "
         f"N = {cfg.proxy_seeds} proxy seeds, R = {cfg.controls} random removals per cluster ({cfg.proxy_method} "
         f"proxies); the verdict differs for {changed} of {len(rows)} claims from the paper's bar on one run of the "
@@ -229,7 +226,7 @@ def provenance_page(book_dir: Path | None = None) -> str:
         "",
         "## Notebooks",
         "",
-        _md(nb.drop(columns=["versions"]), floatfmt=".0f"),
+        markdown(nb.drop(columns=["versions"]), floatfmt=".0f"),
         "",
         "## Recorded attributions",
         "",
@@ -241,14 +238,14 @@ def provenance_page(book_dir: Path | None = None) -> str:
         "",
         "## Shipped experts",
         "",
-        _md(experts),
+        markdown(experts),
         "",
         "## Package versions",
         "",
     ]
     if versions:
         for v in versions:
-            out += [_md(pd.DataFrame([json.loads(v)])), ""]
+            out += [markdown(pd.DataFrame([json.loads(v)])), ""]
     else:
         out += ["Not recorded: these notebooks were executed before the batch recorded versions.", ""]
     return "\n".join(out)
@@ -273,105 +270,7 @@ def recorded_attributions() -> str:
                     "proxies' training (core-min)": r.training_seconds[cfg.proxy_method] / 60,
                 }
             )
-    return _md(pd.DataFrame(rows)) if rows else "None yet."
-
-
-def _count(n: int, noun: str) -> str:
-    return f"{n} {noun}{'' if n == 1 else 's'}"
-
-
-def cost_block() -> str:
-    """What rebuilding the full book costs, from what it recorded: the wall time of every attribution it reads (its
-    cells, their other samples of D_k, the validation's warm starts; :func:`trexbook.batch.record_jobs`) on the
-    machines that computed them, and the papermill time of the pages that read them."""
-    from . import batch, records
-    from .profiles import cell_config
-
-    jobs = batch.jobs()
-    cfgs = [cell_config(p["env"], tuple(p["preference"]), "full") for t, _, p in jobs if t == "pla.ipynb"]
-    cfgs += batch.record_jobs("full", [t for t, _, _ in jobs])
-    seen, hours, core_hours, machines, missing = set(), 0.0, 0.0, set(), 0
-    for cfg in cfgs:
-        where = records.folder(cfg, "full")
-        if where in seen:
-            continue
-        seen.add(where)
-        if not records.current(cfg, "full"):
-            missing += 1
-            continue
-        meta = artifacts.load_json(where / "record.json")
-        hours += sum(meta["timings"].values()) / 3600
-        core_hours += meta["training_seconds"][cfg.proxy_method] / 3600
-        machines.add(f"{meta['machine']['cpu']}, {meta['machine']['cores']} cores")
-    nb = notebooks()
-    chapters = nb[~nb.notebook.str.startswith("cells/")]
-    text = (
-        f"The {_count(len(seen) - missing, 'attribution')} the book reads took **{hours:.1f} hours** of wall time "
-        "to compute "
-        f"({core_hours:.1f} core-hours of proxy training; on {', '.join(sorted(machines)) or 'no machine yet'})"
-    )
-    if missing:
-        text += (
-            f"; {missing} more {'is' if missing == 1 else 'are'} not recorded with the committed code and settings yet"
-        )
-    return text + (
-        f". From the committed records alone, without computing anything, the {len(chapters)} chapters re-execute "
-        f"in {chapters['wall (s)'].sum() / 60:.0f} minutes (their last executions' papermill time).\n"
-    )
-
-
-def episodes_block() -> str:
-    """The report episodes' share of a seed mean's variance (:func:`trex_core.evidence.episode_share`), per
-    environment and objective: the median over the groups of proxies of every full-profile record that kept its
-    report episodes, with how many groups and records."""
-    from trex_core import evidence
-
-    from . import records
-
-    rows = []
-    for path in sorted(records.root("full").glob("*/*/seed*/*/evidence.json")):
-        shares = evidence.episode_share(evidence.load(path))
-        if len(shares):
-            env = path.parts[-5]
-            rows.append(shares.assign(env=env, record=str(path.parent)))
-    if not rows:
-        return "No record keeps its report episodes yet.\n"
-    t = pd.concat(rows)
-    out = []
-    for (env, episodes), g in t.groupby(["env", "episodes"], sort=True):
-        names = envs.objective_names(env)
-        median = g.groupby("objective").share.median()
-        out.append(
-            {
-                "environment": envs.display_name(env),
-                "report episodes": episodes,
-                "records": g.record.nunique(),
-                "groups": len(g.groupby(["record", "group"])),
-                **{f"share, {names[i - 1]}": f"{median[i]:.2f}" for i in median.index},
-            }
-        )
-    return _md(pd.DataFrame(out).fillna(""), disable_numparse=True) + "\n"
-
-
-def bodies_block() -> str:
-    """The paper's bodies as built (gears and reset noise read back from the environments) beside gymnasium's."""
-
-    rows = []
-    for name, (env_id, _, display) in envs.PAPER_ENVS.items():
-        ours, gym_body = envs.body(name), envs.body(name, gear=None, reset_noise_scale=0.1)
-        rows.append(
-            {
-                "env": display,
-                "id": f"`{env_id}`",
-                "actuator gear": " ".join(f"{g:g}" for g in ours["actuator_gear"]),
-                "gymnasium v5 gear": " ".join(f"{g:g}" for g in gym_body["actuator_gear"]),
-                "reset noise c": f"{ours['reset_noise_scale']:g}",
-                "gymnasium v5 c": f"{gym_body['reset_noise_scale']:g}",
-                "frame skip": str(ours["frame_skip"]),
-                "timestep": f"{ours['timestep']:g}",
-            }
-        )
-    return _md(pd.DataFrame(rows), disable_numparse=True) + "\n"
+    return markdown(pd.DataFrame(rows)) if rows else "None yet."
 
 
 def memo(name: str, compute, inputs: list[Path], write: bool = False) -> str:
