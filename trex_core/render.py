@@ -125,17 +125,17 @@ def replay_many(episodes: Episodes, requests, size=(240, 320), segmentation: boo
     start): one renderer for all of them, and each episode replayed once, to the last step any of its requests
     needs (a renderer takes about a second to open, and a page draws dozens of strips from a few episodes). The
     frames, in the requests' order, are those :func:`replay` gives one by one."""
-    wanted: dict[int, dict[int, list[tuple[int, int]]]] = {}  # episode -> step -> [(request, position)]
+    wanted: dict[int, dict[int, list[int]]] = {}  # episode -> step -> the requests that want its frame
     for r, (episode, start, offsets) in enumerate(requests):
-        for j, o in enumerate(sorted({int(o) for o in offsets})):
-            wanted.setdefault(int(episode), {}).setdefault(int(start) + o, []).append((r, j))
+        for o in {int(o) for o in offsets}:
+            wanted.setdefault(int(episode), {}).setdefault(int(start) + o, []).append(r)
     out = [[] for _ in requests]
     cam = Camera(episodes.env_id, size)
     try:
         for episode, at in sorted(wanted.items()):
             obs, _ = cam.env.reset(seed=int(episodes.seeds[episode]))
             for t in range(max(at) + 1):
-                for r, _ in at.get(t, ()):
+                for r in at.get(t, ()):
                     out[r].append(cam.render(segmentation))
                 if not np.allclose(obs, episodes.obs[episode, t], atol=1e-4):
                     raise RuntimeError(

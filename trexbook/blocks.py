@@ -23,6 +23,7 @@ def cost_block() -> str:
     cells, their other samples of D_k, the validation's warm starts; :func:`trexbook.batch.record_jobs`) on the
     machines that computed them, and the papermill time of the pages that read them."""
     from . import batch, records
+    from .generated import notebooks
     from .profiles import cell_config
 
     jobs = batch.jobs()
@@ -41,8 +42,6 @@ def cost_block() -> str:
         hours += sum(meta["timings"].values()) / 3600
         core_hours += meta["training_seconds"][cfg.proxy_method] / 3600
         machines.add(f"{meta['machine']['cpu']}, {meta['machine']['cores']} cores")
-    from .generated import notebooks
-
     nb = notebooks()
     chapters = nb[~nb.notebook.str.startswith("cells/")]
     text = (
