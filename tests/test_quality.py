@@ -31,6 +31,54 @@ def _card(r1, r2, std=10.0):
     return {"evaluation": ev, "recipe": {"eval_episodes": 5}}
 
 
+def _paper_card(env, share1, share2, falls=None):
+    """A card whose returns at the paper's preferences are the paper's expert's times ``share1`` and ``share2``."""
+    from trex_core import paper
+
+    table = paper.table(env)
+    ev = []
+    for w in (0.25, 0.5, 0.75):
+        p = table[(table.preference == f"{w:g};{1 - w:g}") & (table.policy == "expert")].iloc[0]
+        r1, r2 = p.R1 * share1, p.R2 * share2
+        ev.append({"w1": w, "w2": 1 - w, "R1": r1, "R2": r2, "R1 std": 1.0, "R2 std": 1.0, "paper": True})
+        ev[-1]["w.R"] = w * r1 + (1 - w) * r2
+    card = {"evaluation": ev, "recipe": {"eval_episodes": 5}}
+    if falls is not None:
+        card["sampling_falls"] = [{"w1": w, "w2": 1 - w, "episodes": 25, "ended early": n} for w, n in falls]
+    return card
+
+
+def test_likeness_is_each_objective_within_its_margin_and_falls_are_read_where_kept():
+    cards = {
+        "ant": _paper_card("ant", 1.14, 0.86, falls=[(0.25, 0), (0.5, 3), (0.75, 25)]),
+        "halfcheetah": _paper_card("halfcheetah", 1.16, 1.0),
+        "swimmer": _paper_card("swimmer", 1.0, 0.84),
+    }
+    t = quality.falls_and_likeness(cards).set_index(["env", "preference"])
+    assert t["like the paper's"].xs("MO-Ant").all()  # 114% and 86%: inside ±15% on both
+    assert not t["like the paper's"].xs("MO-HalfCheetah").any()  # R^1 at 116%
+    assert not t["like the paper's"].xs("MO-Swimmer").any()  # R^2 at 84%
+    assert t.loc[("MO-Ant", "0.5;0.5"), "R1, R2 % of paper's"] == "114 / 86"
+    assert list(t["ended early at ε"].xs("MO-Ant")) == ["0 of 25", "3 of 25", "25 of 25"]
+    assert set(t["ended early at ε"].xs("MO-Swimmer")) == {"not measured"}
+
+
+def test_falls_are_added_to_a_card_without_them_and_never_replace_a_card_s_own(tmp_path, monkeypatch):
+    from trex_core.experts import commands, evaluation
+
+    measured = pd.DataFrame([{"w1": 0.5, "w2": 0.5, "episodes": 25, "ended early": 4, "mean length": 400.0}])
+    monkeypatch.setattr(evaluation, "sampling_falls", lambda model, env, progress=False: measured)
+    card = tmp_path / "expert.json"
+    card.write_text(json.dumps({"env": "x"}))
+    commands._falls_to_card(None, "swimmer", tmp_path, card)
+    assert json.loads(card.read_text())["sampling_falls"] == measured.to_dict(orient="records")
+    assert pd.read_csv(tmp_path / "sampling_falls.csv")["ended early"].tolist() == [4]
+    kept = {"env": "x", "sampling_falls": [{"w1": 0.5, "ended early": 1}]}
+    card.write_text(json.dumps(kept))
+    commands._falls_to_card(None, "swimmer", tmp_path, card)
+    assert json.loads(card.read_text()) == kept
+
+
 def test_preference_response():
     cards = {
         "halfcheetah": _card((2400, 900, 1900), (1700, 2400, 2100)),

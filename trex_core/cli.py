@@ -206,6 +206,13 @@ def build_parser(only: str | None = None) -> argparse.ArgumentParser:
         help="reference point of the hypervolume, one value per objective (default: the origin for the paper's "
         "environments, as PEDA; else each objective's minimum over the evaluated returns minus 10%% of its range)",
     )
+    ev.add_argument(
+        "--falls-to-card",
+        action="store_true",
+        help="also measure how the expert fares under the cells' sampling of D_k (25 episodes at each of the "
+        "paper's preferences, ε = 0.05: how many end early), write sampling_falls.csv and keep it in the expert's "
+        "card where the card lacks it (a card written by `trex expert train` has it)",
+    )
     if only in (None, "expert"):
         add_fields(ev, ExpertConfig, skip=("env", "n_trajectories", "dataset_seed"))
     p.pla = pla  # --dry-run and --preset ask which of its options were given

@@ -53,6 +53,16 @@ def experts_block(cards: dict[str, dict] | None = None) -> str:
     cards = _cards() if cards is None else cards
     bar = quality.bar(cards)
     table = bar[["env", "preference", "R1", "R2", "w·R", "paper w·R", "% of paper w·R", "% of paper R1", "meets bar"]]
+    like = quality.falls_and_likeness(cards)
+    yes_no = {True: "yes", False: "**no**"}
+    table = table.assign(
+        **{
+            "meets bar": table["meets bar"].map(yes_no),
+            "R1, R2 % of paper's": like["R1, R2 % of paper's"],
+            f"within ±{quality.LIKENESS:.0%}": like["like the paper's"].map(yes_no),
+            "D_k episodes ending early": like["ended early at ε"],
+        }
+    )
     lines = [
         f"The bar: at each of the paper's preferences, w·R at least {quality.BAR_WR:.0%} of the paper's expert's and "
         f"R1 at least {quality.BAR_R1:.0%} of its R1, and a front monotone in ω (R1 rising and R2 falling across the "
@@ -61,7 +71,12 @@ def experts_block(cards: dict[str, dict] | None = None) -> str:
         + ", ".join(f"{paper.NAMES.get(e, e)} {c['recipe']['eval_episodes']}" for e, c in cards.items())
         + ".",
         "",
-        markdown(table.assign(**{"meets bar": table["meets bar"].map({True: "yes", False: "**no**"})})),
+        markdown(table),
+        "",
+        f"R1, R2 % of paper's: each objective as a share of the paper's expert's; within ±{quality.LIKENESS:.0%}: "
+        "both are (the likeness asked of an expert that behaves like the paper's, not part of the bar); "
+        "D_k episodes ending early: of the 25 episodes a cell samples at ε = 0.05, those in which the body falls "
+        "(`trex expert eval --falls-to-card` measures it for a card without it).",
         "",
     ]
     lines += [markdown(quality.overview(cards), floatfmt=".4g"), ""]

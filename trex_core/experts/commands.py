@@ -95,6 +95,8 @@ def evaluate(args) -> int:
         if "behaviour_evaluation" in card:
             behaviour = pd.DataFrame(card["behaviour_evaluation"])
             points[f"behaviour {learner_label(card)}"] = behaviour[objectives(behaviour)].values
+    if args.falls_to_card:
+        _falls_to_card(model, args.env, out, card_path)
     title = f"{envs.display_name(args.env)}: hypervolume {hv:.4g}"
     plots.front_planes(points, title=title).savefig(out / "front.png", dpi=120)
     print(table.to_string(index=False, float_format="{:.2f}".format))
@@ -103,6 +105,30 @@ def evaluate(args) -> int:
         f"wrote {out}/evaluation.csv and front.png"
     )
     return 0
+
+
+def _falls_to_card(model, env: str, out: Path, card_path: Path) -> None:
+    """``--falls-to-card``: the expert under the cells' sampling (:func:`evaluation.sampling_falls`) written to
+    ``out/sampling_falls.csv`` and kept in its card where the card has none (a measurement the card lacks is added;
+    one it holds is never replaced)."""
+    from .. import artifacts
+    from .evaluation import sampling_falls
+
+    falls = sampling_falls(model, env, progress=True)
+    falls.to_csv(out / "sampling_falls.csv", index=False)
+    print(falls.to_string(index=False, float_format="{:g}".format))
+    if not card_path.exists():
+        print(f"{card_path} does not exist: the falls are in {out}/sampling_falls.csv only")
+        return
+    card = artifacts.load_json(card_path)
+    if "sampling_falls" in card:
+        print(f"{card_path} already keeps its sampling falls: left as it is")
+        return
+    try:
+        artifacts.save_json(card_path, {**card, "sampling_falls": falls.to_dict(orient="records")})
+    except OSError as e:
+        raise SystemExit(f"trex: error: cannot write the falls into {card_path}: {e.strerror or e}") from None
+    print(f"kept them in {card_path}")
 
 
 def _format_eval(info: dict) -> str:

@@ -83,12 +83,39 @@ def bar(cards: dict[str, dict]) -> pd.DataFrame:
     q = q.reset_index(drop=True)
     q["% of paper w·R"] = q["% of paper"]
     q["% of paper R1"] = 100 * q.R1 / q["paper R1"]
+    q["% of paper R2"] = 100 * q.R2 / q["paper R2"]
     monotone = preference_response(cards).set_index("env")["front monotone in ω"]
     q["front monotone in ω"] = q.env.map(monotone)
     q["meets bar"] = (
         (q["% of paper w·R"] >= 100 * BAR_WR) & (q["% of paper R1"] >= 100 * BAR_R1) & q["front monotone in ω"]
     )
     return q
+
+
+#: how far each of R^1 and R^2 may be from the paper's expert's, as a share of it, for an expert that behaves like
+#: the paper's (not part of the bar: a likeness, :func:`falls_and_likeness`)
+LIKENESS = 0.15
+
+
+def falls_and_likeness(cards: dict[str, dict]) -> pd.DataFrame:
+    """Per expert and paper preference: R^1 and R^2 as shares of the paper's expert's (``R1, R2 % of paper's``,
+    ``like the paper's``: both within :data:`LIKENESS`), and the episodes of D_k that end early under the cells'
+    sampling where the card keeps that measure (``sampling_falls``; "not measured" otherwise)."""
+    q = bar(cards)
+    like = ((q["% of paper R1"] - 100).abs() <= 100 * LIKENESS) & ((q["% of paper R2"] - 100).abs() <= 100 * LIKENESS)
+    falls = {}
+    for env, card in cards.items():
+        for f in card.get("sampling_falls", []):
+            falls[(paper.NAMES.get(env, env), f"{f['w1']:g};{f['w2']:g}")] = f"{f['ended early']} of {f['episodes']}"
+    return pd.DataFrame(
+        {
+            "env": q.env,
+            "preference": q.preference,
+            "R1, R2 % of paper's": [f"{a:.0f} / {b:.0f}" for a, b in zip(q["% of paper R1"], q["% of paper R2"])],
+            "like the paper's": like,
+            "ended early at ε": [falls.get(k, "not measured") for k in zip(q.env, q.preference)],
+        }
+    )
 
 
 #: the smallest change of an objective across the paper's preferences, as a share of its size, that counts as a
