@@ -44,11 +44,11 @@ parts:
       - file: book/three_objectives
         sections:
           - file: book/cells/mo-hopper-v5_0.333333-0.333333-0.333333
-            title: "mo-hopper-v5, ω = (1/3, 1/3, 1/3)"
+            title: "Hopper, ω = (1/3, 1/3, 1/3)"
           - file: book/cells/mo-hopper-v5_0.6-0.2-0.2
-            title: "mo-hopper-v5, ω = (0.6, 0.2, 0.2)"
+            title: "Hopper, ω = (0.6, 0.2, 0.2)"
           - file: book/cells/mo-hopper-v5_0.2-0.2-0.6
-            title: "mo-hopper-v5, ω = (0.2, 0.2, 0.6)"
+            title: "Hopper, ω = (0.2, 0.2, 0.6)"
       - file: book/own_policy
   - caption: About this book
     chapters:

@@ -157,6 +157,14 @@ def test_an_env_spec_is_cached_per_id_and_accepted_everywhere():
     assert envs.make(s).unwrapped.reward_space.shape == (2,)
 
 
+def test_every_declared_environment_has_a_reader_s_name_and_others_keep_their_id():
+    from trexbook.profiles import cell_title
+
+    assert envs.display_name("mo-hopper-v5") == "MO-Hopper" and envs.display_name("mo-walker2d-v5") == "mo-walker2d-v5"
+    assert cell_title("mo-hopper-v5", (0.6, 0.2, 0.2)) == "Hopper, ω = (0.6, 0.2, 0.2)"
+    assert cell_title("halfcheetah", (0.5, 0.5)) == "HalfCheetah, ω = (0.5, 0.5)"
+
+
 def test_vector_rewards_raise_no_scalar_reward_warning():  # gymnasium's checker warns on them (mo-hopper-v5 pages)
     import warnings
 

@@ -269,3 +269,18 @@ def test_repeatability_is_each_repeats_controllability_and_the_sentence_follows_
     assert "misses it on every one" in quality.describe_repeatability(t)
     with pytest.raises(ValueError, match=r"trained_again=\['b'\]: expected labels"):
         quality.repeatability({"card": clean}, trained_again=["b"])
+
+
+def test_likeness_means_over_evaluations_and_says_which_objective_misses():
+    cards = {e: _paper_card("swimmer", *shares) for e, shares in (("a", (1.10, 0.80)), ("b", (1.14, 0.84)))}
+    like = quality.likeness("swimmer", {k: c["evaluation"] for k, c in cards.items()})
+    mean = like[like.evaluation == "mean"]
+    np.testing.assert_allclose(mean["% of paper R1"], 112.0)
+    np.testing.assert_allclose(mean["% of paper R2"], 82.0)
+    assert not mean[quality.LIKE].any()
+    text = quality.describe_likeness(like)
+    assert "at 0 of the paper's 3 preferences" in text and "$R^2$ at ω = (0.25, 0.75) (82.0%)" in text
+    assert "$R^1$ at" not in text  # 112% is inside the margin
+    near = {e: _paper_card("swimmer", *shares) for e, shares in (("a", (1.0, 1.0)), ("b", (1.0, 1.2)))}
+    text = quality.describe_likeness(quality.likeness("swimmer", {k: c["evaluation"] for k, c in near.items()}))
+    assert "at 3 of the paper's 3 preferences." in text and "3 of the 6 single evaluations fall outside" in text

@@ -94,12 +94,28 @@ def test_the_hopper_experts_repeats_are_of_the_shipped_expert(monkeypatch):
     assert list(t.repeat) == ["evaluation"] * 3 + ["training"] and set(t.preferences) == {66}
     own = quality.controllability({"h": experts.card("mo-hopper-v5")})["rank correlation of w_i and R^i"]
     np.testing.assert_allclose(t.loc[0, ["ρ1", "ρ2", "ρ3"]].astype(float), own)
-    with pytest.raises(ValueError, match="env='ant': expected one with recorded repeats"):
-        records.expert_repeats("ant")
+    with pytest.raises(ValueError, match="env='swimmer': expected one with recorded repeats"):
+        records.expert_repeats("swimmer")
     card = experts.card("mo-hopper-v5")
     monkeypatch.setattr(experts, "card", lambda env: {**card, "evaluation": card["evaluation"][1:]})
     with pytest.raises(ValueError, match="not the shipped mo-hopper-v5 expert's card's"):
         records.expert_repeats("mo-hopper-v5")
+
+
+def test_the_ant_expert_s_likeness_is_read_on_each_of_its_evaluation_seeds():
+    """The Ant repeats are the shipped expert's (its card's evaluation first), each evaluation seed's R^1 and R^2 at
+    the paper's three preferences are its share of the paper's expert's, and the mean rows are their mean."""
+    from trex_core import experts, paper
+
+    like = records.expert_likeness("ant")
+    single = like[like.evaluation != "mean"]
+    assert single.evaluation.nunique() == 3 and len(like) == 12
+    card = pd.DataFrame(experts.card("ant")["evaluation"]).query("paper and w1 == 0.25").iloc[0]
+    expert = paper.table("ant").query("policy == 'expert' and preference == '0.25;0.75'").iloc[0]
+    first = like.iloc[0]
+    assert first.preference == "0.25;0.75" and first["% of paper R1"] == pytest.approx(100 * card.R1 / expert.R1)
+    mean = like[like.evaluation == "mean"].set_index("preference")["% of paper R2"]
+    np.testing.assert_allclose(mean["0.5;0.5"], single[single.preference == "0.5;0.5"]["% of paper R2"].mean())
 
 
 @pytest.mark.slow

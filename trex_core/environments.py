@@ -110,7 +110,7 @@ DECLARED: dict[str, Declared] = {
         Declared(
             name="mo-hopper-v5",
             env_id="mo-hopper-v5",
-            display="mo-hopper-v5",
+            display="MO-Hopper",
             objectives=("forward speed", "jump height", "energy"),
             rewards=("dx/dt + 1", "10 (z - z₀) + 1", "-Σa² + 1"),
             termination="the body became unhealthy (gymnasium's rule: the torso too low, or tilted, or the state "

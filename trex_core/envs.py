@@ -271,11 +271,15 @@ def termination(env: str | EnvSpec) -> str:
 
 
 def display_name(env: str | EnvSpec) -> str:
-    """The paper's name (``MO-HalfCheetah``) or the id itself."""
-    env_id = resolve(env)
-    for pid, _, display in PAPER_ENVS.values():
-        if pid == env_id:
-            return display
+    """A declared environment's name for a reader (the paper's ``MO-HalfCheetah``, ``MO-Hopper``), else its id (a
+    name it does not know, as given)."""
+    try:
+        env_id = resolve(env)
+    except ValueError:
+        return str(env)
+    for d in DECLARED.values():
+        if d.env_id == env_id:
+            return d.display
     return env_id
 
 

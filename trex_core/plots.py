@@ -8,7 +8,7 @@ import matplotlib.pyplot as plt
 import numpy as np
 import pandas as pd
 
-from . import paper
+from . import envs, paper
 from .clustering import Clusters
 
 
@@ -185,7 +185,7 @@ def controllability(cards: dict[str, dict], names: dict[str, str] | None = None)
     fig, axes = plt.subplots(len(cards), cols, figsize=size, layout="constrained", squeeze=False)
     for row, (env, card) in zip(axes, cards.items()):
         ev = pd.DataFrame(card["evaluation"]).query("~paper")
-        mine = rho.get_group(paper.NAMES.get(env, env)).set_index("objective")["rank correlation of w_i and R^i"]
+        mine = rho.get_group(envs.display_name(env)).set_index("objective")["rank correlation of w_i and R^i"]
         for i, ax in enumerate(row, start=1):
             if i not in mine.index:
                 ax.set_visible(False)

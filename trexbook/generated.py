@@ -59,7 +59,7 @@ def experts_block(cards: dict[str, dict] | None = None) -> str:
         **{
             "meets bar": table["meets bar"].map(yes_no),
             "R1, R2 % of paper's": like["R1, R2 % of paper's"],
-            f"within ±{quality.LIKENESS:.0%}": like["like the paper's"].map(yes_no),
+            f"within ±{quality.LIKENESS:.0%}": like[quality.LIKE].map(yes_no),
             "D_k episodes ending early": like["ended early at ε"],
         }
     )

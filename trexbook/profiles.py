@@ -20,7 +20,7 @@ from pathlib import Path
 
 import pandas as pd
 
-from trex_core import paper, presets
+from trex_core import envs, paper, presets
 from trex_core.pipeline import CellConfig
 from trex_core.resolved import resolved
 
@@ -253,8 +253,8 @@ def recorded_both_ways(profile: str | None = None) -> tuple[dict, dict, pd.DataF
 
 def cell_title(env: str, w) -> str:
     """A cell page's title (its heading, the browser's title, the table of contents and the previous/next links):
-    the paper's name of the body without "MO-", and ω (:func:`omega`)."""
-    name = paper.NAMES[env].removeprefix("MO-") if env in paper.NAMES else env
+    the body's display name without "MO-", and ω (:func:`omega`)."""
+    name = envs.display_name(env).removeprefix("MO-")
     return f"{name}, ω = {omega(w)}"
 
 

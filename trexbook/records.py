@@ -273,6 +273,14 @@ def compute(cfg: CellConfig, profile: str, workers: int = 1) -> CellRecord:
 #: a shipped expert's repeats (``records/experts``): {env: (the record of the shipped expert's own training run,
 #: {label: its card-grid evaluation under another evaluation seed}, {label: the same recipe trained again})}
 EXPERT_REPEATS: dict[str, tuple[str, dict[str, str], dict[str, str]]] = {
+    "ant": (
+        "experts/ant-shipped/card.json",
+        {
+            "evaluation seed 310000": "experts/ant-shipped/evaluation_seed310000.csv",
+            "evaluation seed 320000": "experts/ant-shipped/evaluation_seed320000.csv",
+        },
+        {},
+    ),
     "mo-hopper-v5": (
         "experts/mo-hopper-v5-grid5-nearest/keep_best/card.json",
         {
@@ -280,15 +288,13 @@ EXPERT_REPEATS: dict[str, tuple[str, dict[str, str], dict[str, str]]] = {
             "evaluation seed 320000": "experts/mo-hopper-v5-grid5-nearest/keep_best/evaluation_seed320000.csv",
         },
         {"trained again, MODT(P) seed 1": "experts/mo-hopper-v5-grid5-nearest/keep_best_modt_seed1/card.json"},
-    )
+    ),
 }
 
 
-def expert_repeats(env: str) -> pd.DataFrame:
-    """The shipped expert of ``env`` evaluated again and trained again (:data:`EXPERT_REPEATS`), each a card-grid
-    evaluation, its card's own first, as :func:`trex_core.experts.quality.repeatability`'s table. Raises
-    ValueError for an expert with no recorded repeats, and when the recorded run is not the shipped expert (its
-    card's evaluation differs: the repeats would be another expert's)."""
+def _repeated_evaluations(env: str) -> tuple[dict[str, pd.DataFrame], list[str]]:
+    """The shipped expert's card-grid evaluations of :data:`EXPERT_REPEATS` (its card's own first) and the labels
+    of those trained again; ValueError as :func:`expert_repeats`."""
     if env not in EXPERT_REPEATS:
         raise ValueError(f"env={env!r}: expected one with recorded repeats, {sorted(EXPERT_REPEATS)}")
     own, evaluated, trained = EXPERT_REPEATS[env]
@@ -301,7 +307,23 @@ def expert_repeats(env: str) -> pd.DataFrame:
         out[label] = (
             pd.DataFrame(artifacts.load_json(path)["evaluation"]) if path.suffix == ".json" else pd.read_csv(path)
         )
-    return quality.repeatability(out, list(trained))
+    return out, list(trained)
+
+
+def expert_repeats(env: str) -> pd.DataFrame:
+    """The shipped expert of ``env`` evaluated again and trained again (:data:`EXPERT_REPEATS`), each a card-grid
+    evaluation, its card's own first, as :func:`trex_core.experts.quality.repeatability`'s table. Raises
+    ValueError for an expert with no recorded repeats, and when the recorded run is not the shipped expert (its
+    card's evaluation differs: the repeats would be another expert's)."""
+    return quality.repeatability(*_repeated_evaluations(env))
+
+
+def expert_likeness(env: str) -> pd.DataFrame:
+    """The shipped expert of one of the paper's environments against the paper's expert on each of its recorded
+    evaluations (the card's and those with other evaluation seeds, not the recipe trained again) and their mean
+    (:func:`trex_core.experts.quality.likeness`)."""
+    evaluations, trained = _repeated_evaluations(env)
+    return quality.likeness(env, {k: v for k, v in evaluations.items() if k not in trained})
 
 
 def main(argv=None) -> int:
