@@ -22,6 +22,7 @@ def test_the_bar_is_read_from_the_cards():
     block = generated.experts_block(cards)
     for card in cards.values():
         assert f"{card['hypervolume']['expert']:.4g}" in block
+    assert "MO-Ant, evaluated again: averaged over its 3 evaluations" in block  # records/experts/ant-shipped
 
 
 def test_the_readme_layout_table_names_every_module_and_only_modules_that_exist():

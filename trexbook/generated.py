@@ -74,9 +74,10 @@ def experts_block(cards: dict[str, dict] | None = None) -> str:
         markdown(table),
         "",
         f"R1, R2 % of paper's: each objective as a share of the paper's expert's; within ±{quality.LIKENESS:.0%}: "
-        "both are (the likeness asked of an expert that behaves like the paper's, not part of the bar); "
+        "both are, on the card's evaluation (the likeness asked of an expert that behaves like the paper's, not "
+        "part of the bar); "
         "D_k episodes ending early: of the 25 episodes a cell samples at ε = 0.05, those in which the body falls "
-        "(`trex expert eval --falls-to-card` measures it for a card without it).",
+        "(`trex expert eval --falls-to-card` measures it for a card without it)." + _likeness_over_seeds(cards),
         "",
     ]
     lines += [markdown(quality.overview(cards), floatfmt=".4g"), ""]
@@ -85,6 +86,18 @@ def experts_block(cards: dict[str, dict] | None = None) -> str:
         "PEDA's are its MODT(P) on D4MORL expert data."
     )
     return "\n".join(lines) + "\n"
+
+
+def _likeness_over_seeds(cards: dict[str, dict]) -> str:
+    """For the shipped experts evaluated again with other seeds (:data:`trexbook.records.EXPERT_REPEATS`), the
+    likeness of the mean over their evaluations (the experts chapter shows each)."""
+    from . import records
+
+    out = ""
+    for env in (e for e in cards if e in records.EXPERT_REPEATS and e in paper.ENVS):
+        text = quality.describe_likeness(records.expert_likeness(env)).replace("$R^1$", "R1").replace("$R^2$", "R2")
+        out += f" {paper.NAMES[env]}, evaluated again: {text[0].lower()}{text[1:]}"
+    return out
 
 
 def notebooks(book_dir: Path | None = None) -> pd.DataFrame:
