@@ -263,6 +263,10 @@ def test_repeatability_is_each_repeats_controllability_and_the_sentence_follows_
     assert t.loc[0, "min ρ"] == pytest.approx(1.0) and not t.loc[2, f"every ρ ≥ {quality.CONTROL:g}"]
     said = quality.describe_repeatability(t)
     assert "clears the bar on every one" in said and "met the bar in 1 of 2 training runs" in said
+    assert "behaviour policy" not in said  # no teacher given, none described
+    said = quality.describe_repeatability(t, teacher=[0.81, 0.79, 0.91])
+    assert "has ρ 0.81, 0.79, 0.91, itself below the bar on one objective" in said
+    assert "itself below" not in quality.describe_repeatability(t, teacher=[0.81, 0.8, 0.91])  # 0.8 is on the bar
     t = quality.repeatability({"card": clean, "seed 1": noisy})
     assert "sits on the bar rather than clear of it (1 of 2 at or above it)" in quality.describe_repeatability(t)
     t = quality.repeatability({"card": noisy})

@@ -91,7 +91,7 @@ def test_the_hopper_experts_repeats_are_of_the_shipped_expert(monkeypatch):
     from trex_core.experts import quality
 
     t = records.expert_repeats("mo-hopper-v5")
-    assert list(t.repeat) == ["evaluation"] * 3 + ["training"] and set(t.preferences) == {66}
+    assert list(t.repeat) == ["evaluation"] * 3 + ["training"] * 2 and set(t.preferences) == {66}
     own = quality.controllability({"h": experts.card("mo-hopper-v5")})["rank correlation of w_i and R^i"]
     np.testing.assert_allclose(t.loc[0, ["ρ1", "ρ2", "ρ3"]].astype(float), own)
     with pytest.raises(ValueError, match="env='swimmer': expected one with recorded repeats"):

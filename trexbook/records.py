@@ -287,7 +287,10 @@ EXPERT_REPEATS: dict[str, tuple[str, dict[str, str], dict[str, str]]] = {
             "evaluation seed 310000": "experts/mo-hopper-v5-grid5-nearest/keep_best/evaluation_seed310000.csv",
             "evaluation seed 320000": "experts/mo-hopper-v5-grid5-nearest/keep_best/evaluation_seed320000.csv",
         },
-        {"trained again, MODT(P) seed 1": "experts/mo-hopper-v5-grid5-nearest/keep_best_modt_seed1/card.json"},
+        {
+            "trained again, MODT(P) seed 1": "experts/mo-hopper-v5-grid5-nearest/keep_best_modt_seed1/card.json",
+            "trained again, MODT(P) seed 2": "experts/mo-hopper-v5-grid5-nearest/keep_best_modt_seed2/card.json",
+        },
     ),
 }
 

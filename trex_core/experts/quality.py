@@ -303,10 +303,12 @@ def repeatability(evaluations: dict[str, object], trained_again=()) -> pd.DataFr
     return pd.DataFrame(rows)
 
 
-def describe_repeatability(table: pd.DataFrame) -> str:
+def describe_repeatability(table: pd.DataFrame, teacher=None) -> str:
     """The sentences under :func:`repeatability`'s table: over the evaluations of the expert itself, the range of
     its smallest ρ and whether it clears :data:`CONTROL` on all, some or none; over the training runs (the expert's
-    own, the first evaluation row, and those trained again), how many meet the bar."""
+    own, the first evaluation row, and those trained again), how many meet the bar; and, given ``teacher`` (the
+    behaviour policy's ρ per objective, :func:`controllability`), where the policy the runs were distilled from
+    stands: a teacher at the bar gives students on both sides of it."""
     ok = table[f"every ρ ≥ {CONTROL:g}"]
     own = table.repeat == "evaluation"
     lo, hi, n = table[own]["min ρ"].min(), table[own]["min ρ"].max(), int(own.sum())
@@ -329,6 +331,17 @@ def describe_repeatability(table: pd.DataFrame) -> str:
                 else "."
             )
         )
+    if teacher is not None:
+        rho = ", ".join(f"{r:.2f}" for r in teacher)
+        below = sum(r < CONTROL for r in teacher)
+        if below:
+            out += (
+                f" The behaviour policy every run was distilled from has ρ {rho}, itself below the bar on "
+                f"{'one objective' if below == 1 else f'{below} objectives'}: a run clears the bar only where it follows the "
+                "weights better than its teacher, which no recipe that imitates that teacher can promise."
+            )
+        else:
+            out += f" The behaviour policy every run was distilled from has ρ {rho}."
     return out
 
 
