@@ -335,10 +335,11 @@ def describe_repeatability(table: pd.DataFrame, teacher=None) -> str:
         rho = ", ".join(f"{r:.2f}" for r in teacher)
         below = sum(r < CONTROL for r in teacher)
         if below:
+            objectives_ = "one objective" if below == 1 else f"{below} objectives"
             out += (
                 f" The behaviour policy every run was distilled from has ρ {rho}, itself below the bar on "
-                f"{'one objective' if below == 1 else f'{below} objectives'}: a run clears the bar only where it follows the "
-                "weights better than its teacher, which no recipe that imitates that teacher can promise."
+                f"{objectives_}: a run clears the bar only where it follows the weights better than its teacher, "
+                "which no recipe that imitates that teacher can promise."
             )
         else:
             out += f" The behaviour policy every run was distilled from has ρ {rho}."
