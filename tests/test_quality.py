@@ -9,7 +9,7 @@ import pytest
 from scipy.stats import spearmanr
 
 from trex_core import sampling
-from trex_core.experts import quality
+from trex_core.experts import likeness, quality
 
 
 def test_expert_quality_against_the_paper():
@@ -54,7 +54,7 @@ def test_likeness_is_each_objective_within_its_margin_and_falls_are_read_where_k
         "halfcheetah": _paper_card("halfcheetah", 1.16, 1.0),
         "swimmer": _paper_card("swimmer", 1.0, 0.84),
     }
-    t = quality.falls_and_likeness(cards).set_index(["env", "preference"])
+    t = likeness.falls_and_likeness(cards).set_index(["env", "preference"])
     assert t["like the paper's"].xs("MO-Ant").all()  # 114% and 86%: inside ±15% on both
     assert not t["like the paper's"].xs("MO-HalfCheetah").any()  # R^1 at 116%
     assert not t["like the paper's"].xs("MO-Swimmer").any()  # R^2 at 84%
@@ -277,14 +277,14 @@ def test_repeatability_is_each_repeats_controllability_and_the_sentence_follows_
 
 def test_likeness_means_over_evaluations_and_says_which_objective_misses():
     cards = {e: _paper_card("swimmer", *shares) for e, shares in (("a", (1.10, 0.80)), ("b", (1.14, 0.84)))}
-    like = quality.likeness("swimmer", {k: c["evaluation"] for k, c in cards.items()})
+    like = likeness.likeness("swimmer", {k: c["evaluation"] for k, c in cards.items()})
     mean = like[like.evaluation == "mean"]
     np.testing.assert_allclose(mean["% of paper R1"], 112.0)
     np.testing.assert_allclose(mean["% of paper R2"], 82.0)
-    assert not mean[quality.LIKE].any()
-    text = quality.describe_likeness(like)
+    assert not mean[likeness.LIKE].any()
+    text = likeness.describe_likeness(like)
     assert "at 0 of the paper's 3 preferences" in text and "$R^2$ at ω = (0.25, 0.75) (82.0%)" in text
     assert "$R^1$ at" not in text  # 112% is inside the margin
     near = {e: _paper_card("swimmer", *shares) for e, shares in (("a", (1.0, 1.0)), ("b", (1.0, 1.2)))}
-    text = quality.describe_likeness(quality.likeness("swimmer", {k: c["evaluation"] for k, c in near.items()}))
+    text = likeness.describe_likeness(likeness.likeness("swimmer", {k: c["evaluation"] for k, c in near.items()}))
     assert "at 3 of the paper's 3 preferences." in text and "3 of the 6 single evaluations fall outside" in text

@@ -23,7 +23,7 @@ import numpy as np
 import pandas as pd
 
 from trex_core import artifacts, paper
-from trex_core.experts import quality
+from trex_core.experts import likeness, quality
 
 from . import power
 from .blocks import bodies_block, cost_block, episodes_block, markdown
@@ -53,13 +53,13 @@ def experts_block(cards: dict[str, dict] | None = None) -> str:
     cards = _cards() if cards is None else cards
     bar = quality.bar(cards)
     table = bar[["env", "preference", "R1", "R2", "w·R", "paper w·R", "% of paper w·R", "% of paper R1", "meets bar"]]
-    like = quality.falls_and_likeness(cards)
+    like = likeness.falls_and_likeness(cards)
     yes_no = {True: "yes", False: "**no**"}
     table = table.assign(
         **{
             "meets bar": table["meets bar"].map(yes_no),
             "R1, R2 % of paper's": like["R1, R2 % of paper's"],
-            f"within ±{quality.LIKENESS:.0%}": like[quality.LIKE].map(yes_no),
+            f"within ±{likeness.LIKENESS:.0%}": like[likeness.LIKE].map(yes_no),
             "D_k episodes ending early": like["ended early at ε"],
         }
     )
@@ -73,7 +73,7 @@ def experts_block(cards: dict[str, dict] | None = None) -> str:
         "",
         markdown(table),
         "",
-        f"R1, R2 % of paper's: each objective as a share of the paper's expert's; within ±{quality.LIKENESS:.0%}: "
+        f"R1, R2 % of paper's: each objective as a share of the paper's expert's; within ±{likeness.LIKENESS:.0%}: "
         "both are, on the card's evaluation (the likeness asked of an expert that behaves like the paper's, not "
         "part of the bar); "
         "D_k episodes ending early: of the 25 episodes a cell samples at ε = 0.05, those in which the body falls "
@@ -95,7 +95,7 @@ def _likeness_over_seeds(cards: dict[str, dict]) -> str:
 
     out = ""
     for env in (e for e in cards if e in records.EXPERT_REPEATS and e in paper.ENVS):
-        text = quality.describe_likeness(records.expert_likeness(env)).replace("$R^1$", "R1").replace("$R^2$", "R2")
+        text = likeness.describe_likeness(records.expert_likeness(env)).replace("$R^1$", "R1").replace("$R^2$", "R2")
         out += f" {paper.NAMES[env]}, evaluated again: {text[0].lower()}{text[1:]}"
     return out
 

@@ -35,7 +35,7 @@ from trex_core import artifacts, attribution, cache, envs, experts, findings, ru
 from trex_core import evidence as evidence_
 from trex_core.agreement import training_seconds
 from trex_core.clustering import Clusters
-from trex_core.experts import quality
+from trex_core.experts import likeness, quality
 from trex_core.pipeline import CellConfig
 
 from . import provenance
@@ -324,9 +324,9 @@ def expert_repeats(env: str) -> pd.DataFrame:
 def expert_likeness(env: str) -> pd.DataFrame:
     """The shipped expert of one of the paper's environments against the paper's expert on each of its recorded
     evaluations (the card's and those with other evaluation seeds, not the recipe trained again) and their mean
-    (:func:`trex_core.experts.quality.likeness`)."""
+    (:func:`trex_core.experts.likeness.likeness`)."""
     evaluations, trained = _repeated_evaluations(env)
-    return quality.likeness(env, {k: v for k, v in evaluations.items() if k not in trained})
+    return likeness.likeness(env, {k: v for k, v in evaluations.items() if k not in trained})
 
 
 def main(argv=None) -> int:
