@@ -83,7 +83,6 @@ def bar(cards: dict[str, dict]) -> pd.DataFrame:
     q = q.reset_index(drop=True)
     q["% of paper w·R"] = q["% of paper"]
     q["% of paper R1"] = 100 * q.R1 / q["paper R1"]
-    q["% of paper R2"] = 100 * q.R2 / q["paper R2"]
     monotone = preference_response(cards).set_index("env")["front monotone in ω"]
     q["front monotone in ω"] = q.env.map(monotone)
     q["meets bar"] = (
