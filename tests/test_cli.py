@@ -535,7 +535,7 @@ def test_no_help_text_shows_a_doubled_percent_sign():
 
 
 @pytest.mark.slow
-def test_show_and_explain_state_read_a_run_folder(tmp_path, tiny_expert, capsys):
+def test_show_and_explain_state_read_a_run_folder(tmp_path, tiny_expert, capsys, monkeypatch):
     from test_pipeline import _cfg
 
     from trex_core import pipeline
@@ -556,6 +556,21 @@ def test_show_and_explain_state_read_a_run_folder(tmp_path, tiny_expert, capsys)
         == 2
     )
     assert "its folder holds" in capsys.readouterr().err
+    # whether the cell is finished is read from its files' digests: no proxy is loaded or run to say it
+    from trex_core import attribution, backends
+
+    def fail(*args, **kwargs):
+        raise AssertionError("trex show loaded the cell's proxies")
+
+    monkeypatch.setattr(attribution, "cell_table", fail)
+    monkeypatch.setattr(backends, "train_all", fail)
+    assert cli.main(["show", "--run", str(res.directory)]) == 0
+    assert "the cell is finished" in capsys.readouterr().out
+    missing = sorted((res.directory / "policies").glob("c*_returns.npz"))[0]
+    missing.unlink()
+    assert cli.main(["show", "--run", str(res.directory)]) == 0
+    out = capsys.readouterr().out
+    assert "not finished" in out and missing.name in out
     assert cli.main(["show", "--run", str(tmp_path)]) == 2  # not a run folder: one line
     assert "holds no config.json" in capsys.readouterr().err
 

@@ -12,9 +12,6 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from sklearn.cluster import KMeans
-from sklearn.decomposition import PCA
-from sklearn.metrics import silhouette_score
 
 from . import checks
 
@@ -80,6 +77,10 @@ def check_config(cfg: ClusterConfig, n_points: int) -> None:
 
 def cluster(vectors: np.ndarray, cfg: ClusterConfig) -> Clusters:
     """K-means with k chosen by the mean silhouette score."""
+    from sklearn.cluster import KMeans  # here, not at the top: a cell read from its caches never imports scikit-learn
+    from sklearn.decomposition import PCA
+    from sklearn.metrics import silhouette_score
+
     X = np.asarray(vectors, dtype=np.float64)
     check_config(cfg, len(X))
     ks = np.arange(cfg.k_min, cfg.k_max + 1)

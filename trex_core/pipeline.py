@@ -218,7 +218,9 @@ def run_cell(
     same up to floating-point noise, which the dynamics can grow, and a cached D_k is kept either way.
     ``readonly=True`` only loads a cell that was run: nothing is computed or written, and a missing stage
     raises :class:`cache.NotComputed` naming it (see :func:`load_cell`). ``until="clustering"`` stops after
-    step 3 (D_k, its sub-trajectories, embeddings and clusters; no proxies, ``table`` is None).
+    step 3 (D_k, its sub-trajectories, embeddings and clusters; no proxies, ``table`` is None); ``until="proxies"``
+    with ``readonly`` checks that every proxy is cached without loading one (``returns`` holds the expert's only,
+    ``table`` is None): whether a cell is finished, in the time it takes to hash its files.
     ``actor`` (with ``actor_id``, a name of the policy and its weights that keys the cache) explains a policy that
     is not a MODT(P): an actor of the sampler's protocol or a function ``(obs, ω) -> action``, as
     ``cfg.policy`` does from the command line (:mod:`trex_core.actors`); its cell encodes with the model-free
@@ -226,8 +228,8 @@ def run_cell(
     """
     if backend not in backends.BACKENDS:
         raise ValueError(f"unknown backend {backend!r}; expected one of {backends.BACKENDS}")
-    if until not in (None, "clustering"):
-        raise ValueError(f"until={until!r}; expected None or 'clustering'")
+    if until not in (None, "clustering", "proxies") or (until == "proxies" and not readonly):
+        raise ValueError(f"until={until!r}; expected None, 'clustering' or (read only) 'proxies'")
     if workers < 1 or sample_workers < 1:
         raise ValueError(f"workers={workers}, sample_workers={sample_workers}; expected at least 1 each")
     spec = cfg.validate()
@@ -348,6 +350,12 @@ def run_cell(
 
     warm = cfg.proxy_method == "warm-start"
     first = [j for j in jobs if j.policy == "original"] if warm else jobs  # retraining: every proxy from scratch
+    if until == "proxies":
+        proxies.require(first, po)
+        if warm:
+            ws = cache.Stage(root, "warm-start", po.key, cfg.warm_steps, readonly=True)
+            proxies.require([j for j in jobs if j.policy != "original"], ws)
+        return CellResult(cfg, episodes, seg, emb, cl, returns, None, timings, skipped, root)
     models, proxy_returns = _proxies(first, po, stage_name, p_cfg, None, timings, done, readonly, run)
     if warm:  # π_c and the controls from π_k of the same seed
         ws = cache.Stage(root, "warm-start", po.key, cfg.warm_steps, readonly=readonly)

@@ -107,7 +107,7 @@ def describe(run: Path) -> str:
     the cell is finished (or what it misses)."""
     import pandas as pd
 
-    from .pipeline import NESTED, load_cell
+    from .pipeline import NESTED, run_cell
     from .resolved import resolved
 
     cfg = config_of(Path(run))
@@ -118,7 +118,7 @@ def describe(run: Path) -> str:
         text = resolved(cfg, given).to_string(index=False)
     text += "\n\nstages: " + (", ".join(f"{k} {n}" for k, n in holdings(Path(run)).items()) or "none")
     try:
-        load_cell(cfg)
+        run_cell(cfg, progress=False, readonly=True, until="proxies")
         return text + "\nthe cell is finished: `trex explain-state --run ...` reads it"
     except cache.NotComputed as e:
         return text + f"\nnot finished: {e}"
