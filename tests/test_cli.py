@@ -480,7 +480,7 @@ def test_three_objectives_end_to_end_expert_eval_and_pla(tmp_path, capsys):
 
 def test_pla_proxy_defaults_per_environment(monkeypatch):
     """`trex pla` trains the environment's proxy (proxies.PROXY) and changes only the fields it is given; the
-    book's full profile trains the same one."""
+    book's full profile trains the same one, its final block at the state tokens in bfloat16."""
     from trex_core import proxies
     from trex_core.training import TrainConfig
     from trexbook import profiles
@@ -494,8 +494,13 @@ def test_pla_proxy_defaults_per_environment(monkeypatch):
     assert hc == proxies.proxy_config("halfcheetah") and (hc.eval_every, hc.select_episodes) == (100, 5)
     assert ant == TrainConfig()  # Ant's π_k was within 5% with the default proxy
     assert hc7 == replace(hc, steps=7)
-    assert profiles.cell_config("halfcheetah", (0.5, 0.5), "full").proxy == hc
-    assert profiles.cell_config("trex/MO-Swimmer-v0", (0.5, 0.5), "full").proxy == proxies.proxy_config("swimmer")
+    # the book's cells: the environment's proxy, made cheaper (the full profile's final rows and precision)
+    assert profiles.cell_config("halfcheetah", (0.5, 0.5), "full").proxy == replace(
+        hc, final_rows="states", precision="bfloat16"
+    )
+    assert profiles.cell_config("trex/MO-Swimmer-v0", (0.5, 0.5), "full").proxy == replace(
+        proxies.proxy_config("swimmer"), final_rows="states", precision="bfloat16"
+    )
 
 
 def test_dry_run_prints_every_setting_with_its_source_and_does_no_work(tmp_path, capsys):

@@ -84,21 +84,42 @@ def test_the_validation_compares_two_methods_on_the_same_evidence():
     assert a.proxy == b.proxy and a.directory == b.directory
 
 
+def test_the_full_profile_uses_the_rounds_design_and_the_validation_its_first_rounds():
+    """The book's cells: N = 6, R = 3, 30 report episodes, the cheaper proxy, the shipped experts; the validation
+    keeps the settings and the first experts it was computed with, so its records stay current."""
+    from trexbook import records
+
+    cell = profiles.cell_config("halfcheetah", (0.5, 0.5), "full")
+    assert (cell.proxy_seeds, cell.controls, cell.report_episodes) == (6, 3, 30) and cell.expert is None
+    assert (cell.proxy.final_rows, cell.proxy.precision) == ("states", "bfloat16")
+    assert records.label(cell) == "retrain-N6-R3" != profiles.FIRST_ROUND
+    for env in ("halfcheetah", "swimmer", "ant"):
+        ref = profiles.validation_configs(env, (0.5, 0.5), "full")["retrain"]
+        assert (ref.proxy_seeds, ref.controls, ref.report_episodes) == (3, 3, 10)
+        assert (ref.proxy.final_rows, ref.proxy.precision) == ("all", "float32")
+        assert records.label(ref) == profiles.FIRST_ROUND
+        assert ref.expert == (str(profiles.FIRST_EXPERTS[env]) if env in profiles.FIRST_EXPERTS else None)
+    for env, first in profiles.FIRST_EXPERTS.items():  # kept beside the records, and not the shipped one
+        from trex_core import artifacts, experts
+
+        assert first.exists() and artifacts.file_digest(first) != artifacts.file_digest(experts.default_path(env))
+
+
 def test_the_batch_computes_a_shared_record_once(monkeypatch, tmp_path):
-    """Under the full profile the retrained cells of seed 0 are both the headline's samples and the validation's
-    reference: the batch computes each once."""
+    """Where a profile's validation has its headline's design (the quick profile's), the retrained cells of seed 0
+    are both the headline's samples and the validation's reference: the batch computes each once."""
     from trexbook import batch, records
 
     monkeypatch.setattr(records, "RECORDS", tmp_path)
     monkeypatch.delenv("TREX_SCRATCH", raising=False)
-    jobs = batch.record_jobs("full", ["claims.ipynb", "validation.ipynb"])
-    folders = {records.folder(c, "full") for c in jobs}
-    assert len(jobs) == 27 + 18 and len(folders) < len(jobs)  # today's headline is the validation's reference
+    jobs = batch.record_jobs("quick", ["claims.ipynb", "validation.ipynb"])
+    folders = {records.folder(c, "quick") for c in jobs}
+    assert len(jobs) == 18 + 18 and len(folders) < len(jobs)  # the quick headline is the validation's reference
     ran = []
     monkeypatch.setattr(batch, "_record", lambda cfg, profile, env: ran.append(records.folder(cfg, profile)))
     monkeypatch.setattr(batch, "_execute", lambda *a: None)
     monkeypatch.setattr(batch, "record", lambda *a: 0)
-    batch.run("full", only=["validation.ipynb", "claims.ipynb"], book_dir=tmp_path / "book", force=True)
+    batch.run("quick", only=["validation.ipynb", "claims.ipynb"], book_dir=tmp_path / "book", force=True)
     assert len(ran) == len(set(ran)) == len(folders)
 
 

@@ -94,8 +94,8 @@ def test_the_hopper_experts_repeats_are_of_the_shipped_expert(monkeypatch):
     assert list(t.repeat) == ["evaluation"] * 3 + ["training"] * 2 and set(t.preferences) == {66}
     own = quality.controllability({"h": experts.card("mo-hopper-v5")})["rank correlation of w_i and R^i"]
     np.testing.assert_allclose(t.loc[0, ["ρ1", "ρ2", "ρ3"]].astype(float), own)
-    with pytest.raises(ValueError, match="env='swimmer': expected one with recorded repeats"):
-        records.expert_repeats("swimmer")
+    with pytest.raises(ValueError, match="env='mo-hopper-v9': expected one with recorded repeats"):
+        records.expert_repeats("mo-hopper-v9")
     card = experts.card("mo-hopper-v5")
     monkeypatch.setattr(experts, "card", lambda env: {**card, "evaluation": card["evaluation"][1:]})
     with pytest.raises(ValueError, match="not the shipped mo-hopper-v5 expert's card's"):

@@ -71,7 +71,13 @@ DECLARED: dict[str, Declared] = {
             gear=None,
             hypervolume=5.73e6,
             proxy=CAREFUL_SELECTION,
-            recipe={"behaviour": {"learner": "ppo", "ppo": {"curriculum": 0.5}}},
+            # the behaviour policy trained with twice the cells' random actions (ε = 0.1), so that its gait survives
+            # the cells' 0.05; ω played by the behaviour the paper's expert shows at it (the rule
+            # :func:`trex_core.experts.targets.paper_map`), not by the behaviour policy's own ω
+            recipe={
+                "behaviour": {"learner": "ppo", "ppo": {"curriculum": 0.5, "epsilon": 0.1}},
+                "behaviour_map": "paper",
+            },
             columns=TORSO,
             gait=(0, 8),
         ),
@@ -100,8 +106,16 @@ DECLARED: dict[str, Declared] = {
             gear=300.0,
             hypervolume=3.15e4,
             proxy=CAREFUL_SELECTION,
+            # ARS trained three times longer, eight directions an update (the best four used) and a wider
+            # perturbation: with one direction it was slow to leave standing still; ω played by the paper's behaviour
             recipe={
-                "behaviour": {"learner": "ars", "capql": {"gamma": 0.9999}, "ppo": {"gamma": 0.9999}},
+                "behaviour": {
+                    "learner": "ars",
+                    "ars": {"steps": 6_600_000, "n_delta": 8, "n_top": 4, "delta_std": 0.03},
+                    "capql": {"gamma": 0.9999},
+                    "ppo": {"gamma": 0.9999},
+                },
+                "behaviour_map": "paper",
                 # a candidate every 250 steps scored on 5 episodes per probe preference: with one episode every
                 # 500 steps the selection could not tell the two swimming modes apart at ω = (0.25, 0.75)
                 "modt": {"steps": 4000, "eval_every": 250, "select_episodes": 5},

@@ -6,7 +6,7 @@ from __future__ import annotations
 import numpy as np
 import pandas as pd
 
-from trex_core import artifacts, envs, findings, nulls
+from trex_core import artifacts, envs, findings, nulls, paper
 
 from . import records
 
@@ -79,7 +79,7 @@ PROXY_COMPARE = records.RECORDS / "benchmarks" / "proxy-compare.json"
 def frontier(pairs: pd.DataFrame, model, reps: int = 40) -> str:
     """Power against core time per cell, for each of :data:`DESIGNS`: the proxies an attribution trains
     (:func:`trex_core.nulls.proxies_per_cell` at the records' median k), its core hours at the records' median
-    seconds per proxy (today's proxy) and at the round's cheaper proxy (:data:`trexbook.round.SETTINGS`; today's
+    seconds per proxy (today's proxy) and at the book's cheaper proxy (:data:`trexbook.profiles.BOOK`; today's
     times the ratio of medians that :data:`PROXY_COMPARE` measured side by side), and the labels the rule would give the
     two-objective pairs at that design (:func:`trex_core.nulls.projected_labels`, ``reps`` draws per pair, seeded)."""
     two = pairs[pairs.objective.groupby(pairs.record).transform("max") == 2]
@@ -91,10 +91,11 @@ def frontier(pairs: pd.DataFrame, model, reps: int = 40) -> str:
         for rec, g in two.groupby("record")
     ]
     sec = float(np.median(per_proxy))
-    from .round import SETTINGS
+    from .profiles import cell_config
 
-    chosen = (SETTINGS["proxy_seeds"], SETTINGS["controls"])
-    proxy = {"final_rows": SETTINGS["proxy_final_rows"], "precision": SETTINGS["proxy_precision"]}
+    book = cell_config(paper.ENVS[0], paper.PREFERENCES[0], "full")  # the book's design (its profile's settings)
+    chosen = (book.proxy_seeds, book.controls)
+    proxy = {"final_rows": book.proxy.final_rows, "precision": book.proxy.precision}
     ratio, cheap = None, None
     if PROXY_COMPARE.exists():
         bench = artifacts.load_json(PROXY_COMPARE)
@@ -105,7 +106,7 @@ def frontier(pairs: pd.DataFrame, model, reps: int = 40) -> str:
     for n, r in DESIGNS:
         shares = nulls.projected_labels(two, model, n, r, reps, seed=n * 100 + r)
         proxies = nulls.proxies_per_cell(k, n, r)
-        mark = " (the records')" if (n, r) == DESIGNS[0] else " (the round's)" if (n, r) == chosen else ""
+        mark = " (the records')" if (n, r) == DESIGNS[0] else " (the book's)" if (n, r) == chosen else ""
         rows.append(
             {
                 "N, R": f"{n}, {r}{mark}",

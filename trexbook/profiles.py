@@ -15,7 +15,7 @@ A notebook reads its cell through :func:`cell_config` and the summary chapters r
 from __future__ import annotations
 
 import os
-from dataclasses import dataclass, fields, replace
+from dataclasses import dataclass, field, fields, replace
 from pathlib import Path
 
 import pandas as pd
@@ -23,9 +23,6 @@ import pandas as pd
 from trex_core import envs, paper, presets
 from trex_core.pipeline import CellConfig
 from trex_core.resolved import resolved
-
-#: the checkout: the book's runs go to ``ROOT/runs/<profile>``
-ROOT = Path(__file__).resolve().parents[1]
 
 
 @dataclass(frozen=True)
@@ -45,14 +42,47 @@ class Profile:
     which of the paper's preferences the samples after seed 0 are drawn (None: all three); a claim is judged over
     them (:func:`trexbook.claims.over_samples`). Seed 0 is the cell's page; the others are records only."""
     validation: dict
-    """The amount of evidence of the validation's two methods on the same cells (warm starts against retraining,
-    the reference), as top-level fields of the cell; under the full profile that of the book's retrained cells
-    before warm starts (N = 3 proxy seeds, R = 3 random removals per cluster), whatever its headline cells use."""
+    """The settings of the validation's two methods on the same cells (warm starts against retraining, the
+    reference), by their dotted names over the profile's own: under the full profile those of the book's first
+    round, on which the validation was computed (N = 3 proxy seeds, R = 3 random removals per cluster, 10 report
+    episodes, the first proxy), whatever its headline cells use."""
+    validation_experts: dict = field(default_factory=dict)
+    """{env: the expert's file} of the validation's cells where it is not the shipped expert: under the full profile
+    HalfCheetah's and Swimmer's first experts (their validation was computed before the experts that trade off like
+    the paper's shipped)."""
 
 
-#: the book's profiles; the smoke profile re-samples the (0.5, 0.5) cells only, to keep the tests short
+#: the checkout: the book's runs go to ``ROOT/runs/<profile>``
+ROOT = Path(__file__).resolve().parents[1]
+#: the first experts of HalfCheetah and Swimmer, which the book's first round explained (kept beside their records)
+FIRST_EXPERTS = {env: ROOT / "records" / "experts" / f"{env}-first" / f"{env}.pt" for env in ("halfcheetah", "swimmer")}
+
+#: the book's profiles; the smoke profile re-samples the (0.5, 0.5) cells only, to keep the tests short. The full
+#: profile's cells use the design the method page's frontier chose (N = 6 proxy seeds, R = 3 random removals per
+#: cluster), 30 report episodes (so that they stay under a third of a seed mean's variance in every environment)
+#: and the cheaper proxy (its final block at the state tokens alone, its steps in bfloat16: ``benchmarks/proxy.py
+#: --compare``); the validation keeps the first round's settings and experts, on which it was computed
 BOOK: dict[str, Profile] = {
-    "full": Profile("full", {}, 4, (3, None), {"proxy_seeds": 3, "controls": 3}),
+    "full": Profile(
+        "full",
+        {
+            "proxy_seeds": 6,
+            "controls": 3,
+            "report_episodes": 30,
+            "proxy.final_rows": "states",
+            "proxy.precision": "bfloat16",
+        },
+        4,
+        (3, None),
+        {
+            "proxy_seeds": 3,
+            "controls": 3,
+            "report_episodes": 10,
+            "proxy.final_rows": "all",
+            "proxy.precision": "float32",
+        },
+        FIRST_EXPERTS,
+    ),
     "quick": Profile(
         "quick",
         {
@@ -176,9 +206,11 @@ def sampled(profile: str | None = None, seed: int = 0) -> list[tuple[str, tuple]
 def validation_configs(env: str, preference, profile: str | None = None) -> dict[str, CellConfig]:
     """The two cells the validation compares at one of the paper's cells: {"retrain": ..., "warm-start": ...}, the
     same D_k, clusters and controls (:data:`VALIDATION`)."""
-    given = VALIDATION[profile_name(profile)]  # top-level fields of CellConfig (not the proxy's flat overrides)
-    base = cell_config(env, preference, profile)
-    return {m: replace(base, proxy_method=m, **given) for m in ("retrain", "warm-start")}
+    book = get(profile)
+    base = presets.apply(cell_config(env, preference, book.name), book.validation)
+    expert = book.validation_experts.get(env)
+    base = replace(base, expert=str(expert)) if expert else base
+    return {m: replace(base, proxy_method=m) for m in ("retrain", "warm-start")}
 
 
 def samples(profile: str | None = None) -> list[tuple[str, tuple, int]]:

@@ -281,6 +281,22 @@ EXPERT_REPEATS: dict[str, tuple[str, dict[str, str], dict[str, str]]] = {
         },
         {},
     ),
+    "halfcheetah": (
+        "experts/halfcheetah-paper-eps10/halfcheetah.json",
+        {
+            "evaluation seed 310000": "experts/halfcheetah-paper-eps10/evaluation_seed310000.csv",
+            "evaluation seed 320000": "experts/halfcheetah-paper-eps10/evaluation_seed320000.csv",
+        },
+        {},
+    ),
+    "swimmer": (
+        "experts/swimmer-paper/swimmer.json",
+        {
+            "evaluation seed 310000": "experts/swimmer-paper/evaluation_seed310000.csv",
+            "evaluation seed 320000": "experts/swimmer-paper/evaluation_seed320000.csv",
+        },
+        {},
+    ),
     "mo-hopper-v5": (
         "experts/mo-hopper-v5-grid5-nearest/keep_best/card.json",
         {

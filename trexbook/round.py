@@ -8,14 +8,11 @@ its label naming the design, so the records of the first round stay beside it an
 current is skipped, and a killed cell resumes from its caches (``runs/full/``). The order puts the pages first: the
 nine cells' first samples, then the hopper's, then the other samples.
 
-What changes against the first round, and why (the method page states the measurements):
-
-* :data:`SETTINGS`: N and R from the frontier (the share of pairs decided against core time per cell); the proxy's
-  final block computed at the state tokens alone and its steps in bfloat16 (``benchmarks/proxy.py --compare``);
-  report episodes enough that they stay under a third of a seed mean's variance in every environment.
-* :data:`EXPERTS`: the experts that trade off like the paper's where one was found (HalfCheetah, Swimmer), given by
-  their file until they ship (a record keys its expert by the file's digest, so shipping the same file keeps the
-  records current).
+What changes against the first round, and why (the method page states the measurements): the full profile's
+settings (:data:`trexbook.profiles.BOOK`: N and R from the frontier, the cheaper proxy, 30 report episodes) and the
+experts that trade off like the paper's (HalfCheetah's and Swimmer's, computed on their files before they shipped:
+a record keys its expert by the file's digest, so the shipped copies keep the records current). :data:`SETTINGS` and
+:data:`EXPERTS` hold what a later round changes before it is folded into the profile.
 """
 
 from __future__ import annotations
@@ -26,19 +23,12 @@ import time
 from . import records
 from .profiles import BEYOND, ROOT, SAMPLES, cell_config, sampled
 
-#: the round's settings over the full profile's (flat names, as :func:`trexbook.profiles.cell_config` takes them)
-SETTINGS = {
-    "proxy_seeds": 6,
-    "controls": 3,
-    "report_episodes": 30,
-    "proxy_final_rows": "states",
-    "proxy_precision": "bfloat16",
-}
-#: the round's experts that are not (yet) the shipped ones: {env: the expert's file}
-EXPERTS = {
-    "halfcheetah": ROOT / "records" / "experts" / "halfcheetah-paper-eps10" / "halfcheetah.pt",
-    "swimmer": ROOT / "records" / "experts" / "swimmer-paper" / "swimmer.pt",
-}
+#: the round's settings over the full profile's (flat names, as :func:`trexbook.profiles.cell_config` takes them):
+#: none since they were folded into the full profile
+SETTINGS: dict = {}
+#: the round's experts that are not (yet) the shipped ones, {env: the expert's file}: none since HalfCheetah's and
+#: Swimmer's shipped
+EXPERTS: dict = {}
 PROFILE = "full"
 
 
