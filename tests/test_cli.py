@@ -569,6 +569,8 @@ def test_show_and_explain_state_read_a_run_folder(tmp_path, tiny_expert, capsys,
 
     monkeypatch.setattr(attribution, "cell_table", fail)
     monkeypatch.setattr(backends, "train_all", fail)
+    with pytest.raises(ValueError, match="read only"):  # checking without loading is for a cell read only
+        pipeline.run_cell(cfg, progress=False, until="proxies")
     assert cli.main(["show", "--run", str(res.directory)]) == 0
     assert "the cell is finished" in capsys.readouterr().out
     missing = sorted((res.directory / "policies").glob("c*_returns.npz"))[0]
