@@ -28,6 +28,7 @@ from .profiles import (
     cell_title,
     cell_workers,
     load_cell,
+    load_record,
     pref_tag,
     profile_name,
     samples,
@@ -252,6 +253,17 @@ def _record(cfg, profile: str, env: dict) -> None:
     print(f"[book] record {what}: done in {time.time() - t0:.0f} s", flush=True)
 
 
+def _cell_record(env: str, preference, profile: str) -> records.CellRecord:
+    """The record of a cell page's cell, what the page read: recorded again from the cell's caches where this
+    machine has them (a cell just computed), else the committed record as it is (a fresh clone, without
+    ``runs/``). The page's table (CSV) and the results kept in its notebook are the record's, verdicts included."""
+    try:
+        records.save(load_cell(env, preference, profile), profile)
+    except cache.NotComputed:
+        pass  # no caches here: the committed record is the cell's (the page itself ran from it)
+    return load_record(env, preference, profile)
+
+
 def _execute(template: str, target: Path, params: dict, key: str, env: dict) -> None:
     """papermill template -> hidden temporary notebook -> target (only when every cell succeeded)."""
     target.parent.mkdir(parents=True, exist_ok=True)
@@ -280,12 +292,11 @@ def _execute(template: str, target: Path, params: dict, key: str, env: dict) -> 
     nb = json.loads(tmp.read_text())
     if template == "pla.ipynb":
         title(nb, params)
-        res = load_cell(params["env"], params["preference"], params["profile"])  # read once, used thrice
-        records.save(res, params["profile"])
+        rec = _cell_record(params["env"], params["preference"], params["profile"])
         data = target.parent.parent / "data" / f"{target.stem}.csv"  # linked from the page (present.data_link)
         data.parent.mkdir(exist_ok=True)
-        res.table.to_csv(data, index=False)
-        results = cell_results(params["env"], params["preference"], params["profile"], res)
+        rec.table.to_csv(data, index=False)
+        results = cell_results(params["env"], params["preference"], params["profile"], rec)
     else:
         results = notebook_results(template, params, params["profile"])
     results = {} if results is None else {"results": results}

@@ -7,19 +7,17 @@ from __future__ import annotations
 from trex_core import paper
 
 from . import records
-from .profiles import load_cell, profile_name
+from .profiles import load_record, profile_name
 
 
 def cell_results(env: str, preference, profile: str | None = None, res=None) -> dict:
     """What a cell computed, recorded in its executed notebook (so the README's blocks are generated from the
     committed book, not from a cache): its table, the table of its first training run alone (the paper's kind of
-    evidence) and its stages' wall times when they were computed."""
-    from trex_core import attribution
-
-    res = load_cell(env, preference, profile) if res is None else res
+    evidence) and its stages' wall times when they were computed, from its record (``res``, else read)."""
+    res = load_record(env, preference, profile) if res is None else res
     return {
         "table": res.table.to_csv(index=False),
-        "single_run_table": attribution.single_run_table(res).to_csv(index=False),
+        "single_run_table": res.single_run_table.to_csv(index=False),
         "timings": res.timings,
     }
 
