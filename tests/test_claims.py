@@ -163,7 +163,7 @@ def test_changes_sets_two_sets_of_verdicts_side_by_side_in_the_claims_order():
         {"claim": ["a", "b"], "verdict": ["inconclusive", "not reproduced"], "samples": ["0 of 3"] * 2}
     )
     t = claims.changes(before, after, ("first", "now"))
-    assert list(t.claim) == ["b", "a"] and list(t.changed) == [True, False]
+    assert list(t.claim) == ["b", "a"] and list(t.changed) == ["yes", "no"]
     assert (
         list(t["verdict (first)"]) == ["reproduced", "inconclusive"] and t.loc[0, "verdict (now)"] == "not reproduced"
     )

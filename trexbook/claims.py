@@ -198,9 +198,11 @@ def over_samples(verdicts: list[str]) -> tuple[str, str]:
 
 def changes(before: pd.DataFrame, after: pd.DataFrame, labels: tuple[str, str] = ("before", "after")) -> pd.DataFrame:
     """Two :func:`per_sample` tables of the same claims (two sets of records: the first experts' and the round's)
-    side by side: per claim, each one's verdict and samples under ``labels``, and whether the verdict changed."""
+    side by side: per claim, each one's verdict and samples under ``labels``, and whether the verdict changed
+    ("yes" or "no", as a reader reads it)."""
     a, b = (t.set_index("claim")[["verdict", "samples"]] for t in (before, after))
     out = a.join(b, lsuffix=f" ({labels[0]})", rsuffix=f" ({labels[1]})", how="outer")
     out = out.reindex([*a.index, *b.index.difference(a.index, sort=False)]).reset_index()  # the claims' order
-    out["changed"] = out[f"verdict ({labels[0]})"] != out[f"verdict ({labels[1]})"]
+    differs = out[f"verdict ({labels[0]})"] != out[f"verdict ({labels[1]})"]
+    out["changed"] = differs.map({True: "yes", False: "no"})
     return out
