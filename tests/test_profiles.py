@@ -157,3 +157,12 @@ def test_a_preference_reads_as_a_reader_writes_it():
     assert profiles.omega((0.25, 0.75)) == "(0.25, 0.75)" and profiles.omega([0.6, 0.2, 0.2]) == "(0.6, 0.2, 0.2)"
     assert profiles.omega(np.array([1.0, 0.0])) == "(1, 0)"
     assert profiles.cell_title("mo-hopper-v5", [1 / 3] * 3).endswith("ω = (1/3, 1/3, 1/3)")
+
+
+def test_the_round_computes_every_cell_the_pages_read_and_the_own_policy_chapters_last():
+    from trexbook import round as round_
+
+    cfgs = round_.configs()
+    assert len(cfgs) == 27 + len(profiles.BEYOND["mo-hopper-v5"]) + 1
+    assert cfgs[-1] == profiles.own_policy_config("full") and cfgs[-1].policy == profiles.OWN_POLICY
+    assert all(c.policy is None for c in round_.configs(["halfcheetah"]))  # another environment's is left out

@@ -307,6 +307,16 @@ def pref_tag(w) -> str:
 
 #: the cells beyond the paper: environment -> preferences (three objectives: the centre and two that favour one)
 BEYOND = {"mo-hopper-v5": [(1 / 3, 1 / 3, 1 / 3), (0.6, 0.2, 0.2), (0.2, 0.2, 0.6)]}
+#: the own-policy chapter's policy, a PPO policy that is not a Decision Transformer (``module:function``, as
+#: ``trex pla --policy`` takes it), explained in its environment at its preference
+OWN_POLICY = "trex_core.experts.registry:behaviour_policy"
+OWN_POLICY_CELL = ("ant", (0.5, 0.5))
+
+
+def own_policy_config(profile: str | None = None, **overrides) -> CellConfig:
+    """The own-policy chapter's cell: :data:`OWN_POLICY` at :data:`OWN_POLICY_CELL`, its sub-trajectories encoded
+    with the model-free features (there is no transformer to encode with); ``overrides`` as :func:`cell_config`'s."""
+    return cell_config(*OWN_POLICY_CELL, profile, policy=OWN_POLICY, encoder="features", **overrides)
 
 
 def backend() -> tuple[str, str | None]:

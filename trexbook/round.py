@@ -21,7 +21,7 @@ import argparse
 import time
 
 from . import records
-from .profiles import BEYOND, ROOT, SAMPLES, cell_config, sampled
+from .profiles import BEYOND, ROOT, SAMPLES, cell_config, own_policy_config, sampled
 
 #: the round's settings over the full profile's (flat names, as :func:`trexbook.profiles.cell_config` takes them):
 #: none since they were folded into the full profile
@@ -33,8 +33,8 @@ PROFILE = "full"
 
 
 def configs(envs_: list[str] | None = None) -> list:
-    """The round's cells in the order they run: the paper's cells on sample 0, the hopper cells, then the paper's
-    cells on the other samples of D_k; only those of ``envs_`` where given."""
+    """The round's cells in the order they run: the paper's cells on sample 0, the hopper cells, the paper's cells
+    on the other samples of D_k, then the own-policy chapter's cell; only those of ``envs_`` where given."""
     cells = [(env, w, 0) for env, w in sampled(PROFILE, 0)]
     cells += [(env, w, 0) for env, prefs in BEYOND.items() for w in prefs]
     cells += [(env, w, s) for s in range(1, SAMPLES[PROFILE][0]) for env, w in sampled(PROFILE, s)]
@@ -44,6 +44,9 @@ def configs(envs_: list[str] | None = None) -> list:
             continue
         expert = str(EXPERTS[env]) if env in EXPERTS else None
         out.append(cell_config(env, w, PROFILE, s, expert=expert, **SETTINGS))
+    own = own_policy_config(PROFILE, **SETTINGS)  # last: the own-policy chapter's cell (its page reads its record)
+    if not envs_ or own.env in envs_:
+        out.append(own)
     return out
 
 
