@@ -99,7 +99,9 @@ def test_a_cell_warns_where_pi_k_is_far_from_the_expert_or_episodes_end_early():
     far = answer.cell_warnings(-0.24, 0.104, np.full(25, 500), 500, "halfcheetah")
     assert ":class: warning" in far and "24% from the expert" in far and "10.4%" in far
     early = answer.cell_warnings(0.0, 0.104, np.array([500] * 20 + [120] * 5), 500, "halfcheetah")
-    assert "5 of 25 episodes" in early and "flipped" in early
+    assert "5 of 25 episodes of $D_k$ end before" in early and "flipped" in early
+    one = answer.cell_warnings(0.0, 0.104, np.array([500] * 24 + [120]), 500, "halfcheetah")
+    assert "1 of 25 episodes of $D_k$ ends before" in one
 
 
 def test_the_caveat_compares_each_expert_with_the_papers_at_the_same_preference():

@@ -149,7 +149,7 @@ def test_the_dataset_sentence_says_why_episodes_end(random_episodes):
     cfg.sample = dataclasses.replace(cfg.sample, T=60)
     expert = Returns(np.tile(random_episodes.returns.mean(0) * 2, (3, 1)), np.arange(3), np.array([0.5, 0.5]))
     text = present.dataset_sentence(ep, cfg, expert.mean)
-    assert "4 episodes of at most T = 60 steps" in text and "1 of them end early" in text
+    assert "4 episodes of at most T = 60 steps" in text and "1 of them ends early" in text
     assert "pitched 50°" in text and "shortest 30" in text and "50% of the expert's own" in text
     full = dataclasses.replace(random_episodes, lengths=np.array([60] * 4))
     assert "Every episode runs to the step limit" in present.dataset_sentence(full, cfg)

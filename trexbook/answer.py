@@ -220,8 +220,9 @@ def cell_warnings(gap: float, limit: float, lengths: np.ndarray, horizon: int, e
     early = int((np.asarray(lengths) < horizon).sum())
     if early:
         notes.append(
-            f"{early} of {len(lengths)} episodes of $D_k$ end before {horizon} steps ({envs.termination(env)}): "
-            "part of what is explained is how the expert falls."
+            f"{early} of {len(lengths)} episodes of $D_k$ {'ends' if early == 1 else 'end'} before {horizon} "
+            f"steps; an episode of this body ends when {envs.termination(env)}. Part of what is explained is how the "
+            "expert falls."
         )
     if not notes:
         return ""

@@ -204,7 +204,8 @@ def dataset_sentence(episodes, cfg, expert_mean=None) -> str:
     )
     if early:
         text += (
-            f"{early} of them end early (mean length {lengths.mean():.0f} steps, shortest {lengths.min()}): an "
+            f"{early} of them {'ends' if early == 1 else 'end'} early (mean length {lengths.mean():.0f} steps, "
+            f"shortest {lengths.min()}): an "
             f"episode of this body ends when {envs.termination(cfg.env)}."
         )
     else:
