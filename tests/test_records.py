@@ -199,8 +199,7 @@ def test_a_policys_cell_is_judged_beside_the_experts_and_moves_none_of_their_ver
     own = records.folder(cfg, "full")
     assert own.parent.name.startswith("seed0-mine-make-") and own.parent.parent == twin.parent.parent
     shutil.copytree(twin, own)
-    records.judged.cache_clear()
-    after = records.judged("full", method)
+    after = records.judged("full", method)  # not cleared: a record written since (by any process) is judged too
     assert set(after) == set(before) | {str(own.relative_to(tmp_path / "full"))}
     for rec, g in before.items():
         pd.testing.assert_frame_equal(after[rec], g)

@@ -198,8 +198,15 @@ def evidences(profile: str, method: str, policies: bool = False) -> dict[str, ev
     }
 
 
-@lru_cache(maxsize=8)
 def judged(profile: str, method: str) -> dict[str, pd.DataFrame]:
+    """:func:`_judged`, computed once per state of the records it reads: a record written since, by this process or
+    another (the batch computes records in other processes), is judged with the rest."""
+    files = sorted(root(profile).glob(f"*/*/seed*/{method}/*.json"))
+    return _judged(profile, method, tuple((str(f), f.stat().st_mtime_ns, f.stat().st_size) for f in files))
+
+
+@lru_cache(maxsize=8)
+def _judged(profile: str, method: str, state: tuple) -> dict[str, pd.DataFrame]:
     """{record path: its pairs judged}: every record of ``profile`` and ``method`` judged by
     :func:`trex_core.findings.decide` under the null model fitted on the expert's cells (each environment's
     records borrow strength from each other). A policy's cell is judged under that model, at its environment's
@@ -220,6 +227,9 @@ def judged(profile: str, method: str) -> dict[str, pd.DataFrame]:
             alone = pd.concat([pool, own[~known]], ignore_index=True)
             out.append(findings.decide(own[~known], findings.fit(alone)))
     return {rec: g for rec, g in pd.concat(out).groupby("record")} if out else {}
+
+
+judged.cache_clear = _judged.cache_clear  # what a test or a save clears
 
 
 def tables(profile: str, method: str) -> dict[int, dict[tuple[str, str], pd.DataFrame]]:
