@@ -219,8 +219,7 @@ def run_cell(
     ``readonly=True`` only loads a cell that was run: nothing is computed or written, and a missing stage
     raises :class:`cache.NotComputed` naming it (see :func:`load_cell`). ``until="clustering"`` stops after
     step 3 (D_k, its sub-trajectories, embeddings and clusters; no proxies, ``table`` is None); ``until="proxies"``
-    with ``readonly`` checks that every proxy is cached without loading one (``returns`` holds the expert's only,
-    ``table`` is None): whether a cell is finished, in the time it takes to hash its files.
+    (read only) checks that every proxy is cached, loading none: whether a cell is finished (``table`` None).
     ``actor`` (with ``actor_id``, a name of the policy and its weights that keys the cache) explains a policy that
     is not a MODT(P): an actor of the sampler's protocol or a function ``(obs, ω) -> action``, as
     ``cfg.policy`` does from the command line (:mod:`trex_core.actors`); its cell encodes with the model-free
@@ -350,15 +349,13 @@ def run_cell(
 
     warm = cfg.proxy_method == "warm-start"
     first = [j for j in jobs if j.policy == "original"] if warm else jobs  # retraining: every proxy from scratch
-    if until == "proxies":
-        proxies.require(first, po)
-        if warm:
-            ws = cache.Stage(root, "warm-start", po.key, cfg.warm_steps, readonly=True)
-            proxies.require([j for j in jobs if j.policy != "original"], ws)
+    ws = cache.Stage(root, "warm-start", po.key, cfg.warm_steps, readonly=readonly) if warm else po
+    if until == "proxies":  # every proxy's files cached and sealed, none loaded
+        for stage, some in ((po, first), (ws, [j for j in jobs if j not in first])):
+            proxies.require(some, stage)
         return CellResult(cfg, episodes, seg, emb, cl, returns, None, timings, skipped, root)
     models, proxy_returns = _proxies(first, po, stage_name, p_cfg, None, timings, done, readonly, run)
     if warm:  # π_c and the controls from π_k of the same seed
-        ws = cache.Stage(root, "warm-start", po.key, cfg.warm_steps, readonly=readonly)
         rest = [j for j in jobs if j.policy != "original"]
         init = {j.name: po.path(proxies.warm_start_of(j, cfg.proxy_seeds) + ".pt").read_bytes() for j in rest}
         more = _proxies(
