@@ -168,6 +168,20 @@ def test_checker_sees_a_console_error(tmp_path):
     assert any("already been declared" in e for e in r["console errors"]), r
 
 
+def test_checker_gives_each_page_its_own_console_errors(tmp_path):
+    """One browser loads the pages one after the other: a script error is the page's that threw it, not its
+    neighbours', and a missing page among them is said to be missing."""
+    clean = "<html><title>{t}</title><body><article><p>x</p></article></body></html>"
+    for name in "ac":
+        (tmp_path / f"{name}.html").write_text(clean.format(t=name))
+    (tmp_path / "b.html").write_text("<html><title>b</title><body><script>undefinedFunction();</script></body></html>")
+    r = checkbook.check_pages(tmp_path, ["a.html", "b.html", "gone.html", "c.html"])
+    assert list(r) == ["a.html", "b.html", "gone.html", "c.html"]
+    assert r["a.html"]["console errors"] == [] and r["c.html"]["console errors"] == [], r
+    assert any("undefinedFunction" in e for e in r["b.html"]["console errors"]), r
+    assert r["gone.html"] == {"error": "page missing"} and [r[f"{p}.html"]["title"] for p in "abc"] == list("abc")
+
+
 def test_checker_sees_a_broken_image(tmp_path):
     (tmp_path / "book").mkdir()
     (tmp_path / "book" / "p.html").write_text('<html><title>t</title><img src="missing.png"></html>')

@@ -220,3 +220,25 @@ def test_a_designs_records_read_without_its_settings_are_what_load_reads():
     cfg = next(c for c in round_.configs(["ant"]) if records.current(c, "full"))
     read = records.tables("full", records.label(cfg))[cfg.seed][(cfg.env, paper.tag(cfg.preference))]
     pd.testing.assert_frame_equal(read, records.load(cfg, "full").table)
+
+
+@pytest.mark.parametrize(
+    ("cells", "expected"),
+    [
+        ("[{'env': 'ant'}", "not JSON"),
+        ('{"env": "ant", "preference": [0.5, 0.5]}', "expected a JSON list of objects, each with env and preference"),
+        ('[{"env": "ant", "preference": [0.5, 0.5], "proxy_steps": 3}]', "unknown field(s) ['proxy_steps']"),
+        (
+            '[{"env": "ant", "preference": [0.5, 0.5]}, {"env": "ant", "preference": [0.5, 0.5], "proxy_seeds": 0}]',
+            "proxy_seeds=0",
+        ),
+    ],
+)
+def test_records_command_checks_every_cell_before_computing_any(cells, expected, tmp_path, monkeypatch, capsys):
+    """``python -m trexbook.records --cells``: a bad list, or one bad cell among good ones, is one line and rc 2
+    before the first cell is computed (nothing recorded)."""
+    monkeypatch.setattr(records, "RECORDS", tmp_path / "records")
+    with pytest.raises(SystemExit) as e:
+        records.main(["--profile", "smoke", "--cells", cells])
+    assert e.value.code == 2 and expected in capsys.readouterr().err
+    assert not (tmp_path / "records").exists()

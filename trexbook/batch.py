@@ -212,7 +212,7 @@ def run(
     with ThreadPoolExecutor(max_workers=max(1, workers)) as pool:
         for f in [pool.submit(_execute, *t, env) for t in first]:
             f.result()
-        for f in [pool.submit(_record, job, profile, env) for job in missing]:
+        for f in [pool.submit(_records, missing[i :: max(1, workers)], profile, env) for i in range(max(1, workers))]:
             f.result()
         if missing:  # a chapter that shows what is recorded has a new key now
             now = {book_dir / rel: key for (_, rel, _), key in zip(jobs(), keys(profile))}
@@ -240,17 +240,30 @@ def record(profile: str | None = None, book_dir: Path | None = None) -> int:
     return n
 
 
-def _record(cfg, profile: str, env: dict) -> None:
-    """Compute and record one attribution that has no page (:func:`trexbook.records.compute`) in a subprocess."""
-    t0, what = time.time(), f"{cfg.env} {tuple(cfg.preference)} seed {cfg.seed} ({records.label(cfg)})"
-    print(f"[book] record {what}: computing", flush=True)
-    cmd = [sys.executable, "-m", "trexbook.records", "--env", cfg.env, "--preference", *map(str, cfg.preference)]
-    cmd += ["--seed", str(cfg.seed), "--profile", profile, "--proxy-method", cfg.proxy_method]
-    cmd += ["--proxy-seeds", str(cfg.proxy_seeds), "--controls", str(cfg.controls)]
+def _records(cfgs: list, profile: str, env: dict) -> None:
+    """Compute and record attributions that have no page (:func:`trexbook.records.compute`), one after the other in
+    one subprocess (its imports, seconds, paid once)."""
+    if not cfgs:
+        return
+    t0 = time.time()
+    what = ", ".join(f"{c.env} {tuple(c.preference)} seed {c.seed} ({records.label(c)})" for c in cfgs)
+    print(f"[book] records {what}: computing", flush=True)
+    cells = [
+        {
+            "env": c.env,
+            "preference": list(c.preference),
+            "seed": c.seed,
+            "proxy_method": c.proxy_method,
+            "proxy_seeds": c.proxy_seeds,
+            "controls": c.controls,
+        }
+        for c in cfgs
+    ]
+    cmd = [sys.executable, "-m", "trexbook.records", "--profile", profile, "--cells", json.dumps(cells)]
     out = subprocess.run(cmd, env=env, capture_output=True, text=True)
     if out.returncode != 0:
-        raise RuntimeError(f"[book] record {what} FAILED:\n{out.stderr[-3000:]}")
-    print(f"[book] record {what}: done in {time.time() - t0:.0f} s", flush=True)
+        raise RuntimeError(f"[book] records {what} FAILED:\n{out.stderr[-3000:]}")
+    print(f"[book] records {what}: done in {time.time() - t0:.0f} s", flush=True)
 
 
 def _cell_record(env: str, preference, profile: str) -> records.CellRecord:

@@ -34,10 +34,40 @@ import threading
 from pathlib import Path
 
 PROBE = """<!doctype html><html><body><pre id="out">pending</pre>
-<iframe id="f" src="{page}" width="{width}" height="900"></iframe>
 <script>
-var f = document.getElementById("f");
+var pages = {pages}, results = [], i = -1, f = null, timer = null;
+function next() {{  // one page after the other, each in a fresh iframe; a console line marks where each begins
+  i += 1;
+  if (i >= pages.length) {{
+    document.getElementById("out").textContent = "RESULT" + JSON.stringify(results) + "END";
+    return;
+  }}
+  console.log("TREXPAGE " + i);
+  if (f) {{ f.remove(); }}
+  f = document.createElement("iframe");
+  f.width = {width}; f.height = 900;
+  timer = setTimeout(function () {{ done({{error: "page did not load"}}); }}, 20000);
+  f.onload = function () {{
+    var mj = f.contentWindow.MathJax;
+    if (mj && mj.startup && mj.startup.promise) {{
+      mj.startup.promise.then(function () {{ setTimeout(report, 300); }});
+    }} else {{
+      setTimeout(report, 1500);
+    }}
+  }};
+  f.src = pages[i];
+  document.body.appendChild(f);
+}}
+function done(res) {{
+  if (results.length > i) {{ return; }}  // the page reported after its time ran out: its timeout counted
+  clearTimeout(timer);
+  results.push(res);
+  setTimeout(next, 0);
+}}
 function report() {{
+  try {{ measure(); }} catch (e) {{ done({{error: "probe failed: " + e}}); }}
+}}
+function measure() {{
   var w = f.contentWindow, d = f.contentDocument, here = location.origin;
   var imgs = Array.from(d.images);
   var bad = imgs.filter(function (i) {{ return !(i.complete && i.naturalWidth > 0); }})
@@ -99,17 +129,7 @@ function browsers(w, d, res) {{  // click the first bold point of every cluster 
     done(res);
   }}, 700);
 }}
-function done(res) {{
-  document.getElementById("out").textContent = "RESULT" + JSON.stringify(res) + "END";
-}}
-f.onload = function () {{
-  var mj = f.contentWindow.MathJax;
-  if (mj && mj.startup && mj.startup.promise) {{
-    mj.startup.promise.then(function () {{ setTimeout(report, 300); }});
-  }} else {{
-    setTimeout(report, 1500);
-  }}
-}};
+next();
 </script></body></html>"""
 
 CHROMIUM_FLAGS = [
@@ -121,8 +141,10 @@ CHROMIUM_FLAGS = [
     "--disable-component-update",
     "--disable-sync",
     "--no-first-run",
-    "--virtual-time-budget=8000",
 ]
+
+#: the virtual time (ms) a page is given to load, typeset and answer the probe
+PAGE_BUDGET = 8000
 
 
 def chromium() -> str:
@@ -138,42 +160,57 @@ DESKTOP, PHONE = 1280, 400
 
 
 def check_pages(html_dir: Path, pages: list[str], width: int = DESKTOP) -> dict[str, dict]:
-    """Every check of the module on ``pages`` in a window ``width`` px wide."""
+    """Every check of the module on ``pages`` in a window ``width`` px wide: one browser loads them one after the
+    other (a browser's start costs more than most pages); the console lines between the probe's marks are a page's."""
     html_dir = Path(html_dir)
+    results = {page: {"error": "page missing"} for page in pages if not (html_dir / page).exists()}
+    present = [page for page in pages if page not in results]
+    if not present:
+        return results
     handler = functools.partial(_QuietHandler, directory=str(html_dir))
     server = http.server.ThreadingHTTPServer(("127.0.0.1", 0), handler)
     threading.Thread(target=server.serve_forever, daemon=True).start()
     port = server.server_address[1]
-    results = {}
+    probe = html_dir / f"_probe_{width}_{abs(hash(tuple(present)))}.html"
+    probe.write_text(PROBE.format(pages=json.dumps(["/" + page for page in present]), width=width))
     try:
-        for page in pages:
-            if not (html_dir / page).exists():
-                results[page] = {"error": "page missing"}
-                continue
-            probe = html_dir / f"_probe_{width}_{abs(hash(page))}.html"
-            probe.write_text(PROBE.format(page="/" + page, width=width))
-            with tempfile.TemporaryDirectory() as profile:
-                out = subprocess.run(
-                    [
-                        chromium(),
-                        *CHROMIUM_FLAGS,
-                        f"--user-data-dir={profile}",
-                        "--enable-logging=stderr",
-                        "--v=0",
-                        "--dump-dom",
-                        f"http://127.0.0.1:{port}/{probe.name}",
-                    ],
-                    capture_output=True,
-                    text=True,
-                    timeout=90,
-                )
-            probe.unlink()
-            m = re.search(r"RESULT(.*?)END", out.stdout, re.S)
-            results[page] = json.loads(m.group(1)) if m else {"error": "page did not load", "stderr": out.stderr[-500:]}
-            results[page]["console errors"] = console_errors(out.stderr)
+        with tempfile.TemporaryDirectory() as profile:
+            out = subprocess.run(
+                [
+                    chromium(),
+                    *CHROMIUM_FLAGS,
+                    f"--virtual-time-budget={PAGE_BUDGET * len(present)}",
+                    f"--user-data-dir={profile}",
+                    "--enable-logging=stderr",
+                    "--v=0",
+                    "--dump-dom",
+                    f"http://127.0.0.1:{port}/{probe.name}",
+                ],
+                capture_output=True,
+                text=True,
+                timeout=60 + 10 * len(present),
+            )
     finally:
+        probe.unlink()
         server.shutdown()
-    return results
+    m = re.search(r"RESULT(.*?)END", out.stdout, re.S)
+    found = json.loads(m.group(1)) if m else []
+    logs = _per_page(out.stderr, len(present))
+    for n, page in enumerate(present):
+        results[page] = found[n] if n < len(found) else {"error": "page did not load", "stderr": logs[n][-500:]}
+        results[page]["console errors"] = console_errors(logs[n])
+    return {page: results[page] for page in pages}
+
+
+def _per_page(stderr: str, n: int) -> list[str]:
+    """The browser's log cut at the probe's marks (``TREXPAGE i``): what it logged while page i was shown."""
+    parts, current = [[] for _ in range(n)], 0
+    for line in stderr.splitlines():
+        if mark := re.search(r'"TREXPAGE (\d+)"', line):
+            current = int(mark.group(1))
+            continue
+        parts[min(current, n - 1)].append(line)
+    return ["\n".join(lines) for lines in parts]
 
 
 def check_widths(html_dir: Path, pages: list[str]) -> tuple[dict[str, dict], dict[str, dict]]:

@@ -357,8 +357,9 @@ def expert_likeness(env: str) -> pd.DataFrame:
 
 def main(argv=None) -> int:
     """``python -m trexbook.records --env E --preference w1 w2 --seed s --profile P``: one book cell's record (what
-    the batch runs for the samples of D_k that have no page)."""
+    the batch runs for the samples of D_k that have no page); ``--cells JSON`` several, one after the other."""
     import argparse
+    import json
     import warnings
 
     from trex_core.cli import one_line_warning
@@ -367,8 +368,8 @@ def main(argv=None) -> int:
 
     warnings.formatwarning = one_line_warning  # a long job's log: one plain line per warning
     p = argparse.ArgumentParser(prog="python -m trexbook.records", description=main.__doc__.splitlines()[0])
-    p.add_argument("--env", required=True)
-    p.add_argument("--preference", type=float, nargs="+", required=True)
+    p.add_argument("--env", help="the cell's environment (required without --cells)")
+    p.add_argument("--preference", type=float, nargs="+", help="ω (required without --cells)")
     p.add_argument("--seed", type=int, default=0, help="the cell's sampling seed")
     p.add_argument("--profile", required=True)
     p.add_argument("--proxy-method", default=None, help="retrain or warm-start (default: the profile's)")
@@ -377,14 +378,43 @@ def main(argv=None) -> int:
     p.add_argument(
         "--coupling", default=None, help="independent or common (common random numbers; default: the profile's)"
     )
-    a = p.parse_args(argv)
-    given = {"proxy_method": a.proxy_method, "proxy_seeds": a.proxy_seeds, "controls": a.controls}
-    given["coupling"] = a.coupling
-    cfg = replace(
-        cell_config(a.env, a.preference, a.profile, a.seed), **{k: v for k, v in given.items() if v is not None}
+    p.add_argument(
+        "--cells",
+        default=None,
+        help="a JSON list of cells, each an object with env, preference and any of seed, proxy_method, proxy_seeds, "
+        "controls and coupling, recorded one after the other in this process (what the book's batch runs)",
     )
-    compute(cfg, a.profile, proxy_workers(a.profile))
-    print(f"[records] {a.env} {tuple(a.preference)} seed {a.seed}: {folder(cfg, a.profile)}")
+    a = p.parse_args(argv)
+    if a.cells is None:
+        if a.env is None or a.preference is None:
+            p.error("--env and --preference are required (or --cells)")
+        given = {"proxy_method": a.proxy_method, "proxy_seeds": a.proxy_seeds, "controls": a.controls}
+        cells = [{"env": a.env, "preference": a.preference, "seed": a.seed, **given, "coupling": a.coupling}]
+    else:
+        try:
+            cells = json.loads(a.cells)
+        except json.JSONDecodeError as e:
+            p.error(f"--cells {a.cells[:80]!r}: not JSON ({e})")
+        fields = {"env", "preference", "seed", "proxy_method", "proxy_seeds", "controls", "coupling"}
+        if not isinstance(cells, list) or not all(
+            isinstance(c, dict) and {"env", "preference"} <= set(c) for c in cells
+        ):
+            p.error(f"--cells {a.cells[:80]!r}: expected a JSON list of objects, each with env and preference")
+        if bad := sorted({k for c in cells for k in c} - fields):
+            p.error(f"--cells: unknown field(s) {bad}; expected some of {sorted(fields)}")
+    cfgs = []
+    for c in cells:
+        given = {k: c.get(k) for k in ("proxy_method", "proxy_seeds", "controls", "coupling")}
+        cfg = cell_config(c["env"], c["preference"], a.profile, c.get("seed") or 0)
+        cfgs.append(replace(cfg, **{k: v for k, v in given.items() if v is not None}))
+    for cfg in cfgs:  # every cell checked before the first is computed
+        try:
+            cfg.validate()
+        except ValueError as e:
+            p.error(f"{cfg.env} {tuple(cfg.preference)} seed {cfg.seed}: {e}")
+    for cfg in cfgs:
+        compute(cfg, a.profile, proxy_workers(a.profile))
+        print(f"[records] {cfg.env} {tuple(cfg.preference)} seed {cfg.seed}: {folder(cfg, a.profile)}", flush=True)
     return 0
 
 
