@@ -9,6 +9,7 @@ replaced by a uniformly random action. What was executed is what is recorded
 from __future__ import annotations
 
 import multiprocessing
+import threading
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass
 from typing import Protocol
@@ -148,7 +149,16 @@ def rollout(
     ``default_rng(rng_seed).random((T, n)) < epsilon``, drawn before the first step.
     """
     n = len(seeds)
-    venv = [envs.make(env_id) for _ in range(n)]
+    venv = _take(env_id, n)
+    try:
+        return _run(venv, actor, env_id, preference, seeds, T, epsilon, rng_seed, progress, explore)
+    finally:
+        _give(env_id, venv)
+
+
+def _run(venv, actor, env_id, preference, seeds, T, epsilon, rng_seed, progress, explore) -> Episodes:
+    """:func:`rollout` on the environments ``venv``, one per seed, each reset with its seed first."""
+    n = len(seeds)
     n_obj = venv[0].unwrapped.reward_space.shape[0]
     w = check_preference(preference, n_obj)
     space = venv[0].action_space
@@ -179,9 +189,35 @@ def rollout(
         actor.update(act, rew)
         if not alive.any():
             break
-    for e in venv:
-        e.close()
     return Episodes(O, A, R, rand, lengths, w, np.asarray(seeds), envs.resolve(env_id))
+
+
+#: environments of finished rollouts, by id, kept for the next one in this process: building an environment
+#: compiles its MuJoCo model (about 10 ms, more than the steps of a short episode), and a rollout resets each with
+#: its episode's seed before its first step, so that an episode is the same on a kept environment as on a new one
+_IDLE: dict[str, list] = {}
+_IDLE_LOCK = threading.Lock()
+#: the most idle environments kept per id (a large D_k's cohort builds the rest and closes them after)
+KEEP_IDLE = 64
+
+
+def _take(env, n: int) -> list:
+    """``n`` environments ``env``: kept ones first (each used by one rollout at a time), then new ones."""
+    env_id = envs.resolve(env)
+    with _IDLE_LOCK:
+        idle = _IDLE.setdefault(env_id, [])
+        kept = [idle.pop() for _ in range(min(n, len(idle)))]
+    return kept + [envs.make(env_id) for _ in range(n - len(kept))]
+
+
+def _give(env, venv: list) -> None:
+    """Keep a finished rollout's environments for the next one, up to :data:`KEEP_IDLE`; close the others."""
+    with _IDLE_LOCK:
+        idle = _IDLE.setdefault(envs.resolve(env), [])
+        room = max(0, KEEP_IDLE - len(idle))
+        idle.extend(venv[:room])
+    for e in venv[room:]:
+        e.close()
 
 
 #: what the forked sampling workers inherit from the parent (set only while they run)
