@@ -116,7 +116,9 @@ def test_the_batch_computes_a_shared_record_once(monkeypatch, tmp_path):
     folders = {records.folder(c, "quick") for c in jobs}
     assert len(jobs) == 18 + 18 and len(folders) < len(jobs)  # the quick headline is the validation's reference
     ran = []
-    monkeypatch.setattr(batch, "_record", lambda cfg, profile, env: ran.append(records.folder(cfg, profile)))
+    monkeypatch.setattr(
+        batch, "_records", lambda cfgs, profile, env: ran.extend(records.folder(c, profile) for c in cfgs)
+    )
     monkeypatch.setattr(batch, "_execute", lambda *a: None)
     monkeypatch.setattr(batch, "record", lambda *a: 0)
     batch.run("quick", only=["validation.ipynb", "claims.ipynb"], book_dir=tmp_path / "book", force=True)
@@ -130,7 +132,7 @@ def test_the_batch_computes_records_asked_for_without_a_notebook(monkeypatch, tm
     monkeypatch.setattr(records, "RECORDS", tmp_path)
     monkeypatch.delenv("TREX_SCRATCH", raising=False)
     ran, executed = [], []
-    monkeypatch.setattr(batch, "_record", lambda cfg, profile, env: ran.append(cfg))
+    monkeypatch.setattr(batch, "_records", lambda cfgs, profile, env: ran.extend(cfgs))
     monkeypatch.setattr(batch, "_execute", lambda *a: executed.append(a))
     monkeypatch.setattr(batch, "record", lambda *a: 0)
     batch.run("full", only=["validation-records"], book_dir=tmp_path / "book")

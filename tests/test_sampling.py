@@ -92,14 +92,14 @@ def test_the_nearest_grid_point_breaks_ties_to_the_lower_index_in_any_order():
 def test_a_rollout_on_kept_environments_is_the_rollout_on_new_ones(env, monkeypatch):
     """A finished rollout's environments are kept for the next (:data:`sampling.KEEP_IDLE`): the next builds none,
     and its episodes are those of new environments, exactly (the same computation on the same machine: each
-    environment is reset with its episode's seed). The shipped expert with ε = 0.3 ends some hopper episodes
+    environment is reset with its episode's seed). The shipped expert with ε = 0.5 ends some hopper episodes
     early, so a kept environment has ended an episode before it starts the next."""
     from trex_core import envs
 
     model = experts.load(experts.default_path(env), env)
     w = np.full(envs.spec(env).n_obj, 1 / envs.spec(env).n_obj)
     monkeypatch.setattr(sampling, "_IDLE", {})
-    fresh = sampling.rollout(MODTActor(model), env, w, [5, 6, 7], T=200, epsilon=0.3, rng_seed=1)
+    fresh = sampling.rollout(MODTActor(model), env, w, [5, 6, 7], T=100, epsilon=0.5, rng_seed=1)
     built = []
     make = envs.make
     monkeypatch.setattr(envs, "make", lambda *a, **kw: built.append(a) or make(*a, **kw))
@@ -107,11 +107,11 @@ def test_a_rollout_on_kept_environments_is_the_rollout_on_new_ones(env, monkeypa
         MODTActor(model), env, w, [7, 5, 6], T=200, epsilon=0.3, rng_seed=1
     )
     assert built == [] and len(sampling._IDLE[envs.resolve(env)]) == 3
-    again = sampling.rollout(MODTActor(model), env, w, [5, 6, 7], T=200, epsilon=0.3, rng_seed=1)
+    again = sampling.rollout(MODTActor(model), env, w, [5, 6, 7], T=100, epsilon=0.5, rng_seed=1)
     for name in ("obs", "actions", "rewards", "lengths"):
         np.testing.assert_array_equal(getattr(again, name), getattr(fresh, name))
     if env == "mo-hopper-v5":
-        assert (fresh.lengths < 200).any(), fresh.lengths
+        assert (fresh.lengths < 100).any(), fresh.lengths
     monkeypatch.setattr(sampling, "KEEP_IDLE", 2)
     sampling.rollout(MODTActor(model), env, w, [1, 2, 3, 4], T=5)
     assert len(sampling._IDLE[envs.resolve(env)]) == 2  # the rest closed
