@@ -104,7 +104,7 @@ def result(samples: dict[int, dict], claims_table: pd.DataFrame, audit_table: pd
     if not mde.empty:
         text.append(
             r"**What the evidence can show.** A cell detects a change of one objective at 80% power when "
-            rf"$|\Delta R^i|$ is above about {mde.median():.2f} of $\pi_k$'s return. That is the median minimum "
+            rf"$|\Delta R^i|$ is above about {mde.median():.2f} of the return of $\pi_k$. That is the median minimum "
             f"detectable effect over clusters and objectives ({mde.min():.2f} to {mde.max():.2f}). A smaller effect "
             "is *undetermined*, never read as absent."
         )
