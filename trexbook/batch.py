@@ -242,7 +242,7 @@ def record(profile: str | None = None, book_dir: Path | None = None) -> int:
 
 def _records(cfgs: list, profile: str, env: dict) -> None:
     """Compute and record attributions that have no page (:func:`trexbook.records.compute`), one after the other in
-    one subprocess (its imports, seconds, paid once)."""
+    one subprocess (its imports, seconds, paid once), which prints a line as each is recorded."""
     if not cfgs:
         return
     t0 = time.time()
@@ -260,7 +260,7 @@ def _records(cfgs: list, profile: str, env: dict) -> None:
         for c in cfgs
     ]
     cmd = [sys.executable, "-m", "trexbook.records", "--profile", profile, "--cells", json.dumps(cells)]
-    out = subprocess.run(cmd, env=env, capture_output=True, text=True)
+    out = subprocess.run(cmd, env=env, stderr=subprocess.PIPE, text=True)
     if out.returncode != 0:
         raise RuntimeError(f"[book] records {what} FAILED:\n{out.stderr[-3000:]}")
     print(f"[book] records {what}: done in {time.time() - t0:.0f} s", flush=True)

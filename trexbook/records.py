@@ -360,6 +360,7 @@ def main(argv=None) -> int:
     the batch runs for the samples of D_k that have no page); ``--cells JSON`` several, one after the other."""
     import argparse
     import json
+    import time
     import warnings
 
     from trex_core.cli import one_line_warning
@@ -412,9 +413,11 @@ def main(argv=None) -> int:
             cfg.validate()
         except ValueError as e:
             p.error(f"{cfg.env} {tuple(cfg.preference)} seed {cfg.seed}: {e}")
-    for cfg in cfgs:
+    for n, cfg in enumerate(cfgs, 1):
+        t0 = time.time()
         compute(cfg, a.profile, proxy_workers(a.profile))
-        print(f"[records] {cfg.env} {tuple(cfg.preference)} seed {cfg.seed}: {folder(cfg, a.profile)}", flush=True)
+        what = f"{cfg.env} {tuple(cfg.preference)} seed {cfg.seed} ({n} of {len(cfgs)})"
+        print(f"[records] {what}: {folder(cfg, a.profile)} in {time.time() - t0:.0f} s", flush=True)
     return 0
 
 
