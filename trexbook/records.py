@@ -280,45 +280,24 @@ def compute(cfg: CellConfig, profile: str, workers: int = 1) -> CellRecord:
     return load(cfg, profile)
 
 
-#: a shipped expert's repeats (``records/experts``): {env: (the record of the shipped expert's own training run,
-#: {label: its card-grid evaluation under another evaluation seed}, {label: the same recipe trained again})}
-EXPERT_REPEATS: dict[str, tuple[str, dict[str, str], dict[str, str]]] = {
-    "ant": (
-        "experts/ant-shipped/card.json",
-        {
-            "evaluation seed 310000": "experts/ant-shipped/evaluation_seed310000.csv",
-            "evaluation seed 320000": "experts/ant-shipped/evaluation_seed320000.csv",
-        },
-        {},
-    ),
-    "halfcheetah": (
-        "experts/halfcheetah-paper-eps10/halfcheetah.json",
-        {
-            "evaluation seed 310000": "experts/halfcheetah-paper-eps10/evaluation_seed310000.csv",
-            "evaluation seed 320000": "experts/halfcheetah-paper-eps10/evaluation_seed320000.csv",
-        },
-        {},
-    ),
-    "swimmer": (
-        "experts/swimmer-paper/swimmer.json",
-        {
-            "evaluation seed 310000": "experts/swimmer-paper/evaluation_seed310000.csv",
-            "evaluation seed 320000": "experts/swimmer-paper/evaluation_seed320000.csv",
-        },
-        {},
-    ),
+#: a shipped expert's repeats (``records/experts``): {env: (the folder of the shipped expert's own training run, its
+#: record's name there, {label: the card of the same recipe trained again})}; each folder also holds the card-grid
+#: evaluation under each of :data:`REPEAT_SEEDS` (``evaluation_seed<s>.csv``)
+EXPERT_REPEATS: dict[str, tuple[str, str, dict[str, str]]] = {
+    "ant": ("experts/ant-shipped", "card.json", {}),
+    "halfcheetah": ("experts/halfcheetah-paper-eps10", "halfcheetah.json", {}),
+    "swimmer": ("experts/swimmer-paper", "swimmer.json", {}),
     "mo-hopper-v5": (
-        "experts/mo-hopper-v5-grid5-nearest/keep_best/card.json",
-        {
-            "evaluation seed 310000": "experts/mo-hopper-v5-grid5-nearest/keep_best/evaluation_seed310000.csv",
-            "evaluation seed 320000": "experts/mo-hopper-v5-grid5-nearest/keep_best/evaluation_seed320000.csv",
-        },
+        "experts/mo-hopper-v5-grid5-nearest/keep_best",
+        "card.json",
         {
             "trained again, MODT(P) seed 1": "experts/mo-hopper-v5-grid5-nearest/keep_best_modt_seed1/card.json",
             "trained again, MODT(P) seed 2": "experts/mo-hopper-v5-grid5-nearest/keep_best_modt_seed2/card.json",
         },
     ),
 }
+#: the evaluation seeds each shipped expert was evaluated again with (its card's own is the recipe's ``eval_seed``)
+REPEAT_SEEDS = (310000, 320000)
 
 
 def _repeated_evaluations(env: str) -> tuple[dict[str, pd.DataFrame], list[str]]:
@@ -326,7 +305,9 @@ def _repeated_evaluations(env: str) -> tuple[dict[str, pd.DataFrame], list[str]]
     of those trained again; ValueError as :func:`expert_repeats`."""
     if env not in EXPERT_REPEATS:
         raise ValueError(f"env={env!r}: expected one with recorded repeats, {sorted(EXPERT_REPEATS)}")
-    own, evaluated, trained = EXPERT_REPEATS[env]
+    folder, name, trained = EXPERT_REPEATS[env]
+    own = f"{folder}/{name}"
+    evaluated = {f"evaluation seed {s}": f"{folder}/evaluation_seed{s}.csv" for s in REPEAT_SEEDS}
     card = experts.card(env)
     if artifacts.load_json(RECORDS / own)["evaluation"] != card["evaluation"]:
         raise ValueError(f"{RECORDS / own}: its evaluation is not the shipped {env} expert's card's")
@@ -356,8 +337,8 @@ def expert_likeness(env: str) -> pd.DataFrame:
 
 
 def main(argv=None) -> int:
-    """``python -m trexbook.records --env E --preference w1 w2 --seed s --profile P``: one book cell's record (what
-    the batch runs for the samples of D_k that have no page); ``--cells JSON`` several, one after the other."""
+    """``python -m trexbook.records --profile P --cells JSON``: book cells' records, one after the other in this
+    process (what the batch runs for the samples of D_k that have no page)."""
     import argparse
     import json
     import time
@@ -369,40 +350,23 @@ def main(argv=None) -> int:
 
     warnings.formatwarning = one_line_warning  # a long job's log: one plain line per warning
     p = argparse.ArgumentParser(prog="python -m trexbook.records", description=main.__doc__.splitlines()[0])
-    p.add_argument("--env", help="the cell's environment (required without --cells)")
-    p.add_argument("--preference", type=float, nargs="+", help="ω (required without --cells)")
-    p.add_argument("--seed", type=int, default=0, help="the cell's sampling seed")
     p.add_argument("--profile", required=True)
-    p.add_argument("--proxy-method", default=None, help="retrain or warm-start (default: the profile's)")
-    p.add_argument("--proxy-seeds", type=int, default=None, help="N (default: the profile's)")
-    p.add_argument("--controls", type=int, default=None, help="R (default: the profile's)")
-    p.add_argument(
-        "--coupling", default=None, help="independent or common (common random numbers; default: the profile's)"
-    )
+    fields = {"env", "preference", "seed", "proxy_method", "proxy_seeds", "controls", "coupling"}
     p.add_argument(
         "--cells",
-        default=None,
-        help="a JSON list of cells, each an object with env, preference and any of seed, proxy_method, proxy_seeds, "
-        "controls and coupling, recorded one after the other in this process (what the book's batch runs)",
+        required=True,
+        help="a JSON list of cells, each an object with env and preference and any of seed (default 0) and "
+        "proxy_method, proxy_seeds, controls and coupling (default: the profile's)",
     )
     a = p.parse_args(argv)
-    if a.cells is None:
-        if a.env is None or a.preference is None:
-            p.error("--env and --preference are required (or --cells)")
-        given = {"proxy_method": a.proxy_method, "proxy_seeds": a.proxy_seeds, "controls": a.controls}
-        cells = [{"env": a.env, "preference": a.preference, "seed": a.seed, **given, "coupling": a.coupling}]
-    else:
-        try:
-            cells = json.loads(a.cells)
-        except json.JSONDecodeError as e:
-            p.error(f"--cells {a.cells[:80]!r}: not JSON ({e})")
-        fields = {"env", "preference", "seed", "proxy_method", "proxy_seeds", "controls", "coupling"}
-        if not isinstance(cells, list) or not all(
-            isinstance(c, dict) and {"env", "preference"} <= set(c) for c in cells
-        ):
-            p.error(f"--cells {a.cells[:80]!r}: expected a JSON list of objects, each with env and preference")
-        if bad := sorted({k for c in cells for k in c} - fields):
-            p.error(f"--cells: unknown field(s) {bad}; expected some of {sorted(fields)}")
+    try:
+        cells = json.loads(a.cells)
+    except json.JSONDecodeError as e:
+        p.error(f"--cells {a.cells[:80]!r}: not JSON ({e})")
+    if not isinstance(cells, list) or not all(isinstance(c, dict) and {"env", "preference"} <= set(c) for c in cells):
+        p.error(f"--cells {a.cells[:80]!r}: expected a JSON list of objects, each with env and preference")
+    if bad := sorted({k for c in cells for k in c} - fields):
+        p.error(f"--cells: unknown field(s) {bad}; expected some of {sorted(fields)}")
     cfgs = []
     for c in cells:
         given = {k: c.get(k) for k in ("proxy_method", "proxy_seeds", "controls", "coupling")}
