@@ -193,8 +193,9 @@ def _run(venv, actor, env_id, preference, seeds, T, epsilon, rng_seed, progress,
 
 
 #: environments of finished rollouts, by id, kept for the next one in this process: building an environment
-#: compiles its MuJoCo model (about 10 ms, more than the steps of a short episode), and a rollout resets each with
-#: its episode's seed before its first step, so that an episode is the same on a kept environment as on a new one
+#: compiles its MuJoCo model, which costs more than a short episode's steps (``benchmarks/rollout.py``), and a
+#: rollout resets each with its episode's seed before its first step, so that an episode is the same on a kept
+#: environment as on a new one
 _IDLE: dict[str, list] = {}
 _IDLE_LOCK = threading.Lock()
 #: the most idle environments kept per id (a large D_k's cohort builds the rest and closes them after)
